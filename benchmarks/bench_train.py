@@ -1,0 +1,141 @@
+"""Training throughput of the student: cream's Lightning module against a bare PyTorch loop.
+
+    python benchmarks/bench_train.py [--steps 30] [--out logs/bench_train.json]
+
+Both loops use the same network, loss, optimiser, DataLoader, bf16 autocast and channels_last, and time the
+same steps after a warm-up, so the difference is the framework's overhead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import lightning as L
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from cream.losses import L2Loss
+from cream.models import Student
+from cream.regimes import RandomRegime
+
+OPTIM = {"lr": 1e-4, "weight_decay": 0.0, "lr_step_epochs": 2, "lr_gamma": 0.5}
+
+
+class RandomDepth(Dataset):
+    def __init__(self, n: int, h: int, w: int) -> None:
+        g = torch.Generator().manual_seed(0)
+        self.image = torch.rand(n, 3, h, w, generator=g)
+        self.depth = 0.5 + 4 * torch.rand(n, 1, h, w, generator=g)
+
+    def __len__(self) -> int:
+        return len(self.image)
+
+    def __getitem__(self, i: int) -> dict:
+        return {"image": self.image[i], "depth": self.depth[i], "valid": self.depth[i] > 0, "index": i}
+
+
+def bare_loop(loader: DataLoader, bf16: bool, warmup: int, steps: int) -> float:
+    torch.manual_seed(0)
+    net = Student().to(memory_format=torch.channels_last).train()
+    opt = torch.optim.Adam(net.parameters(), lr=OPTIM["lr"])
+    loss_fn = L2Loss()
+    done, start = 0, 0.0
+    while True:
+        for batch in loader:
+            if done == warmup:
+                start = time.perf_counter()
+            image = batch["image"].contiguous(memory_format=torch.channels_last)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                pred = net(image)
+            loss = loss_fn(pred.float(), batch["depth"], batch["valid"])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            done += 1
+            if done == warmup + steps:
+                return steps * loader.batch_size / (time.perf_counter() - start)
+
+
+class StepTimer(L.Callback):
+    def __init__(self, warmup: int) -> None:
+        self.warmup, self.start, self.end, self.n = warmup, 0.0, 0.0, 0
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if trainer.global_step == self.warmup and not self.start:
+            self.start = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        self.end, self.n = time.perf_counter(), trainer.global_step - self.warmup
+
+
+def lightning_loop(loader: DataLoader, bf16: bool, warmup: int, steps: int) -> float:
+    torch.manual_seed(0)
+    module = RandomRegime(net=Student(), depth_loss=L2Loss(), optim=OPTIM, metric_kwargs={}, epochs=100)
+    timer = StepTimer(warmup)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        precision="bf16-mixed" if bf16 else "32-true",
+        max_steps=warmup + steps,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        limit_val_batches=0,
+        callbacks=[timer],
+    )
+    trainer.fit(module, train_dataloaders=loader)
+    return timer.n * loader.batch_size / (timer.end - timer.start)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--warmup", type=int, default=3)
+    ap.add_argument("--batch", type=int, default=12)
+    ap.add_argument("--out", default="logs/bench_train.json")
+    args = ap.parse_args()
+    rows = []
+    for h, w in ((120, 160), (240, 320)):
+        for bf16 in (False, True):
+            steps = args.steps if (bf16 or h == 120) else max(4, args.steps // 5)  # fp32 at 320x240 is slow
+            loader = DataLoader(
+                RandomDepth(args.batch * 8, h, w), batch_size=args.batch, shuffle=True, drop_last=True
+            )
+            bare = bare_loop(loader, bf16, args.warmup, steps)
+            lit = lightning_loop(loader, bf16, args.warmup, steps)
+            row = {
+                "resolution": f"{w}x{h}",
+                "precision": "bf16-mixed" if bf16 else "fp32",
+                "steps": steps,
+                "bare_img_s": round(bare, 2),
+                "lightning_img_s": round(lit, 2),
+                "overhead_pct": round(100 * (1 - lit / bare), 1),
+            }
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    meta = {
+        "command": " ".join(sys.argv),
+        "machine": platform.platform(),
+        "cpu": platform.processor(),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "batch": args.batch,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    print("| resolution | precision | bare PyTorch img/s | cream (Lightning) img/s | overhead |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['resolution']} | {r['precision']} | {r['bare_img_s']} | {r['lightning_img_s']} | "
+            f"{r['overhead_pct']}% |"
+        )
+
+
+if __name__ == "__main__":
+    main()

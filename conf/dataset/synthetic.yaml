@@ -1,0 +1,24 @@
+# The embedded synthetic RGB-D world: ray-cast rooms with metric depth and camera poses, made on first use.
+name: synthetic
+root: ${paths.data_dir}/synthetic # cache folder; one sub-folder per world spec
+seed: 0 # world seed: rooms, objects, textures, trajectories
+height: 120 # training and evaluation resolution (divisible by 8)
+width: 160
+hfov_deg: 60.0 # horizontal field of view of the pinhole camera
+frames_per_scene: 12 # frames along each room's camera trajectory
+fps: 2.0 # trajectory frame rate: frames 0.5 s apart give varied views (SLAM sequences use 30)
+scenes: # rooms per split; the splits use disjoint rooms
+  train: 100
+  val: 10
+  test: 10
+rgb_noise: 0.01 # sensor noise, std in [0, 1] RGB units
+depth_noise: 0.0 # relative depth noise on the ground truth
+limit: {} # optional cap on frames per split, e.g. {train: 24} (debug)
+min_depth: 0.001 # caps in metres for loss and metrics
+max_depth: 10.0
+crop: null # no evaluation crop: every pixel is rendered
+crop_fractional: false
+batch_size: 12 # the paper's batch size
+eval_batch_size: 24
+num_workers: 0 # the arrays live in memory; workers only add start-up time here
+hflip: true # random horizontal flip (updates the intrinsics)

@@ -1,0 +1,2 @@
+# No experiment logger (metrics.json and the console summary are still written).
+{}

@@ -1,0 +1,2 @@
+# Masked L1 over valid pixels.
+name: l1

@@ -1,0 +1,7 @@
+# The large teacher: ResNet-50 bottleneck encoder with an up-projection decoder (for real datasets, on a GPU).
+arch: teacher
+name: resnet50
+layers: [3, 4, 6, 3]
+width: 64
+encoder_weights: null # e.g. /models/resnet50-0676ba61.pth (torchvision format, local file)
+checkpoint: ${paths.teacher_dir}/${dataset.name}/${.name}.pt

@@ -1,0 +1,7 @@
+# A small bottleneck teacher that trains on the CPU in minutes (the synthetic default).
+arch: teacher
+name: small # names the teacher file: ${paths.teacher_dir}/<dataset>/<name>.pt
+layers: [1, 1, 1, 1] # bottleneck blocks per ResNet stage
+width: 16 # base channels (64 in ResNet-50)
+encoder_weights: null # optional local torchvision-format ResNet state_dict (.pth), never downloaded
+checkpoint: ${paths.teacher_dir}/${dataset.name}/${.name}.pt # written by regime=teacher, read by t/tr/t_tr

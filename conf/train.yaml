@@ -1,0 +1,24 @@
+# cream training: `python train.py [group=option ...] [key=value ...]`
+defaults:
+  - _self_ # first, so experiment and debug overlays override the keys below
+  - paths: default
+  - hydra: default
+  - dataset: synthetic
+  - model: student
+  - teacher: small
+  - loss: l2
+  - regime: r # after loss, so a regime may override the loss
+  - optim: adam
+  - trainer: cpu
+  - logger: wandb
+  - callbacks: default
+  - experiment: null
+  - debug: null
+
+task_name: train # top folder under logs/
+experiment_name: default # W&B group: runs of one experiment compare side by side
+seed: 42 # seed_everything for python, numpy, torch and the loader workers
+channels_last: true # NHWC memory layout: faster convolutions on CPU (AMX) and GPU tensor cores
+solver_bias_init: median # median: the solver's bias starts at the median training depth; zero: at 0 m
+test_after_fit: true # score the best checkpoint on the test split at the end
+metrics_averaging: image # image: per image then mean (BTS, monodepth2); pixel: pooled over the test set

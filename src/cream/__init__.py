@@ -1,0 +1,1 @@
+"""cream: condensed real-time monocular depth by knowledge transfer."""

@@ -1,0 +1,44 @@
+"""DataModule over the embedded synthetic RGB-D world (rendered once, cached under the data folder)."""
+
+from __future__ import annotations
+
+from torch.utils.data import Dataset, Subset
+
+from cream.data.base import DepthDataModule
+from cream.data.synthetic import SyntheticDepthDataset, WorldSpec, load_split
+
+
+def world_spec(cfg) -> WorldSpec:
+    return WorldSpec(
+        seed=int(cfg.seed),
+        height=int(cfg.height),
+        width=int(cfg.width),
+        hfov_deg=float(cfg.hfov_deg),
+        frames_per_scene=int(cfg.frames_per_scene),
+        scenes=tuple((k, int(v)) for k, v in cfg.scenes.items()),
+        rgb_noise=float(cfg.rgb_noise),
+        depth_noise=float(cfg.depth_noise),
+        fps=float(cfg.fps),
+    )
+
+
+class SyntheticDataModule(DepthDataModule):
+    def prepare_data(self) -> None:
+        # Rank 0 renders and caches; the other ranks then load the cache in setup().
+        if self.datasets:
+            return
+        spec = world_spec(self.cfg)
+        for split in ("train", "val", "test"):
+            load_split(self.cfg.root, spec, split)
+
+    def make_dataset(self, split: str) -> Dataset:
+        arrays = load_split(self.cfg.root, world_spec(self.cfg), split)
+        ds = SyntheticDepthDataset(
+            arrays,
+            min_depth=float(self.cfg.min_depth),
+            max_depth=float(self.cfg.max_depth),
+            hflip=bool(self.cfg.hflip) and split == "train",
+            seed=int(self.cfg.seed),
+        )
+        limit = self.cfg.limit.get(split) if self.cfg.limit else None
+        return Subset(ds, range(min(int(limit), len(ds)))) if limit else ds

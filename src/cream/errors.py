@@ -1,0 +1,39 @@
+"""One exception type for user-facing errors, and the one-line reporting every entry script uses."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from typing import TypeVar
+
+F = TypeVar("F", bound=Callable)
+
+
+class CreamError(Exception):
+    """A problem the user can fix: the message names the file, key or line, and the fix."""
+
+
+def exit_on_error(fn: F) -> F:
+    """Turn a CreamError (also when wrapped by a library) into one line on stderr and exit code 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except CreamError as err:
+            _die(err)
+        except Exception as err:  # a library re-raised ours inside its own exception
+            cause = err
+            while cause is not None and not isinstance(cause, CreamError):
+                cause = cause.__cause__ or cause.__context__
+            if cause is None:
+                raise
+            _die(cause)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _die(err: BaseException) -> None:
+    print(f"error: {err}", file=sys.stderr, flush=True)
+    sys.exit(2)

@@ -1,0 +1,42 @@
+"""Scoring helpers shared by the commands: the constant-depth baseline and metric tables."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch.utils.data import DataLoader
+
+from cream.metrics import METRIC_KEYS, DepthMetrics
+
+
+@torch.no_grad()
+def median_depth(loader: DataLoader, max_batches: int = 50) -> float:
+    """Median valid ground-truth depth over (the first batches of) a loader."""
+    values = []
+    for i, batch in enumerate(loader):
+        if i >= max_batches:
+            break
+        values.append(batch["depth"][batch["valid"]].float())
+    return float(torch.cat(values).median()) if values else float("nan")
+
+
+@torch.no_grad()
+def constant_baseline(
+    loader: DataLoader, depth: float, metric_kwargs: dict[str, Any], averaging: str
+) -> dict:
+    """Metrics of predicting one constant depth everywhere: the floor any learnt model must beat."""
+    metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
+    for batch in loader:
+        metrics.update(torch.full_like(batch["depth"], depth), batch["depth"], batch["valid"])
+    return {k: float(v) for k, v in metrics.compute().items()}
+
+
+def metrics_table(rows: dict[str, dict[str, float]]) -> str:
+    """Markdown table in the paper's layout (errors, then inlier fractions as percentages)."""
+    head = "| run | " + " | ".join(METRIC_KEYS) + " |\n|---|" + "---|" * len(METRIC_KEYS) + "\n"
+    lines = []
+    for name, m in rows.items():
+        cells = [f"{100 * m[k]:.1f}%" if k.startswith("delta") else f"{m[k]:.3f}" for k in METRIC_KEYS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return head + "\n".join(lines) + "\n"

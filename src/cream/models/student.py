@@ -1,0 +1,79 @@
+"""The condensed real-time student network of Table I (ENet/ERFNet-inspired encoder-decoder)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from torch import Tensor, nn
+
+from cream.models.blocks import (
+    FEATURE_CHANNELS,
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    DepthNet,
+    Downsample,
+    NetworkError,
+    NonBottleneck,
+    Normalize,
+    Upsample,
+    init_weights,
+    make_solver,
+)
+
+
+class Student(DepthNet):
+    """Table I: encoder at 1/8 resolution, three deconv stages back to full resolution, then the solver.
+
+    Args:
+        mean, std: input normalisation applied inside the network (input is RGB in [0, 1]).
+        dropout: Dropout2d probability inside every non-bottleneck block (0 disables it).
+        nd_kernels: N of the three 128-channel "Non-btl ND (3xN)" blocks; Table I uses (5, 5, 7).
+    """
+
+    def __init__(
+        self,
+        mean: Sequence[float] = IMAGENET_MEAN,
+        std: Sequence[float] = IMAGENET_STD,
+        dropout: float = 0.0,
+        nd_kernels: Sequence[int] = (5, 5, 7),
+    ) -> None:
+        super().__init__()
+        nd_kernels = tuple(int(k) for k in nd_kernels)
+        if len(nd_kernels) != 3:
+            raise NetworkError(f"nd_kernels needs 3 kernel sizes (Table I: 5, 5, 7), got {list(nd_kernels)}")
+        c = FEATURE_CHANNELS
+        self.normalize = Normalize(mean, std)
+        self.encoder = nn.Sequential(
+            Downsample(3, 16),
+            Downsample(16, c),
+            *[NonBottleneck(c, (3, 3), dropout) for _ in range(4)],
+            Downsample(c, 128),
+            *[NonBottleneck(128, (3, k), dropout) for k in nd_kernels],
+        )
+        self.decoder = nn.Sequential(
+            Upsample(128, c),
+            NonBottleneck(c, (3, 3), dropout),
+            Upsample(c, c),
+            NonBottleneck(c, (3, 3), dropout),
+            Upsample(c, c),
+        )
+        self.solver = make_solver()
+        init_weights(self)
+        self.init_solver()
+
+    def _features(self, x: Tensor) -> Tensor:
+        return self.decoder(self.encoder(x))
+
+    def table_rows(self) -> list[tuple[str, nn.Module]]:
+        """The 16 layers of Table I in order (15 encoder/decoder rows + the solver), with Table I's labels."""
+        rows: list[tuple[str, nn.Module]] = []
+        for m in [*self.encoder, *self.decoder]:
+            if isinstance(m, Downsample):
+                rows.append(("Downsample (2x2)", m))
+            elif isinstance(m, NonBottleneck):
+                k = m.kernels
+                rows.append(("Non-btl 1D (3x3)" if k == (3, 3) else f"Non-btl ND ({k[0]}x{k[1]})", m))
+            else:
+                rows.append(("Deconv (4x4)", m))
+        rows.append(("Conv 2D (3x3)", self.solver))
+        return rows

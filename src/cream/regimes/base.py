@@ -1,0 +1,196 @@
+"""The shared LightningModule: depth training, staged schedules, metrics and logging for every regime."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lightning as L
+import torch
+from torch import nn
+
+from cream.errors import CreamError
+from cream.losses import TensorLoss
+from cream.metrics import DepthMetrics
+from cream.models.stats import count_parameters
+
+
+class DepthModule(L.LightningModule):
+    """Trains `net` with a depth loss; subclasses add stages (tensor loss) and the transplant.
+
+    The teacher, where a regime has one, is held outside the module's registered children: it is never
+    trained, never in `state_dict()` (so never inside a student checkpoint) and always in eval mode.
+    """
+
+    regime = "base"
+
+    def __init__(
+        self,
+        net: nn.Module,
+        depth_loss: nn.Module,
+        optim: dict[str, Any],
+        metric_kwargs: dict[str, Any],
+        epochs: int,
+        tensor_epochs: int = 0,
+        tensor_loss_weight: float = 1.0,
+        teacher: nn.Module | None = None,
+        channels_last: bool = True,
+        averaging: str = "image",
+        run_config: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__()
+        # Plain containers only, so checkpoints load with weights_only=True.
+        self.save_hyperparameters({"regime": self.regime, "config": run_config or {}})
+        self.net = net
+        self.depth_loss = depth_loss
+        self.tensor_loss = TensorLoss()
+        self.optim_cfg = dict(optim)
+        self.epochs, self.tensor_epochs = int(epochs), int(tensor_epochs)
+        self.tensor_loss_weight = float(tensor_loss_weight)
+        self.channels_last = channels_last
+        self.__dict__["teacher"] = teacher  # bypass nn.Module registration on purpose
+        self.val_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
+        self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
+        self.val_history: list[dict[str, float]] = []
+        self._stage: str | None = None
+
+    # ----- stages -------------------------------------------------------------------------------
+    def stages(self) -> list[tuple[str, int]]:
+        """(stage name, epochs) in order; the base trains with the depth loss throughout."""
+        return [("depth", self.epochs)]
+
+    @property
+    def total_epochs(self) -> int:
+        return sum(n for _, n in self.stages())
+
+    def stage_at(self, epoch: int) -> str:
+        end = 0
+        for name, n in self.stages():
+            end += n
+            if epoch < end:
+                return name
+        return self.stages()[-1][0]
+
+    def enter_stage(self, stage: str) -> None:
+        """Called once when a stage starts (also again after a resume): freeze, unfreeze, transplant."""
+
+    @property
+    def stage(self) -> str:
+        return self.stage_at(self.current_epoch)
+
+    # ----- set-up -------------------------------------------------------------------------------
+    def setup(self, stage: str) -> None:
+        if self.channels_last:
+            self.net.to(memory_format=torch.channels_last)
+
+    def _teacher_ready(self) -> None:
+        if self.teacher is not None:
+            self.teacher.to(self.device)
+            if self.channels_last:
+                self.teacher.to(memory_format=torch.channels_last)
+            self.teacher.eval()
+
+    def on_fit_start(self) -> None:
+        self._teacher_ready()
+        counts = {"params/network": count_parameters(self.net)}
+        if self.teacher is not None:
+            counts["params/teacher"] = count_parameters(self.teacher)
+        for logger in self.loggers:
+            logger.log_hyperparams(counts)
+
+    def on_train_epoch_start(self) -> None:
+        stage = self.stage
+        if stage != self._stage:
+            self.enter_stage(stage)
+            self._stage = stage
+        if self.teacher is not None:
+            self.teacher.eval()
+        self.log("train/stage", float([s for s, _ in self.stages()].index(stage)), on_epoch=True)
+
+    def _image(self, batch: dict) -> torch.Tensor:
+        image = batch["image"]
+        return image.contiguous(memory_format=torch.channels_last) if self.channels_last else image
+
+    # ----- steps --------------------------------------------------------------------------------
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return self.net(image)
+
+    def _depth_loss(self, batch: dict) -> torch.Tensor:
+        pred = self.net(self._image(batch)).float()
+        return self.depth_loss(pred, batch["depth"], batch["valid"])
+
+    def _tensor_loss(self, batch: dict) -> torch.Tensor:
+        image = self._image(batch)
+        with torch.no_grad():
+            target = self.teacher.features(image).float()
+        feats = self.net.features(image).float()
+        if feats.shape != target.shape:
+            raise CreamError(
+                f"student penultimate tensor {tuple(feats.shape)} and teacher's {tuple(target.shape)} "
+                "differ: "
+                "the tensor loss needs the same channels and resolution"
+            )
+        return self.tensor_loss_weight * self.tensor_loss(feats, target)
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        stage = self.stage
+        loss = self._tensor_loss(batch) if stage == "tensor" else self._depth_loss(batch)
+        if not torch.isfinite(loss):
+            ids = batch.get("index")
+            ids = ids.tolist() if torch.is_tensor(ids) else ids
+            raise CreamError(
+                f"non-finite {stage} loss ({loss.item()}) at epoch {self.current_epoch}, step "
+                f"{self.global_step}, batch {batch_idx} (samples {ids}); "
+                "lower optim.lr or check those samples"
+            )
+        self.log(f"train/{stage}_loss", loss, on_step=True, on_epoch=True, batch_size=len(batch["image"]))
+        self.log(
+            "train/loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=len(batch["image"])
+        )
+        return loss
+
+    def _eval_step(self, batch: dict, metrics: DepthMetrics, prefix: str) -> torch.Tensor:
+        pred = self.net(self._image(batch)).float()
+        loss = self.depth_loss(pred, batch["depth"], batch["valid"])
+        metrics.update(pred, batch["depth"], batch["valid"])
+        self.log(f"{prefix}/loss", loss, on_epoch=True, sync_dist=True, batch_size=len(pred))
+        return pred
+
+    def validation_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        return self._eval_step(batch, self.val_metrics, "val")
+
+    def test_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        return self._eval_step(batch, self.test_metrics, "test")
+
+    def _log_metrics(self, metrics: DepthMetrics, prefix: str) -> dict[str, float]:
+        values = {f"{prefix}/{k}": float(v) for k, v in metrics.compute().items()}
+        metrics.reset()
+        self.log_dict(values, prog_bar=False)  # already reduced across ranks by the metric
+        return values
+
+    def on_validation_epoch_end(self) -> None:
+        values = self._log_metrics(self.val_metrics, "val")
+        if not self.trainer.sanity_checking:
+            self.val_history.append({"epoch": self.current_epoch, "stage": self.stage, **values})
+
+    def on_test_start(self) -> None:
+        self._teacher_ready()
+
+    def on_test_epoch_end(self) -> None:
+        self._log_metrics(self.test_metrics, "test")
+
+    # ----- optimiser and checkpoint state ---------------------------------------------------------
+    def configure_optimizers(self) -> dict:
+        # All parameters: frozen ones have no gradient and Adam skips them, so unfreezing later just works.
+        opt = torch.optim.Adam(
+            self.net.parameters(), lr=self.optim_cfg["lr"], weight_decay=self.optim_cfg["weight_decay"]
+        )
+        sched = torch.optim.lr_scheduler.StepLR(
+            opt, step_size=self.optim_cfg["lr_step_epochs"], gamma=self.optim_cfg["lr_gamma"]
+        )
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["cream"] = {"val_history": self.val_history, "stage": self.stage, "regime": self.regime}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.val_history = list(checkpoint.get("cream", {}).get("val_history", []))

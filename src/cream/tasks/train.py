@@ -1,0 +1,187 @@
+"""The training task: compose the DataModule, networks and regime module, fit, test, publish, report."""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+import lightning as L
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+from cream.callbacks import AtomicCheckpointIO
+from cream.config import TEACHER_REGIMES, to_dict, validate
+from cream.data import build_datamodule
+from cream.errors import CreamError
+from cream.evaluation import constant_baseline, median_depth, metrics_table
+from cream.io import atomic_write_bytes, atomic_write_json, safe_load
+from cream.losses import build_depth_loss
+from cream.models import build_network
+from cream.regimes import REGIME_MODULES, DepthModule
+from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
+
+log = logging.getLogger(__name__)
+NON_ARCH_KEYS = ("name", "checkpoint")
+
+
+def arch_of(node: DictConfig) -> dict[str, Any]:
+    """The constructor arguments of a model or teacher config node (what a teacher file records)."""
+    return {k: v for k, v in to_dict(node).items() if k not in NON_ARCH_KEYS}
+
+
+def teacher_for(cfg: DictConfig) -> nn.Module | None:
+    if cfg.regime.name not in TEACHER_REGIMES:
+        return None
+    hint = make_hint(cfg.dataset.name, cfg.teacher.name)
+    return load_teacher(cfg.teacher.checkpoint, hint=hint)
+
+
+def build_module(cfg: DictConfig, metric_kwargs: dict[str, Any], teacher: nn.Module | None) -> DepthModule:
+    arch = arch_of(cfg.teacher if cfg.regime.name == "teacher" else cfg.model)
+    loss_kwargs = {k: v for k, v in to_dict(cfg.loss).items() if k != "name"}
+    try:
+        net = build_network(arch)
+        depth_loss = build_depth_loss(cfg.loss.name, **loss_kwargs)
+    except (ValueError, TypeError) as err:
+        raise CreamError(str(err)) from None
+    return REGIME_MODULES[cfg.regime.name](
+        net=net,
+        depth_loss=depth_loss,
+        optim=to_dict(cfg.optim),
+        metric_kwargs=metric_kwargs,
+        epochs=cfg.regime.epochs,
+        tensor_epochs=cfg.regime.tensor_epochs,
+        tensor_loss_weight=cfg.regime.tensor_loss_weight,
+        teacher=teacher,
+        channels_last=cfg.channels_last,
+        averaging=cfg.metrics_averaging,
+        run_config={"arch": arch, **to_dict(cfg)},
+    )
+
+
+@torch.no_grad()
+def init_solver_bias(net: nn.Module, depth: float) -> None:
+    """Start the linear solver at the training set's median depth instead of 0 m (weights stay MSRA)."""
+    net.solver.bias.fill_(depth)
+    log.info("solver bias initialised to the median training depth, %.3f m", depth)
+
+
+def _instantiate_all(node: DictConfig | None) -> list:
+    return [hydra.utils.instantiate(v) for v in (node or {}).values() if v is not None and "_target_" in v]
+
+
+def _load_best(module: DepthModule, trainer: L.Trainer) -> str | None:
+    best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
+    if best:
+        module.load_state_dict(safe_load(best)["state_dict"])
+    return best
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    """Train one regime on one dataset; returns (and writes to metrics.json) what the run measured."""
+    started = time.time()
+    cfg = validate(cfg)
+    out = Path(cfg.paths.output_dir)
+    teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
+    L.seed_everything(cfg.seed, workers=True)
+    dm = build_datamodule(cfg.dataset)
+    dm.prepare_data()
+    dm.setup("fit")
+    prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
+    module = build_module(cfg, dm.metric_kwargs, teacher)
+    if cfg.solver_bias_init == "median" and cfg.regime.name not in ("tr", "t_tr"):
+        init_solver_bias(module.net, prior)
+    loggers = _instantiate_all(cfg.get("logger"))
+    trainer = L.Trainer(
+        **to_dict(cfg.trainer),
+        max_epochs=module.total_epochs,
+        logger=loggers or False,
+        callbacks=_instantiate_all(cfg.get("callbacks")),
+        plugins=[AtomicCheckpointIO()],
+        default_root_dir=str(out),
+    )
+    trainer.fit(module, datamodule=dm)
+    best = _load_best(module, trainer)
+    result: dict[str, Any] = {
+        "regime": cfg.regime.name,
+        "dataset": cfg.dataset.name,
+        "network": module.net.__class__.__name__,
+        "epochs": module.total_epochs,
+        "stages": module.stages(),
+        "best_checkpoint": best,
+        "val_history": module.val_history,
+        "protocol": {**dm.metric_kwargs, "averaging": cfg.metrics_averaging, "split": "test"},
+    }
+    if teacher is not None:
+        result["teacher"] = {"path": str(cfg.teacher.checkpoint), "sha256": file_hash(cfg.teacher.checkpoint)}
+    if cfg.test_after_fit:
+        tested = trainer.test(module, datamodule=dm, verbose=False)
+        result["test"] = {k.removeprefix("test/"): v for k, v in tested[0].items() if k != "test/loss"}
+        if trainer.is_global_zero:
+            result["constant_baseline"] = {
+                "depth_m": prior,
+                "test": constant_baseline(
+                    dm.test_dataloader(), prior, dm.metric_kwargs, cfg.metrics_averaging
+                ),
+            }
+    if cfg.regime.name == "teacher" and trainer.is_global_zero:
+        info = {"dataset": cfg.dataset.name, "run": str(out), "val_delta1": _best_score(trainer)}
+        path = save_teacher(cfg.teacher.checkpoint, module.net, arch_of(cfg.teacher), info)
+        result["published_teacher"] = str(path)
+        log.info("published teacher weights to %s", path)
+    result["duration_s"] = round(time.time() - started, 1)
+    if trainer.is_global_zero:
+        atomic_write_json(out / "metrics.json", result)
+        if "test" in result:
+            rows = {cfg.regime.name: result["test"]}
+            if "constant_baseline" in result:
+                rows["constant depth"] = result["constant_baseline"]["test"]
+            atomic_write_bytes(out / "metrics.md", metrics_table(rows).encode())
+        print_summary(result, out)
+    _finish_wandb(loggers)
+    return result
+
+
+def _best_score(trainer: L.Trainer) -> float | None:
+    score = getattr(trainer.checkpoint_callback, "best_model_score", None)
+    return float(score) if score is not None else None
+
+
+def _finish_wandb(loggers: list) -> None:
+    from lightning.pytorch.loggers import WandbLogger
+
+    if any(isinstance(lg, WandbLogger) for lg in loggers):
+        import wandb
+
+        wandb.finish()  # a multirun starts a fresh W&B run per job
+
+
+def print_summary(result: dict[str, Any], out: Path) -> None:
+    lines = [
+        f"\n{result['regime']} on {result['dataset']}: {result['epochs']} epochs in {result['duration_s']} s"
+    ]
+    hist = result["val_history"]
+    if hist:
+        lines.append(
+            f"val/delta1 after epoch 1: {hist[0]['val/delta1']:.3f}; at the end: {hist[-1]['val/delta1']:.3f}"
+        )
+    if "test" in result:
+        lines.append("test: " + ", ".join(f"{k}={v:.4f}" for k, v in result["test"].items()))
+    if "constant_baseline" in result:
+        base = result["constant_baseline"]
+        lines.append(
+            f"constant-depth baseline ({base['depth_m']:.2f} m): delta1={base['test']['delta1']:.4f}, "
+            f"abs_rel={base['test']['abs_rel']:.4f}, rmse={base['test']['rmse']:.4f}"
+        )
+    if "published_teacher" in result:
+        lines.append(f"teacher published to {result['published_teacher']}")
+    lines.append(f"run folder: {out} (metrics.json, checkpoints/)")
+    print("\n".join(lines), flush=True)
+
+
+def run_config_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg, resolve=True)

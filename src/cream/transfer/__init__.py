@@ -1,0 +1,1 @@
+"""Knowledge transfer: tensor loss, solver transplant, teacher files."""

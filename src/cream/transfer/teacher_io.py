@@ -1,0 +1,50 @@
+"""Teacher files: what a teacher run publishes and what the students load (weights only, never code)."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+from torch import nn
+
+from cream.errors import CreamError
+from cream.io import atomic_torch_save, safe_load
+from cream.models import build_network
+from cream.transfer.transplant import set_trainable
+
+FORMAT = "cream-teacher-v1"
+
+
+def save_teacher(path: str | Path, net: nn.Module, arch: dict[str, Any], info: dict[str, Any]) -> Path:
+    state = {k: v.detach().cpu() for k, v in net.state_dict().items()}
+    return atomic_torch_save({"format": FORMAT, "arch": arch, "state_dict": state, "info": info}, path)
+
+
+def make_hint(dataset: str, teacher_name: str) -> str:
+    return f"train it with: python train.py regime=teacher dataset={dataset} teacher={teacher_name}"
+
+
+def load_teacher(path: str | Path, hint: str = "") -> nn.Module:
+    """Rebuild the teacher from its own recorded architecture; eval mode, no gradients."""
+    obj = safe_load(path, what="teacher checkpoint", hint=hint)
+    if obj.get("format") != FORMAT or "state_dict" not in obj or "arch" not in obj:
+        raise CreamError(f"{path} is not a cream teacher file (no '{FORMAT}' header); {hint}")
+    net = build_network(dict(obj["arch"]))
+    missing, unexpected = net.load_state_dict(obj["state_dict"], strict=False)
+    if missing or unexpected:
+        raise CreamError(
+            f"teacher file {path} does not match its architecture: missing {missing[:3]}, "
+            f"unexpected {unexpected[:3]}"
+        )
+    net.eval()
+    set_trainable(net, False)
+    return net
+
+
+def file_hash(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]

@@ -1,0 +1,51 @@
+"""Shared fixtures: Hydra composition against conf/, one synthetic-world cache per test session."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import DictConfig, open_dict
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+
+torch.set_num_threads(min(2, os.cpu_count() or 1))
+
+
+@pytest.fixture(scope="session")
+def data_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("data")
+
+
+def compose_cfg(overrides: list[str], root: Path, data_dir: Path, name: str = "train") -> DictConfig:
+    """The config `python train.py <overrides>` would run, with every path inside `root`."""
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose(config_name=name, overrides=overrides)
+    with open_dict(cfg):
+        cfg.paths.root_dir = str(root)
+        cfg.paths.data_dir = str(data_dir)
+        cfg.paths.output_dir = str(root / "run")
+    return cfg
+
+
+@pytest.fixture
+def make_cfg(tmp_path, data_dir):
+    def make(overrides: list[str], root: Path | None = None) -> DictConfig:
+        return compose_cfg(overrides, root or tmp_path, data_dir)
+
+    return make
+
+
+def run_cli(args: list[str], root: Path, data_dir: Path, timeout: int = 300) -> subprocess.CompletedProcess:
+    """Run a root script as a user would, with logs and data inside the test's folders."""
+    env = {**os.environ, "CREAM_ROOT": str(root), "WANDB_SILENT": "true"}
+    cmd = [sys.executable, str(ROOT / args[0]), *args[1:], f"paths.data_dir={data_dir}"]
+    return subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=timeout)

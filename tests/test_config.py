@@ -1,0 +1,97 @@
+"""Every option of every config group composes; typos in the risky groups fail with the valid choices."""
+
+from __future__ import annotations
+
+import pytest
+
+from cream.config import CONF_DIR, check_overrides, group_options, validate
+from cream.errors import CreamError
+
+GROUPS = [
+    "dataset",
+    "model",
+    "teacher",
+    "regime",
+    "loss",
+    "optim",
+    "trainer",
+    "logger",
+    "callbacks",
+    "experiment",
+    "debug",
+]
+
+
+@pytest.mark.parametrize("group", GROUPS)
+def test_every_option_composes(group, make_cfg):
+    options = group_options(group)
+    assert options, f"conf/{group} is empty"
+    for option in options:
+        extra = ["regime.tensor_epochs=1"] if group == "regime" and option in ("t", "t_tr") else []
+        cfg = make_cfg([f"{group}={option}", *extra])
+        validate(cfg)
+
+
+def test_defaults_are_the_main_job(make_cfg):
+    cfg = validate(make_cfg([]))
+    assert cfg.regime.name == "r" and cfg.dataset.name == "synthetic" and cfg.model.arch == "student"
+    assert cfg.trainer.precision == "bf16-mixed" and cfg.channels_last
+    assert cfg.logger.wandb.offline is True
+    assert cfg.loss.name == "l2" and cfg.optim.lr == 1e-4 and cfg.optim.lr_gamma == 0.5
+
+
+def test_wandb_tags_group_and_job_type(make_cfg):
+    cfg = make_cfg(["experiment=ablation", "regime=tr"])
+    assert cfg.logger.wandb.group == "ablation"
+    assert cfg.logger.wandb.job_type == "tr"
+
+
+def test_default_teacher_location_per_dataset_and_teacher(make_cfg, tmp_path):
+    cfg = make_cfg(["teacher=resnet50"])
+    assert cfg.teacher.checkpoint == f"{tmp_path}/logs/teachers/synthetic/resnet50.pt"
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["regime=trr"], "unknown regime 'trr' (valid: r, t, t_tr, teacher, tr)"),
+        (["-m", "regime=r,tx"], "unknown regime 'tx'"),
+        (["dataset=nyuu"], "unknown dataset 'nyuu' (valid: "),
+        (["loss=l3"], "unknown loss 'l3' (valid: berhu, l1, l2, silog)"),
+        (["regime.epohcs=3"], "unknown key 'regime.epohcs' (valid regime keys: name, epochs"),
+        (["dataset.hieght=3"], "unknown key 'dataset.hieght' (valid dataset keys: name, root"),
+    ],
+)
+def test_bad_overrides_name_the_valid_choices(argv, needle):
+    with pytest.raises(CreamError) as err:
+        check_overrides(argv, CONF_DIR)
+    assert needle in str(err.value)
+
+
+def test_good_overrides_pass():
+    check_overrides(["-m", "regime=teacher,r,t,tr,t_tr", "regime.epochs=2", "dataset.height=64", "seed=1"])
+
+
+@pytest.mark.parametrize(
+    ("overrides", "needle"),
+    [
+        (["regime=t", "regime.tensor_epochs=0"], "regime t needs regime.tensor_epochs > 0"),
+        (["regime=r", "regime.tensor_epochs=2"], "only used by t and t_tr"),
+        (["dataset.height=100"], "divisible by 8"),
+        (["regime.epochs=zero"], "invalid regime config"),
+    ],
+)
+def test_validate_rejects_inconsistent_configs(overrides, needle, make_cfg):
+    with pytest.raises(CreamError) as err:
+        validate(make_cfg(overrides))
+    assert needle in str(err.value)
+
+
+def test_unknown_key_in_a_dataset_file_is_caught(make_cfg):
+    from omegaconf import open_dict
+
+    cfg = make_cfg([])
+    with open_dict(cfg):
+        cfg.dataset.heigth = 3
+    with pytest.raises(CreamError, match="heigth"):
+        validate(cfg)

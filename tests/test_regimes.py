@@ -1,0 +1,126 @@
+"""The regimes' mechanics: transplant, stages, frozen solver, the teacher kept out of checkpoints."""
+
+from __future__ import annotations
+
+import lightning as L
+import pytest
+import torch
+
+from cream.data import build_datamodule
+from cream.errors import CreamError
+from cream.models import Student, Teacher
+from cream.tasks.train import build_module
+from cream.transfer.transplant import transplant_solver
+
+
+def small_teacher() -> Teacher:
+    torch.manual_seed(1)
+    return Teacher(layers=(1, 1, 1, 1), width=8).eval()
+
+
+class Snapshot(L.Callback):
+    """Copies the student's weights at the end of every epoch."""
+
+    def __init__(self) -> None:
+        self.states: list[dict[str, torch.Tensor]] = []
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        self.states.append({k: v.detach().clone() for k, v in pl_module.net.state_dict().items()})
+
+
+def fit(cfg, teacher=None):
+    dm = build_datamodule(cfg.dataset)
+    module = build_module(cfg, dm.metric_kwargs, teacher)
+    before = {k: v.detach().clone() for k, v in module.net.state_dict().items()}
+    snap = Snapshot()
+    trainer = L.Trainer(
+        accelerator="cpu",
+        max_epochs=module.total_epochs,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[snap],
+        num_sanity_val_steps=0,
+    )
+    trainer.fit(module, datamodule=dm)
+    return module, before, snap.states
+
+
+def changed(a: dict, b: dict, prefix: str) -> bool:
+    return any(not torch.equal(a[k], b[k]) for k in a if k.startswith(prefix) and a[k].is_floating_point())
+
+
+def test_transplant_function_copies_and_freezes():
+    teacher, student = small_teacher(), Student()
+    assert not torch.equal(teacher.solver.weight, student.solver.weight)
+    copied = transplant_solver(teacher, student)
+    assert copied == {"weight": [1, 64, 3, 3], "bias": [1]}
+    assert torch.equal(student.solver.weight, teacher.solver.weight)
+    assert torch.equal(student.solver.bias, teacher.solver.bias)
+    assert not any(p.requires_grad for p in student.solver.parameters())
+
+
+def test_transplant_rejects_a_solver_of_another_shape():
+    teacher, student = small_teacher(), Student()
+    teacher.solver = torch.nn.Conv2d(32, 1, 3, padding=1)
+    with pytest.raises(CreamError, match=r"shape \(1, 32, 3, 3\) but the student's is \(1, 64, 3, 3\)"):
+        transplant_solver(teacher, student)
+
+
+def test_tr_solver_is_the_teacher_s_and_unchanged_by_training(make_cfg):
+    teacher = small_teacher()
+    module, before, states = fit(make_cfg(["debug=fast", "regime=tr", "regime.epochs=2"]), teacher)
+    after = module.net.state_dict()
+    assert torch.equal(after["solver.weight"], teacher.solver.weight)
+    assert torch.equal(after["solver.bias"], teacher.solver.bias)
+    assert torch.equal(states[0]["solver.weight"], states[1]["solver.weight"])
+    assert changed(before, after, "encoder.") and changed(before, after, "decoder.")
+
+
+def test_t_trains_features_first_then_everything(make_cfg):
+    teacher = small_teacher()
+    cfg = make_cfg(["debug=fast", "regime=t", "regime.tensor_epochs=1", "regime.epochs=1"])
+    module, before, (after_tensor, after_depth) = fit(cfg, teacher)
+    assert module.stages() == [("tensor", 1), ("depth", 1)]
+    assert torch.equal(before["solver.weight"], after_tensor["solver.weight"])  # no gradient in stage 1
+    assert changed(before, after_tensor, "encoder.")
+    assert not torch.equal(after_tensor["solver.weight"], after_depth["solver.weight"])  # freed in stage 2
+
+
+def test_t_tr_transplants_at_the_start_of_the_depth_stage(make_cfg):
+    teacher = small_teacher()
+    cfg = make_cfg(["debug=fast", "regime=t_tr", "regime.tensor_epochs=1", "regime.epochs=2"])
+    module, before, (after_tensor, mid, end) = fit(cfg, teacher)
+    assert torch.equal(before["solver.weight"], after_tensor["solver.weight"])
+    assert torch.equal(mid["solver.weight"], teacher.solver.weight)
+    assert torch.equal(end["solver.weight"], teacher.solver.weight)
+    assert changed(mid, end, "encoder.")
+
+
+def test_teacher_is_never_part_of_the_student(make_cfg):
+    teacher = small_teacher()
+    dm = build_datamodule(make_cfg(["debug=fast"]).dataset)
+    module = build_module(make_cfg(["debug=fast", "regime=tr"]), dm.metric_kwargs, teacher)
+    assert all(k.startswith("net.") for k in module.state_dict())
+    assert all(not n.startswith("teacher") for n, _ in module.named_modules())
+    assert not any(p.requires_grad for p in teacher.parameters()) and not teacher.training
+
+
+def test_non_finite_loss_stops_with_step_and_batch(make_cfg):
+    cfg = make_cfg(["debug=fast"])
+    dm = build_datamodule(cfg.dataset)
+    module = build_module(cfg, dm.metric_kwargs, None)
+    module.depth_loss = lambda pred, gt, valid: (pred * float("nan")).mean()
+    trainer = L.Trainer(
+        accelerator="cpu",
+        max_epochs=1,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+    )
+    with pytest.raises(
+        CreamError, match=r"non-finite depth loss \(nan\) at epoch 0, step 0, batch 0 \(samples \["
+    ):
+        trainer.fit(module, datamodule=dm)

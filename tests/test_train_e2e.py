@@ -1,0 +1,105 @@
+"""`python train.py` end to end: every regime, the teacher hand-over, the ablation multirun, bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import compose_cfg, run_cli
+from omegaconf import open_dict
+
+from cream.metrics import METRIC_KEYS
+from cream.tasks.train import train
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("e2e")
+
+
+def run_regime(root: Path, data_dir: Path, regime: str, *extra: str) -> dict:
+    cfg = compose_cfg(["debug=fast", f"regime={regime}", *extra], root, data_dir)
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(root / f"run_{regime}")
+    return train(cfg)
+
+
+@pytest.fixture(scope="module")
+def teacher_run(root, data_dir) -> dict:
+    return run_regime(root, data_dir, "teacher")
+
+
+def test_teacher_run_publishes_its_weights(teacher_run, root):
+    path = root / "logs/teachers/synthetic/small.pt"
+    assert teacher_run["published_teacher"] == str(path)
+    obj = torch.load(path, weights_only=True)
+    assert obj["format"] == "cream-teacher-v1" and obj["arch"]["arch"] == "teacher"
+    assert obj["state_dict"]["solver.weight"].shape == (1, 64, 3, 3)
+
+
+@pytest.mark.parametrize("regime", ["r", "t", "tr", "t_tr"])
+def test_every_regime_trains_and_tests(regime, teacher_run, root, data_dir):
+    extra = ["regime.tensor_epochs=1"] if regime in ("t", "t_tr") else []
+    result = run_regime(root, data_dir, regime, *extra)
+    out = root / f"run_{regime}"
+    written = json.loads((out / "metrics.json").read_text())
+    assert set(written["test"]) == set(METRIC_KEYS)
+    assert written["test"] == pytest.approx(result["test"])
+    assert written["protocol"]["averaging"] == "image" and written["protocol"]["max_depth"] == 10.0
+    assert written["constant_baseline"]["depth_m"] > 0
+    if regime != "r":
+        assert written["teacher"]["path"].endswith("teachers/synthetic/small.pt")
+    ckpts = sorted(p.name for p in (out / "checkpoints").glob("*.ckpt"))
+    assert "last.ckpt" in ckpts and any(n.startswith("best-") for n in ckpts)
+    ckpt = torch.load(out / "checkpoints/last.ckpt", weights_only=True)  # loads without unpickling code
+    assert all(k.startswith("net.") for k in ckpt["state_dict"])  # the teacher is never stored
+    assert ckpt["cream"]["regime"] == regime
+    assert (out / "metrics.md").read_text().startswith("| run |")
+
+
+def test_student_without_teacher_stops_at_once_with_the_fix(tmp_path, data_dir):
+    proc = run_cli(["train.py", "debug=fast", "regime=tr"], tmp_path, data_dir)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert f"teacher checkpoint not found: {tmp_path}/logs/teachers/synthetic/small.pt" in lines[0]
+    assert "python train.py regime=teacher dataset=synthetic teacher=small" in lines[0]
+
+
+def test_corrupt_teacher_file_is_one_line(tmp_path, data_dir):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a torch file")
+    proc = run_cli(["train.py", "debug=fast", "regime=t_tr", f"teacher.checkpoint={bad}"], tmp_path, data_dir)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith(f"error: teacher checkpoint {bad} is corrupt"), proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("arg", ["regime=trr", "regime.epohcs=2", "loss=l3"])
+def test_typos_exit_non_zero_with_one_line(arg, tmp_path, data_dir):
+    proc = run_cli(["train.py", arg], tmp_path, data_dir)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "valid" in proc.stderr, proc.stderr
+
+
+def test_ablation_multirun_in_order_with_wandb_offline(tmp_path, data_dir):
+    args = [
+        "train.py",
+        "-m",
+        "debug=fast",
+        "logger=wandb",
+        "experiment=ablation",
+        "regime=teacher,r,t,tr,t_tr",
+    ]
+    proc = run_cli(args, tmp_path, data_dir, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sweep = next((tmp_path / "logs/train/multiruns").iterdir())
+    jobs = sorted(p for p in sweep.iterdir() if p.is_dir() and p.name[0].isdigit())
+    assert [p.name for p in jobs] == ["0_teacher", "1_r", "2_t", "3_tr", "4_t_tr"]
+    for job in jobs:
+        result = json.loads((job / "metrics.json").read_text())
+        assert result["regime"] == job.name.split("_", 1)[1]
+        assert list((job / "wandb").glob("offline-run-*")), f"no offline W&B run in {job}"
+        assert "group: ablation" in (job / ".hydra/config.yaml").read_text()
