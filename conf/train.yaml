@@ -3,12 +3,12 @@ defaults:
   - _self_ # first, so experiment and debug overlays override the keys below
   - paths: default
   - hydra: default
+  - optim: adam # before dataset, so a dataset may choose its own recipe
   - dataset: synthetic
   - model: student
   - teacher: small
   - loss: l2
   - regime: r # after loss, so a regime may override the loss
-  - optim: adam
   - trainer: cpu
   - logger: wandb
   - callbacks: default

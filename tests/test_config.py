@@ -37,7 +37,9 @@ def test_defaults_are_the_main_job(make_cfg):
     assert cfg.regime.name == "r" and cfg.dataset.name == "synthetic" and cfg.model.arch == "student"
     assert cfg.trainer.precision == "bf16-mixed" and cfg.channels_last
     assert cfg.logger.wandb.offline is True
-    assert cfg.loss.name == "l2" and cfg.optim.lr == 1e-4 and cfg.optim.lr_gamma == 0.5
+    assert cfg.loss.name == "l2" and cfg.optim.lr == 1e-3 and cfg.optim.lr_gamma == 0.5  # synthetic recipe
+    paper = make_cfg(["optim=adam"])  # what the real datasets use: Adam 1e-4, halved every 2 epochs
+    assert paper.optim.lr == 1e-4 and paper.optim.lr_step_epochs == 2 and paper.dataset.batch_size == 12
 
 
 def test_wandb_tags_group_and_job_type(make_cfg):

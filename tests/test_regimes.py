@@ -111,7 +111,12 @@ def test_non_finite_loss_stops_with_step_and_batch(make_cfg):
     cfg = make_cfg(["debug=fast"])
     dm = build_datamodule(cfg.dataset)
     module = build_module(cfg, dm.metric_kwargs, None)
-    module.depth_loss = lambda pred, gt, valid: (pred * float("nan")).mean()
+
+    class NaNLoss(torch.nn.Module):
+        def forward(self, pred, gt, valid):
+            return (pred * float("nan")).mean()
+
+    module.depth_loss = NaNLoss()
     trainer = L.Trainer(
         accelerator="cpu",
         max_epochs=1,

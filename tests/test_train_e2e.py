@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import compose_cfg, run_cli
 from omegaconf import open_dict
 
+from conftest import compose_cfg, run_cli
 from cream.metrics import METRIC_KEYS
 from cream.tasks.train import train
 
@@ -102,4 +102,26 @@ def test_ablation_multirun_in_order_with_wandb_offline(tmp_path, data_dir):
         result = json.loads((job / "metrics.json").read_text())
         assert result["regime"] == job.name.split("_", 1)[1]
         assert list((job / "wandb").glob("offline-run-*")), f"no offline W&B run in {job}"
-        assert "group: ablation" in (job / ".hydra/config.yaml").read_text()
+        config = (job / ".hydra/config.yaml").read_text()
+        assert "experiment_name: ablation" in config and "group: ${experiment_name}" in config
+        assert "job_type: ${regime.name}" in config
+
+
+class Arbitrary:
+    """Stands for any object whose unpickling would run code."""
+
+
+def test_checkpoint_that_needs_unpickling_is_refused(tmp_path):
+    from cream.errors import CreamError
+    from cream.io import safe_load
+
+    path = tmp_path / "evil.pt"
+    torch.save({"state_dict": {}, "x": Arbitrary()}, path)
+    with pytest.raises(
+        CreamError, match=r"needs arbitrary unpickling \(Unsupported global: GLOBAL test_train_e2e"
+    ):
+        safe_load(path)
+    truncated = tmp_path / "cut.pt"
+    truncated.write_bytes(path.read_bytes()[:-40])
+    with pytest.raises(CreamError, match="corrupt"):
+        safe_load(truncated)

@@ -1,4 +1,7 @@
 # The embedded synthetic RGB-D world: ray-cast rooms with metric depth and camera poses, made on first use.
+defaults:
+  - override /optim@_global_.optim: adam_synthetic # real datasets keep the paper's Adam 1e-4
+
 name: synthetic
 root: ${paths.data_dir}/synthetic # cache folder; one sub-folder per world spec
 seed: 0 # world seed: rooms, objects, textures, trajectories

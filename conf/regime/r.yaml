@@ -1,5 +1,5 @@
 # R: MSRA-initialised student trained with the depth loss alone (Eq. 1).
 name: r
-epochs: 8
+epochs: 6
 tensor_epochs: 0
 tensor_loss_weight: 1.0

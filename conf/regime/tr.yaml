@@ -1,5 +1,5 @@
 # TR: the teacher's solver is transplanted into the student and frozen; the depth loss trains the rest.
 name: tr
-epochs: 8
+epochs: 6
 tensor_epochs: 0
 tensor_loss_weight: 1.0

@@ -6,7 +6,9 @@ import io
 import json
 import os
 import pickle
+import re
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -48,12 +50,17 @@ def safe_load(path: str | Path, what: str = "checkpoint", hint: str = "") -> dic
     suffix = f"; {hint}" if hint else ""
     if not path.is_file():
         raise CreamError(f"{what} not found: {path}{suffix}")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive
+        raise CreamError(f"{what} {path} is corrupt or not a torch file{suffix}")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        found = re.search(r"Unsupported global: GLOBAL [\w.]+", str(err))
+        if found is None:
+            raise CreamError(f"{what} {path} is corrupt ({type(err).__name__}){suffix}") from None
         raise CreamError(
-            f"{what} {path} needs arbitrary unpickling, which cream refuses (weights_only=True): {first}"
+            f"{what} {path} needs arbitrary unpickling ({found.group(0)}), which cream refuses: "
+            "only weights load (weights_only=True)"
         ) from None
     except (RuntimeError, EOFError, OSError, ValueError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__

@@ -12,6 +12,7 @@ from cream.errors import CreamError
 from cream.losses import TensorLoss
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_parameters
+from cream.transfer.transplant import set_trainable
 
 
 class DepthModule(L.LightningModule):
@@ -47,6 +48,8 @@ class DepthModule(L.LightningModule):
         self.epochs, self.tensor_epochs = int(epochs), int(tensor_epochs)
         self.tensor_loss_weight = float(tensor_loss_weight)
         self.channels_last = channels_last
+        if teacher is not None:
+            set_trainable(teacher.eval(), False)
         self.__dict__["teacher"] = teacher  # bypass nn.Module registration on purpose
         self.val_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)

@@ -1,0 +1,41 @@
+"""Simulated DDP (2 CPU processes): the same metrics as one process, and training end to end."""
+
+from __future__ import annotations
+
+import json
+
+import lightning as L
+import pytest
+
+from conftest import run_cli
+from cream.data import build_datamodule
+from cream.metrics import METRIC_KEYS
+from cream.tasks.train import build_module
+
+QUIET = {
+    "logger": False,
+    "enable_checkpointing": False,
+    "enable_progress_bar": False,
+    "enable_model_summary": False,
+}
+
+
+def test_two_processes_score_like_one(make_cfg):
+    cfg = make_cfg(["debug=fast"])
+    dm = build_datamodule(cfg.dataset)
+    module = build_module(cfg, dm.metric_kwargs, None)
+    one = L.Trainer(accelerator="cpu", devices=1, **QUIET).test(module, datamodule=dm, verbose=False)[0]
+    two = L.Trainer(accelerator="cpu", devices=2, strategy="ddp_spawn", **QUIET).test(
+        module, datamodule=dm, verbose=False
+    )[0]
+    for key in METRIC_KEYS:
+        assert two[f"test/{key}"] == pytest.approx(one[f"test/{key}"], rel=1e-5, abs=1e-7), key
+
+
+def test_ddp_sim_trains_end_to_end(tmp_path, data_dir):
+    proc = run_cli(["train.py", "debug=fast", "trainer=ddp_sim"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = next((tmp_path / "logs/train/runs").iterdir())
+    result = json.loads((run / "metrics.json").read_text())
+    assert set(result["test"]) == set(METRIC_KEYS)
+    assert (run / "checkpoints/last.ckpt").is_file()
