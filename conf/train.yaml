@@ -14,11 +14,14 @@ defaults:
   - callbacks: default
   - experiment: null
   - debug: null
+  - optional debug_dataset@dataset: ${debug}_${dataset} # e.g. debug=fast shrinks the synthetic world
 
 task_name: train # top folder under logs/
 experiment_name: default # W&B group: runs of one experiment compare side by side
 seed: 42 # seed_everything for python, numpy, torch and the loader workers
 channels_last: true # NHWC memory layout: faster convolutions on CPU (AMX) and GPU tensor cores
 solver_bias_init: median # median: the solver's bias starts at the median training depth; zero: at 0 m
+resume: null # null: a fresh run; auto: continue the latest unfinished run of this experiment; or a .ckpt path
+checkpoint_every_n_steps: 50 # last.ckpt is also written on this step interval (mid-epoch fault tolerance)
 test_after_fit: true # score the best checkpoint on the test split at the end
 metrics_averaging: image # image: per image then mean (BTS, monodepth2); pixel: pooled over the test set

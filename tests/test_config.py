@@ -97,3 +97,16 @@ def test_unknown_key_in_a_dataset_file_is_caught(make_cfg):
         cfg.dataset.heigth = 3
     with pytest.raises(CreamError, match="heigth"):
         validate(cfg)
+
+
+def test_configs_cannot_build_arbitrary_objects(make_cfg):
+    from omegaconf import open_dict
+
+    from cream.config import instantiate_group
+
+    cfg = make_cfg(["callbacks=minimal"])
+    assert len(instantiate_group(cfg, "callbacks")) == 1
+    with open_dict(cfg):
+        cfg.callbacks.evil = {"_target_": "os.system", "command": "echo pwned"}
+    with pytest.raises(CreamError, match=r"callbacks.evil: _target_ 'os.system' is not allowed"):
+        instantiate_group(cfg, "callbacks")

@@ -125,3 +125,20 @@ def test_checkpoint_that_needs_unpickling_is_refused(tmp_path):
     truncated.write_bytes(path.read_bytes()[:-40])
     with pytest.raises(CreamError, match="corrupt"):
         safe_load(truncated)
+
+
+def test_default_callbacks_write_panels_and_log_to_wandb_offline(tmp_path, data_dir):
+    import cv2
+
+    proc = run_cli(
+        ["train.py", "debug=fast", "logger=wandb", "callbacks=default", "trainer.enable_progress_bar=true"],
+        tmp_path,
+        data_dir,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = next((tmp_path / "logs/train/runs").iterdir())
+    panel = cv2.imread(str(run / "panels/epoch000.png"))
+    assert panel.shape == (4 * 48, 3 * 64, 3)  # 4 images x (RGB | ground truth | prediction) at 64x48
+    wandb_run = next((run / "wandb").glob("offline-run-*"))
+    assert list(wandb_run.glob("run-*.wandb"))
+    assert list((wandb_run / "files/media/images").glob("val/depth_panels_*.png"))

@@ -6,7 +6,15 @@ model_checkpoint:
   monitor: val/delta1 # keep the checkpoint with the best validation delta1
   mode: max
   save_top_k: 1
+  enable_version_counter: false
   save_last: true # and always the last one
+step_checkpoint: # last.ckpt every N optimiser steps too, so a kill repeats at most N steps
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${paths.output_dir}/checkpoints
+  every_n_train_steps: ${checkpoint_every_n_steps}
+  save_top_k: 0
+  save_last: true
+  enable_version_counter: false # both callbacks write the one last.ckpt
 rich_progress_bar:
   _target_: lightning.pytorch.callbacks.RichProgressBar
 model_summary:
@@ -19,3 +27,9 @@ depth_panels:
   _target_: cream.callbacks.DepthPanels
   num_images: 4 # validation images shown as RGB | ground truth | prediction
   every_n_epochs: 1
+onnx_export:
+  _target_: cream.export.callback.ExportOnTrainEnd # students only (skips regime=teacher), best checkpoint, into <run>/export/<hardware>/
+  hardware: tx2 # profile in conf/hardware/: opset, TensorRT op check and the timing bundle (run.sh)
+  resolutions: [[240, 320]] # [H, W]; one keeps train.py fast; null = the profile's four (python export.py does all)
+  parity_tol: 1.0e-4 # ONNX Runtime vs PyTorch max |diff| in metres; null skips the check
+  bundle: true # also write the trtexec timing bundle for the profile

@@ -6,8 +6,6 @@ defaults:
 dataset:
   height: 48
   width: 64
-  frames_per_scene: 6
-  scenes: {train: 2, val: 1, test: 1}
   batch_size: 4
   eval_batch_size: 6
 regime:

@@ -7,14 +7,16 @@ key stop the run with one line that lists the valid choices, before anything is 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
+from cream.export.profiles import HardwareConfig
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 REGIMES = ("teacher", "r", "t", "tr", "t_tr")
@@ -30,51 +32,15 @@ class RegimeConfig:
     tensor_loss_weight: float = 1.0  # scale of the tensor loss (Eq. 2)
 
 
-@dataclass
-class DatasetConfig:
-    """Keys every dataset shares; each dataset adds its own in a subclass."""
-
-    name: str = "synthetic"
-    root: str = "data"  # where the files are (or, for synthetic, the cache)
-    height: int = 120  # training resolution
-    width: int = 160
-    min_depth: float = 1e-3  # evaluation and loss caps, metres
-    max_depth: float = 10.0
-    crop: list[float] | None = None  # evaluation crop (top, bottom, left, right)
-    crop_fractional: bool = False  # crop given as fractions of H, W instead of pixels
-    batch_size: int = 12
-    eval_batch_size: int = 12
-    num_workers: int = 0
-    hflip: bool = True  # random horizontal flip in training
+# Typed groups: `group.key=value` on the command line must name a field of the group's schema.
+# (The dataset's schema depends on the chosen dataset: DATASET_SCHEMAS.)
+KEY_SCHEMAS: dict[str, type] = {"regime": RegimeConfig, "hardware": HardwareConfig}
 
 
-@dataclass
-class SyntheticDatasetConfig(DatasetConfig):
-    seed: int = 0  # world seed: scenes, textures, trajectories
-    hfov_deg: float = 60.0
-    frames_per_scene: int = 40
-    scenes: dict[str, int] = field(default_factory=lambda: {"train": 30, "val": 4, "test": 4})
-    rgb_noise: float = 0.01  # std of gaussian RGB noise, [0, 1] units
-    depth_noise: float = 0.0  # relative std of depth noise
-    fps: float = 2.0  # trajectory frame rate: frames far apart give varied training views
-    limit: dict[str, int] = field(default_factory=dict)  # optional cap on frames per split (debug)
-
-
-DATASET_SCHEMAS: dict[str, type[DatasetConfig]] = {"synthetic": SyntheticDatasetConfig}
-
-# Groups whose options are checked on the command line, and the schema of their keys.
-VALIDATED_GROUPS: dict[str, type | None] = {
-    "regime": RegimeConfig,
-    "dataset": None,  # schema depends on the chosen dataset
-    "loss": None,
-    "model": None,
-    "teacher": None,
-    "trainer": None,
-    "logger": None,
-    "callbacks": None,
-    "experiment": None,
-    "debug": None,
-}
+def config_groups(conf_dir: Path = CONF_DIR) -> list[str]:
+    """Every config group: each folder of conf/ holding option files (hydra/ is Hydra's own)."""
+    dirs = (p for p in conf_dir.iterdir() if p.is_dir() and p.name != "hydra")
+    return sorted(p.name for p in dirs if any(p.glob("*.yaml")))
 
 
 def group_options(group: str, conf_dir: Path = CONF_DIR) -> list[str]:
@@ -88,12 +54,13 @@ def _fields(schema: type) -> list[str]:
 def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
     """Reject unknown group options and misspelt keys of typed groups before Hydra composes anything."""
     chosen: dict[str, str] = {}
+    groups = config_groups(conf_dir)
     for arg in argv:
         if arg.startswith("-") or "=" not in arg:
             continue
         key, value = arg.split("=", 1)
         key = key.lstrip("+~")
-        if key in VALIDATED_GROUPS:
+        if key in groups:
             if any(c in value for c in "()[]{}*"):  # a sweep function: let Hydra expand it
                 continue
             valid = group_options(key, conf_dir)
@@ -108,7 +75,7 @@ def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
         group, _, sub = key.partition(".")
         if not sub or "." in sub:
             continue
-        schema = VALIDATED_GROUPS.get(group)
+        schema = KEY_SCHEMAS.get(group)
         if group == "dataset":
             schema = DATASET_SCHEMAS.get(chosen.get("dataset", "synthetic"))
         if schema is not None and sub not in _fields(schema):
@@ -141,6 +108,15 @@ def validate(cfg: DictConfig) -> DictConfig:
         )
     if regime.epochs + regime.tensor_epochs == 0:
         raise CreamError("regime has no epochs to train: set regime.epochs")
+    validate_dataset(cfg)
+    OmegaConf.set_struct(cfg, False)
+    cfg.regime = regime
+    OmegaConf.set_struct(cfg, True)
+    return cfg
+
+
+def validate_dataset(cfg: DictConfig) -> DictConfig:
+    """Type `cfg.dataset` against its dataset's schema (in place, so ${paths.*} still resolve); returns it."""
     schema = DATASET_SCHEMAS.get(cfg.dataset.get("name"))
     if schema is None:
         raise CreamError(
@@ -152,10 +128,9 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"dataset.height and dataset.width must be divisible by 8, got {dataset.height}x{dataset.width}"
         )
     OmegaConf.set_struct(cfg, False)
-    cfg.regime = regime
     cfg.dataset = dataset
     OmegaConf.set_struct(cfg, True)
-    return cfg
+    return cfg.dataset
 
 
 def to_dict(node: Any) -> Any:
@@ -163,3 +138,35 @@ def to_dict(node: Any) -> Any:
     if isinstance(node, DictConfig) or OmegaConf.is_config(node):
         return OmegaConf.to_container(node, resolve=True)
     return node
+
+
+# Configs may name classes to build (`_target_`), but only from these modules: a YAML file must never be able
+# to run arbitrary code (e.g. `_target_: os.system`).
+SAFE_TARGETS = ("lightning.pytorch.callbacks.", "lightning.pytorch.loggers.", "cream.")
+
+
+def _check_targets(node: Any, where: str) -> None:
+    if isinstance(node, dict):
+        target = node.get("_target_")
+        if target is not None and not str(target).startswith(SAFE_TARGETS):
+            raise CreamError(
+                f"{where}: _target_ '{target}' is not allowed (cream builds only {', '.join(SAFE_TARGETS)}*)"
+            )
+        for key, value in node.items():
+            _check_targets(value, f"{where}.{key}")
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            _check_targets(value, f"{where}[{i}]")
+
+
+def instantiate_group(cfg: DictConfig, group: str) -> list:
+    """Build every entry of a group like `callbacks` or `logger`, refusing targets outside SAFE_TARGETS."""
+    from hydra.utils import instantiate
+
+    node = to_dict(cfg.get(group)) or {}
+    built = []
+    for name, entry in node.items():
+        if isinstance(entry, dict) and "_target_" in entry:
+            _check_targets(entry, f"{group}.{name}")
+            built.append(instantiate(entry))
+    return built

@@ -34,6 +34,15 @@ def exit_on_error(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def one_line(err: BaseException) -> str:
+    """The message itself: a CreamError re-raised from a DataLoader worker carries the worker's traceback."""
+    text = str(err).strip()
+    if text.startswith("Caught ") and "Traceback" in text:
+        last = text.splitlines()[-1]
+        text = last.split(": ", 1)[1] if ": " in last else last
+    return text.splitlines()[0] if text else type(err).__name__
+
+
 def _die(err: BaseException) -> None:
-    print(f"error: {err}", file=sys.stderr, flush=True)
+    print(f"error: {one_line(err)}", file=sys.stderr, flush=True)
     sys.exit(2)

@@ -10,6 +10,14 @@ from torch.utils.data import DataLoader
 from cream.metrics import METRIC_KEYS, DepthMetrics
 
 
+def gt_pairs(batch: dict) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """(depth, valid) as (B,1,h,w) tensors: the whole batch, or one per image when sizes vary (a list)."""
+    gts, valids = batch["depth"], batch["valid"]
+    if torch.is_tensor(gts):
+        return [(gts, valids)]
+    return [(g[None], v[None]) for g, v in zip(gts, valids, strict=True)]
+
+
 @torch.no_grad()
 def median_depth(loader: DataLoader, max_batches: int = 50) -> float:
     """Median valid ground-truth depth over (the first batches of) a loader."""
@@ -17,7 +25,7 @@ def median_depth(loader: DataLoader, max_batches: int = 50) -> float:
     for i, batch in enumerate(loader):
         if i >= max_batches:
             break
-        values.append(batch["depth"][batch["valid"]].float())
+        values += [gt[valid].float() for gt, valid in gt_pairs(batch)]
     return float(torch.cat(values).median()) if values else float("nan")
 
 
@@ -28,7 +36,8 @@ def constant_baseline(
     """Metrics of predicting one constant depth everywhere: the floor any learnt model must beat."""
     metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
     for batch in loader:
-        metrics.update(torch.full_like(batch["depth"], depth), batch["depth"], batch["valid"])
+        for gt, valid in gt_pairs(batch):
+            metrics.update(torch.full_like(gt, depth), gt, valid)
     return {k: float(v) for k, v in metrics.compute().items()}
 
 

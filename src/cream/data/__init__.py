@@ -6,10 +6,24 @@ from cream.data.base import DepthDataModule
 from cream.errors import CreamError
 
 
-def build_datamodule(cfg) -> DepthDataModule:
+def datamodule_classes() -> dict[str, type[DepthDataModule]]:
+    from cream.data.folder import FolderDataModule
+    from cream.data.kitti import KittiDataModule
+    from cream.data.nyu import NyuDataModule
     from cream.data.synthetic_module import SyntheticDataModule
+    from cream.data.tum import TumDataModule
 
-    modules = {"synthetic": SyntheticDataModule}
+    return {
+        "synthetic": SyntheticDataModule,
+        "nyu": NyuDataModule,
+        "kitti": KittiDataModule,
+        "tum": TumDataModule,
+        "folder": FolderDataModule,
+    }
+
+
+def build_datamodule(cfg) -> DepthDataModule:
+    modules = datamodule_classes()
     if cfg.name not in modules:
         raise CreamError(f"unknown dataset '{cfg.name}' (valid: {', '.join(modules)})")
     return modules[cfg.name](cfg)

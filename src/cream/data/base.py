@@ -5,9 +5,23 @@ from __future__ import annotations
 from typing import Any
 
 import lightning as L
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, default_collate
+
+from cream.data.resumable import ResumableLoader, ResumableSampler
 
 SPLITS = ("train", "val", "test")
+NATIVE_KEYS = ("depth", "valid")  # evaluation ground truth stays at its native, possibly varying, size
+
+
+def collate(samples: list[dict]) -> dict:
+    """default_collate, except that ground truth of different sizes is kept as a list of tensors."""
+    ragged = {
+        k: [s[k] for s in samples]
+        for k in NATIVE_KEYS
+        if k in samples[0] and len({tuple(s[k].shape) for s in samples}) > 1
+    }
+    batch = default_collate([{k: v for k, v in s.items() if k not in ragged} for s in samples])
+    return {**batch, **ragged}
 
 
 class DepthDataModule(L.LightningDataModule):
@@ -16,6 +30,7 @@ class DepthDataModule(L.LightningDataModule):
     def __init__(self, cfg: Any) -> None:
         super().__init__()
         self.cfg = cfg
+        self.seed = 0  # the run's seed: the training order is a function of (seed, epoch)
         self.datasets: dict[str, Dataset] = {}
 
     def make_dataset(self, split: str) -> Dataset:
@@ -39,14 +54,25 @@ class DepthDataModule(L.LightningDataModule):
 
     def _loader(self, split: str, train: bool) -> DataLoader:
         workers = int(self.cfg.num_workers)
-        return DataLoader(
+        kwargs = {"num_workers": workers, "persistent_workers": workers > 0, "collate_fn": collate}
+        if not train:
+            return DataLoader(self.datasets[split], batch_size=int(self.cfg.eval_batch_size), **kwargs)
+        sampler = ResumableSampler(self.datasets[split], seed=self.seed)
+        return ResumableLoader(
             self.datasets[split],
-            batch_size=int(self.cfg.batch_size if train else self.cfg.eval_batch_size),
-            shuffle=train,
-            drop_last=train,
-            num_workers=workers,
-            persistent_workers=workers > 0,
+            batch_size=int(self.cfg.batch_size),
+            sampler=sampler,
+            drop_last=True,
+            progress=self._progress,
+            **kwargs,
         )
+
+    def _progress(self) -> tuple[int, int]:
+        """(epoch, batches finished in it) as the trainer counts them, for mid-epoch resumption."""
+        trainer = self.trainer
+        if trainer is None:
+            return 0, 0
+        return trainer.current_epoch, trainer.fit_loop.epoch_loop.batch_progress.current.processed
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", True)

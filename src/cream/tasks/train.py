@@ -7,14 +7,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-import hydra
 import lightning as L
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from torch import nn
 
 from cream.callbacks import AtomicCheckpointIO
-from cream.config import TEACHER_REGIMES, to_dict, validate
+from cream.config import TEACHER_REGIMES, instantiate_group, to_dict, validate
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.evaluation import constant_baseline, median_depth, metrics_table
@@ -22,6 +21,7 @@ from cream.io import atomic_write_bytes, atomic_write_json, safe_load
 from cream.losses import build_depth_loss
 from cream.models import build_network
 from cream.regimes import REGIME_MODULES, DepthModule
+from cream.tasks.resume import resolve_resume, run_key, write_record
 from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
 
 log = logging.getLogger(__name__)
@@ -70,10 +70,6 @@ def init_solver_bias(net: nn.Module, depth: float) -> None:
     log.info("solver bias initialised to the median training depth, %.3f m", depth)
 
 
-def _instantiate_all(node: DictConfig | None) -> list:
-    return [hydra.utils.instantiate(v) for v in (node or {}).values() if v is not None and "_target_" in v]
-
-
 def _load_best(module: DepthModule, trainer: L.Trainer) -> str | None:
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
     if best:
@@ -89,22 +85,37 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
     L.seed_everything(cfg.seed, workers=True)
     dm = build_datamodule(cfg.dataset)
+    dm.seed = int(cfg.seed)
     dm.prepare_data()
     dm.setup("fit")
     prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
     module = build_module(cfg, dm.metric_kwargs, teacher)
     if cfg.solver_bias_init == "median" and cfg.regime.name not in ("tr", "t_tr"):
         init_solver_bias(module.net, prior)
-    loggers = _instantiate_all(cfg.get("logger"))
+    resume_from, previous = resolve_resume(cfg, out)
+    if previous and previous.get("wandb_id") and "wandb" in (cfg.get("logger") or {}):
+        with open_dict(cfg):  # the resumed run continues its W&B run
+            cfg.logger.wandb.id, cfg.logger.wandb.resume = previous["wandb_id"], "allow"
+    loggers = instantiate_group(cfg, "logger")
     trainer = L.Trainer(
         **to_dict(cfg.trainer),
         max_epochs=module.total_epochs,
         logger=loggers or False,
-        callbacks=_instantiate_all(cfg.get("callbacks")),
+        callbacks=instantiate_group(cfg, "callbacks"),
         plugins=[AtomicCheckpointIO()],
         default_root_dir=str(out),
     )
-    trainer.fit(module, datamodule=dm)
+    record: dict[str, Any] = {}
+    if trainer.is_global_zero:
+        record = write_record(
+            out,
+            {"key": run_key(cfg), "started": started},
+            status="running",
+            wandb_id=_wandb_id(loggers),
+            resumed_from=str(resume_from) if resume_from else None,
+        )
+    trainer.fit(module, datamodule=dm, ckpt_path=str(resume_from) if resume_from else None)
+    steps_before = int(safe_load(resume_from).get("global_step", 0)) if resume_from else 0
     best = _load_best(module, trainer)
     result: dict[str, Any] = {
         "regime": cfg.regime.name,
@@ -113,8 +124,17 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "epochs": module.total_epochs,
         "stages": module.stages(),
         "best_checkpoint": best,
+        "global_step": trainer.global_step,
+        "resumed_from": {"checkpoint": str(resume_from), "global_step": steps_before}
+        if resume_from
+        else None,
         "val_history": module.val_history,
-        "protocol": {**dm.metric_kwargs, "averaging": cfg.metrics_averaging, "split": "test"},
+        "protocol": {
+            **dm.metric_kwargs,
+            **getattr(dm, "protocol", {}),
+            "averaging": cfg.metrics_averaging,
+            "split": "test",
+        },
     }
     if teacher is not None:
         result["teacher"] = {"path": str(cfg.teacher.checkpoint), "sha256": file_hash(cfg.teacher.checkpoint)}
@@ -136,6 +156,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     result["duration_s"] = round(time.time() - started, 1)
     if trainer.is_global_zero:
         atomic_write_json(out / "metrics.json", result)
+        write_record(out, record, status="finished")
         if "test" in result:
             rows = {cfg.regime.name: result["test"]}
             if "constant_baseline" in result:
@@ -149,6 +170,13 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 def _best_score(trainer: L.Trainer) -> float | None:
     score = getattr(trainer.checkpoint_callback, "best_model_score", None)
     return float(score) if score is not None else None
+
+
+def _wandb_id(loggers: list) -> str | None:
+    from lightning.pytorch.loggers import WandbLogger
+
+    ids = [lg.experiment.id for lg in loggers if isinstance(lg, WandbLogger)]
+    return ids[0] if ids else None
 
 
 def _finish_wandb(loggers: list) -> None:

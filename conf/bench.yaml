@@ -1,0 +1,32 @@
+# cream bench: `python bench.py [ckpt=PATH|latest|null] [backends=[...]] [key=value ...]` -> Table V on this machine
+defaults:
+  - paths: default
+  - optim: adam # unused here; dataset configs may override the optimiser recipe, which needs the group
+  - dataset: synthetic # test split for the accuracy deltas when ckpt=null (otherwise the checkpoint's dataset)
+  - hardware: x86_cpu # resolutions to time (hardware.resolutions)
+  - _self_
+
+task_name: bench # top folder under logs/
+ckpt: latest # a train.py checkpoint; latest = best checkpoint of the newest run in logs/train; null = untrained Student
+backends: [torch_fp32, torch_cl_bf16, ort_fp32, openvino_fp32, openvino_bf16, openvino_int8, cuda_fp16] # unavailable ones are skipped with a note
+resolutions: null # [[H, W], ...] to time; null = hardware.resolutions (Table V's four)
+opset: 17 # opset of the ONNX files ONNX Runtime and OpenVINO read
+warmup: 10 # untimed runs before the timed ones
+runs: 50 # timed batch-1 runs per resolution and backend (the paper: 50)
+threads: 0 # intra-op threads for torch, ONNX Runtime and OpenVINO; 0 = each library's default (all cores)
+calib_images: 64 # training images for int8 post-training quantization (real images of the dataset, not noise)
+accuracy: true # delta1 and rmse change of every backend against torch_fp32 on the test split
+accuracy_images: null # cap on test images for the accuracy pass; null = all of them
+roofline_size: 2048 # n of the n^3 matmul whose GFLOP/s is the roofline (per precision)
+roofline_repeats: 5 # best of this many matmuls
+wandb: false # also log the table to an offline W&B run in the bench folder
+out_dir: null # null = this run's folder below logs/bench/runs/
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S-%f}_${hardware.name}
+  sweep:
+    dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S-%f}
+    subdir: ${hydra.job.num}_${hardware.name}
+  job:
+    chdir: false

@@ -1,0 +1,26 @@
+# TUM RGB-D sequence folders as they ship (rgb/, depth/, rgb.txt, depth.txt, groundtruth.txt).
+defaults:
+  - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
+name: tum
+root: ${paths.data_dir}/tum # the folder holding the sequence folders
+sequences: # which sequence folders form each split
+  train: [rgbd_dataset_freiburg1_desk, rgbd_dataset_freiburg1_room, rgbd_dataset_freiburg2_desk]
+  val: [rgbd_dataset_freiburg1_xyz]
+  test: [rgbd_dataset_freiburg3_long_office_household]
+max_dt: 0.02 # greedy nearest-timestamp rgb/depth pairing within this many seconds
+pose_max_gap: 0.1 # poses are interpolated between groundtruth entries at most this far apart (else NaN)
+depth_scale: 5000.0 # PNG value / depth_scale = metres
+frame_step: 1 # keep every n-th paired frame (consecutive frames at 30 Hz are near duplicates)
+intrinsics: null # [fx, fy, cx, cy]; null: freiburg1/2/3 calibration picked from the sequence name
+height: 240 # network input, 320x240 as for NYU (divisible by 8)
+width: 320
+min_depth: 0.001 # evaluation (and loss) caps in metres
+max_depth: 10.0
+crop: null # no evaluation crop
+crop_fractional: false
+batch_size: 12 # the paper's batch size
+eval_batch_size: 12
+num_workers: 4 # loader processes
+hflip: true # random horizontal flip in training (updates K and the pose)
+skip_corrupt: false # true: skip (and count in the log) missing or corrupt training samples instead of failing
+limit: {} # optional cap on frames per split, e.g. {train: 24} (debug)

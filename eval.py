@@ -1,0 +1,11 @@
+"""Score a checkpoint: `python eval.py ckpt=PATH [dataset=...] [flip_tta=true] [diagnostics.teacher=auto]`."""
+
+import os
+
+os.environ.setdefault("CREAM_ROOT", os.path.dirname(os.path.abspath(__file__)))
+
+from cream.cli import run  # noqa: E402
+from cream.tasks.evaluate import evaluate  # noqa: E402
+
+if __name__ == "__main__":
+    run(evaluate, "eval")

@@ -1,0 +1,11 @@
+"""Compare runs as the paper's Table II: `python report.py runs=logs/train/multiruns/<time>`."""
+
+import os
+
+os.environ.setdefault("CREAM_ROOT", os.path.dirname(os.path.abspath(__file__)))
+
+from cream.cli import run  # noqa: E402
+from cream.tasks.report import report  # noqa: E402
+
+if __name__ == "__main__":
+    run(report, "report")

@@ -1,0 +1,123 @@
+"""Readers for the files real datasets ship (images, depth maps, text lists), each failing with one line."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from cream.errors import CreamError
+
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".ppm", ".bmp")
+DEPTH_EXTS = (".png", ".tif", ".tiff", ".npy")
+
+
+class SampleError(CreamError):
+    """A sample that cannot be read. DataLoader workers re-raise an exception as `type(msg)` with the whole
+    traceback as msg; this type takes back its own one-line message, so the user still sees one line."""
+
+    def __init__(self, msg: str) -> None:
+        if msg.startswith("Caught ") and "Traceback" in msg:
+            last = msg.strip().splitlines()[-1]
+            msg = last.split(": ", 1)[1] if ": " in last else last
+        super().__init__(msg)
+
+
+def require_root(root: str | Path, dataset: str, layout: str) -> Path:
+    """The dataset folder, or one line naming it and the layout expected there."""
+    path = Path(root)
+    if not path.is_dir():
+        raise CreamError(f"{dataset} root not found: {path} (expected {layout}); set dataset.root=<folder>")
+    return path
+
+
+def require_file(path: str | Path, what: str, hint: str = "") -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise CreamError(f"{what} not found: {path}" + (f" ({hint})" if hint else ""))
+    return path
+
+
+def _read_raw(path: str | Path, flags: int) -> np.ndarray:
+    path = str(path)
+    if not os.path.isfile(path):
+        raise SampleError(f"missing file: {path}")
+    data = np.fromfile(path, dtype=np.uint8)  # fromfile + imdecode: paths with any characters work
+    img = cv2.imdecode(data, flags) if data.size else None
+    if img is None:
+        raise SampleError(f"corrupt or unreadable image: {path}")
+    return img
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """(H,W,3) uint8 RGB; grey images are expanded, 16-bit colour is scaled down."""
+    img = _read_raw(path, cv2.IMREAD_UNCHANGED)
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    if img.ndim == 2:
+        return np.repeat(img[..., None], 3, axis=2)
+    if img.dtype != np.uint8 or img.shape[2] not in (3, 4):
+        raise SampleError(f"unsupported colour image {path}: dtype {img.dtype}, shape {img.shape}")
+    return cv2.cvtColor(img, cv2.COLOR_BGRA2RGB if img.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+
+
+def read_depth(path: str | Path, scale: float, invalid: float | None = 0.0) -> np.ndarray:
+    """Depth (H,W) float32 metres = stored value / scale; 0 where the stored value is `invalid` or not finite.
+
+    PNGs must be 16-bit: an 8-bit PNG is a visualisation, not a depth map, and would silently give depths
+    in 1/scale steps up to 255/scale.
+    """
+    path = str(path)
+    if path.endswith(".npy"):
+        if not os.path.isfile(path):
+            raise SampleError(f"missing file: {path}")
+        try:
+            raw = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as err:
+            raise SampleError(f"corrupt depth file {path}: {err}") from None
+        if raw.ndim == 3 and raw.shape[-1] == 1:
+            raw = raw[..., 0]
+    else:
+        raw = _read_raw(path, cv2.IMREAD_UNCHANGED)
+        if path.lower().endswith(".png") and raw.dtype != np.uint16:
+            raise SampleError(
+                f"depth PNG {path} is {'8-bit' if raw.dtype == np.uint8 else raw.dtype.name}, "
+                "expected 16-bit (uint16): is this a colour-mapped preview instead of the depth map?"
+            )
+    if raw.ndim != 2:
+        raise SampleError(f"depth map {path} has shape {raw.shape}, expected one channel (H,W)")
+    depth = raw.astype(np.float32)
+    bad = ~np.isfinite(depth)
+    if invalid is not None:
+        bad |= raw == invalid
+    depth /= np.float32(scale)
+    depth[bad] = 0.0
+    return depth
+
+
+def check_same_size(rgb: np.ndarray, depth: np.ndarray, rgb_path: str, depth_path: str) -> None:
+    if rgb.shape[:2] != depth.shape[:2]:
+        raise SampleError(
+            f"RGB {rgb_path} is {rgb.shape[1]}x{rgb.shape[0]} but depth {depth_path} is "
+            f"{depth.shape[1]}x{depth.shape[0]}: they must be registered at one resolution"
+        )
+
+
+def text_lines(path: str | Path) -> Iterator[tuple[int, list[str]]]:
+    """(line number, whitespace-split fields) of a text list, skipping blank and '#' comment lines."""
+    path = require_file(path, "list file")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise CreamError(f"cannot read list file {path}: {err}") from None
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if stripped and not stripped.startswith("#"):
+            yield number, stripped.split()
+
+
+def list_error(path: str | Path, line: int, problem: str, expected: str) -> CreamError:
+    return CreamError(f"{path}:{line}: {problem}; expected lines like '{expected}'")

@@ -1,0 +1,181 @@
+"""KITTI raw: monodepth2-format split files, ground truth from projected Velodyne scans or annotated PNGs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cream.data.frames import Inventory, RealDataModule, Record, Source
+from cream.data.io import (
+    SampleError,
+    check_same_size,
+    list_error,
+    read_depth,
+    read_rgb,
+    require_file,
+    require_root,
+    text_lines,
+)
+from cream.data.transforms import Frame, intrinsics_matrix
+from cream.errors import CreamError
+
+LAYOUT = "<date>/<date>_drive_NNNN_sync/image_02/data/*.png, velodyne_points/data/*.bin, <date>/calib_*.txt"
+GT = {
+    "velodyne": "velodyne (raw scans projected with the calibration, nearest point per pixel)",
+    "annotated": "annotated (depth benchmark proj_depth/groundtruth PNGs, value / 256)",
+}
+SPLIT_LINE = "2011_09_26/2011_09_26_drive_0002_sync 69 l"
+
+
+def read_calib(path: Path) -> dict[str, np.ndarray]:
+    """`key: numbers` lines of a KITTI calibration file (non-numbers such as calib_time are left out)."""
+    require_file(
+        path,
+        "KITTI calibration file",
+        "every date folder holds calib_cam_to_cam.txt and calib_velo_to_cam.txt",
+    )
+    out = {}
+    for line in path.read_text().splitlines():
+        key, sep, value = line.partition(":")
+        if not sep:
+            continue
+        try:
+            out[key.strip()] = np.array([float(v) for v in value.split()], np.float64)
+        except ValueError:
+            continue  # e.g. "calib_time: 09-Jan-2012 13:57:47"
+    return out
+
+
+def _get(calib: dict, key: str, size: int, path: Path) -> np.ndarray:
+    value = calib.get(key)
+    if value is None or value.size != size:
+        got = "missing" if value is None else f"{value.size} numbers"
+        raise CreamError(f"KITTI calibration {path}: '{key}' is {got}, expected {size} numbers")
+    return value
+
+
+def velo_projection(date_dir: Path, cam: int) -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
+    """(3,4) matrix from Velodyne to the pixels of camera `cam` (2 or 3), the image size (H, W) from
+    S_rect_0cam, and the camera's intrinsics (from P_rect_0cam)."""
+    c2c_path, v2c_path = date_dir / "calib_cam_to_cam.txt", date_dir / "calib_velo_to_cam.txt"
+    c2c, v2c = read_calib(c2c_path), read_calib(v2c_path)
+    velo_to_cam0 = np.eye(4)
+    velo_to_cam0[:3, :3] = _get(v2c, "R", 9, v2c_path).reshape(3, 3)
+    velo_to_cam0[:3, 3] = _get(v2c, "T", 3, v2c_path)
+    rect = np.eye(4)
+    rect[:3, :3] = _get(c2c, "R_rect_00", 9, c2c_path).reshape(3, 3)
+    P = _get(c2c, f"P_rect_0{cam}", 12, c2c_path).reshape(3, 4)
+    width, height = _get(c2c, f"S_rect_0{cam}", 2, c2c_path)
+    return P @ rect @ velo_to_cam0, (int(round(height)), int(round(width))), P[:, :3].copy()
+
+
+def project_velodyne(points: np.ndarray, proj: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Depth (H,W) metres from Velodyne points (N,>=3): the nearest point wins where several hit a pixel."""
+    height, width = size
+    x, y, z = (points[:, k].astype(np.float64) for k in range(3))
+    # Row by row, not a matmul: a BLAS call on a 120k x 4 array is slower in a busy loader process.
+    p = [proj[k, 0] * x + proj[k, 1] * y + proj[k, 2] * z + proj[k, 3] for k in range(3)]
+    depth_all = p[2]
+    front = depth_all > 0
+    d = depth_all[front]
+    u = np.round(p[0][front] / d).astype(np.int64)
+    v = np.round(p[1][front] / d).astype(np.int64)
+    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    flat, d = v[inside] * width + u[inside], d[inside]
+    out = np.zeros(height * width, np.float32)
+    if flat.size:
+        # One sort by pixel, then depth: the depth term stays below 1, so it only orders points of one pixel.
+        order = np.argsort(flat + d / (2 * d.max() + 1))
+        flat, d = flat[order], d[order]
+        first = np.ones(len(flat), bool)
+        first[1:] = flat[1:] != flat[:-1]
+        out[flat[first]] = d[first]
+    return out.reshape(height, width)
+
+
+def read_velodyne(path: str) -> np.ndarray:
+    try:
+        raw = np.fromfile(path, dtype=np.float32)
+    except OSError as err:
+        raise SampleError(f"cannot read Velodyne scan {path}: {err}") from None
+    if raw.size % 4:
+        raise SampleError(
+            f"corrupt Velodyne scan {path}: {raw.size * 4} bytes is not a multiple of 16 (x y z r)"
+        )
+    return raw.reshape(-1, 4)
+
+
+class KittiSource(Source):
+    name = "kitti"
+
+    def __init__(self, cfg: dict) -> None:
+        super().__init__(cfg)
+        if cfg["gt"] not in GT:
+            raise CreamError(f"unknown dataset.gt '{cfg['gt']}' for kitti (valid: {', '.join(GT)})")
+        self.root = Path(cfg["root"])
+        self._calib: dict[tuple[str, int], tuple] = {}
+
+    def protocol(self) -> dict[str, Any]:
+        return {**super().protocol(), "gt": GT[self.cfg["gt"]]}
+
+    def calib(self, date: str, cam: int) -> tuple:
+        if (date, cam) not in self._calib:
+            self._calib[(date, cam)] = velo_projection(self.root / date, cam)
+        return self._calib[(date, cam)]
+
+    def gt_path(self, drive_path: str, cam: int, frame: int) -> Path:
+        name = f"{frame:010d}"
+        if self.cfg["gt"] == "velodyne":
+            return self.root / drive_path / "velodyne_points" / "data" / f"{name}.bin"
+        drive = Path(drive_path).name
+        base = self.root / self.cfg["annotated_dir"]
+        tail = Path(drive) / "proj_depth" / "groundtruth" / f"image_0{cam}" / f"{name}.png"
+        found = [base / part / tail for part in ("train", "val") if (base / part / tail).is_file()]
+        return found[0] if found else base / "train" / tail
+
+    def inventory(self, split: str) -> Inventory:
+        require_root(self.root, "kitti", LAYOUT)
+        splits = self.cfg["splits"] or {}
+        if split not in splits:
+            raise CreamError(f"dataset.splits.{split} is not set: name a monodepth2-format split file")
+        path = Path(splits[split]) if Path(splits[split]).is_absolute() else self.root / splits[split]
+        records, missing, no_gt = [], [], []
+        for number, fields in text_lines(path):
+            if len(fields) not in (2, 3) or "/" not in fields[0]:
+                raise list_error(
+                    path, number, f"'{' '.join(fields)}' is not '<date>/<drive> <frame> <l|r>'", SPLIT_LINE
+                )
+            side = fields[2] if len(fields) == 3 else "l"
+            if side not in ("l", "r") or not fields[1].isdigit():
+                raise list_error(path, number, f"frame '{fields[1]}' / side '{side}' invalid", SPLIT_LINE)
+            cam, frame = 2 if side == "l" else 3, int(fields[1])
+            rgb = self.root / fields[0] / f"image_0{cam}" / "data" / f"{frame:010d}{self.cfg['image_ext']}"
+            if not rgb.is_file():
+                missing.append(str(rgb))
+                continue
+            gt = self.gt_path(fields[0], cam, frame)
+            if not gt.is_file():
+                no_gt.append(str(gt))
+                continue
+            date = fields[0].split("/")[0]
+            self.calib(date, cam)  # fail now, with the file's name, if the calibration is unusable
+            records.append(Record(str(rgb), str(rgb), str(gt), {"date": date, "cam": cam}))
+        return Inventory(split, records, missing=missing, no_gt=no_gt, source=str(path))
+
+    def load(self, record: Record) -> Frame:
+        proj, size, K = self.calib(record.meta["date"], record.meta["cam"])
+        rgb = read_rgb(record.rgb)
+        if self.cfg["gt"] == "velodyne":
+            depth = project_velodyne(read_velodyne(record.depth), proj, size)
+        else:
+            depth = read_depth(record.depth, 256.0)
+        check_same_size(rgb, depth, record.rgb, record.depth)
+        if self.cfg["intrinsics"]:
+            K = intrinsics_matrix(*self.cfg["intrinsics"])
+        return Frame(rgb, depth, K.copy())
+
+
+class KittiDataModule(RealDataModule):
+    source_cls = KittiSource

@@ -1,0 +1,186 @@
+"""TUM RGB-D: sequence folders with rgb.txt, depth.txt, groundtruth.txt; depth PNG / 5000; poses."""
+
+from __future__ import annotations
+
+import logging
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cream.data.frames import Inventory, RealDataModule, Record, Source
+from cream.data.io import check_same_size, list_error, read_depth, read_rgb, require_root, text_lines
+from cream.data.transforms import Frame, intrinsics_matrix
+from cream.errors import CreamError
+
+log = logging.getLogger(__name__)
+LAYOUT = "one folder per sequence with rgb/, depth/, rgb.txt, depth.txt, groundtruth.txt"
+FREIBURG = {  # fx, fy, cx, cy of the three Kinects (the dataset's published calibration)
+    "freiburg1": (517.306408, 516.469215, 318.643040, 255.313989),
+    "freiburg2": (520.908620, 521.007327, 325.141442, 249.701764),
+    "freiburg3": (535.4, 539.2, 320.1, 247.6),
+}
+
+
+def read_stamped(path: Path, fields: int, example: str) -> tuple[np.ndarray, list[list[str]]]:
+    """Timestamps and the remaining fields of a TUM text file; timestamps must be strictly increasing."""
+    times, rest = [], []
+    for number, parts in text_lines(path):
+        if len(parts) != fields:
+            raise list_error(path, number, f"{len(parts)} fields instead of {fields}", example)
+        try:
+            t = float(parts[0])
+        except ValueError:
+            raise list_error(path, number, f"timestamp '{parts[0]}' is not a number", example) from None
+        if times and t <= times[-1]:
+            what = "duplicate" if t == times[-1] else "unsorted"
+            raise CreamError(
+                f"{path}:{number}: {what} timestamp {parts[0]} (previous {times[-1]:.6f}); "
+                "TUM files list strictly increasing timestamps"
+            )
+        times.append(t)
+        rest.append(parts[1:])
+    return np.asarray(times, np.float64), rest
+
+
+def associate(a: np.ndarray, b: np.ndarray, max_dt: float) -> list[tuple[int, int]]:
+    """Greedy one-to-one pairing by nearest timestamps (TUM's associate.py): all pairs closer than max_dt,
+    closest first, each timestamp used once. Returned in the order of `a`."""
+    cands = []
+    for i, t in enumerate(a):
+        lo, hi = np.searchsorted(b, t - max_dt), np.searchsorted(b, t + max_dt, side="right")
+        cands += [(abs(t - b[j]), i, j) for j in range(lo, hi) if abs(t - b[j]) < max_dt]
+    used_a, used_b, pairs = set(), set(), []
+    for _, i, j in sorted(cands):
+        if i not in used_a and j not in used_b:
+            used_a.add(i)
+            used_b.add(j)
+            pairs.append((i, j))
+    return sorted(pairs)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = q / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
+    dot = float(q0 @ q1)
+    if dot < 0:  # the shorter way round
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        q = q0 + s * (q1 - q0)
+        return q / np.linalg.norm(q)
+    theta = np.arccos(dot)
+    return (np.sin((1 - s) * theta) * q0 + np.sin(s * theta) * q1) / np.sin(theta)
+
+
+def pose_at(times: np.ndarray, poses: np.ndarray, t: float, max_gap: float) -> np.ndarray:
+    """Camera-to-world (4,4) at time t, interpolated (linear translation, slerp rotation) between the two
+    groundtruth poses around t if they are at most max_gap apart; NaN where the groundtruth has no pose."""
+    out = np.full((4, 4), np.nan)
+    k = int(np.searchsorted(times, t))
+    if k < len(times) and times[k] == t:
+        lo = hi = k
+    elif 0 < k < len(times) and times[k] - times[k - 1] <= max_gap:
+        lo, hi = k - 1, k
+    else:
+        return out
+    s = 0.0 if lo == hi else (t - times[lo]) / (times[hi] - times[lo])
+    out[:] = np.eye(4)
+    out[:3, 3] = (1 - s) * poses[lo, :3] + s * poses[hi, :3]
+    out[:3, :3] = quat_to_matrix(slerp(poses[lo, 3:], poses[hi, 3:], s))
+    return out
+
+
+class TumSource(Source):
+    name = "tum"
+
+    def __init__(self, cfg: dict) -> None:
+        super().__init__(cfg)
+        self.root = Path(cfg["root"])
+
+    def protocol(self) -> dict[str, Any]:
+        return {
+            **super().protocol(),
+            "gt": f"depth PNG / {self.cfg['depth_scale']:g}",
+            "pairing_max_dt": self.cfg["max_dt"],
+        }
+
+    def camera(self, sequence: str) -> np.ndarray:
+        if self.cfg["intrinsics"]:
+            return intrinsics_matrix(*self.cfg["intrinsics"])
+        found = re.search(r"freiburg([123])", sequence)
+        if not found:
+            raise CreamError(
+                f"cannot tell the camera of TUM sequence '{sequence}' (no freiburg1/2/3 in its name): "
+                "set dataset.intrinsics=[fx,fy,cx,cy]"
+            )
+        return intrinsics_matrix(*FREIBURG[f"freiburg{found.group(1)}"])
+
+    def sequence(self, name: str, split: str) -> Inventory:
+        folder = self.root / name
+        if not folder.is_dir():
+            raise CreamError(
+                f"TUM sequence folder not found: {folder} (dataset.sequences.{split}; expected {LAYOUT})"
+            )
+        rgb_t, rgb_f = read_stamped(folder / "rgb.txt", 2, "1305031102.175304 rgb/1305031102.175304.png")
+        dep_t, dep_f = read_stamped(folder / "depth.txt", 2, "1305031102.160407 depth/1305031102.160407.png")
+        gt_file = folder / "groundtruth.txt"
+        if gt_file.is_file():
+            gt_t, gt_f = read_stamped(
+                gt_file, 8, "1305031098.6659 1.3563 0.6305 1.6380 0.6132 0.5962 -0.3311 -0.3986"
+            )
+            gt = np.asarray(gt_f, np.float64).reshape(-1, 7)
+        else:
+            log.warning("%s has no groundtruth.txt: its frames carry NaN poses", folder)
+            gt_t, gt = np.zeros(0), np.zeros((0, 7))
+        pairs = associate(rgb_t, dep_t, float(self.cfg["max_dt"]))[:: max(1, int(self.cfg["frame_step"]))]
+        paired = {i for i, _ in pairs}
+        unpaired = [str(folder / rgb_f[i][0]) for i in range(len(rgb_t)) if i not in paired]
+        K = self.camera(name)
+        records, missing = [], []
+        for i, j in pairs:
+            rgb, depth = folder / rgb_f[i][0], folder / dep_f[j][0]
+            gone = [str(p) for p in (rgb, depth) if not p.is_file()]
+            missing += gone
+            if not gone:
+                pose = pose_at(gt_t, gt, float(rgb_t[i]), float(self.cfg["pose_max_gap"]))
+                records.append(
+                    Record(str(rgb), str(rgb), str(depth), {"K": K, "pose": pose, "t": float(rgb_t[i])})
+                )
+        return Inventory(split, records, missing=missing, unpaired=unpaired, source=str(folder))
+
+    def inventory(self, split: str) -> Inventory:
+        require_root(self.root, "tum", LAYOUT)
+        names = (self.cfg["sequences"] or {}).get(split)
+        if not names:
+            raise CreamError(
+                f"dataset.sequences.{split} is not set: list the TUM sequence folders of the {split} split"
+            )
+        parts = [self.sequence(name, split) for name in names]
+        return Inventory(
+            split,
+            [r for p in parts for r in p.records],
+            missing=[m for p in parts for m in p.missing],
+            unpaired=[u for p in parts for u in p.unpaired],
+            source=", ".join(p.source for p in parts),
+        )
+
+    def load(self, record: Record) -> Frame:
+        rgb = read_rgb(record.rgb)
+        depth = read_depth(record.depth, float(self.cfg["depth_scale"]))
+        check_same_size(rgb, depth, record.rgb, record.depth)
+        return Frame(rgb, depth, record.meta["K"].copy(), record.meta["pose"].copy())
+
+
+class TumDataModule(RealDataModule):
+    source_cls = TumSource

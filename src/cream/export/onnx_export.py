@@ -1,0 +1,147 @@
+"""Export a student to a static 1x3xHxW ONNX file for TensorRT: eval mode, BN folded, checked, metadata."""
+
+from __future__ import annotations
+
+import io
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import onnx
+import torch
+from torch import nn
+
+from cream.errors import CreamError
+from cream.export.fold import fold_batchnorm
+from cream.export.onnx_checks import check_no_batchnorm, check_trt_ops, op_counts, ort_parity
+from cream.export.profiles import check_resolutions
+from cream.io import atomic_write_bytes, atomic_write_json
+
+INPUT_NAME, OUTPUT_NAME = "image", "depth"
+
+
+@dataclass
+class ExportInfo:
+    """What the caller knows about the network: goes into the ONNX metadata and the sidecar JSON."""
+
+    regime: str = "untrained"
+    dataset: str | None = None
+    checkpoint: str | None = None
+    checkpoint_sha256: str | None = None  # first 16 hex digits (cream.transfer.teacher_io.file_hash)
+    min_depth: float | None = None  # the caps the network was trained and evaluated with, metres
+    max_depth: float | None = None
+    hardware: str | None = None
+    tensorrt: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def resolution_label(height: int, width: int) -> str:
+    """Table V's W x H label (640x480), also used in file names."""
+    return f"{width}x{height}"
+
+
+def to_onnx_bytes(net: nn.Module, height: int, width: int, opset: int, dynamo: bool = False) -> bytes:
+    """torch.onnx.export of `net` (already in eval mode) at a static 1x3xHxW input."""
+    x = torch.rand(1, 3, height, width)
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # tracer warnings about the input-size checks (static shapes here)
+        try:
+            onnx_program = torch.onnx.export(
+                net,
+                (x,),
+                None if dynamo else buf,
+                dynamo=dynamo,
+                opset_version=opset,
+                input_names=[INPUT_NAME],
+                output_names=[OUTPUT_NAME],
+                do_constant_folding=True,
+                **({} if dynamo else {"training": torch.onnx.TrainingMode.EVAL}),
+            )
+        except ImportError as err:
+            raise CreamError(
+                f"dynamo=true needs onnxscript ({err}); pip install onnxscript or dynamo=false"
+            ) from None
+    if dynamo:
+        return onnx_program.model_proto.SerializeToString()
+    return buf.getvalue()
+
+
+def _metadata(net: nn.Module, height: int, width: int, opset: int, dynamo: bool, info: ExportInfo) -> dict:
+    norm = getattr(net, "normalize", None)
+    mean = norm.mean.flatten().tolist() if norm is not None else None
+    std = norm.std.flatten().tolist() if norm is not None else None
+    import onnxruntime
+
+    return {
+        "input_name": INPUT_NAME,
+        "input_shape": [1, 3, height, width],
+        "input_format": "float32 NCHW, RGB in [0, 1]",
+        "normalisation": f"inside the network: (x - mean) / std with mean={mean}, std={std}; feed plain RGB",
+        "output_name": OUTPUT_NAME,
+        "output_shape": [1, 1, height, width],
+        "output_units": "metres",
+        "caps_m": {"min_depth": info.min_depth, "max_depth": info.max_depth},
+        "opset": opset,
+        "exporter": "torch.onnx dynamo" if dynamo else "torch.onnx legacy TorchScript (dynamo=False)",
+        "batchnorm_folded": True,
+        "torch_version": torch.__version__,
+        "onnx_version": onnx.__version__,
+        "onnxruntime_version": onnxruntime.__version__,
+        "regime": info.regime,
+        "dataset": info.dataset,
+        "checkpoint": info.checkpoint,
+        "checkpoint_sha256": info.checkpoint_sha256,
+        "hardware": info.hardware,
+        "tensorrt": info.tensorrt,
+        **info.extra,
+    }
+
+
+@torch.no_grad()
+def export_student(
+    net: nn.Module,
+    height: int,
+    width: int,
+    out_path: str | Path,
+    opset: int,
+    info: ExportInfo,
+    dynamo: bool = False,
+    parity_tol: float | None = 1e-4,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Write `out_path` (.onnx) and `out_path`.json; returns the sidecar. parity_tol=None skips ORT parity."""
+    ((height, width),) = check_resolutions([[height, width]])
+    net = net.eval().cpu().float()
+    folded = fold_batchnorm(net)
+    image = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(seed))
+    reference = net(image)
+    fold_diff = float((folded(image) - reference).abs().max())
+    model = onnx.load_from_string(to_onnx_bytes(folded, height, width, opset, dynamo))
+    where = Path(out_path).name
+    check_no_batchnorm(model, where)
+    check_trt_ops(model, info.tensorrt, where)
+    meta = _metadata(net, height, width, opset, dynamo, info)
+    meta["fold_max_abs_diff_m"] = fold_diff
+    if parity_tol is not None:
+        diff = ort_parity(model.SerializeToString(), image.numpy(), reference.numpy())
+        if diff > parity_tol:
+            raise CreamError(f"{where}: ONNX Runtime differs from PyTorch by {diff:.3g} m (> {parity_tol} m)")
+        meta["ort_parity_max_abs_diff_m"] = diff
+        meta["ort_parity_tol_m"] = parity_tol
+    del model.metadata_props[:]
+    for key, value in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value if isinstance(value, str) else json.dumps(value)
+    model.producer_name, model.doc_string = "cream", "CReaM student: RGB in [0, 1] -> depth in metres"
+    try:
+        onnx.checker.check_model(model, full_check=True)
+    except onnx.checker.ValidationError as err:
+        raise CreamError(f"{where} fails onnx.checker: {str(err).splitlines()[0]}") from None
+    out_path = Path(out_path)
+    atomic_write_bytes(out_path, model.SerializeToString())
+    sidecar = {**meta, "file": out_path.name, "ops": op_counts(model), "bytes": out_path.stat().st_size}
+    atomic_write_json(out_path.with_suffix(".json"), sidecar)
+    return sidecar

@@ -1,0 +1,145 @@
+"""One export of a student for one hardware profile: ONNX per resolution, int8 calibration, timing bundle."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+from omegaconf import OmegaConf
+from torch import nn
+
+from cream.checkpoints import TrainedRun, load_trained
+from cream.errors import CreamError
+from cream.export.calibration import calibration_batch, quantize_qdq
+from cream.export.jetson import write_bundle
+from cream.export.onnx_checks import check_trt_ops, ort_parity
+from cream.export.onnx_export import ExportInfo, export_student, resolution_label
+from cream.export.profiles import HardwareConfig, check_profile, check_resolutions
+from cream.io import atomic_write_bytes, atomic_write_json
+from cream.models import Student
+from cream.transfer.teacher_io import file_hash
+
+log = logging.getLogger(__name__)
+
+
+def load_profile(node: Any) -> HardwareConfig:
+    """A typed profile from a config node, a dict or a profile name in conf/hardware/."""
+    from cream.config import CONF_DIR, _typed
+
+    if isinstance(node, str):
+        path = CONF_DIR / "hardware" / f"{node}.yaml"
+        if not path.is_file():
+            valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.yaml")))
+            raise CreamError(f"unknown hardware profile '{node}' (valid: {valid})")
+        node = OmegaConf.load(path)
+    node = OmegaConf.create(node) if isinstance(node, dict) else node
+    return OmegaConf.to_object(_typed(node, HardwareConfig, "hardware"))
+
+
+def find_latest_checkpoint(log_dir: str | Path) -> Path:
+    """The best checkpoint of the newest train.py run under log_dir/train."""
+    found = sorted(
+        Path(log_dir).glob("train/*runs/**/checkpoints/best-*.ckpt"), key=lambda p: p.stat().st_mtime
+    )
+    if not found:
+        raise CreamError(f"no train.py checkpoint under {log_dir}/train; pass ckpt=PATH, or ckpt=null")
+    return found[-1]
+
+
+def resolve_student(ckpt: str | None, log_dir: str | Path) -> tuple[nn.Module, ExportInfo, dict | None]:
+    """(net, info, run dataset config or None) for ckpt = PATH | 'latest' | None (an untrained Student)."""
+    if ckpt is None:
+        return Student().eval(), ExportInfo(regime="untrained"), None
+    path = find_latest_checkpoint(log_dir) if ckpt == "latest" else Path(ckpt)
+    run: TrainedRun = load_trained(path)
+    if run.regime == "teacher" or run.arch.get("arch") != "student":
+        raise CreamError(f"{path} holds a {run.arch.get('arch')} ({run.regime} regime); export a student")
+    data = run.config.get("dataset") or {}
+    info = ExportInfo(
+        regime=run.regime,
+        dataset=data.get("name"),
+        checkpoint=str(path),
+        checkpoint_sha256=file_hash(path),
+        min_depth=data.get("min_depth"),
+        max_depth=data.get("max_depth"),
+    )
+    return run.net, info, data or None
+
+
+def export_all(
+    net: nn.Module,
+    profile: HardwareConfig,
+    out_dir: str | Path,
+    info: ExportInfo,
+    resolutions: list | None = None,
+    opset: int | None = None,
+    dynamo: bool = False,
+    parity_tol: float | None = 1e-4,
+    dataset_cfg: Any = None,
+    calib_images: int = 0,
+    bundle: bool = True,
+) -> dict[str, Any]:
+    """Export every resolution; with int8 in the profile and calib_images > 0 also a calibrated Q/DQ model."""
+    opset = check_profile(profile, opset)
+    sizes = check_resolutions(resolutions if resolutions is not None else profile.resolutions)
+    out = Path(out_dir)
+    info.hardware, info.tensorrt = profile.name, profile.tensorrt
+    models = []
+    for h, w in sizes:
+        label = resolution_label(h, w)
+        onnx_path = out / f"student_{label}.onnx"
+        side = export_student(net, h, w, onnx_path, opset, info, dynamo=dynamo, parity_tol=parity_tol)
+        entry: dict[str, Any] = {"label": label, "onnx": onnx_path.name, "qdq": None, "sidecar": side}
+        if "int8" in profile.precisions and calib_images > 0 and dataset_cfg is not None:
+            entry.update(_int8(onnx_path, dataset_cfg, calib_images, h, w, info.tensorrt))
+        models.append(entry)
+        log.info(
+            "exported %s (opset %d, ORT parity %s m)", onnx_path, opset, side.get("ort_parity_max_abs_diff_m")
+        )
+    summary = {"profile": profile.name, "opset": opset, "out_dir": str(out), "models": models}
+    if bundle and profile.kind in ("jetson", "gpu"):
+        write_bundle(out, profile, [{k: m[k] for k in ("label", "onnx", "qdq")} for m in models])
+        summary["bundle"] = str(out / "run.sh")
+    atomic_write_json(out / "export.json", summary)
+    return summary
+
+
+def _int8(onnx_path: Path, dataset_cfg: Any, n: int, h: int, w: int, tensorrt: str | None) -> dict[str, Any]:
+    """Calibration batch from the training split (.npy in the bundle) and the Q/DQ model calibrated on it."""
+    calib = calibration_batch(dataset_cfg, n, h, w, split="train")
+    npy = onnx_path.parent / f"calib_{onnx_path.stem.removeprefix('student_')}.npy"
+    buf = _npy_bytes(calib)
+    atomic_write_bytes(npy, buf)
+    qdq = onnx_path.with_name(f"{onnx_path.stem}_int8qdq.onnx")
+    quantize_qdq(onnx_path, calib, qdq)
+    model = onnx.load(qdq)
+    check_trt_ops(model, tensorrt, qdq.name)
+    fp32 = onnx_path.read_bytes()
+    diff = ort_parity(model.SerializeToString(), calib[:1], _run(fp32, calib[:1]))
+    return {
+        "qdq": qdq.name,
+        "calibration": {
+            "file": npy.name,
+            "images": len(calib),
+            "split": "train",
+            "int8_vs_fp32_max_abs_diff_m": diff,
+        },
+    }
+
+
+def _run(model_bytes: bytes, image: np.ndarray) -> np.ndarray:
+    from cream.export.onnx_checks import ort_session
+
+    sess = ort_session(model_bytes)
+    return sess.run(None, {sess.get_inputs()[0].name: image})[0]
+
+
+def _npy_bytes(array: np.ndarray) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()

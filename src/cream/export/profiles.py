@@ -1,0 +1,112 @@
+"""Hardware profiles (config group `hardware`) and what each TensorRT version can read from an ONNX file."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from cream.errors import CreamError
+
+KINDS = ("jetson", "gpu", "cpu")
+PRECISIONS = ("fp32", "fp16", "bf16", "int8")
+PAPER_RESOLUTIONS = [[480, 640], [240, 320], [192, 640], [96, 320]]  # Table V, as [H, W]
+
+
+@dataclass
+class HardwareConfig:
+    name: str = "x86_cpu"
+    kind: str = "cpu"  # one of KINDS
+    description: str = ""
+    jetpack: str | None = None  # JetPack release the profile assumes (Jetsons)
+    l4t: str | None = None  # L4T release of that JetPack
+    tensorrt: str | None = None  # TensorRT version the ONNX must be readable by (None: no TensorRT)
+    opset: int = 17  # ONNX opset of the export
+    precisions: list[str] = field(default_factory=lambda: ["fp32"])
+    dla_cores: int = 0  # DLA engines on the module (0: none)
+    nvpmodel_mode: int | None = None  # `nvpmodel -m` id to time in (read ids off /etc/nvpmodel.conf)
+    nvpmodel_name: str | None = None  # the mode's name in /etc/nvpmodel.conf, checked by the bundle
+    resolutions: list[list[int]] = field(default_factory=lambda: [list(r) for r in PAPER_RESOLUTIONS])
+    warmup_ms: int = 2000  # trtexec --warmUp
+    timed_runs: int = 50  # trtexec --iterations / bench.py timed runs (the paper: 50)
+    workspace_mib: int = 1024  # trtexec --memPoolSize=workspace:<MiB>
+
+
+# Highest opset each TensorRT major.minor's ONNX parser reads (onnx-tensorrt operator matrix).
+TRT_MAX_OPSET: dict[tuple[int, int], int] = {
+    (7, 1): 11,
+    (8, 0): 13,
+    (8, 2): 13,
+    (8, 4): 17,
+    (8, 5): 17,
+    (8, 6): 17,
+    (10, 0): 20,
+}
+TRT_MIN_OPSET = {8: 7, 10: 9}
+
+# Ops the student (and similar CNNs) may use that every TensorRT >= 8.2 parses; Q/DQ for explicit int8.
+TRT_OPS: frozenset[str] = frozenset(
+    "Abs Add ArgMax ArgMin AveragePool BatchNormalization Cast Ceil Clip Concat Constant ConstantOfShape "
+    "Conv ConvTranspose DequantizeLinear Div Elu Equal Erf Exp Expand Flatten Floor Gather Gemm "
+    "GlobalAveragePool GlobalMaxPool Greater HardSigmoid Identity InstanceNormalization LeakyRelu Less "
+    "Log LRN MatMul Max MaxPool Min Mul Neg Not Pad PRelu Pow QuantizeLinear Reciprocal ReduceMax "
+    "ReduceMean ReduceMin ReduceSum Relu Reshape Resize Selu Shape Sigmoid Sign Slice Softmax Softplus "
+    "Split Sqrt Squeeze Sub Sum Tanh Tile TopK Transpose Unsqueeze Upsample Where".split()
+)
+TRT_REJECTED: frozenset[str] = frozenset(
+    "Col2Im Unique ConcatFromSequence SplitToSequence Det MatMulInteger Bernoulli BitShift".split()
+)
+AXES_AS_INITIALIZER = {"Pad": 3, "Slice": 3, "Squeeze": 1, "ReduceMean": 1}  # op: index of its axes input
+
+
+def parse_version(text: str | None) -> tuple[int, int] | None:
+    if not text:
+        return None
+    try:
+        parts = [int(p) for p in str(text).split(".")[:2]]
+    except ValueError:
+        raise CreamError(f"hardware.tensorrt must look like 8.2 or 10.3, got {text!r}") from None
+    return (parts[0], parts[1] if len(parts) > 1 else 0)
+
+
+def trt_opset_range(tensorrt: str) -> tuple[int, int]:
+    """(min, max) opset that this TensorRT version's ONNX parser reads."""
+    major, minor = parse_version(tensorrt)  # type: ignore[misc]
+    known = [v for v in TRT_MAX_OPSET if v <= (major, minor)]
+    if not known:
+        raise CreamError(f"TensorRT {tensorrt} is older than any cream knows (oldest: 7.1)")
+    return TRT_MIN_OPSET.get(major, 7), TRT_MAX_OPSET[max(known)]
+
+
+def check_profile(profile: Any, opset: int | None = None) -> int:
+    """Validate a hardware profile; returns the opset to export at (`opset` overrides the profile's)."""
+    opset = int(opset if opset is not None else profile.opset)
+    if profile.kind not in KINDS:
+        raise CreamError(f"hardware.kind must be one of {', '.join(KINDS)}, got {profile.kind!r}")
+    bad = [p for p in profile.precisions if p not in PRECISIONS]
+    if bad:
+        raise CreamError(f"hardware.precisions: unknown {bad} (valid: {', '.join(PRECISIONS)})")
+    if profile.tensorrt:
+        lo, hi = trt_opset_range(profile.tensorrt)
+        if not lo <= opset <= hi:
+            raise CreamError(
+                f"opset {opset} cannot be read by TensorRT {profile.tensorrt} of hardware profile "
+                f"'{profile.name}' (it reads opsets {lo}..{hi}); set hardware.opset={min(hi, 17)}"
+            )
+    check_resolutions(profile.resolutions)
+    return opset
+
+
+def check_resolutions(resolutions: Sequence[Sequence[int]]) -> list[tuple[int, int]]:
+    """[[H, W], ...] -> [(H, W), ...]; H and W must be positive multiples of 8 (three 2x downsamplings)."""
+    out = []
+    for res in resolutions:
+        if len(res) != 2:
+            raise CreamError(f"a resolution is [height, width], got {list(res)}")
+        h, w = int(res[0]), int(res[1])
+        if h <= 0 or w <= 0 or h % 8 or w % 8:
+            raise CreamError(
+                f"resolution {h}x{w} (HxW) is not divisible by 8; use e.g. {h // 8 * 8}x{w // 8 * 8}"
+            )
+        out.append((h, w))
+    return out

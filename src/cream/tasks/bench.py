@@ -1,0 +1,231 @@
+"""The bench task: Table V on this machine for every available backend, with roofline and accuracy deltas."""
+
+from __future__ import annotations
+
+import logging
+import os
+import platform
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from cream.config import to_dict
+from cream.data import build_datamodule
+from cream.errors import CreamError
+from cream.export.backends import BACKENDS, Backend, make_backend
+from cream.export.calibration import calibration_batch
+from cream.export.onnx_export import export_student, resolution_label
+from cream.export.pipeline import load_profile, resolve_student
+from cream.export.profiles import check_resolutions
+from cream.export.timing import fps_stats, matmul_roofline, time_runs
+from cream.io import atomic_write_bytes, atomic_write_json
+from cream.metrics import DepthMetrics
+from cream.models.stats import count_macs
+
+log = logging.getLogger(__name__)
+
+
+def _machine() -> dict[str, Any]:
+    cpu = platform.processor() or platform.machine()
+    if os.path.exists("/proc/cpuinfo"):
+        names = [ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
+        flags = next((ln for ln in open("/proc/cpuinfo") if ln.startswith("flags")), "")
+        isa = [f for f in ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_int8") if f" {f}" in flags]
+    else:
+        isa = []
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "isa": isa,
+        "gpu": gpu,
+        "torch_threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+    }
+
+
+class Bench:
+    """Everything one `python bench.py` measures, backend by backend and resolution by resolution."""
+
+    def __init__(self, cfg: DictConfig) -> None:
+        self.cfg = cfg
+        for name in cfg.backends:
+            if name not in BACKENDS:
+                raise CreamError(f"unknown backend '{name}' in backends (valid: {', '.join(BACKENDS)})")
+        self.out = Path(cfg.out_dir or cfg.paths.output_dir)
+        self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
+        self.dataset = run_ds or to_dict(cfg.dataset)
+        self.need_calib = "openvino_int8" in cfg.backends
+
+    def _onnx(self, h: int, w: int) -> Path:
+        path = self.out / "onnx" / f"student_{resolution_label(h, w)}.onnx"
+        if not path.is_file():  # exported once per resolution (timing and accuracy may share one)
+            export_student(self.net, h, w, path, int(self.cfg.opset), self.info, parity_tol=1e-4)
+        return path
+
+    def backends(self, h: int, w: int) -> list[Backend]:
+        calib = None
+        if self.need_calib and int(self.cfg.calib_images) > 0:
+            calib = calibration_batch(self.dataset, int(self.cfg.calib_images), h, w, split="train")
+        onnx_path = self._onnx(h, w)
+        threads = int(self.cfg.threads)
+        return [make_backend(name, self.net, onnx_path, threads, calib) for name in self.cfg.backends]
+
+    def timings(self, roofline: dict) -> list[dict[str, Any]]:
+        rows = []
+        sizes = check_resolutions(
+            to_dict(self.cfg.resolutions) or load_profile(self.cfg.hardware).resolutions
+        )
+        for h, w in sizes:
+            gmacs = count_macs(self.net, h, w) / 1e9
+            x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
+            for be in self.backends(h, w):
+                row: dict[str, Any] = {
+                    "resolution": resolution_label(h, w),
+                    "pixels": h * w,
+                    "backend": be.name,
+                    "precision": be.precision,
+                    "note": be.note,
+                }
+                if be.run is not None:
+                    ms = time_runs(be.run, x, int(self.cfg.warmup), int(self.cfg.runs))
+                    fps = fps_stats(ms)
+                    gflops = 2 * gmacs / (fps["mean_ms"] / 1000.0)
+                    peak = roofline.get(be.precision, {}).get("gflops")
+                    row.update(
+                        fps=fps,
+                        runs=len(ms),
+                        gmacs=gmacs,
+                        gflops=gflops,
+                        roofline_fraction=gflops / peak if peak else None,
+                        mpix_per_s=fps["mean"] * h * w / 1e6,
+                    )
+                    log.info("%s %s: %.1f fps", row["resolution"], be.name, fps["mean"])
+                rows.append(row)
+        return rows
+
+    def accuracy(self) -> dict[str, Any]:
+        """delta1 and rmse of every backend on the test split, at the dataset's resolution."""
+        dm = build_datamodule(OmegaConf.create(self.dataset))
+        dm.prepare_data()
+        dm.setup()
+        ds = dm.datasets["test"]
+        n = len(ds) if self.cfg.accuracy_images is None else min(len(ds), int(self.cfg.accuracy_images))
+        samples = [ds[i] for i in range(n)]
+        h, w = samples[0]["image"].shape[-2:]
+        result: dict[str, Any] = {
+            "split": "test",
+            "images": n,
+            "resolution": resolution_label(h, w),
+            "backends": {},
+        }
+        for be in self.backends(h, w):
+            if be.run is None:
+                result["backends"][be.name] = {"note": be.note}
+                continue
+            metrics = DepthMetrics(**dm.metric_kwargs)
+            for s in samples:
+                pred = torch.from_numpy(be.run(s["image"][None].numpy().astype(np.float32))).float()
+                metrics.update(pred, s["depth"][None], s["valid"][None])
+            scores = {k: float(v) for k, v in metrics.compute().items()}
+            result["backends"][be.name] = {"delta1": scores["delta1"], "rmse": scores["rmse"]}
+        ref = result["backends"].get("torch_fp32", {})
+        for entry in result["backends"].values():
+            if "delta1" in entry and "delta1" in ref:
+                entry["delta1_change_pp"] = 100.0 * (entry["delta1"] - ref["delta1"])
+                entry["rmse_change_m"] = entry["rmse"] - ref["rmse"]
+        return result
+
+
+def to_markdown(report: dict[str, Any]) -> str:
+    m, acc = report["machine"], report.get("accuracy") or {"backends": {}}
+    roof = ", ".join(f"{k} {v['gflops']:.0f}" for k, v in report["roofline"].items())
+    lines = [
+        f"# Table V on {m['cpu']} ({m['cores']} cores, {' '.join(m['isa'])}; GPU: {m['gpu'] or 'none'})",
+        "",
+        f"student {report['student']}; batch 1; {report['runs']} timed runs after {report['warmup']} "
+        "warm-up; "
+        f"matmul roofline GFLOP/s: {roof}",
+    ]
+    if acc.get("images"):
+        lines.append(
+            f"accuracy: {acc['images']} {acc['split']} images at {acc['resolution']}, change vs torch_fp32"
+        )
+    lines += [
+        "",
+        "| resolution | backend | fps mean (min, max) | ms mean | GFLOP/s | % roofline | Mpx/s "
+        "| delta1 change (pp) | rmse change (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in report["rows"]:
+        a = acc["backends"].get(r["backend"], {})
+        d1 = f"{a['delta1_change_pp']:+.2f}" if "delta1_change_pp" in a else "-"
+        dr = f"{a['rmse_change_m']:+.4f}" if "rmse_change_m" in a else "-"
+        if "fps" not in r:
+            lines.append(f"| {r['resolution']} | {r['backend']} | {r['note']} | | | | | | |")
+            continue
+        f, frac = r["fps"], r["roofline_fraction"]
+        lines.append(
+            f"| {r['resolution']} | {r['backend']} | {f['mean']:.1f} ({f['min']:.1f}, {f['max']:.1f}) "
+            f"| {f['mean_ms']:.2f} | {r['gflops']:.0f} | {'-' if frac is None else f'{100 * frac:.1f}'} "
+            f"| {r['mpix_per_s']:.1f} | {d1} | {dr} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def bench(cfg: DictConfig) -> dict[str, Any]:
+    if int(cfg.threads) > 0:
+        torch.set_num_threads(int(cfg.threads))
+    b = Bench(cfg)
+    roofline = matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats))
+    report: dict[str, Any] = {
+        "machine": _machine(),
+        "student": f"{b.info.regime} ({b.info.checkpoint or 'untrained'})",
+        "runs": int(cfg.runs),
+        "warmup": int(cfg.warmup),
+        "roofline": roofline,
+        "rows": b.timings(roofline),
+        "accuracy": b.accuracy() if cfg.accuracy else None,
+    }
+    atomic_write_json(b.out / "bench.json", report)
+    md = to_markdown(report)
+    atomic_write_bytes(b.out / "bench.md", md.encode())
+    if cfg.wandb:
+        _to_wandb(report, b.out, cfg)
+    print(md + f"\nfolder: {b.out} (bench.json, bench.md)", flush=True)
+    return report
+
+
+def _to_wandb(report: dict[str, Any], out: Path, cfg: DictConfig) -> None:
+    import wandb
+
+    run = wandb.init(project="cream", job_type="bench", dir=str(out), mode="offline", config=to_dict(cfg))
+    cols = [
+        "resolution",
+        "backend",
+        "precision",
+        "fps_mean",
+        "fps_min",
+        "fps_max",
+        "gflops",
+        "roofline_fraction",
+    ]
+    table = wandb.Table(columns=cols)
+    for r in report["rows"]:
+        f = r.get("fps", {})
+        table.add_data(
+            r["resolution"],
+            r["backend"],
+            r["precision"],
+            f.get("mean"),
+            f.get("min"),
+            f.get("max"),
+            r.get("gflops"),
+            r.get("roofline_fraction"),
+        )
+    run.log({"bench/table_v": table})
+    run.finish()

@@ -1,0 +1,336 @@
+"""The evaluation task: score a train.py checkpoint on a split, state its protocol, draw its figures.
+
+`python eval.py ckpt=PATH [dataset=NAME] [dataset.KEY=VALUE ...]`. The dataset rule: without `dataset=`, the
+checkpoint's own dataset settings are used, with the `dataset.*` keys given on the command line applied on
+top; with `dataset=NAME`, conf/dataset/NAME.yaml plus those keys is used instead.
+"""
+
+from __future__ import annotations
+
+import functools
+import io
+import logging
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+from cream.checkpoints import TrainedRun, load_trained
+from cream.config import to_dict, validate
+from cream.data import build_datamodule
+from cream.data.base import SPLITS
+from cream.errors import CreamError
+from cream.figures import diagnose, qualitative
+from cream.io import atomic_write_bytes, atomic_write_json, safe_load
+from cream.metrics import DepthMetrics, format_metrics
+from cream.tasks.report import LABELS, Run, markdown_table, wandb_log
+from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
+from cream.transfer.teacher_io import file_hash, load_teacher
+
+log = logging.getLogger(__name__)
+GT_SOURCE_KEYS = ("gt", "gt_source", "depth_source")  # how a dataset config may name its ground truth
+PRECISIONS = ("auto", "bf16", "fp32")
+
+
+# ----- before the task: the output folder's name and whether it can be written ----------------------------
+@functools.lru_cache(maxsize=8)
+def _header(path: str) -> dict[str, Any]:
+    """The checkpoint's small entries (mmap: the weights are not read); {} if it cannot be read."""
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    except Exception:  # the task reports the real problem in one line; a folder name needs no error
+        return {}
+    return (
+        {"format": obj.get("format"), **(obj.get("hyper_parameters") or {})} if isinstance(obj, dict) else {}
+    )
+
+
+def eval_label(ckpt: Any, overrides: Any) -> str:
+    """`<regime>_<dataset>` for the folder name: the checkpoint's regime, the dataset per the rule."""
+    head = _header(str(ckpt))
+    group, _ = dataset_overrides([str(o) for o in (overrides or [])])
+    dataset = group or (head.get("config") or {}).get("dataset", {}).get("name", "unknown")
+    return f"{head.get('regime', 'unknown')}_{dataset}"
+
+
+OmegaConf.register_new_resolver("cream_eval_label", eval_label, replace=True)
+
+
+class CheckWritable(Callback):
+    """Hydra callback: stop with one line if the run folder cannot be written, before Hydra makes it."""
+
+    def _check(self, config: DictConfig, key: str) -> None:
+        HydraConfig.instance().set_config(config)  # so ${hydra:...} in the folder name resolves
+        folder = Path(str(OmegaConf.select(config, key)))
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=folder):
+                pass
+        except OSError as err:
+            print(
+                f"error: output folder {folder} is not writable ({err.strerror or err}); "
+                "set paths.log_dir=<a writable folder> (or hydra.run.dir=...)",
+                file=sys.stderr,
+                flush=True,
+            )
+            sys.exit(2)
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._check(config, "hydra.run.dir")
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._check(config, "hydra.sweep.dir")
+
+
+# ----- the dataset rule ----------------------------------------------------------------------------------
+def dataset_overrides(overrides: list[str]) -> tuple[str | None, list]:
+    """(the `dataset=` group chosen or None, the parsed `dataset.*` key overrides) from the command line."""
+    group, keys = None, []
+    for ov in OverridesParser.create().parse_overrides(overrides):
+        if ov.key_or_group == "dataset" and not ov.is_delete():
+            group = str(ov.value())
+        elif ov.key_or_group.startswith("dataset."):
+            keys.append(ov)
+    return group, keys
+
+
+def resolve_dataset(cfg: DictConfig, run: TrainedRun, overrides: list[str]) -> DictConfig:
+    """The dataset config this evaluation uses (see the module docstring), validated by its schema."""
+    group, keys = dataset_overrides(overrides)
+    if group is not None:  # the composed group already holds the user's keys
+        dataset = OmegaConf.create(to_dict(cfg.dataset))
+    else:
+        dataset = OmegaConf.create(run.config["dataset"])
+        for ov in keys:
+            sub = ov.key_or_group.removeprefix("dataset.")
+            if ov.is_delete():
+                parent, _, leaf = sub.rpartition(".")
+                node = OmegaConf.select(dataset, parent) if parent else dataset
+                if node is not None and leaf in node:
+                    del node[leaf]
+            else:  # the same merge Hydra applies to a composed config
+                OmegaConf.update(dataset, sub, ov.value(), merge=True, force_add=True)
+    return validate(OmegaConf.create({"regime": run.config["regime"], "dataset": dataset})).dataset
+
+
+def _task_overrides(overrides: list[str] | None) -> list[str]:
+    if overrides is not None:
+        return list(overrides)
+    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+
+
+# ----- loading -------------------------------------------------------------------------------------------
+def load_checkpoint(path: str | Path) -> TrainedRun:
+    """load_trained, with the fix named when a published teacher file is passed instead."""
+    if _header(str(path)).get("format") == TEACHER_FORMAT:
+        raise CreamError(
+            f"ckpt {path} is a published teacher file ({TEACHER_FORMAT}), not a train.py checkpoint: pass "
+            "the teacher run's checkpoints/best-*.ckpt, or use the file as diagnostics.teacher"
+        )
+    return load_trained(path)
+
+
+def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
+    """A published teacher file or a train.py checkpoint; `auto` = the teacher the student learnt from."""
+    if spec == "auto":
+        spec = (
+            (run.config.get("teacher") or {}).get("checkpoint") if run.regime in ("t", "tr", "t_tr") else None
+        )
+        if not spec:
+            raise CreamError(
+                f"diagnostics.teacher=auto: the {run.regime} checkpoint {run.path} learnt from no teacher; "
+                "pass diagnostics.teacher=<teacher .pt or train.py checkpoint>"
+            )
+    if safe_load(spec, what="teacher checkpoint").get("format") == TEACHER_FORMAT:
+        return load_teacher(spec), str(spec)
+    return load_trained(spec).net, str(spec)
+
+
+def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
+    """The DataModule and the loader of one split; only that split is built (a test set may stand alone)."""
+    if split not in SPLITS:
+        raise CreamError(f"unknown split '{split}' (valid: {', '.join(SPLITS)})")
+    if batch_size is not None:
+        dataset_cfg = OmegaConf.merge(dataset_cfg, {"eval_batch_size": int(batch_size)})
+    dm = build_datamodule(dataset_cfg)
+    try:
+        dm.datasets[split] = dm.make_dataset(split)
+    except (KeyError, ValueError, FileNotFoundError, IndexError) as err:
+        raise CreamError(
+            f"dataset '{dataset_cfg.name}' has no {split} split ({err}); check dataset.root or pass split=val"
+        ) from None
+    if len(dm.datasets[split]) == 0:
+        raise CreamError(
+            f"dataset '{dataset_cfg.name}' has no {split} split (0 images under {dataset_cfg.root}); "
+            "check dataset.root and its split files, or pass split=val"
+        )
+    return dm, getattr(dm, f"{split}_dataloader")()
+
+
+# ----- inference -----------------------------------------------------------------------------------------
+def resolve_device(name: str) -> torch.device:
+    return torch.device(
+        "cuda" if name == "auto" and torch.cuda.is_available() else "cpu" if name == "auto" else name
+    )
+
+
+def resolve_precision(name: str, device: torch.device) -> str:
+    """auto: bf16 where the hardware has it (AVX512-BF16/AMX CPUs, Ampere+ GPUs), else fp32."""
+    if name not in PRECISIONS:
+        raise CreamError(f"unknown precision '{name}' (valid: {', '.join(PRECISIONS)})")
+    if name != "auto":
+        return name
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    return "bf16" if torch.ops.mkldnn._is_mkldnn_bf16_supported() else "fp32"
+
+
+class Predictor:
+    """A network ready for scoring: device, memory layout, precision and optional flip TTA in one call.
+
+    Under bf16 only the body runs in bf16; the 64->1 solver runs in fp32 on the fp32-cast features, so the
+    linear depth output keeps its full precision (bf16 would round 5 m to steps of 2 cm).
+    """
+
+    def __init__(self, net: nn.Module, device: torch.device, precision: str, channels_last: bool, flip: bool):
+        self.net = net.eval().to(device)
+        self.device, self.precision, self.channels_last, self.flip = device, precision, channels_last, flip
+        if channels_last:
+            self.net.to(memory_format=torch.channels_last)
+
+    def _input(self, image: torch.Tensor) -> torch.Tensor:
+        x = image.to(self.device, non_blocking=True)
+        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
+
+    def features(self, image: torch.Tensor) -> torch.Tensor:
+        """The penultimate tensor (B,64,H,W) as float32 (no flip TTA: it is a per-view quantity)."""
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
+            return self.net.features(self._input(image)).float()
+
+    def __call__(self, image: torch.Tensor) -> torch.Tensor:
+        """Depth (B,1,H,W) float32 metres; with flip TTA the mean of the image's and its mirror's."""
+        if self.flip:
+            image = torch.cat([image, image.flip(-1)])
+        depth = self.net.solver(self.features(image))
+        if self.flip:
+            direct, mirrored = depth.chunk(2)
+            depth = (direct + mirrored.flip(-1)) / 2
+        return depth
+
+
+def gt_pairs(pred: torch.Tensor, gts, valids) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+    """(pred, gt, valid) groups of one size: the batch itself, or one per image when GT sizes vary."""
+    if torch.is_tensor(gts):
+        return [(pred, gts, valids)]
+    return [(p, g[None], v[None]) for p, g, v in zip(pred.split(1), gts, valids, strict=True)]
+
+
+def score(predict: Predictor, loader, metrics: DepthMetrics, keep: bool = False) -> dict[str, Any]:
+    """Stream a loader through the network and the metrics; optionally keep the raw predictions."""
+    preds, indices, n = [], [], 0
+    started = time.perf_counter()
+    with torch.inference_mode():
+        for batch in loader:
+            pred = predict(batch["image"])
+            for p, g, v in gt_pairs(pred, batch["depth"], batch["valid"]):
+                metrics.update(p, g.to(p.device), v.to(p.device))
+            if keep:
+                preds.append(pred[:, 0].cpu().numpy())
+                index = batch.get("index")
+                indices.extend(index.tolist() if torch.is_tensor(index) else range(n, n + len(pred)))
+            n += len(pred)
+    seconds = time.perf_counter() - started
+    out = {"metrics": {k: float(v) for k, v in metrics.compute().items()}, "images": n, "seconds": seconds}
+    if keep:
+        out["pred"], out["index"] = np.concatenate(preds), np.asarray(indices)
+    return out
+
+
+# ----- the task ------------------------------------------------------------------------------------------
+def protocol(dataset: DictConfig, metric_kwargs: dict, split: str, images: int, cfg: DictConfig, avg: str):
+    """Everything besides the weights that decides the numbers: two runs compare only if these agree."""
+    gt_source = next((dataset.get(k) for k in GT_SOURCE_KEYS if dataset.get(k) is not None), None)
+    crop = metric_kwargs["crop"]
+    return {
+        "dataset": dataset.name,
+        "split": split,
+        "images": images,
+        **metric_kwargs,
+        "crop": list(crop) if crop is not None else None,
+        "gt_source": gt_source,
+        "averaging": avg,
+        "median_scaling": False,
+        "flip_tta": bool(cfg.flip_tta),
+        "input_size": [int(dataset.height), int(dataset.width)],
+    }
+
+
+def _npz(**arrays: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Score `cfg.ckpt`; writes metrics.json, metrics.md and the figures into cfg.paths.output_dir.
+
+    `overrides` are the command-line overrides for the dataset rule (default: Hydra's, when run by eval.py).
+    """
+    out = Path(cfg.paths.output_dir)
+    run = load_checkpoint(cfg.ckpt)
+    dataset = resolve_dataset(cfg, run, _task_overrides(overrides))
+    teacher = load_any_teacher(str(cfg.diagnostics.teacher), run) if cfg.diagnostics.teacher else None
+    averaging = cfg.metrics_averaging or run.config.get("metrics_averaging", "image")
+    device = resolve_device(cfg.device)
+    precision = resolve_precision(cfg.precision, device)
+    predict = Predictor(run.net, device, precision, bool(cfg.channels_last), bool(cfg.flip_tta))
+    dm, loader = split_loader(dataset, cfg.split, cfg.batch_size)
+    metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging).to(device)
+    log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, cfg.split, precision)
+    scored = score(predict, loader, metrics, keep=bool(cfg.save_predictions))
+    result: dict[str, Any] = {
+        **scored["metrics"],
+        "regime": run.regime,
+        "dataset": dataset.name,
+        "protocol": protocol(dataset, dm.metric_kwargs, cfg.split, scored["images"], cfg, averaging),
+        "checkpoint": {"path": str(run.path), "sha256": file_hash(run.path), "arch": run.arch},
+        "precision": precision,
+        "device": str(device),
+        "seconds": round(scored["seconds"], 3),
+        "images_per_s": round(scored["images"] / max(scored["seconds"], 1e-9), 2),
+        "dataset_config": to_dict(dataset),
+    }
+    figures: dict[str, Path] = {}
+    if cfg.save_predictions:
+        atomic_write_bytes(out / "predictions.npz", _npz(pred=scored["pred"], index=scored["index"]))
+        result["predictions"] = str(out / "predictions.npz")
+    split_set = dm.datasets[cfg.split]
+    if cfg.figure.indices:
+        figures["qualitative"] = qualitative(
+            predict, split_set, list(cfg.figure.indices), dm.metric_kwargs, out
+        )
+    if teacher is not None:
+        teacher_predict = Predictor(teacher[0], device, precision, bool(cfg.channels_last), False)
+        diag = diagnose(predict, teacher_predict, split_set, cfg.diagnostics, dm.metric_kwargs, out)
+        result["diagnostics"] = {"teacher": teacher[1], **diag["summary"]}
+        figures.update(diag["figures"])
+    result["figures"] = {k: str(v) for k, v in figures.items()}
+    label = f"{LABELS.get(run.regime, run.regime)} ({run.path.name})"
+    table = markdown_table([Run.from_result(label, result, out)])
+    atomic_write_json(out / "metrics.json", result)
+    atomic_write_bytes(out / "metrics.md", table.encode())
+    if cfg.wandb.enabled:
+        diag = {f"diagnostics/{k}": v for k, v in (result.get("diagnostics") or {}).items()}
+        name = f"eval-{run.regime}-{dataset.name}"
+        wandb_log(cfg.wandb, out, name, "eval", table, figures, {**scored["metrics"], **diag})
+    print(f"\n{table}\n{format_metrics(scored['metrics'])}\nwritten to {out}", flush=True)
+    return result

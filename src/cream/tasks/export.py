@@ -1,0 +1,48 @@
+"""The export task: `python export.py ckpt=PATH|latest|null hardware=tx2` -> ONNX files + timing bundle."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig
+
+from cream.config import to_dict
+from cream.export.pipeline import export_all, load_profile, resolve_student
+
+log = logging.getLogger(__name__)
+
+
+def export(cfg: DictConfig) -> dict[str, Any]:
+    profile = load_profile(cfg.hardware)
+    net, info, run_dataset = resolve_student(cfg.ckpt, cfg.paths.log_dir)
+    dataset = run_dataset or to_dict(cfg.dataset)  # calibrate on the data the student was trained on
+    if info.min_depth is None:
+        info.min_depth, info.max_depth = dataset.get("min_depth"), dataset.get("max_depth")
+    summary = export_all(
+        net,
+        profile,
+        Path(cfg.out_dir or cfg.paths.output_dir),
+        info,
+        resolutions=to_dict(cfg.resolutions),
+        opset=cfg.opset,
+        dynamo=bool(cfg.dynamo),
+        parity_tol=cfg.parity_tol,
+        dataset_cfg=dataset,
+        calib_images=int(cfg.calib_images),
+        bundle=bool(cfg.bundle),
+    )
+    lines = [f"exported {info.regime} student ({info.checkpoint or 'untrained'}) for {profile.name}:"]
+    for m in summary["models"]:
+        side = m["sidecar"]
+        extra = f", int8 Q/DQ {m['qdq']}" if m.get("qdq") else ""
+        lines.append(
+            f"  {m['onnx']}: opset {side['opset']}, "
+            f"ORT parity {side.get('ort_parity_max_abs_diff_m', 'skipped')} m{extra}"
+        )
+    if "bundle" in summary:
+        lines.append(f"timing bundle: copy {summary['out_dir']} to the device and run: bash run.sh")
+    lines.append(f"folder: {summary['out_dir']} (export.json, *.json sidecars)")
+    print("\n".join(lines), flush=True)
+    return summary

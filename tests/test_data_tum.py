@@ -1,0 +1,97 @@
+"""TUM RGB-D: commented text files, greedy pairing, depth / 5000, per-camera K, interpolated poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fixtures_data import TUM_T0, datamodule, make_tum, nyu_depth, tum_pose, tum_sequences
+
+from cream.data.tum import FREIBURG, associate, quat_to_matrix
+from cream.errors import CreamError
+
+SEQ = "rgbd_dataset_freiburg1_xyz"
+
+
+@pytest.fixture(scope="module")
+def tum_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tum")
+    make_tum(root, SEQ)
+    make_tum(root, "rgbd_dataset_freiburg3_long_office_household", frames=3, size=(48, 64))
+    return root
+
+
+def test_greedy_one_to_one_pairing_within_tolerance():
+    rgb = np.array([0.0, 0.030, 0.060, 0.200])
+    depth = np.array([0.004, 0.019, 0.062, 0.300])
+    # 0.019 is within 0.02 of both 0.0 and 0.030; the closer pair (0.030, 0.019) takes it, 0.0 gets 0.004.
+    assert associate(rgb, depth, 0.02) == [(0, 0), (1, 1), (2, 2)]
+    assert associate(rgb, depth, 0.001) == []
+
+
+def test_frames_depth_scale_intrinsics_and_unpaired(tum_root):
+    dm = datamodule("tum", tum_root, *tum_sequences(SEQ))
+    dm.setup()
+    inv = dm.source.inventory("train")
+    assert (
+        len(inv.records) == 4
+        and len(inv.unpaired) == 1
+        and inv.unpaired[0].endswith(f"{TUM_T0 + 2 / 30:.6f}.png")
+    )
+    frame = dm.source.load(inv.records[1])
+    np.testing.assert_allclose(frame.depth, np.round(nyu_depth(1) * 5000) / 5000, atol=1e-6)
+    fx, fy, cx, cy = FREIBURG["freiburg1"]
+    np.testing.assert_allclose(frame.K, [[fx, 0, cx], [0, fy, cy], [0, 0, 1]])
+    k3 = dm.source.camera("rgbd_dataset_freiburg3_long_office_household")
+    assert k3[0, 0] == 535.4 and k3[1, 2] == 247.6
+    over = datamodule("tum", tum_root, *tum_sequences(SEQ), "dataset.intrinsics=[1,2,3,4]")
+    assert over.source.camera(SEQ)[1, 1] == 2.0
+
+
+def test_poses_interpolated_from_groundtruth(tum_root):
+    dm = datamodule("tum", tum_root, *tum_sequences(SEQ))
+    for record in dm.source.inventory("test").records:
+        t, q = tum_pose(record.meta["t"])  # the analytic trajectory the groundtruth was sampled from
+        pose = record.meta["pose"]
+        np.testing.assert_allclose(pose[:3, 3], t, atol=2e-4)
+        np.testing.assert_allclose(pose[:3, :3], quat_to_matrix(q), atol=2e-4)
+    dm.setup()
+    sample = dm.datasets["test"][0]
+    assert sample["pose"].shape == (4, 4) and sample["image"].shape == (3, 240, 320)
+
+
+def test_frames_outside_the_groundtruth_get_nan_poses(tum_root, tmp_path):
+    seq = make_tum(tmp_path, SEQ, frames=3, size=(24, 32))
+    gt = (seq / "groundtruth.txt").read_text().splitlines()
+    (seq / "groundtruth.txt").write_text("\n".join(gt[:3] + gt[-2:]) + "\n")  # a long gap
+    dm = datamodule("tum", tmp_path, *tum_sequences(SEQ))
+    assert all(np.isnan(r.meta["pose"]).all() for r in dm.source.inventory("train").records)
+
+
+@pytest.mark.parametrize("problem", ["duplicate", "unsorted", "fields"])
+def test_bad_timestamps_name_file_and_line(tmp_path, problem):
+    seq = make_tum(tmp_path, SEQ, frames=3, size=(24, 32))
+    lines = (seq / "rgb.txt").read_text().splitlines()  # 3 comment lines, then the frames
+    if problem == "duplicate":
+        lines[4] = lines[3]
+    elif problem == "unsorted":
+        lines[3], lines[4] = lines[4], lines[3]
+    else:
+        lines[4] += " extra"
+    (seq / "rgb.txt").write_text("\n".join(lines) + "\n")
+    needle = {
+        "duplicate": ":5: duplicate timestamp",
+        "unsorted": ":5: unsorted timestamp",
+        "fields": ":5: 3 fields",
+    }
+    with pytest.raises(CreamError, match=f"rgb.txt{needle[problem]}"):
+        datamodule("tum", tmp_path, *tum_sequences(SEQ)).setup()
+
+
+def test_unknown_camera_and_missing_sequence(tmp_path):
+    make_tum(tmp_path, "my_sequence", frames=2, size=(24, 32))
+    with pytest.raises(
+        CreamError, match="cannot tell the camera of TUM sequence 'my_sequence'.*dataset.intrinsics"
+    ):
+        datamodule("tum", tmp_path, *tum_sequences("my_sequence")).setup()
+    with pytest.raises(CreamError, match=f"TUM sequence folder not found: {tmp_path}/absent"):
+        datamodule("tum", tmp_path, *tum_sequences("absent")).setup()

@@ -1,0 +1,135 @@
+"""Training survives being killed: SIGKILL mid-epoch and during a save, then `resume=auto`."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from conftest import ROOT, run_cli
+
+EPOCHS, STEPS_PER_EPOCH = 8, 6  # 24 training frames, batch 4
+ARGS = [
+    "debug=fast",
+    f"regime.epochs={EPOCHS}",
+    "checkpoint_every_n_steps=2",
+    "dataset.height=96",
+    "dataset.width=128",
+    "dataset.scenes={train:4,val:1,test:1}",
+    "dataset.batch_size=4",
+    "optim=adam",
+]
+
+
+def start(root: Path, data_dir: Path, args: list[str], wrapper: str | None = None) -> subprocess.Popen:
+    env = {**os.environ, "CREAM_ROOT": str(root), "WANDB_SILENT": "true"}
+    script = [str(ROOT / "train.py")] if wrapper is None else ["-c", wrapper, str(ROOT / "train.py")]
+    cmd = [sys.executable, *script, *args, f"paths.data_dir={data_dir}"]
+    return subprocess.Popen(
+        cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+
+
+def wait_for(predicate, proc: subprocess.Popen, timeout: float = 300) -> None:
+    """Poll until predicate() holds while proc runs; proc is killed if the wait fails."""
+    end = time.time() + timeout
+    try:
+        while time.time() < end:
+            if predicate():
+                return
+            assert proc.poll() is None, f"run ended before it could be killed: {proc.stderr.read()[-2000:]}"
+            time.sleep(0.01)
+        raise AssertionError("timed out waiting for the run")
+    except BaseException:
+        proc.kill()
+        raise
+
+
+def runs(root: Path) -> list[Path]:
+    return sorted((root / "logs/train/runs").iterdir())
+
+
+def step_of(ckpt: Path) -> int:
+    return int(torch.load(ckpt, weights_only=True)["global_step"])
+
+
+def test_sigkill_mid_epoch_then_resume_auto(tmp_path, data_dir):
+    proc = start(tmp_path, data_dir, ARGS)
+    last = lambda: next(iter(tmp_path.glob("logs/train/runs/*/checkpoints/last.ckpt")), None)  # noqa: E731
+    wait_for(lambda: last() is not None and step_of(last()) >= STEPS_PER_EPOCH + 2, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = step_of(last())
+    assert killed_at < EPOCHS * STEPS_PER_EPOCH
+    proc = run_cli(["train.py", *ARGS, "resume=auto"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    first, second = runs(tmp_path)
+    result = json.loads((second / "metrics.json").read_text())
+    assert result["resumed_from"]["checkpoint"].startswith(str(first))
+    assert result["resumed_from"]["global_step"] == killed_at
+    assert result["global_step"] == EPOCHS * STEPS_PER_EPOCH  # the same number of steps as an unbroken run
+    assert [h["epoch"] for h in result["val_history"]] == list(range(EPOCHS))  # every epoch, each once
+    assert json.loads((second / "run.json").read_text())["status"] == "finished"
+    assert json.loads((first / "run.json").read_text())["status"] == "running"  # the killed one
+    assert (first / "checkpoints/last.ckpt").is_file()  # the old checkpoints are kept
+
+
+def test_a_finished_run_is_not_resumed(tmp_path, data_dir):
+    for _ in range(2):
+        assert run_cli(["train.py", "debug=fast", "resume=auto"], tmp_path, data_dir).returncode == 0
+    second = json.loads((runs(tmp_path)[1] / "metrics.json").read_text())
+    assert second["resumed_from"] is None
+
+
+SLOW_SAVE = """
+import os, runpy, sys, time
+import cream.io as io
+calls, replace = [0], os.replace
+def slow(src, dst, *a, **k):
+    if str(dst).endswith(".ckpt"):
+        calls[0] += 1
+        if calls[0] == 3:  # the third checkpoint write: the file is complete in its temporary name
+            open(os.environ["CREAM_FLAG"], "w").close()
+            time.sleep(60)
+    return replace(src, dst, *a, **k)
+io.os.replace = slow
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def test_sigkill_during_a_save_leaves_no_half_checkpoint(tmp_path, data_dir, monkeypatch):
+    flag = tmp_path / "saving"
+    monkeypatch.setenv("CREAM_FLAG", str(flag))
+    proc = start(tmp_path, data_dir, ARGS, wrapper=SLOW_SAVE)
+    wait_for(flag.exists, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    ckpts = list(tmp_path.glob("logs/train/runs/*/checkpoints/*.ckpt"))
+    assert ckpts
+    for ckpt in ckpts:  # every checkpoint under its final name is whole
+        assert "state_dict" in torch.load(ckpt, weights_only=True)
+    proc = run_cli(["train.py", *ARGS, "resume=auto"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (
+        json.loads((runs(tmp_path)[1] / "metrics.json").read_text())["global_step"]
+        == EPOCHS * STEPS_PER_EPOCH
+    )
+
+
+def test_same_seed_same_metrics(tmp_path, data_dir):
+    results = []
+    for i in range(2):
+        (tmp_path / str(i)).mkdir()
+        proc = run_cli(["train.py", "debug=fast", "seed=7"], tmp_path / str(i), data_dir)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    for i in range(2):
+        run = next((tmp_path / str(i) / "logs/train/runs").iterdir())
+        results.append(json.loads((run / "metrics.json").read_text())["test"])
+    assert results[0] == results[1]
