@@ -33,6 +33,3 @@ wandb:
 hydra:
   run: # as conf/hydra/default.yaml, named by the checkpoint's regime and the evaluated dataset
     dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S-%f}_${cream_eval_label:${ckpt},${hydra:overrides.task}}
-  callbacks:
-    writable: # stop with one line if the output folder cannot be written
-      _target_: cream.tasks.evaluate.CheckWritable

@@ -19,6 +19,3 @@ wandb:
 hydra:
   run: # as conf/hydra/default.yaml, without a regime or dataset in the name
     dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S-%f}
-  callbacks:
-    writable: # stop with one line if the output folder cannot be written
-      _target_: cream.tasks.evaluate.CheckWritable

@@ -105,7 +105,7 @@ def test_configs_cannot_build_arbitrary_objects(make_cfg):
     from cream.config import instantiate_group
 
     cfg = make_cfg(["callbacks=minimal"])
-    assert len(instantiate_group(cfg, "callbacks")) == 1
+    assert len(instantiate_group(cfg, "callbacks")) == 2  # best/last and step checkpoints
     with open_dict(cfg):
         cfg.callbacks.evil = {"_target_": "os.system", "command": "echo pwned"}
     with pytest.raises(CreamError, match=r"callbacks.evil: _target_ 'os.system' is not allowed"):

@@ -7,16 +7,13 @@ import json
 from pathlib import Path
 
 import pytest
-from fixtures_data import KITTI_SPLITS, make_folder, make_kitti, make_nyu_labelled, make_tum, tum_sequences
-from omegaconf import open_dict
 
 from conftest import compose_cfg, run_cli
 from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.tasks.check_data import check_data
 from cream.tasks.train import train
-
-SYNTHETIC_ONLY = ("frames_per_scene", "scenes")  # set by debug=fast; not keys of the real datasets
+from fixtures_data import KITTI_SPLITS, make_folder, make_kitti, make_nyu_labelled, make_tum, tum_sequences
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +35,6 @@ ARGS = {
     "kitti": [
         *KITTI_SPLITS,
         "dataset.splits.test=splits/tiny/mixed.txt",
-        # 1 until evaluation.constant_baseline accepts ragged (list) ground truth; the regimes already do
-        "dataset.eval_batch_size=1",
         "dataset.height=32",
         "dataset.width=96",
     ],
@@ -49,7 +44,7 @@ ARGS = {
 
 
 def fast_cfg(name: str, trees: Path, out: Path, *extra: str):
-    cfg = compose_cfg(
+    return compose_cfg(
         [
             "debug=fast",
             f"dataset={name}",
@@ -63,10 +58,6 @@ def fast_cfg(name: str, trees: Path, out: Path, *extra: str):
         out,
         out / "data",
     )
-    with open_dict(cfg):
-        for key in SYNTHETIC_ONLY:
-            cfg.dataset.pop(key, None)
-    return cfg
 
 
 @pytest.mark.parametrize("name", ["nyu", "kitti", "tum", "folder"])
@@ -76,6 +67,7 @@ def test_train_runs_end_to_end(name, trees, tmp_path):
     assert written["dataset"] == name and set(written["test"]) == set(METRIC_KEYS)
     assert written["protocol"]["max_depth"] == {"kitti": 50.0}.get(name, 10.0)
     assert result["test"]["abs_rel"] >= 0
+    assert written["protocol"].get("gt") or name == "folder"  # the ground truth source is named
 
 
 def test_check_command_reports_previews_and_dumps(trees, tmp_path):

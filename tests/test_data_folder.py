@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fixtures_data import datamodule, make_folder, nyu_depth, rgb_image, write_png
 
 from cream.errors import CreamError
+from fixtures_data import datamodule, make_folder, nyu_depth, rgb_image, write_png
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from cream.data.base import collate
+from cream.data.kitti import project_velodyne, read_calib, velo_projection
+from cream.errors import CreamError
 from fixtures_data import (
     KITTI_CX,
     KITTI_CY,
@@ -14,10 +18,6 @@ from fixtures_data import (
     make_kitti,
     write_kitti_calib,
 )
-
-from cream.data.base import collate
-from cream.data.kitti import project_velodyne, read_calib, velo_projection
-from cream.errors import CreamError
 
 DATE = "2011_09_26"
 DRIVE = f"{DATE}/{DATE}_drive_0001_sync"

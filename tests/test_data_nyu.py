@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 import scipy.io
 import torch
+
+from cream.data.nyu import NyuSource
+from cream.errors import CreamError
 from fixtures_data import (
     NYU_H,
     NYU_W,
@@ -19,9 +22,6 @@ from fixtures_data import (
     rgb_image,
     write_png,
 )
-
-from cream.data.nyu import NyuSource
-from cream.errors import CreamError
 
 
 @pytest.fixture(scope="module")

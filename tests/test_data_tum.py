@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fixtures_data import TUM_T0, datamodule, make_tum, nyu_depth, tum_pose, tum_sequences
 
 from cream.data.tum import FREIBURG, associate, quat_to_matrix
 from cream.errors import CreamError
+from fixtures_data import TUM_T0, datamodule, make_tum, nyu_depth, tum_pose, tum_sequences
 
 SEQ = "rgbd_dataset_freiburg1_xyz"
 

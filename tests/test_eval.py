@@ -29,11 +29,20 @@ def _train(root: Path, data_dir: Path, regime: str) -> Path:
     return root / f"run_{regime}"
 
 
+_TRAINED: dict[Path, dict[str, Path]] = {}  # per session data folder: test_report.py imports `runs` too
+
+
 @pytest.fixture(scope="session")
 def runs(tmp_path_factory, data_dir) -> dict[str, Path]:
-    """A tiny teacher and a tiny R student (shared with test_report.py)."""
-    root = tmp_path_factory.mktemp("eval_runs")
-    return {"root": root, "teacher": _train(root, data_dir, "teacher"), "r": _train(root, data_dir, "r")}
+    """A tiny teacher and a tiny R student, trained once per session (shared with test_report.py)."""
+    if data_dir not in _TRAINED:
+        root = tmp_path_factory.mktemp("eval_runs")
+        _TRAINED[data_dir] = {
+            "root": root,
+            "teacher": _train(root, data_dir, "teacher"),
+            "r": _train(root, data_dir, "r"),
+        }
+    return _TRAINED[data_dir]
 
 
 def ckpt_of(run: Path) -> Path:

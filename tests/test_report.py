@@ -10,12 +10,12 @@ from pathlib import Path
 import cv2
 import pytest
 from omegaconf import open_dict
-from test_eval import runs  # noqa: F401  (the session's two tiny trained runs)
 
 from conftest import compose_cfg, run_cli
 from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.tasks.report import report
+from test_eval import runs  # noqa: F401  (the session's two tiny trained runs)
 
 
 def run_report(root: Path, data_dir: Path, out: str, *overrides: str) -> dict:

@@ -8,3 +8,6 @@ job:
 job_logging:
   root:
     level: INFO
+callbacks:
+  writable: # stop with one line if the run folder cannot be written
+    _target_: cream.cli.CheckWritable

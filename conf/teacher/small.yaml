@@ -5,3 +5,4 @@ layers: [1, 1, 1, 1] # bottleneck blocks per ResNet stage
 width: 16 # base channels (64 in ResNet-50)
 encoder_weights: null # optional local torchvision-format ResNet state_dict (.pth), never downloaded
 checkpoint: ${paths.teacher_dir}/${dataset.name}/${.name}.pt # written by regime=teacher, read by t/tr/t_tr
+wait_min: 0 # minutes a student waits for the teacher file to appear (SLURM sweeps); 0: stop at once

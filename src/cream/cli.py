@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import sys
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import hydra
-from omegaconf import DictConfig
+from hydra.core.hydra_config import HydraConfig
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf
 
 from cream.config import CONF_DIR, check_overrides
 from cream.errors import exit_on_error
@@ -21,3 +26,29 @@ def run(task: Callable[[DictConfig], object], config_name: str) -> None:
         exit_on_error(task)(cfg)
 
     main()
+
+
+class CheckWritable(Callback):
+    """Hydra callback: stop with one line if the run folder cannot be written, before Hydra makes it."""
+
+    def _check(self, config: DictConfig, key: str) -> None:
+        HydraConfig.instance().set_config(config)  # so ${hydra:...} in the folder name resolves
+        folder = Path(str(OmegaConf.select(config, key)))
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=folder):
+                pass
+        except OSError as err:
+            print(
+                f"error: output folder {folder} is not writable ({err.strerror or err}); "
+                "set paths.log_dir=<a writable folder> (or hydra.run.dir=...)",
+                file=sys.stderr,
+                flush=True,
+            )
+            sys.exit(2)
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._check(config, "hydra.run.dir")
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._check(config, "hydra.sweep.dir")

@@ -18,6 +18,13 @@ def gt_pairs(batch: dict) -> list[tuple[torch.Tensor, torch.Tensor]]:
     return [(g[None], v[None]) for g, v in zip(gts, valids, strict=True)]
 
 
+def split_by_gt(pred: torch.Tensor, batch: dict) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+    """(pred, gt, valid) groups of one ground-truth size: the whole batch, or one per image."""
+    pairs = gt_pairs(batch)
+    preds = [pred] if torch.is_tensor(batch["depth"]) else pred.split(1)
+    return [(p, g, v) for p, (g, v) in zip(preds, pairs, strict=True)]
+
+
 @torch.no_grad()
 def median_depth(loader: DataLoader, max_batches: int = 50) -> float:
     """Median valid ground-truth depth over (the first batches of) a loader."""

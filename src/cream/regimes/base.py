@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from cream.errors import CreamError
-from cream.evaluation import gt_pairs
+from cream.evaluation import split_by_gt
 from cream.losses import TensorLoss
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_parameters
@@ -156,11 +156,8 @@ class DepthModule(L.LightningModule):
     def _eval_step(self, batch: dict, metrics: DepthMetrics, prefix: str) -> torch.Tensor:
         """Score against the ground truth at its own resolution (a tensor, or a list when sizes vary)."""
         pred = self.net(self._image(batch)).float()
-        gts = gt_pairs(batch)
-        preds = [pred] if torch.is_tensor(batch["depth"]) else pred.split(1)
-        pairs = [(p, g, v) for p, (g, v) in zip(preds, gts, strict=True)]
         loss = pred.new_zeros(())
-        for p, g, v in pairs:
+        for p, g, v in split_by_gt(pred, batch):
             if p.shape[-2:] != g.shape[-2:]:  # the prediction is resized, never the ground truth
                 p = F.interpolate(p, size=g.shape[-2:], mode="bilinear", align_corners=False)
             loss = loss + self.depth_loss(p, g, v) * len(p) / len(pred)

@@ -10,8 +10,6 @@ from __future__ import annotations
 import functools
 import io
 import logging
-import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -20,7 +18,6 @@ import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
@@ -29,6 +26,7 @@ from cream.config import to_dict, validate
 from cream.data import build_datamodule
 from cream.data.base import SPLITS
 from cream.errors import CreamError
+from cream.evaluation import split_by_gt
 from cream.figures import diagnose, qualitative
 from cream.io import atomic_write_bytes, atomic_write_json, safe_load
 from cream.metrics import DepthMetrics, format_metrics
@@ -63,32 +61,6 @@ def eval_label(ckpt: Any, overrides: Any) -> str:
 
 
 OmegaConf.register_new_resolver("cream_eval_label", eval_label, replace=True)
-
-
-class CheckWritable(Callback):
-    """Hydra callback: stop with one line if the run folder cannot be written, before Hydra makes it."""
-
-    def _check(self, config: DictConfig, key: str) -> None:
-        HydraConfig.instance().set_config(config)  # so ${hydra:...} in the folder name resolves
-        folder = Path(str(OmegaConf.select(config, key)))
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryFile(dir=folder):
-                pass
-        except OSError as err:
-            print(
-                f"error: output folder {folder} is not writable ({err.strerror or err}); "
-                "set paths.log_dir=<a writable folder> (or hydra.run.dir=...)",
-                file=sys.stderr,
-                flush=True,
-            )
-            sys.exit(2)
-
-    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
-        self._check(config, "hydra.run.dir")
-
-    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        self._check(config, "hydra.sweep.dir")
 
 
 # ----- the dataset rule ----------------------------------------------------------------------------------
@@ -227,13 +199,6 @@ class Predictor:
         return depth
 
 
-def gt_pairs(pred: torch.Tensor, gts, valids) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
-    """(pred, gt, valid) groups of one size: the batch itself, or one per image when GT sizes vary."""
-    if torch.is_tensor(gts):
-        return [(pred, gts, valids)]
-    return [(p, g[None], v[None]) for p, g, v in zip(pred.split(1), gts, valids, strict=True)]
-
-
 def score(predict: Predictor, loader, metrics: DepthMetrics, keep: bool = False) -> dict[str, Any]:
     """Stream a loader through the network and the metrics; optionally keep the raw predictions."""
     preds, indices, n = [], [], 0
@@ -241,7 +206,7 @@ def score(predict: Predictor, loader, metrics: DepthMetrics, keep: bool = False)
     with torch.inference_mode():
         for batch in loader:
             pred = predict(batch["image"])
-            for p, g, v in gt_pairs(pred, batch["depth"], batch["valid"]):
+            for p, g, v in split_by_gt(pred, batch):
                 metrics.update(p, g.to(p.device), v.to(p.device))
             if keep:
                 preds.append(pred[:, 0].cpu().numpy())

@@ -25,7 +25,7 @@ from cream.tasks.resume import resolve_resume, run_key, write_record
 from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
 
 log = logging.getLogger(__name__)
-NON_ARCH_KEYS = ("name", "checkpoint")
+NON_ARCH_KEYS = ("name", "checkpoint", "wait_min")
 
 
 def arch_of(node: DictConfig) -> dict[str, Any]:
@@ -37,7 +37,17 @@ def teacher_for(cfg: DictConfig) -> nn.Module | None:
     if cfg.regime.name not in TEACHER_REGIMES:
         return None
     hint = make_hint(cfg.dataset.name, cfg.teacher.name)
+    wait_for_file(Path(cfg.teacher.checkpoint), float(cfg.teacher.get("wait_min", 0)))
     return load_teacher(cfg.teacher.checkpoint, hint=hint)
+
+
+def wait_for_file(path: Path, minutes: float, poll_s: float = 30.0) -> None:
+    """In a sweep where the teacher trains beside its students, wait for its weights to be published."""
+    deadline = time.time() + 60 * minutes
+    if not path.exists() and minutes > 0:
+        log.info("waiting up to %.0f min for the teacher file %s", minutes, path)
+    while not path.exists() and time.time() < deadline:
+        time.sleep(min(poll_s, max(0.0, deadline - time.time())))
 
 
 def build_module(cfg: DictConfig, metric_kwargs: dict[str, Any], teacher: nn.Module | None) -> DepthModule:

@@ -1,0 +1,23 @@
+# cream depth demo: `python predict.py ckpt=PATH input=IMAGE|FOLDER|VIDEO|CAMERA_INDEX [key=value ...]`
+# Images and folders give 16-bit depth PNGs (metres x depth_scale, stated in depth_scale.json) and jet PNGs;
+# a video file or a camera gives a side-by-side RGB | depth video with the frame rate shown. Headless.
+defaults:
+  - paths: default
+  - hydra: default
+  - _self_
+
+task_name: predict # top folder under logs/
+ckpt: null # a train.py checkpoint; null: an untrained Student, for smoke tests only (the depth is meaningless)
+input: ??? # an image file, a folder of images, a video file, or a camera index (0, 1, ...)
+output: null # output folder; null: this run's folder under logs/predict/runs/
+depth_scale: null # stored PNG value / depth_scale = metres; null: the largest of 5000, 2000, 1000, ... that fits the cap
+max_frames: null # video/camera: stop after N frames; null: the whole video (a camera needs a limit or Ctrl-C)
+video_fps: null # frame rate of the written video; null: the input's (a camera's nominal rate, else 30)
+jet_max: null # metres at the top of the jet scale; null: the network's depth cap
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S-%f}
+  sweep:
+    dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S-%f}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,11 @@
+"""Depth for an image, a folder, a video or a camera: `python predict.py ckpt=PATH input=...`."""
+
+import os
+
+os.environ.setdefault("CREAM_ROOT", os.path.dirname(os.path.abspath(__file__)))
+
+from cream.cli import run  # noqa: E402
+from cream.tasks.predict import predict  # noqa: E402
+
+if __name__ == "__main__":
+    run(predict, "predict")

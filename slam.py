@@ -1,0 +1,11 @@
+"""Predicted depth as an RGB-D sensor: `python slam.py ckpt=PATH [sequence.source=synthetic|tum|kitti_odometry]`."""
+
+import os
+
+os.environ.setdefault("CREAM_ROOT", os.path.dirname(os.path.abspath(__file__)))
+
+from cream.cli import run  # noqa: E402
+from cream.tasks.slam import slam  # noqa: E402
+
+if __name__ == "__main__":
+    run(slam, "slam")

@@ -1,0 +1,156 @@
+"""Sequences for the SLAM task: a TUM RGB-D folder, a KITTI odometry sequence, or the built-in synthetic world.
+
+A Sequence holds frame paths (or arrays), timestamps, intrinsics, the ground-truth trajectory where there is one
+and ground-truth depth where there is one (TUM, synthetic; KITTI odometry has none).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cream.data.io import read_depth, read_rgb, require_file, text_lines
+from cream.data.kitti import read_calib
+from cream.data.synthetic import WorldSpec, render_scene
+from cream.data.transforms import intrinsics_matrix
+from cream.data.tum import FREIBURG, associate, pose_at, read_stamped
+from cream.errors import CreamError
+from cream.pose.trajectory import Trajectory, read_kitti
+
+SOURCES = ("synthetic", "tum", "kitti_odometry")
+
+
+@dataclass
+class Sequence:
+    name: str
+    timestamps: np.ndarray  # (N,)
+    K: np.ndarray  # (3,3) of the frames as stored
+    rgb: list  # paths or (H,W,3) uint8 arrays
+    depth: list | None  # ground-truth depth: paths (TUM PNG / depth_scale) or (H,W) arrays, metres
+    gt: Trajectory | None
+    fps: float
+    depth_scale: float = 5000.0
+    baseline_m: float = 0.0  # stereo baseline (KITTI) for ORB-SLAM2's Camera.bf; 0 where unknown
+
+    def __len__(self) -> int:
+        return len(self.timestamps)
+
+    def frame(self, i: int) -> np.ndarray:
+        item = self.rgb[i]
+        return item if isinstance(item, np.ndarray) else read_rgb(item)
+
+    def frames(self) -> Iterator[np.ndarray]:
+        return (self.frame(i) for i in range(len(self)))
+
+    def gt_depths(self) -> Iterator[np.ndarray]:
+        if self.depth is None:
+            raise CreamError(f"sequence {self.name} has no ground-truth depth")
+        for d in self.depth:
+            yield d if isinstance(d, np.ndarray) else read_depth(d, self.depth_scale)
+
+
+def synthetic(cfg: dict) -> Sequence:
+    spec = WorldSpec(
+        seed=int(cfg["seed"]),
+        height=int(cfg["height"]),
+        width=int(cfg["width"]),
+        frames_per_scene=int(cfg["frames"]),
+        fps=float(cfg["fps"]),
+        scenes=((str(cfg["split"]), int(cfg["scene"]) + 1),),
+    )
+    s = render_scene(spec, str(cfg["split"]), int(cfg["scene"]))
+    gt = Trajectory(s["timestamps"], s["poses"].astype(np.float64))
+    name = f"synthetic_{cfg['split']}{cfg['scene']}"
+    return Sequence(
+        name, s["timestamps"], s["K"].astype(np.float64), list(s["rgb"]), list(s["depth"]), gt, spec.fps
+    )
+
+
+def _check_files(paths: list[Path], folder: Path) -> None:
+    gone = [str(p) for p in paths if not p.is_file()]
+    if gone:
+        more = f" (+{len(gone) - 1} more)" if len(gone) > 1 else ""
+        raise CreamError(f"sequence {folder}: {len(gone)} listed frame(s) missing, first {gone[0]}{more}")
+
+
+def tum(cfg: dict) -> Sequence:
+    folder = Path(cfg["root"]) / str(cfg["name"] or "")
+    if not (folder / "rgb.txt").is_file():
+        raise CreamError(
+            f"no TUM sequence at {folder}: expected rgb/, depth/, rgb.txt, depth.txt, groundtruth.txt"
+        )
+    rgb_t, rgb_f = read_stamped(folder / "rgb.txt", 2, "1305031102.175304 rgb/1305031102.175304.png")
+    dep_t, dep_f = read_stamped(folder / "depth.txt", 2, "1305031102.160407 depth/1305031102.160407.png")
+    pairs = associate(rgb_t, dep_t, float(cfg["max_dt"]))
+    if not pairs:
+        raise CreamError(f"{folder}: no rgb.txt timestamp is within {cfg['max_dt']} s of a depth.txt one")
+    pairs = pairs[: int(cfg["limit"])] if cfg.get("limit") else pairs
+    rgb = [folder / rgb_f[i][0] for i, _ in pairs]
+    depth = [folder / dep_f[j][0] for _, j in pairs]
+    _check_files(rgb + depth, folder)
+    times = rgb_t[[i for i, _ in pairs]]
+    gt = None
+    if (folder / "groundtruth.txt").is_file():
+        gt_t, gt_f = read_stamped(
+            folder / "groundtruth.txt", 8, "1305031098.6659 1.3563 0.6305 1.6380 0 0 0 1"
+        )
+        values = np.asarray(gt_f, np.float64).reshape(-1, 7)
+        gt = Trajectory(times, np.stack([pose_at(gt_t, values, float(t), 0.1) for t in times]))
+    if cfg.get("intrinsics"):
+        K = intrinsics_matrix(*cfg["intrinsics"])
+    else:
+        key = next((k for k in FREIBURG if k in folder.name), None)
+        if key is None:
+            raise CreamError(
+                f"cannot tell the camera of {folder} (no freiburg1/2/3 in its name): set sequence.intrinsics"
+            )
+        K = intrinsics_matrix(*FREIBURG[key])
+    fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 30.0
+    return Sequence(folder.name, times, K, rgb, depth, gt, fps, float(cfg["depth_scale"]))
+
+
+def kitti_odometry(cfg: dict) -> Sequence:
+    """<root>/sequences/<seq>/{image_2/*.png, times.txt, calib.txt}, <root>/poses/<seq>.txt (00-10 only)."""
+    root, seq = Path(cfg["root"]), str(cfg["name"] or "")
+    folder = root / "sequences" / seq
+    times_file = require_file(
+        folder / "times.txt", "KITTI odometry times.txt", "expected sequences/<seq>/times.txt"
+    )
+    times = []
+    for number, parts in text_lines(times_file):
+        try:
+            times.append(float(parts[0]))
+        except ValueError:
+            raise CreamError(f"{times_file}:{number}: '{parts[0]}' is not a time in seconds") from None
+    times = np.asarray(times, np.float64)
+    calib_file = folder / "calib.txt"
+    calib = read_calib(calib_file)
+    if calib.get("P2") is None or calib["P2"].size != 12:
+        raise CreamError(f"{calib_file}: no 'P2:' line with 12 numbers (the left colour camera's projection)")
+    P2 = calib["P2"].reshape(3, 4)
+    K = P2[:, :3].copy()
+    baseline = 0.0
+    if calib.get("P3") is not None and calib["P3"].size == 12:
+        baseline = abs(calib["P3"].reshape(3, 4)[0, 3] - P2[0, 3]) / K[0, 0]
+    rgb = [folder / "image_2" / f"{i:06d}.png" for i in range(len(times))]
+    _check_files(rgb, folder)
+    gt = None
+    pose_file = root / "poses" / f"{seq}.txt"
+    if pose_file.is_file():
+        # The poses are of the left grey camera (cam0); cam2 sits beside it with the same orientation, so the
+        # ATE after alignment is unaffected by the small fixed offset.
+        gt = read_kitti(pose_file, times)
+    n = int(cfg["limit"]) if cfg.get("limit") else len(times)
+    gt = Trajectory(gt.timestamps[:n], gt.poses[:n]) if gt is not None else None
+    fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 10.0
+    return Sequence(f"kitti_{seq}", times[:n], K, rgb[:n], None, gt, fps, baseline_m=baseline)
+
+
+def load_sequence(cfg: dict) -> Sequence:
+    source = cfg.get("source")
+    if source not in SOURCES:
+        raise CreamError(f"unknown sequence.source '{source}' (valid: {', '.join(SOURCES)})")
+    return {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}[source](cfg)

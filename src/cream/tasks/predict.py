@@ -1,0 +1,150 @@
+"""The depth demo: `python predict.py ckpt=PATH input=IMAGE|FOLDER|VIDEO|CAMERA_INDEX`.
+
+Images (one, or a folder's) -> <stem>_depth.png (16-bit, metres x depth_scale; the scale is in
+depth_scale.json) and <stem>_jet.png. A video file or camera -> depth.mp4: RGB | jet depth side by side, with
+the network's frame rate drawn on each frame (Fig. 1). Headless: nothing is shown on screen.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from omegaconf import DictConfig
+from rich.progress import track
+
+from cream.data.io import IMAGE_EXTS, read_rgb
+from cream.errors import CreamError
+from cream.io import atomic_write_bytes, atomic_write_json
+from cream.pose.depth import UNTRAINED, DepthPredictor, load_predictor
+from cream.pose.orbslam import depth_factor, encode_depth_png
+from cream.viz import colorize, encode_png
+
+log = logging.getLogger(__name__)
+VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
+
+
+def input_kind(value: Any) -> str:
+    """camera, video, folder or image; a missing path fails with one line."""
+    text = str(value)
+    if text.isdigit():
+        return "camera"
+    path = Path(text)
+    if path.is_dir():
+        return "folder"
+    if not path.is_file():
+        raise CreamError(f"input not found: {path} (give an image, a folder of images, a video file or a camera index)")
+    if path.suffix.lower() in VIDEO_EXTS:
+        return "video"
+    if path.suffix.lower() in IMAGE_EXTS:
+        return "image"
+    raise CreamError(
+        f"input {path}: unknown file type '{path.suffix}' (images: {', '.join(IMAGE_EXTS)}; videos: {', '.join(VIDEO_EXTS)})"
+    )
+
+
+def open_capture(value: Any, kind: str) -> cv2.VideoCapture:
+    cap = cv2.VideoCapture(int(value)) if kind == "camera" else cv2.VideoCapture(str(value))
+    if not cap.isOpened():
+        cap.release()
+        if kind == "camera":
+            raise CreamError(f"camera {value} does not open: check that it is connected and not in use, or try another index")
+        raise CreamError(f"video {value} cannot be opened or decoded (is it a video file OpenCV can read?)")
+    return cap
+
+
+def frames_of(cap: cv2.VideoCapture, limit: int | None) -> Iterator[np.ndarray]:
+    n = 0
+    while limit is None or n < limit:
+        ok, bgr = cap.read()
+        if not ok:
+            return
+        n += 1
+        yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def predict_images(paths: list[Path], out: Path, predictor: DepthPredictor, scale: float, jet_max: float) -> int:
+    for path in track(paths, description="predicting depth", transient=True, disable=len(paths) < 2):
+        depth = predictor(read_rgb(path))
+        atomic_write_bytes(out / f"{path.stem}_depth.png", encode_depth_png(depth, scale))
+        atomic_write_bytes(out / f"{path.stem}_jet.png", encode_png(colorize(depth, 0.0, jet_max)))
+    return len(paths)
+
+
+def side_by_side(rgb: np.ndarray, depth: np.ndarray, jet_max: float, fps: float) -> np.ndarray:
+    """BGR frame: RGB | jet depth, with the network's frame rate written in the corner."""
+    panel = np.concatenate([rgb, colorize(depth, 0.0, jet_max)], axis=1)[..., ::-1].copy()
+    scale = max(0.4, rgb.shape[0] / 480)
+    cv2.putText(panel, f"{fps:.1f} fps", (8, int(24 * scale) + 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 2)
+    return panel
+
+
+def predict_video(cap: cv2.VideoCapture, cfg: DictConfig, out: Path, predictor: DepthPredictor, jet_max: float) -> dict:
+    total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+    limit = int(cfg.max_frames) if cfg.max_frames else None
+    total = min(total, limit) if total and limit else (total or limit)
+    fps_in = float(cfg.video_fps or cap.get(cv2.CAP_PROP_FPS) or 30.0)
+    target = out / "depth.mp4"
+    partial = out / f".depth.partial{os.getpid()}.mp4"  # renamed when complete: never a half-written video
+    writer, n, spent = None, 0, 0.0
+    try:
+        for rgb in track(frames_of(cap, limit), total=total, description="predicting depth", transient=True):
+            tic = time.perf_counter()
+            depth = predictor(rgb)
+            spent += time.perf_counter() - tic
+            n += 1
+            frame = side_by_side(rgb, depth, jet_max, n / spent)
+            if writer is None:
+                out.mkdir(parents=True, exist_ok=True)
+                size = (frame.shape[1], frame.shape[0])
+                writer = cv2.VideoWriter(str(partial), cv2.VideoWriter_fourcc(*"mp4v"), fps_in, size)
+                if not writer.isOpened():
+                    raise CreamError(f"cannot write video {partial} (mp4v codec not available in this OpenCV)")
+            writer.write(frame)
+    finally:
+        cap.release()
+        if writer is not None:
+            writer.release()
+    if n == 0:
+        partial.unlink(missing_ok=True)
+        raise CreamError(f"input {cfg.input} gave no frames")
+    os.replace(partial, target)
+    return {"video": str(target), "frames": n, "network_fps": n / spent, "video_fps": fps_in}
+
+
+def predict(cfg: DictConfig) -> dict[str, Any]:
+    kind = input_kind(cfg.input)
+    out = Path(cfg.output or cfg.paths.output_dir)
+    predictor = load_predictor(cfg.ckpt)
+    scale = float(cfg.depth_scale or depth_factor(predictor.max_depth))
+    if predictor.max_depth * scale > 65535:
+        raise CreamError(
+            f"depth_scale={scale:g} overflows 16 bits at the cap {predictor.max_depth:g} m: use at most {65535 / predictor.max_depth:.0f}"
+        )
+    jet_max = float(cfg.jet_max or predictor.max_depth)
+    info: dict[str, Any] = {"input": str(cfg.input), "kind": kind, "network": predictor.label}
+    if kind in ("camera", "video"):
+        info |= predict_video(open_capture(cfg.input, kind), cfg, out, predictor, jet_max)
+    else:
+        paths = [Path(cfg.input)]
+        if kind == "folder":
+            paths = sorted(p for p in Path(cfg.input).iterdir() if p.suffix.lower() in IMAGE_EXTS)
+            if not paths:
+                raise CreamError(f"folder {cfg.input} holds no images ({', '.join(IMAGE_EXTS)})")
+        info["images"] = predict_images(paths, out, predictor, scale, jet_max)
+        info["depth_scale"] = scale
+        atomic_write_json(
+            out / "depth_scale.json",
+            {"depth_scale": scale, "meaning": "metres = PNG value / depth_scale; 0 = no depth", "network": predictor.label},
+        )
+    if predictor.label == UNTRAINED:
+        info["warning"] = UNTRAINED
+    atomic_write_json(out / "predict.json", info)
+    print(f"wrote {out}" + (f" ({UNTRAINED})" if predictor.label == UNTRAINED else ""))
+    return info
