@@ -1,4 +1,4 @@
-"""Predicted depth as an RGB-D sensor: `python slam.py ckpt=PATH [sequence.source=synthetic|tum|kitti_odometry]`."""
+"""Predicted depth as an RGB-D sensor: `python slam.py ckpt=PATH [sequence.source=tum|kitti_odometry|...]`."""
 
 import os
 

@@ -24,14 +24,14 @@ sequence:
   frames: 60 # synthetic: frames along the trajectory
   fps: 30.0 # synthetic: frame rate (30 gives SLAM-like small steps)
 odometry:
-  method: rgbd # rgbd (photometric + geometric, cv2.Odometry RGB_DEPTH) or icp (depth only)
+  method: rgbd # rgbd (photometric + ICP, cv2.Odometry RGB_DEPTH), rgb (photometric; tolerates weak depth) or icp
   min_depth: 0.1 # metres: nearer depth is ignored by the odometry
   max_depth: null # metres: farther depth is ignored; null: the network's depth cap
-  max_step: 0.5 # metres per frame: a larger estimated step counts as lost track
+  max_step: 2.0 # metres per frame: a larger estimated step counts as lost track (KITTI moves ~1 m/frame)
 mono: true # also run the monocular (essential-matrix) baseline, scored with Sim(3) alignment
 gt_depth: true # also run the odometry on ground-truth depth (the upper bound) where the sequence has it
 ate_max_dt: 0.02 # seconds: timestamp association tolerance of the ATE
-scale_window: 5 # frames: window of the scale-along-the-trajectory plot (Fig. 10)
+scale_window: 15 # frames: window of the scale-along-the-trajectory plot (Fig. 10); short windows show jitter
 
 hydra:
   run: # as conf/hydra/default.yaml, named by the sequence source

@@ -18,7 +18,8 @@ from cream.pose.trajectory import Trajectory
 ALIGNMENTS = ("se3", "sim3")
 
 
-def _evo():
+def require_evo():
+    """evo's metrics and trajectory modules, or one line saying how to install them."""
     try:
         from evo.core import metrics, trajectory
     except ImportError:
@@ -64,7 +65,7 @@ def ate(est: Trajectory, ref: Trajectory, alignment: str = "se3", max_dt: float 
     """ATE of `est` against the ground truth `ref` after the closed-form alignment."""
     if alignment not in ALIGNMENTS:
         raise CreamError(f"unknown alignment '{alignment}' (valid: {', '.join(ALIGNMENTS)})")
-    metrics, trajectory = _evo()
+    metrics, trajectory = require_evo()
     e, r = associated(est, ref, max_dt)
     traj_e = trajectory.PoseTrajectory3D(poses_se3=list(e.poses), timestamps=e.timestamps)
     traj_r = trajectory.PoseTrajectory3D(poses_se3=list(r.poses), timestamps=r.timestamps)

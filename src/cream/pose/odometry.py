@@ -18,7 +18,9 @@ from cream.errors import CreamError
 from cream.pose.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
-METHODS = {"rgbd": "RGB_DEPTH", "icp": "DEPTH"}
+# rgbd: photometric + geometric (ICP) terms, the most accurate with good depth; rgb: photometric only, the
+# depth just warps the image, which tolerates a weak network's depth better (docs/slam.md); icp: depth only.
+METHODS = {"rgb": "RGB", "rgbd": "RGB_DEPTH", "icp": "DEPTH"}
 
 
 @dataclass
@@ -89,9 +91,9 @@ def rgbd_odometry(
     method: str = "rgbd",
     min_depth: float = 0.1,
     max_depth: float = 10.0,
-    max_step: float = 0.5,
+    max_step: float = 2.0,
 ) -> OdometryRun:
-    """OpenCV RGB-D odometry (cv2.Odometry, dense photometric + geometric) over RGB uint8 + depth metres."""
+    """OpenCV RGB-D odometry (cv2.Odometry: dense photometric and/or geometric), RGB uint8 + depth metres."""
     if method not in METHODS:
         raise CreamError(f"unknown odometry method '{method}' (valid: {', '.join(METHODS)})")
     settings = cv2.OdometrySettings()
@@ -178,7 +180,9 @@ def mono_odometry(
             poses.append(key_pose)  # too little motion to tell yet: wait for more parallax
         elif Rt is None:
             lost.append(i)
-            log.warning("monocular odometry lost track at frame %d (t=%.3f): keeping the last pose", i, timestamps[i])
+            log.warning(
+                "monocular odometry lost track at frame %d (t=%.3f): keeping the last pose", i, timestamps[i]
+            )
             poses.append(key_pose)
             key = cur  # start again from here
         else:

@@ -33,7 +33,9 @@ def encode_depth_png(depth: np.ndarray, factor: float) -> bytes:
     return buf.tobytes()
 
 
-def settings_yaml(K: np.ndarray, width: int, height: int, fps: float, factor: float, bf: float, th_depth: float) -> str:
+def settings_yaml(
+    K: np.ndarray, width: int, height: int, fps: float, factor: float, bf: float, th_depth: float
+) -> str:
     """ORB-SLAM2 RGB-D settings in OpenCV FileStorage YAML (the keys its Tracking and Viewer read)."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     return f"""%YAML:1.0
@@ -91,7 +93,7 @@ def write_orbslam_folder(
     max_depth: float,
     baseline_m: float = 0.0,
 ) -> dict:
-    """rgb/, depth/, rgb.txt, depth.txt, associations.txt, orbslam2.yaml, run_orbslam2.sh; returns a summary."""
+    """Write rgb/, depth/, rgb.txt, depth.txt, associations.txt, orbslam2.yaml and run_orbslam2.sh."""
     folder = Path(folder)
     factor = depth_factor(max_depth)
     names, size = [], None
@@ -118,7 +120,15 @@ def write_orbslam_folder(
     yaml = folder / "orbslam2.yaml"
     atomic_write_bytes(yaml, settings_yaml(K, size[1], size[0], fps, factor, bf, 40.0).encode())
     command = orbslam_command(folder, yaml)
-    script = f"#!/bin/sh\n# run from the ORB_SLAM2 checkout; writes CameraTrajectory.txt (TUM format)\n{command}\n"
+    script = (
+        f"#!/bin/sh\n# run from the ORB_SLAM2 checkout; writes CameraTrajectory.txt (TUM format)\n{command}\n"
+    )
     atomic_write_bytes(folder / "run_orbslam2.sh", script.encode())
     (folder / "run_orbslam2.sh").chmod(0o755)
-    return {"folder": str(folder), "frames": len(names), "depth_map_factor": factor, "yaml": str(yaml), "command": command}
+    return {
+        "folder": str(folder),
+        "frames": len(names),
+        "depth_map_factor": factor,
+        "yaml": str(yaml),
+        "command": command,
+    }

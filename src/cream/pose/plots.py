@@ -56,7 +56,9 @@ def plot_scale(results: dict[str, AteResult], path: str | Path, window: int = 5,
         travelled = np.concatenate([[0.0], np.cumsum(steps)])
         ax.plot(travelled, local_scale(r.aligned, r.reference, window), lw=1.5, label=name)
     ax.axhline(1.0, color="k", ls="--", lw=1)
-    ax.set(xlabel="distance travelled [m]", ylabel=f"scale ({window}-frame window)", title=title or "scale drift")
+    ax.set(
+        xlabel="distance travelled [m]", ylabel=f"scale ({window}-frame window)", title=title or "scale drift"
+    )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, path)

@@ -1,7 +1,7 @@
-"""Sequences for the SLAM task: a TUM RGB-D folder, a KITTI odometry sequence, or the built-in synthetic world.
+"""Sequences for the SLAM task: a TUM RGB-D folder, a KITTI odometry sequence, or the synthetic world.
 
-A Sequence holds frame paths (or arrays), timestamps, intrinsics, the ground-truth trajectory where there is one
-and ground-truth depth where there is one (TUM, synthetic; KITTI odometry has none).
+A Sequence holds frame paths (or arrays), timestamps, intrinsics, the ground-truth trajectory where there is
+one and ground-truth depth where there is one (TUM, synthetic; KITTI odometry has none).
 """
 
 from __future__ import annotations

@@ -94,7 +94,8 @@ def detect_format(path: str | Path) -> str:
         if len(parts) == 12:
             return "kitti"
         raise CreamError(
-            f"{path}:{number}: {len(parts)} fields: neither TUM ('{TUM_LINE}', 8 fields) nor KITTI (12 numbers)"
+            f"{path}:{number}: {len(parts)} fields: neither TUM (8 fields: '{TUM_LINE}') "
+            "nor KITTI (12 numbers: the 3x4 pose); pass the format or fix the file"
         )
     raise CreamError(f"trajectory file {path} holds no poses")
 

@@ -39,22 +39,32 @@ def input_kind(value: Any) -> str:
     if path.is_dir():
         return "folder"
     if not path.is_file():
-        raise CreamError(f"input not found: {path} (give an image, a folder of images, a video file or a camera index)")
+        raise CreamError(
+            f"input not found: {path} (give an image, a folder of images, a video file or a camera index)"
+        )
     if path.suffix.lower() in VIDEO_EXTS:
         return "video"
     if path.suffix.lower() in IMAGE_EXTS:
         return "image"
     raise CreamError(
-        f"input {path}: unknown file type '{path.suffix}' (images: {', '.join(IMAGE_EXTS)}; videos: {', '.join(VIDEO_EXTS)})"
+        f"input {path}: unknown file type '{path.suffix}' "
+        f"(images: {', '.join(IMAGE_EXTS)}; videos: {', '.join(VIDEO_EXTS)})"
     )
 
 
 def open_capture(value: Any, kind: str) -> cv2.VideoCapture:
-    cap = cv2.VideoCapture(int(value)) if kind == "camera" else cv2.VideoCapture(str(value))
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # our one line, not OpenCV's warnings
+    try:
+        cap = cv2.VideoCapture(int(value)) if kind == "camera" else cv2.VideoCapture(str(value))
+    finally:
+        cv2.utils.logging.setLogLevel(level)
     if not cap.isOpened():
         cap.release()
         if kind == "camera":
-            raise CreamError(f"camera {value} does not open: check that it is connected and not in use, or try another index")
+            raise CreamError(
+                f"camera {value} does not open: check that it is connected and free, or try another index"
+            )
         raise CreamError(f"video {value} cannot be opened or decoded (is it a video file OpenCV can read?)")
     return cap
 
@@ -69,7 +79,9 @@ def frames_of(cap: cv2.VideoCapture, limit: int | None) -> Iterator[np.ndarray]:
         yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
-def predict_images(paths: list[Path], out: Path, predictor: DepthPredictor, scale: float, jet_max: float) -> int:
+def predict_images(
+    paths: list[Path], out: Path, predictor: DepthPredictor, scale: float, jet_max: float
+) -> int:
     for path in track(paths, description="predicting depth", transient=True, disable=len(paths) < 2):
         depth = predictor(read_rgb(path))
         atomic_write_bytes(out / f"{path.stem}_depth.png", encode_depth_png(depth, scale))
@@ -81,11 +93,15 @@ def side_by_side(rgb: np.ndarray, depth: np.ndarray, jet_max: float, fps: float)
     """BGR frame: RGB | jet depth, with the network's frame rate written in the corner."""
     panel = np.concatenate([rgb, colorize(depth, 0.0, jet_max)], axis=1)[..., ::-1].copy()
     scale = max(0.4, rgb.shape[0] / 480)
-    cv2.putText(panel, f"{fps:.1f} fps", (8, int(24 * scale) + 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 2)
+    cv2.putText(
+        panel, f"{fps:.1f} fps", (8, int(24 * scale) + 4), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 2
+    )
     return panel
 
 
-def predict_video(cap: cv2.VideoCapture, cfg: DictConfig, out: Path, predictor: DepthPredictor, jet_max: float) -> dict:
+def predict_video(
+    cap: cv2.VideoCapture, cfg: DictConfig, out: Path, predictor: DepthPredictor, jet_max: float
+) -> dict:
     total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
     limit = int(cfg.max_frames) if cfg.max_frames else None
     total = min(total, limit) if total and limit else (total or limit)
@@ -105,7 +121,9 @@ def predict_video(cap: cv2.VideoCapture, cfg: DictConfig, out: Path, predictor: 
                 size = (frame.shape[1], frame.shape[0])
                 writer = cv2.VideoWriter(str(partial), cv2.VideoWriter_fourcc(*"mp4v"), fps_in, size)
                 if not writer.isOpened():
-                    raise CreamError(f"cannot write video {partial} (mp4v codec not available in this OpenCV)")
+                    raise CreamError(
+                        f"cannot write video {partial} (mp4v codec not available in this OpenCV)"
+                    )
             writer.write(frame)
     finally:
         cap.release()
@@ -121,16 +139,18 @@ def predict_video(cap: cv2.VideoCapture, cfg: DictConfig, out: Path, predictor: 
 def predict(cfg: DictConfig) -> dict[str, Any]:
     kind = input_kind(cfg.input)
     out = Path(cfg.output or cfg.paths.output_dir)
+    cap = open_capture(cfg.input, kind) if kind in ("camera", "video") else None  # fail before loading
     predictor = load_predictor(cfg.ckpt)
     scale = float(cfg.depth_scale or depth_factor(predictor.max_depth))
     if predictor.max_depth * scale > 65535:
         raise CreamError(
-            f"depth_scale={scale:g} overflows 16 bits at the cap {predictor.max_depth:g} m: use at most {65535 / predictor.max_depth:.0f}"
+            f"depth_scale={scale:g} overflows 16 bits at the depth cap {predictor.max_depth:g} m: "
+            f"use at most {65535 / predictor.max_depth:.0f}"
         )
     jet_max = float(cfg.jet_max or predictor.max_depth)
     info: dict[str, Any] = {"input": str(cfg.input), "kind": kind, "network": predictor.label}
-    if kind in ("camera", "video"):
-        info |= predict_video(open_capture(cfg.input, kind), cfg, out, predictor, jet_max)
+    if cap is not None:
+        info |= predict_video(cap, cfg, out, predictor, jet_max)
     else:
         paths = [Path(cfg.input)]
         if kind == "folder":
@@ -141,7 +161,11 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
         info["depth_scale"] = scale
         atomic_write_json(
             out / "depth_scale.json",
-            {"depth_scale": scale, "meaning": "metres = PNG value / depth_scale; 0 = no depth", "network": predictor.label},
+            {
+                "depth_scale": scale,
+                "meaning": "metres = PNG value / depth_scale; 0 = no depth",
+                "network": predictor.label,
+            },
         )
     if predictor.label == UNTRAINED:
         info["warning"] = UNTRAINED

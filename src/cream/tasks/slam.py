@@ -22,11 +22,10 @@ from cream.config import to_dict
 from cream.data.io import read_depth, text_lines
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
-from cream.pose.ate import AteResult, ate
+from cream.pose.ate import AteResult, ate, require_evo
 from cream.pose.depth import UNTRAINED, load_predictor
 from cream.pose.odometry import OdometryRun, mono_odometry, rgbd_odometry
 from cream.pose.orbslam import write_orbslam_folder
-from cream.pose.plots import plot_scale, plot_trajectories
 from cream.pose.sources import Sequence, load_sequence
 from cream.pose.trajectory import read_trajectory, write_trajectory
 
@@ -74,8 +73,7 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
     seq = load_sequence(to_dict(cfg.sequence))
     if len(seq) < 2:
         raise CreamError(f"sequence {seq.name} has {len(seq)} frame(s): odometry needs at least 2")
-    h, w = seq.frame(0).shape[:2]
-    predictor = load_predictor(cfg.ckpt, max(8, h // 8 * 8), max(8, w // 8 * 8))  # the size: ckpt=null only
+    predictor = load_predictor(cfg.ckpt)
     max_depth = float(cfg.odometry.max_depth or predictor.max_depth)
     spent = [0.0]
 
@@ -114,23 +112,36 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
 
 
 def score_runs(seq: Sequence, runs: dict[str, OdometryRun], out: Path, cfg: DictConfig, label: str) -> list:
+    require_evo()  # before the rows: a missing extra is one line, not n/a everywhere
+    from cream.pose.plots import plot_scale, plot_trajectories  # matplotlib comes with the slam extra
+
     results: dict[str, AteResult] = {}
     rows = []
     for key, run in runs.items():
         name, alignment = ROWS[key]
-        results[name] = ate(run.trajectory, seq.gt, alignment, float(cfg.ate_max_dt))
-        r = results[name]
-        rows.append(
-            {"key": key, "label": name, "frames": len(run.trajectory), "lost": len(run.lost), "fps": run.fps}
-            | r.to_dict()
-        )
+        name = name.replace("RGB-D odometry", f"RGB-D odometry: {cfg.odometry.method}")
+        row = {
+            "key": key,
+            "label": name,
+            "frames": len(run.trajectory),
+            "lost": len(run.lost),
+            "fps": run.fps,
+        }
+        try:
+            results[name] = ate(run.trajectory, seq.gt, alignment, float(cfg.ate_max_dt))
+            rows.append(row | results[name].to_dict())
+        except CreamError as err:  # e.g. an odometry that never moved: that row has no ATE, the others do
+            log.warning("no ATE for %s: %s", name, err)
+            rows.append(row | {"rmse": None, "alignment": alignment, "error": str(err)})
     note = f"Depth network: {label}. " + (
         "WARNING: untrained network, smoke test only." if label == UNTRAINED else ""
     )
     atomic_write_json(out / "table4.json", {"sequence": seq.name, "network": label, "rows": rows})
     atomic_write_bytes(out / "table4.md", table_markdown(seq.name, rows, note.strip()).encode())
-    plot_trajectories(results, out / "fig9_trajectories.png", f"{seq.name}: trajectories (top-down)")
-    plot_scale(results, out / "fig10_scale.png", int(cfg.scale_window), f"{seq.name}: scale along the trajectory")
+    if results:
+        plot_trajectories(results, out / "fig9_trajectories.png", f"{seq.name}: trajectories (top-down)")
+        window = int(cfg.scale_window)
+        plot_scale(results, out / "fig10_scale.png", window, f"{seq.name}: scale along the trajectory")
     for r in rows:
         log.info("ATE %s: %s m (%s, %d lost)", r["label"], _rmse_text(r), r["alignment"], r["lost"])
     return rows

@@ -1,0 +1,220 @@
+"""Trajectories, ATE, odometry, sequence sources and the ORB-SLAM2 folder, on tiny synthetic sequences."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from cream.data.synthetic import WorldSpec, render_scene
+from cream.errors import CreamError
+from cream.pose import Trajectory, ate, mono_odometry, read_trajectory, rgbd_odometry, write_trajectory
+from cream.pose.orbslam import encode_depth_png, write_orbslam_folder
+from cream.pose.sources import load_sequence
+from cream.pose.trajectory import matrix_to_quat
+
+pytest.importorskip("evo")
+SYN = dict(source="synthetic", seed=0, height=96, width=128, frames=24, fps=30.0, split="test", scene=0)
+
+
+@pytest.fixture(scope="module")
+def seq():
+    return load_sequence(SYN)
+
+
+def random_traj(n: int = 20, seed: int = 0) -> Trajectory:
+    rng = np.random.default_rng(seed)
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    for i in range(n):
+        rvec = rng.normal(0, 1.0, 3)
+        poses[i, :3, :3] = cv2.Rodrigues(rvec)[0]
+        poses[i, :3, 3] = np.cumsum(rng.normal(0, 0.1, (n, 3)), 0)[i]
+    return Trajectory(np.arange(n) / 30.0 + 100.0, poses)
+
+
+def transform(traj: Trajectory, scale: float = 1.0) -> Trajectory:
+    S = np.eye(4)
+    S[:3, :3] = cv2.Rodrigues(np.array([0.3, -1.1, 0.7]))[0]
+    S[:3, 3] = [2.0, -1.0, 0.5]
+    poses = traj.poses.copy()
+    poses[:, :3, 3] *= scale
+    return Trajectory(traj.timestamps.copy(), np.einsum("ij,njk->nik", S, poses))
+
+
+@pytest.mark.parametrize("fmt", ["tum", "kitti"])
+def test_pose_files_round_trip(tmp_path, fmt):
+    traj = random_traj()
+    path = write_trajectory(tmp_path / f"t.{fmt}.txt", traj, fmt)
+    back = read_trajectory(path, "auto", traj.timestamps if fmt == "kitti" else None)
+    assert np.allclose(back.poses, traj.poses, atol=1e-6)
+    assert np.allclose(back.timestamps, traj.timestamps, atol=1e-6)
+
+
+def test_quaternion_of_half_turns():
+    for axis in np.eye(3):
+        R = cv2.Rodrigues(axis * np.pi)[0]
+        q = matrix_to_quat(R)
+        assert np.isclose(np.linalg.norm(q), 1) and np.isclose(abs(q[:3] @ axis), 1)
+
+
+def test_ate_zero_after_known_rigid_and_similarity_transform():
+    traj = random_traj()
+    assert ate(transform(traj), traj, "se3").rmse < 1e-6
+    scaled = ate(transform(traj, 0.37), traj, "sim3")
+    assert scaled.rmse < 1e-6 and np.isclose(scaled.scale, 1 / 0.37, rtol=1e-6)
+    assert ate(transform(traj, 0.37), traj, "se3").rmse > 0.01  # metric alignment must not fix the scale
+
+
+def test_bad_trajectory_inputs_fail_with_one_line(tmp_path):
+    traj = random_traj()
+    bad = tmp_path / "bad.txt"
+    bad.write_text("1.0 2.0 3.0 4.0 5.0\n")
+    with pytest.raises(CreamError, match="neither TUM") as err:
+        read_trajectory(bad)
+    assert "\n" not in str(err.value)
+    tum = write_trajectory(tmp_path / "t.txt", traj)
+    with pytest.raises(CreamError, match="12 numbers"):
+        read_trajectory(tum, "kitti")
+    late = Trajectory(traj.timestamps + 50.0, traj.poses)
+    with pytest.raises(CreamError, match="associate within") as err:
+        ate(late, traj)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(("method", "bound"), [("rgbd", 0.005), ("icp", 0.005), ("rgb", 0.15)])
+def test_rgbd_odometry_with_ground_truth_depth_is_accurate(seq, method, bound):
+    run = rgbd_odometry(seq.frames(), seq.gt_depths(), seq.K, seq.timestamps, seq.gt.poses[0], method=method)
+    assert run.lost == [] and len(run.trajectory) == len(seq)
+    assert (
+        ate(run.trajectory, seq.gt).rmse < bound
+    )  # metres, over ~22 cm of motion (rgb: photometric only, weak at 128x96)
+
+
+def test_lost_track_is_reported_and_the_run_goes_on(seq):
+    depths = list(seq.gt_depths())
+    depths[10] = np.zeros_like(depths[10])  # no depth at all: the odometry cannot track frame 10
+    run = rgbd_odometry(seq.frames(), depths, seq.K, seq.timestamps, seq.gt.poses[0])
+    assert 10 in run.lost and len(run.trajectory) == len(seq)
+    assert run.summary()["lost"] == len(run.lost)
+
+
+def test_monocular_baseline_needs_scale_alignment(seq):
+    run = mono_odometry(seq.frames(), seq.K, seq.timestamps, seq.gt.poses[0])
+    assert len(run.trajectory) == len(seq)
+    sim3 = ate(run.trajectory, seq.gt, "sim3")
+    assert sim3.rmse < 0.1 and sim3.scale < 0.5  # unit-length steps vs ~1 cm per frame
+
+
+def test_orbslam_folder_and_yaml_are_consistent(tmp_path, seq):
+    frames = zip(seq.frames(), seq.gt_depths(), strict=True)
+    summary = write_orbslam_folder(tmp_path / "o", frames, seq.timestamps, seq.K, seq.fps, 10.0)
+    folder = tmp_path / "o"
+    fs = cv2.FileStorage(str(folder / "orbslam2.yaml"), cv2.FILE_STORAGE_READ)
+    factor = fs.getNode("DepthMapFactor").real()
+    assert factor == summary["depth_map_factor"] and 10.0 * factor <= 65535
+    for key, value in {"fx": seq.K[0, 0], "fy": seq.K[1, 1], "cx": seq.K[0, 2], "cy": seq.K[1, 2]}.items():
+        assert np.isclose(fs.getNode(f"Camera.{key}").real(), value, atol=1e-5)
+    assert fs.getNode("Camera.width").real() == 128 and fs.getNode("Camera.height").real() == 96
+    for key in ("Camera.k1", "Camera.bf", "Camera.fps", "Camera.RGB", "ThDepth", "ORBextractor.nFeatures"):
+        assert not fs.getNode(key).empty(), key
+    lines = (folder / "associations.txt").read_text().splitlines()
+    assert len(lines) == len(seq)
+    for line, t, gt in zip(lines, seq.timestamps, seq.gt_depths(), strict=True):
+        t_rgb, rgb, t_d, depth = line.split()
+        assert float(t_rgb) == pytest.approx(t, abs=1e-6) and float(t_d) == pytest.approx(t, abs=1e-6)
+        assert (folder / rgb).is_file()
+        raw = cv2.imread(str(folder / depth), cv2.IMREAD_UNCHANGED)
+        assert raw.dtype == np.uint16 and np.abs(raw / factor - gt).max() <= 0.5 / factor + 1e-6
+    assert summary["command"] in (folder / "run_orbslam2.sh").read_text()
+    assert summary["command"].startswith("./Examples/RGB-D/rgbd_tum Vocabulary/ORBvoc.txt ")
+
+
+def _tum_folder(root, s, drop=None):
+    folder = root / "rgbd_dataset_freiburg1_tiny"
+    (folder / "rgb").mkdir(parents=True)
+    (folder / "depth").mkdir()
+    rgb_lines, depth_lines, gt_lines = [], [], []
+    for i, t in enumerate(s["timestamps"] + 1000.0):
+        name = f"{t:.6f}.png"
+        cv2.imwrite(str(folder / "rgb" / name), s["rgb"][i][..., ::-1])
+        if i != drop:
+            (folder / "depth" / name).write_bytes(encode_depth_png(s["depth"][i], 5000.0))
+        rgb_lines.append(f"{t:.6f} rgb/{name}")
+        depth_lines.append(f"{t + 0.005:.6f} depth/{name}")
+        q = matrix_to_quat(s["poses"][i][:3, :3])
+        gt_lines.append(f"{t:.6f} " + " ".join(f"{v:.9f}" for v in (*s["poses"][i][:3, 3], *q)))
+    for name, lines in (("rgb", rgb_lines), ("depth", depth_lines), ("groundtruth", gt_lines)):
+        (folder / f"{name}.txt").write_text("# tum\n" + "\n".join(lines) + "\n")
+    return folder
+
+
+def test_tum_source_reads_pairs_poses_and_intrinsics(tmp_path):
+    s = render_scene(
+        WorldSpec(height=48, width=64, frames_per_scene=6, fps=30.0, scenes=(("test", 1),)), "test", 0
+    )
+    folder = _tum_folder(tmp_path, s)
+    seq = load_sequence(
+        {
+            "source": "tum",
+            "root": str(tmp_path),
+            "name": folder.name,
+            "intrinsics": None,
+            "depth_scale": 5000.0,
+            "max_dt": 0.02,
+            "limit": None,
+        }
+    )
+    assert len(seq) == 6 and np.isclose(seq.K[0, 0], 517.306408)
+    assert np.allclose(seq.gt.poses, s["poses"], atol=1e-6)
+    assert np.abs(next(seq.gt_depths()) - s["depth"][0]).max() < 1e-3
+    broken = _tum_folder(tmp_path / "b", s, drop=3)
+    with pytest.raises(CreamError, match="missing"):
+        load_sequence(
+            {
+                "source": "tum",
+                "root": str(tmp_path / "b"),
+                "name": broken.name,
+                "intrinsics": None,
+                "depth_scale": 5000.0,
+                "max_dt": 0.02,
+                "limit": None,
+            }
+        )
+    with pytest.raises(CreamError, match="within 0.001 s"):
+        load_sequence(
+            {
+                "source": "tum",
+                "root": str(tmp_path),
+                "name": folder.name,
+                "intrinsics": None,
+                "depth_scale": 5000.0,
+                "max_dt": 0.001,
+                "limit": None,
+            }
+        )
+
+
+def test_kitti_odometry_source(tmp_path):
+    s = render_scene(
+        WorldSpec(height=48, width=64, frames_per_scene=4, fps=10.0, scenes=(("test", 1),)), "test", 0
+    )
+    folder = tmp_path / "sequences" / "05"
+    (folder / "image_2").mkdir(parents=True)
+    (tmp_path / "poses").mkdir()
+    for i in range(4):
+        cv2.imwrite(str(folder / "image_2" / f"{i:06d}.png"), s["rgb"][i][..., ::-1])
+    (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in s["timestamps"]))
+    P2 = np.c_[s["K"], [44.0, 0.2, 0.003]]
+    P3 = np.c_[s["K"], [44.0 - 0.54 * s["K"][0, 0], 0.2, 0.003]]
+    calib = "".join(
+        f"{k}: " + " ".join(f"{v:.6e}" for v in P.ravel()) + "\n"
+        for k, P in (("P0", P2), ("P1", P2), ("P2", P2), ("P3", P3))
+    )
+    (folder / "calib.txt").write_text(calib)
+    write_trajectory(tmp_path / "poses" / "05.txt", Trajectory(s["timestamps"], s["poses"]), "kitti")
+    seq = load_sequence({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})
+    assert len(seq) == 4 and np.allclose(seq.K, s["K"], atol=1e-4) and np.isclose(seq.baseline_m, 0.54)
+    assert np.allclose(seq.gt.poses, s["poses"], atol=1e-6) and seq.depth is None
+    (folder / "image_2" / "000002.png").unlink()
+    with pytest.raises(CreamError, match="000002.png"):
+        load_sequence({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})

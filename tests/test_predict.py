@@ -1,0 +1,72 @@
+"""predict.py on an image, a folder and a tiny video; a camera that does not open fails with one line."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import compose_cfg, run_cli
+from cream.data.io import read_depth
+from cream.errors import CreamError
+from cream.tasks.predict import predict
+
+
+def _image(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return cv2.resize(
+        rng.integers(0, 255, (6, 8, 3), dtype=np.uint8), (64, 48), interpolation=cv2.INTER_LINEAR
+    )
+
+
+def test_predict_image_and_folder(tmp_path, data_dir):
+    src = tmp_path / "images"
+    src.mkdir()
+    for i in range(2):
+        cv2.imwrite(str(src / f"im{i}.png"), _image(i))
+    out = tmp_path / "out_one"
+    predict(compose_cfg([f"input={src / 'im0.png'}", f"output={out}"], tmp_path, data_dir, name="predict"))
+    scale = json.loads((out / "depth_scale.json").read_text())["depth_scale"]
+    depth = read_depth(out / "im0_depth.png", scale)
+    assert depth.shape == (48, 64) and depth.max() <= 10.0 + 1 / scale and depth.min() > 0
+    assert cv2.imread(str(out / "im0_jet.png")).shape == (48, 64, 3)
+    info = predict(
+        compose_cfg([f"input={src}", f"output={tmp_path / 'out_dir'}"], tmp_path, data_dir, name="predict")
+    )
+    assert info["images"] == 2 and "warning" in info
+    assert sorted(p.name for p in (tmp_path / "out_dir").glob("*_depth.png")) == [
+        "im0_depth.png",
+        "im1_depth.png",
+    ]
+
+
+def test_predict_video_side_by_side(tmp_path, data_dir):
+    video = tmp_path / "in.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (64, 48))
+    for i in range(4):
+        writer.write(_image(i))
+    writer.release()
+    out = tmp_path / "out"
+    info = predict(compose_cfg([f"input={video}", f"output={out}"], tmp_path, data_dir, name="predict"))
+    assert info["frames"] == 4 and info["network_fps"] > 0
+    cap = cv2.VideoCapture(str(out / "depth.mp4"))
+    ok, frame = cap.read()
+    assert ok and frame.shape == (48, 128, 3)  # RGB | depth
+    assert not list(out.glob(".depth.partial*"))
+
+
+def test_bad_inputs_fail_with_one_line(tmp_path, data_dir):
+    proc = run_cli(["predict.py", "input=99"], tmp_path, data_dir)
+    assert proc.returncode == 2, proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "camera 99 does not open" in errors[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    for value, text in (
+        (tmp_path / "nope.png", "input not found"),
+        (tmp_path / "a.txt", "unknown file type"),
+    ):
+        (tmp_path / "a.txt").write_text("x")
+        with pytest.raises(CreamError, match=text):
+            predict(compose_cfg([f"input={value}"], tmp_path, data_dir, name="predict"))
