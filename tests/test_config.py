@@ -110,3 +110,20 @@ def test_configs_cannot_build_arbitrary_objects(make_cfg):
         cfg.callbacks.evil = {"_target_": "os.system", "command": "echo pwned"}
     with pytest.raises(CreamError, match=r"callbacks.evil: _target_ 'os.system' is not allowed"):
         instantiate_group(cfg, "callbacks")
+
+
+@pytest.mark.parametrize("logger", ["csv", "tensorboard", "wandb", "none"])
+def test_every_logger_builds_and_logs_offline(logger, make_cfg, tmp_path, monkeypatch):
+    from cream.config import instantiate_group
+
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    loggers = instantiate_group(make_cfg([f"logger={logger}"]), "logger")
+    assert len(loggers) == (0 if logger == "none" else 1)
+    for lg in loggers:
+        lg.log_metrics({"val/delta1": 0.5}, step=0)
+        lg.finalize("success")
+    if logger == "wandb":
+        import wandb
+
+        wandb.finish()
+        assert list((tmp_path / "run/wandb").glob("offline-run-*"))
