@@ -92,6 +92,7 @@ def rgbd_odometry(
     min_depth: float = 0.1,
     max_depth: float = 10.0,
     max_step: float = 2.0,
+    max_depth_diff: float = 0.07,
 ) -> OdometryRun:
     """OpenCV RGB-D odometry (cv2.Odometry: dense photometric and/or geometric), RGB uint8 + depth metres."""
     if method not in METHODS:
@@ -101,6 +102,7 @@ def rgbd_odometry(
     settings.setMinDepth(float(min_depth))
     settings.setMaxDepth(float(max_depth))
     settings.setMaxTranslation(float(max_step))
+    settings.setMaxDepthDiff(float(max_depth_diff))  # metres: larger depth disagreements are not ICP matches
     odo = cv2.Odometry(getattr(cv2, f"OdometryType_{METHODS[method]}"), settings, cv2.OdometryAlgoType_COMMON)
 
     def step(a, b):
