@@ -57,8 +57,13 @@ def run_odometries(seq: Sequence, folder: Path, factor: float, cfg: DictConfig, 
     """The three trajectories: RGB-D odometry on predicted and ground-truth depth, and monocular."""
     start = seq.gt.poses[0] if seq.gt is not None and np.isfinite(seq.gt.poses[0]).all() else np.eye(4)
     o = cfg.odometry
-    kw = dict(method=o.method, min_depth=float(o.min_depth), max_depth=max_depth, max_step=float(o.max_step),
-              max_depth_diff=float(o.max_depth_diff))
+    kw = dict(
+        method=o.method,
+        min_depth=float(o.min_depth),
+        max_depth=max_depth,
+        max_step=float(o.max_step),
+        max_depth_diff=float(o.max_depth_diff),
+    )
     names = [line[1] for _, line in text_lines(folder / "depth.txt")]
     predicted = (read_depth(folder / n, factor) for n in names)  # exactly what ORB-SLAM2 will read
     runs = {"predicted": rgbd_odometry(seq.frames(), predicted, seq.K, seq.timestamps, start, **kw)}
