@@ -142,3 +142,11 @@ def test_default_callbacks_write_panels_and_log_to_wandb_offline(tmp_path, data_
     wandb_run = next((run / "wandb").glob("offline-run-*"))
     assert list(wandb_run.glob("run-*.wandb"))
     assert list((wandb_run / "files/media/images").glob("val/depth_panels_*.png"))
+
+
+def test_legacy_torch_save_format_loads(tmp_path):
+    from cream.io import safe_load
+
+    path = tmp_path / "legacy.pt"
+    torch.save({"state_dict": {"w": torch.ones(2)}}, path, _use_new_zipfile_serialization=False)
+    assert torch.equal(safe_load(path)["state_dict"]["w"], torch.ones(2))

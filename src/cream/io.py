@@ -8,7 +8,6 @@ import os
 import pickle
 import re
 import tempfile
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -50,8 +49,6 @@ def safe_load(path: str | Path, what: str = "checkpoint", hint: str = "") -> dic
     suffix = f"; {hint}" if hint else ""
     if not path.is_file():
         raise CreamError(f"{what} not found: {path}{suffix}")
-    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive
-        raise CreamError(f"{what} {path} is corrupt or not a torch file{suffix}")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:

@@ -11,10 +11,10 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from cream.io import safe_load
 from cream.models.blocks import (
     FEATURE_CHANNELS,
     IMAGENET_MEAN,
@@ -190,9 +190,7 @@ class Teacher(DepthNet):
         if isinstance(source, Mapping):
             state = dict(source)
         else:
-            if not os.path.isfile(source):
-                raise NetworkError(f"encoder weights file not found: {os.fspath(source)}")
-            state = torch.load(source, map_location="cpu", weights_only=True)
+            state = safe_load(source, what="encoder weights file")  # weights only, one-line errors
         if not isinstance(state, Mapping):
             raise NetworkError(
                 f"expected a state_dict (a mapping of names to tensors){where}, got {type(state)}"
