@@ -57,6 +57,7 @@ class DepthModule(L.LightningModule):
         self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.val_history: list[dict[str, float]] = []
         self._stage: str | None = None
+        self.start_step = 0  # the optimiser step this fit started from (> 0 after a resume)
 
     # ----- stages -------------------------------------------------------------------------------
     def stages(self) -> list[tuple[str, int]]:
@@ -101,6 +102,9 @@ class DepthModule(L.LightningModule):
             counts["params/teacher"] = count_parameters(self.teacher)
         for logger in self.loggers:
             logger.log_hyperparams(counts)
+
+    def on_train_start(self) -> None:
+        self.start_step = self.global_step  # restored from the checkpoint by now
 
     def on_train_epoch_start(self) -> None:
         stage = self.stage

@@ -9,7 +9,7 @@ from typing import Any
 
 import lightning as L
 import torch
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, open_dict
 from torch import nn
 
 from cream.callbacks import AtomicCheckpointIO
@@ -125,7 +125,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             resumed_from=str(resume_from) if resume_from else None,
         )
     trainer.fit(module, datamodule=dm, ckpt_path=str(resume_from) if resume_from else None)
-    steps_before = int(safe_load(resume_from).get("global_step", 0)) if resume_from else 0
     best = _load_best(module, trainer)
     result: dict[str, Any] = {
         "regime": cfg.regime.name,
@@ -135,7 +134,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "stages": module.stages(),
         "best_checkpoint": best,
         "global_step": trainer.global_step,
-        "resumed_from": {"checkpoint": str(resume_from), "global_step": steps_before}
+        "resumed_from": {"checkpoint": str(resume_from), "global_step": module.start_step}
         if resume_from
         else None,
         "val_history": module.val_history,
@@ -219,7 +218,3 @@ def print_summary(result: dict[str, Any], out: Path) -> None:
         lines.append(f"teacher published to {result['published_teacher']}")
     lines.append(f"run folder: {out} (metrics.json, checkpoints/)")
     print("\n".join(lines), flush=True)
-
-
-def run_config_yaml(cfg: DictConfig) -> str:
-    return OmegaConf.to_yaml(cfg, resolve=True)
