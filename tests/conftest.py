@@ -44,6 +44,20 @@ def make_cfg(tmp_path, data_dir):
     return make
 
 
+def quiet_trainer(**kwargs):
+    """A CPU Lightning Trainer without logger, checkpoints, progress bar or summary (in-process tests)."""
+    import lightning as L
+
+    quiet = {
+        "accelerator": "cpu",
+        "logger": False,
+        "enable_checkpointing": False,
+        "enable_progress_bar": False,
+        "enable_model_summary": False,
+    }
+    return L.Trainer(**{**quiet, **kwargs})
+
+
 def run_cli(args: list[str], root: Path, data_dir: Path, timeout: int = 300) -> subprocess.CompletedProcess:
     """Run a root script as a user would, with logs and data inside the test's folders."""
     env = {**os.environ, "CREAM_ROOT": str(root), "WANDB_SILENT": "true"}

@@ -4,30 +4,20 @@ from __future__ import annotations
 
 import json
 
-import lightning as L
 import pytest
 
-from conftest import run_cli
+from conftest import quiet_trainer, run_cli
 from cream.data import build_datamodule
 from cream.metrics import METRIC_KEYS
 from cream.tasks.train import build_module
-
-QUIET = {
-    "logger": False,
-    "enable_checkpointing": False,
-    "enable_progress_bar": False,
-    "enable_model_summary": False,
-}
 
 
 def test_two_processes_score_like_one(make_cfg):
     cfg = make_cfg(["debug=fast"])
     dm = build_datamodule(cfg.dataset)
     module = build_module(cfg, dm.metric_kwargs, None)
-    one = L.Trainer(accelerator="cpu", devices=1, **QUIET).test(module, datamodule=dm, verbose=False)[0]
-    two = L.Trainer(accelerator="cpu", devices=2, strategy="ddp_spawn", **QUIET).test(
-        module, datamodule=dm, verbose=False
-    )[0]
+    one = quiet_trainer(devices=1).test(module, datamodule=dm, verbose=False)[0]
+    two = quiet_trainer(devices=2, strategy="ddp_spawn").test(module, datamodule=dm, verbose=False)[0]
     for key in METRIC_KEYS:
         assert two[f"test/{key}"] == pytest.approx(one[f"test/{key}"], rel=1e-5, abs=1e-7), key
 

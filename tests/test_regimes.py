@@ -6,6 +6,7 @@ import lightning as L
 import pytest
 import torch
 
+from conftest import quiet_trainer
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.models import Student, Teacher
@@ -33,16 +34,7 @@ def fit(cfg, teacher=None):
     module = build_module(cfg, dm.metric_kwargs, teacher)
     before = {k: v.detach().clone() for k, v in module.net.state_dict().items()}
     snap = Snapshot()
-    trainer = L.Trainer(
-        accelerator="cpu",
-        max_epochs=module.total_epochs,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        callbacks=[snap],
-        num_sanity_val_steps=0,
-    )
+    trainer = quiet_trainer(max_epochs=module.total_epochs, callbacks=[snap], num_sanity_val_steps=0)
     trainer.fit(module, datamodule=dm)
     return module, before, snap.states
 
@@ -117,14 +109,7 @@ def test_non_finite_loss_stops_with_step_and_batch(make_cfg):
             return (pred * float("nan")).mean()
 
     module.depth_loss = NaNLoss()
-    trainer = L.Trainer(
-        accelerator="cpu",
-        max_epochs=1,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-    )
+    trainer = quiet_trainer(max_epochs=1)
     with pytest.raises(
         CreamError, match=r"non-finite depth loss \(nan\) at epoch 0, step 0, batch 0 \(samples \["
     ):

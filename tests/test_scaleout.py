@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from conftest import CONF
+from conftest import CONF, quiet_trainer
 from cream.data import build_datamodule
 from cream.errors import CreamError, one_line
 from cream.tasks.train import build_module, wait_for_file
@@ -80,17 +80,7 @@ def test_one_failing_rank_stops_the_whole_run_with_its_error(make_cfg):
     cfg = make_cfg(["debug=fast"])
     dm = build_datamodule(cfg.dataset)
     module = build_module(cfg, dm.metric_kwargs, None)
-    trainer = L.Trainer(
-        accelerator="cpu",
-        devices=2,
-        strategy="ddp_spawn",
-        max_epochs=1,
-        logger=False,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        callbacks=[FailOnRankOne()],
-    )
+    trainer = quiet_trainer(devices=2, strategy="ddp_spawn", max_epochs=1, callbacks=[FailOnRankOne()])
     start = time.time()
     with pytest.raises(torch.multiprocessing.ProcessRaisedException) as err:
         trainer.fit(module, datamodule=dm)
