@@ -23,12 +23,14 @@ sequence:
   width: 160
   frames: 60 # synthetic: frames along the trajectory
   fps: 30.0 # synthetic: frame rate (30 gives SLAM-like small steps)
+  gaze: objects # synthetic: objects (turn to keep furniture in view, as an operator would) or sweep (training's)
 odometry:
   method: rgbd # rgbd (photometric + ICP, cv2.Odometry RGB_DEPTH), rgb (photometric; tolerates weak depth) or icp
   min_depth: 0.1 # metres: nearer depth is ignored by the odometry
   max_depth: null # metres: farther depth is ignored; null: the network's depth cap
   max_depth_diff: 0.07 # metres: ICP pairs whose depths differ more are dropped (OpenCV's default 0.07)
-  max_step: 2.0 # metres per frame: a larger estimated step counts as lost track (KITTI moves ~1 m/frame)
+  max_speed: null # m/s: a faster estimated step (over its frame interval) counts as lost track; null: the
+    # source's (hand-held synthetic and TUM 3 m/s, KITTI's car 40 m/s)
 mono: true # also run the monocular (essential-matrix) baseline, scored with Sim(3) alignment
 gt_depth: true # also run the odometry on ground-truth depth (the upper bound) where the sequence has it
 ate_max_dt: 0.02 # seconds: timestamp association tolerance of the ATE

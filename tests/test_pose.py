@@ -98,6 +98,24 @@ def test_lost_track_is_reported_and_the_run_goes_on(seq):
     assert run.summary()["lost"] == len(run.lost)
 
 
+def test_a_step_faster_than_max_speed_counts_as_lost(seq):
+    speed = np.linalg.norm(np.diff(seq.gt.poses[:, :3, 3], axis=0), axis=1) * seq.fps  # m/s into each frame
+    bound = float(np.median(speed))  # the walk slows down: the first half of its steps are faster
+    start = seq.gt.poses[0]
+    run = rgbd_odometry(seq.frames(), seq.gt_depths(), seq.K, seq.timestamps, start, max_speed=bound)
+    fast = {i + 1 for i, v in enumerate(speed) if v > bound * 1.02}
+    slow = {i + 1 for i, v in enumerate(speed) if v < bound * 0.98}
+    assert fast and slow and fast <= set(run.lost) and not slow & set(run.lost)
+
+
+def test_ground_truth_depth_tracks_a_ten_second_walk():
+    """300 frames of a SLAM sequence (test room 2, where the training heading sweep faced a bare wall and
+    every odometry drifted by metres): with ground-truth depth the RGB-D odometry never loses track."""
+    long = load_sequence({**SYN, "frames": 300, "scene": 2})
+    run = rgbd_odometry(long.frames(), long.gt_depths(), long.K, long.timestamps, long.gt.poses[0])
+    assert run.lost == [] and ate(run.trajectory, long.gt).rmse < 0.02  # metres, over ~3.7 m walked
+
+
 def test_monocular_baseline_needs_scale_alignment(seq):
     run = mono_odometry(seq.frames(), seq.K, seq.timestamps, seq.gt.poses[0])
     assert len(run.trajectory) == len(seq)
@@ -204,17 +222,23 @@ def test_kitti_odometry_source(tmp_path):
     for i in range(4):
         cv2.imwrite(str(folder / "image_2" / f"{i:06d}.png"), s["rgb"][i][..., ::-1])
     (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in s["timestamps"]))
+    P0 = np.c_[s["K"], [0.0, 0.0, 0.0]]
     P2 = np.c_[s["K"], [44.0, 0.2, 0.003]]
     P3 = np.c_[s["K"], [44.0 - 0.54 * s["K"][0, 0], 0.2, 0.003]]
     calib = "".join(
         f"{k}: " + " ".join(f"{v:.6e}" for v in P.ravel()) + "\n"
-        for k, P in (("P0", P2), ("P1", P2), ("P2", P2), ("P3", P3))
+        for k, P in (("P0", P0), ("P1", P0), ("P2", P2), ("P3", P3))
     )
     (folder / "calib.txt").write_text(calib)
-    write_trajectory(tmp_path / "poses" / "05.txt", Trajectory(s["timestamps"], s["poses"]), "kitti")
+    # The published poses are camera 0's: camera 2's centre is at -K^-1 P2[:, 3] in camera 0's frame.
+    offset = np.eye(4)
+    offset[:3, 3] = np.linalg.solve(s["K"].astype(np.float64), P2[:, 3])
+    cam0 = Trajectory(s["timestamps"], s["poses"] @ offset)
+    write_trajectory(tmp_path / "poses" / "05.txt", cam0, "kitti")
     seq = load_sequence({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})
     assert len(seq) == 4 and np.allclose(seq.K, s["K"], atol=1e-4) and np.isclose(seq.baseline_m, 0.54)
-    assert np.allclose(seq.gt.poses, s["poses"], atol=1e-6) and seq.depth is None
+    assert np.allclose(seq.gt.poses, s["poses"], atol=1e-5) and seq.depth is None
+    assert not np.allclose(cam0.poses, s["poses"], atol=1e-2)  # the lever arm is really there
     (folder / "image_2" / "000002.png").unlink()
     with pytest.raises(CreamError, match="000002.png"):
         load_sequence({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})

@@ -87,6 +87,36 @@ def test_camera_never_inside_an_object() -> None:
                     assert not (inside_z and abs(lx) < s.size[0] and abs(ly) < s.size[1])
 
 
+def _objects_in_view(world, poses: np.ndarray, half_fov: float) -> np.ndarray:
+    """Per pose: is some object's centre within half_fov of the heading and farther than 0.8 m."""
+    fwd, cams = poses[:, :2, 2], poses[:, :2, 3]
+    fwd = fwd / np.linalg.norm(fwd, axis=1, keepdims=True)
+    seen = np.zeros(len(poses), bool)
+    for s in world.shapes:
+        d = np.array(s.center[:2]) - cams
+        dist = np.linalg.norm(d, axis=1)
+        seen |= ((d * fwd).sum(1) / dist > np.cos(half_fov)) & (dist > 0.8)
+    return seen
+
+
+def test_slam_gaze_keeps_furniture_in_view_and_turns_smoothly() -> None:
+    """gaze=objects (the SLAM sequences) turns the camera toward the furniture along the same walk; the
+    training default (sweep) may face a bare wall for seconds, which no odometry can track."""
+    sweep_seen, objects_seen = [], []
+    for scene in range(6):
+        spec = WorldSpec(frames_per_scene=300, fps=30.0, scenes=(("test", 6),))
+        world, sweep, _ = build_scene(spec, "test", scene)
+        world2, poses, _ = build_scene(WorldSpec(**{**spec.__dict__, "gaze": "objects"}), "test", scene)
+        assert world2 == world and np.array_equal(poses[:, :3, 3], sweep[:, :3, 3])  # only the heading
+        sweep_seen.append(_objects_in_view(world, sweep, np.radians(25)).mean())
+        objects_seen.append(_objects_in_view(world, poses, np.radians(25)).mean())
+        yaw = np.unwrap(np.arctan2(poses[:, 1, 2], poses[:, 0, 2]))
+        assert np.abs(np.diff(yaw)).max() * 30.0 <= 1.0 + 1e-6  # rad/s: a hand-held operator's turn
+    assert min(objects_seen) > 0.95 and np.mean(objects_seen) > np.mean(sweep_seen) + 0.1
+    with pytest.raises(ValueError, match="unknown gaze 'up'"):
+        build_scene(WorldSpec(gaze="up"), "test", 0)
+
+
 def test_depth_K_and_poses_are_mutually_consistent(scene0: dict) -> None:
     K, poses, depth = scene0["K"].astype(np.float64), scene0["poses"], scene0["depth"]
     a, b = 0, 5

@@ -40,6 +40,7 @@ class WorldSpec:
     rgb_noise: float = 0.0  # std of additive gaussian noise on RGB in [0,1] units
     depth_noise: float = 0.0  # relative std of multiplicative depth noise
     fps: float = 30.0  # frames per second along the trajectory (low for training variety, 30 for SLAM)
+    gaze: str = "sweep"  # sweep: a random heading sweep (training); objects: keep furniture in view (SLAM)
 
     def key(self) -> str:
         """Short stable hash of all fields (and the renderer version), used as the cache folder name."""
@@ -74,16 +75,21 @@ def _look(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray) -> np.ndarray:
     return np.stack([c * right + s * down, c * down - s * right, fwd], -1)
 
 
-def _mean_log_free(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, room: tuple) -> float:
-    """Mean log distance to the wall straight ahead (horizontal) along a walk."""
+def _free(x: np.ndarray, y: np.ndarray, yaw: np.ndarray | float, room: tuple) -> np.ndarray:
+    """Horizontal distance to the wall straight ahead."""
     c, s = np.cos(yaw), np.sin(yaw)
     free_x = np.where(c > 0, room[0] - x, x) / np.maximum(np.abs(c), 1e-6)
     free_y = np.where(s > 0, room[1] - y, y) / np.maximum(np.abs(s), 1e-6)
-    return float(np.mean(np.log(np.minimum(free_x, free_y))))
+    return np.minimum(free_x, free_y)
 
 
-def make_trajectory(rng: np.random.Generator, room: tuple[float, float, float], t: np.ndarray) -> np.ndarray:
-    """Smooth Lissajous walk (4x4 camera-to-world float64 per time in t) that keeps clear of the walls."""
+def _mean_log_free(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, room: tuple) -> float:
+    """Mean log distance to the wall straight ahead along a walk."""
+    return float(np.mean(np.log(_free(x, y, yaw, room))))
+
+
+def _walk(rng: np.random.Generator, room: tuple[float, float, float], t: np.ndarray) -> dict[str, np.ndarray]:
+    """Smooth Lissajous walk that keeps clear of the walls: position and yaw/pitch/roll per time in t."""
     width, depth, _ = room
     amp = np.array([width, depth]) / 2 - _WALL_MARGIN
     a = amp * rng.uniform(0.4, 1.0, 2)
@@ -99,10 +105,49 @@ def make_trajectory(rng: np.random.Generator, room: tuple[float, float, float], 
     yaw = sweep + bases[np.argmax([_mean_log_free(x, y, b + sweep, room) for b in bases])]
     pitch = rng.uniform(-0.4, 0.0) + 0.08 * np.sin(rng.uniform(0.5, 1.5) * t + ph[4])
     roll = rng.uniform(-0.04, 0.04) + 0.02 * np.sin(1.3 * t + ph[0])
-    poses = np.tile(np.eye(4), (len(t), 1, 1))
-    poses[:, :3, :3] = _look(yaw, pitch, roll)
-    poses[:, :3, 3] = np.stack([x, y, z], -1)
+    return {"xyz": np.stack([x, y, z], -1), "yaw": yaw, "pitch": pitch, "roll": roll}
+
+
+def _poses(walk: dict[str, np.ndarray]) -> np.ndarray:
+    poses = np.tile(np.eye(4), (len(walk["yaw"]), 1, 1))
+    poses[:, :3, :3] = _look(walk["yaw"], walk["pitch"], walk["roll"])
+    poses[:, :3, 3] = walk["xyz"]
     return poses
+
+
+def face_objects(
+    walk: dict[str, np.ndarray], t: np.ndarray, world: Scene, hfov: float, max_turn: float = 1.0
+) -> np.ndarray:
+    """Headings along the walk that keep the furniture in view, as a hand-held camera operator would: the
+    path through (time, heading) that best trades the objects seen (weighted by angular size; objects nearer
+    than about 1 m count less) and the distance to the wall ahead against turning, at most max_turn rad/s
+    (dynamic programming over 5-degree bins every 0.2 s). Returns yaw per time in t."""
+    order = np.argsort(t, kind="stable")
+    grid = np.arange(t.min(), t.max() + 0.2, 0.2)
+    xy = np.stack([np.interp(grid, t[order], walk["xyz"][order, k]) for k in (0, 1)], -1)
+    bins = np.radians(np.arange(0, 360, 5.0))
+    score = np.stack([np.log(_free(xy[:, 0], xy[:, 1], b, world.room)) for b in bins], 1)  # (T, B)
+    for s in world.shapes:
+        d = np.array(s.center[:2]) - xy
+        dist = np.maximum(np.linalg.norm(d, axis=1), 0.3)
+        size = np.clip(2 * _footprint_radius(s) / dist, 0, 0.5) * min(1.0, s.size[2] + 0.3)
+        size *= np.clip((dist - 0.6) / 0.8, 0, 1)  # an object filling the view from up close is no help
+        off = np.cos(np.arctan2(d[:, 1], d[:, 0])[:, None] - bins[None])  # cos of the angle off the axis
+        score += 3.0 * size[:, None] * np.clip((off - np.cos(hfov / 2)) / (1 - np.cos(hfov / 2)), 0, 1)
+    turn = np.abs(np.angle(np.exp(1j * (bins[:, None] - bins[None]))))  # (B, B) turn between bins
+    penalty = np.where(turn <= max_turn * 0.2 + 1e-9, 0.5 * turn, np.inf)
+    total, back = score[0].copy(), np.zeros(score.shape, np.int64)
+    for k in range(1, len(grid)):
+        cost = total[None, :] - penalty  # [to, from]
+        back[k] = np.argmax(cost, 1)
+        total = cost[np.arange(len(bins)), back[k]] + score[k]
+    path = [int(np.argmax(total))]
+    for k in range(len(grid) - 1, 0, -1):
+        path.append(int(back[k][path[-1]]))
+    yaw = np.unwrap(bins[path[::-1]])
+    # A moving average over 0.6 s rounds off the 5-degree steps, then the headings go to the times in t.
+    yaw = np.convolve(np.pad(yaw, 1, mode="edge"), np.ones(3) / 3, "valid")
+    return np.interp(t, grid, yaw)
 
 
 # --------------------------------------------------------------------------------------------- layout
@@ -228,9 +273,14 @@ def build_scene(spec: WorldSpec, split: str, scene: int) -> tuple[Scene, np.ndar
     timestamps = np.arange(n, dtype=np.float64) / spec.fps
     # Objects are kept clear of a dense sampling of the path, not only of the frames.
     dense = np.linspace(0, timestamps[-1], 4 * n)
-    poses = make_trajectory(traj_rng, room, np.concatenate([timestamps, dense]))
-    world = make_scene(layout_rng, room, poses[:, :2, 3])
-    return world, poses[:n], timestamps
+    t = np.concatenate([timestamps, dense])
+    walk = _walk(traj_rng, room, t)
+    world = make_scene(layout_rng, room, walk["xyz"][:, :2])
+    if spec.gaze == "objects":
+        walk["yaw"] = face_objects(walk, t, world, np.radians(spec.hfov_deg))
+    elif spec.gaze != "sweep":
+        raise ValueError(f"unknown gaze {spec.gaze!r} (valid: sweep, objects)")
+    return world, _poses(walk)[:n], timestamps
 
 
 def render_scene(spec: WorldSpec, split: str, scene: int) -> dict[str, np.ndarray]:

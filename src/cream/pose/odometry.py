@@ -50,22 +50,32 @@ def _plausible(Rt: np.ndarray, max_step: float) -> bool:
     return bool(np.isfinite(Rt).all() and np.linalg.norm(Rt[:3, 3]) <= max_step)
 
 
+def _steps(timestamps: np.ndarray, max_speed: float) -> np.ndarray:
+    """Largest plausible step (metres) into each frame: max_speed times the time since the previous frame
+    (at least one median frame interval, so equal or disordered stamps do not reject every motion)."""
+    dt = np.diff(np.asarray(timestamps, np.float64), prepend=np.nan)
+    median = float(np.nanmedian(dt)) if len(dt) > 1 else 1.0
+    floor = median if np.isfinite(median) and median > 0 else 1.0
+    return max_speed * np.where(np.isfinite(dt), np.maximum(dt, floor), floor)
+
+
 def _run(
     frames: Iterable,
     timestamps: np.ndarray,
     start: np.ndarray,
     step: Callable[[object, object], np.ndarray | None],
-    max_step: float,
+    max_speed: float,
     what: str,
 ) -> OdometryRun:
     """Chain relative motions: `step(prev, cur)` gives prev-to-cur point transform (None if lost)."""
     poses, lost, spent, prev = [np.asarray(start, np.float64)], [], 0.0, None
+    max_step = _steps(timestamps, max_speed)
     for i, cur in enumerate(frames):
         if prev is not None:
             tic = time.perf_counter()
             Rt = step(prev, cur)
             spent += time.perf_counter() - tic
-            if Rt is None or not _plausible(Rt, max_step):
+            if Rt is None or not _plausible(Rt, max_step[min(i, len(max_step) - 1)]):
                 lost.append(i)
                 log.warning(
                     "%s odometry lost track at frame %d (t=%.3f): keeping the last pose",
@@ -91,17 +101,18 @@ def rgbd_odometry(
     method: str = "rgbd",
     min_depth: float = 0.1,
     max_depth: float = 10.0,
-    max_step: float = 2.0,
+    max_speed: float = 3.0,
     max_depth_diff: float = 0.07,
 ) -> OdometryRun:
-    """OpenCV RGB-D odometry (cv2.Odometry: dense photometric and/or geometric), RGB uint8 + depth metres."""
+    """OpenCV RGB-D odometry (cv2.Odometry: dense photometric and/or geometric), RGB uint8 + depth metres.
+    A step faster than max_speed (m/s) over its frame interval counts as lost track."""
     if method not in METHODS:
         raise CreamError(f"unknown odometry method '{method}' (valid: {', '.join(METHODS)})")
     settings = cv2.OdometrySettings()
     settings.setCameraMatrix(np.asarray(K, np.float32))
     settings.setMinDepth(float(min_depth))
     settings.setMaxDepth(float(max_depth))
-    settings.setMaxTranslation(float(max_step))
+    settings.setMaxTranslation(float(np.max(_steps(timestamps, max_speed))))
     settings.setMaxDepthDiff(float(max_depth_diff))  # metres: larger depth disagreements are not ICP matches
     odo = cv2.Odometry(getattr(cv2, f"OdometryType_{METHODS[method]}"), settings, cv2.OdometryAlgoType_COMMON)
 
@@ -118,7 +129,7 @@ def rgbd_odometry(
             yield _gray(rgb), d
 
     start = np.eye(4) if start is None else start
-    return _run(frames(), timestamps, start, step, max_step, f"RGB-D ({method})")
+    return _run(frames(), timestamps, start, step, max_speed, f"RGB-D ({method})")
 
 
 def _relative_pose(a: np.ndarray, b: np.ndarray, K: np.ndarray, max_corners: int, min_inliers: int):

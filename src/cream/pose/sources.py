@@ -34,6 +34,7 @@ class Sequence:
     fps: float
     depth_scale: float = 5000.0
     baseline_m: float = 0.0  # stereo baseline (KITTI) for ORB-SLAM2's Camera.bf; 0 where unknown
+    max_speed: float = 3.0  # m/s: faster odometry steps count as lost track (hand-held; KITTI's car 40)
 
     def __len__(self) -> int:
         return len(self.timestamps)
@@ -60,6 +61,7 @@ def synthetic(cfg: dict) -> Sequence:
         frames_per_scene=int(cfg["frames"]),
         fps=float(cfg["fps"]),
         scenes=((str(cfg["split"]), int(cfg["scene"]) + 1),),
+        gaze=str(cfg.get("gaze", "objects")),
     )
     s = render_scene(spec, str(cfg["split"]), int(cfg["scene"]))
     gt = Trajectory(s["timestamps"], s["poses"].astype(np.float64))
@@ -112,6 +114,21 @@ def tum(cfg: dict) -> Sequence:
     return Sequence(folder.name, times, K, rgb, depth, gt, fps, float(cfg["depth_scale"]))
 
 
+def _cam0_to_cam2(calib: dict, calib_file: Path, K: np.ndarray) -> np.ndarray:
+    """The pose of camera 2 (image_2) in camera 0's frame. The ground-truth poses are camera 0's (the left
+    grey camera); the rectified cameras share one orientation, and P_i = K_i [I | t_i] puts camera i's
+    centre at -t_i, so the colour camera sits about 6 cm to cam0's left: a lever arm the SE(3) alignment
+    cannot remove once the car turns."""
+    P0 = calib.get("P0")
+    if P0 is None or P0.size != 12:
+        raise CreamError(f"{calib_file}: no 'P0:' line with 12 numbers (the camera the poses are of)")
+    P0, P2 = P0.reshape(3, 4), calib["P2"].reshape(3, 4)
+    t = np.linalg.solve(K, P2[:, 3]) - np.linalg.solve(P0[:, :3], P0[:, 3])
+    T = np.eye(4)
+    T[:3, 3] = -t
+    return T
+
+
 def kitti_odometry(cfg: dict) -> Sequence:
     """<root>/sequences/<seq>/{image_2/*.png, times.txt, calib.txt}, <root>/poses/<seq>.txt (00-10 only)."""
     root, seq = Path(cfg["root"]), str(cfg["name"] or "")
@@ -140,13 +157,12 @@ def kitti_odometry(cfg: dict) -> Sequence:
     gt = None
     pose_file = root / "poses" / f"{seq}.txt"
     if pose_file.is_file():
-        # The poses are of the left grey camera (cam0); cam2 sits beside it with the same orientation, so the
-        # ATE after alignment is unaffected by the small fixed offset.
-        gt = read_kitti(pose_file, times)
+        cam0 = read_kitti(pose_file, times)
+        gt = Trajectory(cam0.timestamps, cam0.poses @ _cam0_to_cam2(calib, calib_file, K))
     n = int(cfg["limit"]) if cfg.get("limit") else len(times)
     gt = Trajectory(gt.timestamps[:n], gt.poses[:n]) if gt is not None else None
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 10.0
-    return Sequence(f"kitti_{seq}", times[:n], K, rgb[:n], None, gt, fps, baseline_m=baseline)
+    return Sequence(f"kitti_{seq}", times[:n], K, rgb[:n], None, gt, fps, baseline_m=baseline, max_speed=40.0)
 
 
 def load_sequence(cfg: dict) -> Sequence:

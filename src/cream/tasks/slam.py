@@ -61,7 +61,7 @@ def run_odometries(seq: Sequence, folder: Path, factor: float, cfg: DictConfig, 
         method=o.method,
         min_depth=float(o.min_depth),
         max_depth=max_depth,
-        max_step=float(o.max_step),
+        max_speed=float(o.max_speed or seq.max_speed),
         max_depth_diff=float(o.max_depth_diff),
     )
     names = [line[1] for _, line in text_lines(folder / "depth.txt")]
