@@ -66,3 +66,21 @@ def test_fps_stats_and_int8_without_calibration(tmp_path):
     assert be.run is None and be.note.startswith("skipped")
     x = np.zeros((1, 3, 16, 16), np.float32)
     assert make_backend("torch_fp32", Student(), tmp_path / "none.onnx").run(x).shape == (1, 1, 16, 16)
+
+
+def test_openvino_stream_backend_times_a_pipeline(tmp_path):
+    pytest.importorskip("openvino")
+    pytest.importorskip("nncf")
+    from cream.export.onnx_export import ExportInfo, export_student
+
+    net = Student().eval()
+    onnx_path = tmp_path / "s.onnx"
+    export_student(net, 32, 48, onnx_path, 17, ExportInfo(regime="untrained"))
+    calib = np.random.default_rng(0).random((2, 3, 32, 48), dtype=np.float32)
+    stream = make_backend("openvino_int8_stream", net, onnx_path, threads=2, calib=calib)
+    sync = make_backend("openvino_int8", net, onnx_path, threads=2, calib=calib)
+    assert stream.timer is not None and "2 frames in flight" in stream.note
+    x = calib[:1]
+    assert np.allclose(stream.run(x), sync.run(x), atol=1e-3)  # the same quantized model
+    ms = stream.timer(x, 2, 7)
+    assert len(ms) == 7 and all(m > 0 for m in ms)

@@ -6,6 +6,8 @@ unavailable with a note, never raised: the table shows it as skipped.
 
 from __future__ import annotations
 
+import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +19,7 @@ from torch import nn
 from cream.export.fold import fold_batchnorm
 
 Runner = Callable[[np.ndarray], np.ndarray]
+Timer = Callable[[np.ndarray, int, int], list[float]]  # (x, warmup, runs) -> ms per frame
 BACKENDS = (
     "torch_fp32",
     "torch_cl_bf16",
@@ -24,6 +27,7 @@ BACKENDS = (
     "openvino_fp32",
     "openvino_bf16",
     "openvino_int8",
+    "openvino_int8_stream",
     "cuda_fp16",
 )
 PRECISION = {
@@ -33,6 +37,7 @@ PRECISION = {
     "openvino_fp32": "fp32",
     "openvino_bf16": "bf16",
     "openvino_int8": "int8",
+    "openvino_int8_stream": "int8",
     "cuda_fp16": "fp16",
 }
 
@@ -43,6 +48,7 @@ class Backend:
     precision: str
     run: Runner | None  # None when unavailable
     note: str = ""
+    timer: Timer | None = None  # its own frame timing (pipelined backends); None: time `run` call by call
 
 
 class Unavailable(Exception):
@@ -97,19 +103,15 @@ def _openvino_core():
     return ov
 
 
-def _ov_compile(model, precision: str, threads: int) -> Runner:
-    ov = _openvino_core()
-    config = {
-        "PERFORMANCE_HINT": "LATENCY",  # one stream: batch-1 latency, all cores on one request
-        "INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32",
-    }
-    if threads > 0:
-        config["INFERENCE_NUM_THREADS"] = threads
-    if precision == "int8":
-        config["INFERENCE_PRECISION_HINT"] = "bf16" if bf16_supported() else "f32"  # for the non-int8 parts
+def _ov_config(precision: str) -> dict:
     if precision == "bf16" and not bf16_supported():
         raise Unavailable("this CPU has no bf16 support")
-    compiled = ov.Core().compile_model(model, "CPU", config)
+    if precision == "int8":  # the precision of the parts that stay in floating point
+        return {"INFERENCE_PRECISION_HINT": "bf16" if bf16_supported() else "f32"}
+    return {"INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32"}
+
+
+def _ov_runner(compiled) -> Runner:
     request = compiled.create_infer_request()
 
     def run(x: np.ndarray) -> np.ndarray:
@@ -119,7 +121,45 @@ def _ov_compile(model, precision: str, threads: int) -> Runner:
     return run
 
 
-def _openvino(onnx_path: Path, precision: str, threads: int, calib: np.ndarray | None) -> Runner:
+def _ov_compile(model, precision: str, threads: int) -> Runner:
+    # One stream: batch-1 latency, all cores on one request.
+    config = {"PERFORMANCE_HINT": "LATENCY", **_ov_config(precision)}
+    if threads > 0:
+        config["INFERENCE_NUM_THREADS"] = threads
+    return _ov_runner(_openvino_core().Core().compile_model(model, "CPU", config))
+
+
+def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int]:
+    """A video pipeline: one stream per core (1 thread each), so that a frame is in flight on every core;
+    each frame is still batch 1 and its latency is about streams / fps. The timer gives, for each of `runs`
+    frames, the time since the frame `streams` completions earlier, divided by streams (the first frames
+    count from the start), so mean fps = runs / wall time and min/max show the steadiness of the stream."""
+    ov = _openvino_core()
+    streams = threads if threads > 0 else (os.cpu_count() or 1)
+    config = {"PERFORMANCE_HINT": "THROUGHPUT", "NUM_STREAMS": streams, **_ov_config(precision)}
+    compiled = ov.Core().compile_model(model, "CPU", config)
+    streams = int(compiled.get_property("NUM_STREAMS"))
+    queue = ov.AsyncInferQueue(compiled, streams)
+    done: list[float] = []
+    queue.set_callback(lambda request, userdata: done.append(time.perf_counter()))
+
+    def timer(x: np.ndarray, warmup: int, runs: int) -> list[float]:
+        for _ in range(warmup):
+            queue.start_async({0: x})
+        queue.wait_all()
+        done.clear()
+        start = time.perf_counter()
+        for _ in range(runs):
+            queue.start_async({0: x})
+        queue.wait_all()
+        stamps = [start] * streams + sorted(done)
+        return [(stamps[i + streams] - stamps[i]) * 1000.0 / streams for i in range(runs)]
+
+    return _ov_runner(compiled), timer, streams
+
+
+def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None):
+    """The OpenVINO model of the ONNX file; int8: after NNCF post-training quantization on `calib`."""
     ov = _openvino_core()
     if precision == "int8" and calib is None:
         raise Unavailable("no calibration images for int8 (calib_images=0)")
@@ -131,7 +171,13 @@ def _openvino(onnx_path: Path, precision: str, threads: int, calib: np.ndarray |
             raise Unavailable("nncf not installed: pip install -e '.[openvino]'") from None
         data = nncf.Dataset([calib[i : i + 1] for i in range(len(calib))])
         model = nncf.quantize(model, data, subset_size=len(calib), preset=nncf.QuantizationPreset.PERFORMANCE)
-    return _ov_compile(model, precision, threads)
+    return model
+
+
+def _stream_backend(onnx_path: Path, threads: int, calib: np.ndarray | None) -> Backend:
+    run, timer, streams = _ov_stream(_openvino_model(onnx_path, "int8", calib), "int8", threads)
+    note = f"{streams} frames in flight (1 per stream); latency about {streams} frame times"
+    return Backend("openvino_int8_stream", "int8", run, note, timer)
 
 
 def make_backend(
@@ -142,14 +188,16 @@ def make_backend(
         "torch_fp32": lambda: _torch(net, channels_last=False, bf16=False),
         "torch_cl_bf16": lambda: _torch(net, channels_last=True, bf16=True),
         "ort_fp32": lambda: _ort(onnx_path, threads),
-        "openvino_fp32": lambda: _openvino(onnx_path, "fp32", threads, None),
-        "openvino_bf16": lambda: _openvino(onnx_path, "bf16", threads, None),
-        "openvino_int8": lambda: _openvino(onnx_path, "int8", threads, calib),
+        "openvino_fp32": lambda: _ov_compile(_openvino_model(onnx_path, "fp32", None), "fp32", threads),
+        "openvino_bf16": lambda: _ov_compile(_openvino_model(onnx_path, "bf16", None), "bf16", threads),
+        "openvino_int8": lambda: _ov_compile(_openvino_model(onnx_path, "int8", calib), "int8", threads),
         "cuda_fp16": lambda: _cuda_fp16(net),
     }
-    if name not in builders:
+    if name not in builders and name != "openvino_int8_stream":
         raise ValueError(f"unknown backend '{name}' (valid: {', '.join(BACKENDS)})")
     try:
+        if name == "openvino_int8_stream":
+            return _stream_backend(onnx_path, threads, calib)
         return Backend(name, PRECISION[name], builders[name]())
     except Unavailable as why:
         return Backend(name, PRECISION[name], None, f"skipped: {why}")

@@ -59,7 +59,7 @@ class Bench:
         self.out = Path(cfg.out_dir or cfg.paths.output_dir)
         self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
         self.dataset = run_ds or to_dict(cfg.dataset)
-        self.need_calib = "openvino_int8" in cfg.backends
+        self.need_calib = any(name.startswith("openvino_int8") for name in cfg.backends)
 
     def _onnx(self, h: int, w: int) -> Path:
         path = self.out / "onnx" / f"student_{resolution_label(h, w)}.onnx"
@@ -92,7 +92,8 @@ class Bench:
                     "note": be.note,
                 }
                 if be.run is not None:
-                    ms = time_runs(be.run, x, int(self.cfg.warmup), int(self.cfg.runs))
+                    timer = be.timer or (lambda x, warmup, runs, run=be.run: time_runs(run, x, warmup, runs))
+                    ms = timer(x, int(self.cfg.warmup), int(self.cfg.runs))
                     fps = fps_stats(ms)
                     gflops = 2 * gmacs / (fps["mean_ms"] / 1000.0)
                     peak = roofline.get(be.precision, {}).get("gflops")
@@ -169,8 +170,9 @@ def to_markdown(report: dict[str, Any]) -> str:
             lines.append(f"| {r['resolution']} | {r['backend']} | {r['note']} | | | | | | |")
             continue
         f, frac = r["fps"], r["roofline_fraction"]
+        name = f"{r['backend']} ({r['note']})" if r["note"] else r["backend"]
         lines.append(
-            f"| {r['resolution']} | {r['backend']} | {f['mean']:.1f} ({f['min']:.1f}, {f['max']:.1f}) "
+            f"| {r['resolution']} | {name} | {f['mean']:.1f} ({f['min']:.1f}, {f['max']:.1f}) "
             f"| {f['mean_ms']:.2f} | {r['gflops']:.0f} | {'-' if frac is None else f'{100 * frac:.1f}'} "
             f"| {r['mpix_per_s']:.1f} | {d1} | {dr} |"
         )
