@@ -15,7 +15,8 @@ resolutions: null # [[H, W], ...] to time; null = hardware.resolutions (Table V'
 opset: 17 # opset of the ONNX files ONNX Runtime and OpenVINO read
 warmup: 10 # untimed runs before the timed ones
 runs: 50 # timed batch-1 runs per resolution and backend (the paper: 50)
-threads: 0 # intra-op threads for torch, ONNX Runtime and OpenVINO; 0 = each library's default (all cores)
+threads: 0 # intra-op threads for torch, ONNX Runtime and OpenVINO (openvino_int8_stream: that many one-thread
+  # streams); 0 = each library's default (all cores)
 calib_images: 64 # training images for int8 post-training quantization (real images of the dataset, not noise)
 accuracy: true # delta1 and rmse change of every backend against torch_fp32 on the test split
 accuracy_images: null # cap on test images for the accuracy pass; null = all of them

@@ -98,6 +98,11 @@ def test_lost_track_is_reported_and_the_run_goes_on(seq):
     assert run.summary()["lost"] == len(run.lost)
 
 
+def test_unknown_gaze_is_one_line():
+    with pytest.raises(CreamError, match="unknown sequence.gaze 'up'"):
+        load_sequence({**SYN, "gaze": "up"})
+
+
 def test_a_step_faster_than_max_speed_counts_as_lost(seq):
     speed = np.linalg.norm(np.diff(seq.gt.poses[:, :3, 3], axis=0), axis=1) * seq.fps  # m/s into each frame
     bound = float(np.median(speed))  # the walk slows down: the first half of its steps are faster

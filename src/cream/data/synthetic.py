@@ -24,6 +24,7 @@ from cream.data.render import CHECKER, NOISE, STRIPES, TILES, Material, Scene, S
 
 log = logging.getLogger("cream.data.synthetic")
 
+GAZES = ("sweep", "objects")  # how the camera heading moves along the walk (WorldSpec.gaze)
 RENDER_VERSION = 1  # bump when the renderer's output changes, so stale caches are not reused
 _CAMERA_CLEARANCE = 0.45  # metres between the camera path and any object's bounding circle
 _WALL_MARGIN = 0.8  # metres between the camera path and the walls
@@ -278,8 +279,8 @@ def build_scene(spec: WorldSpec, split: str, scene: int) -> tuple[Scene, np.ndar
     world = make_scene(layout_rng, room, walk["xyz"][:, :2])
     if spec.gaze == "objects":
         walk["yaw"] = face_objects(walk, t, world, np.radians(spec.hfov_deg))
-    elif spec.gaze != "sweep":
-        raise ValueError(f"unknown gaze {spec.gaze!r} (valid: sweep, objects)")
+    elif spec.gaze not in GAZES:
+        raise ValueError(f"unknown gaze {spec.gaze!r} (valid: {', '.join(GAZES)})")
     return world, _poses(walk)[:n], timestamps
 
 

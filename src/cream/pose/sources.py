@@ -14,7 +14,7 @@ import numpy as np
 
 from cream.data.io import read_depth, read_rgb, require_file, text_lines
 from cream.data.kitti import read_calib
-from cream.data.synthetic import WorldSpec, render_scene
+from cream.data.synthetic import GAZES, WorldSpec, render_scene
 from cream.data.transforms import intrinsics_matrix
 from cream.data.tum import FREIBURG, associate, pose_at, read_stamped
 from cream.errors import CreamError
@@ -54,6 +54,9 @@ class Sequence:
 
 
 def synthetic(cfg: dict) -> Sequence:
+    gaze = str(cfg.get("gaze", "objects"))
+    if gaze not in GAZES:
+        raise CreamError(f"unknown sequence.gaze '{gaze}' (valid: {', '.join(GAZES)})")
     spec = WorldSpec(
         seed=int(cfg["seed"]),
         height=int(cfg["height"]),
@@ -61,7 +64,7 @@ def synthetic(cfg: dict) -> Sequence:
         frames_per_scene=int(cfg["frames"]),
         fps=float(cfg["fps"]),
         scenes=((str(cfg["split"]), int(cfg["scene"]) + 1),),
-        gaze=str(cfg.get("gaze", "objects")),
+        gaze=gaze,
     )
     s = render_scene(spec, str(cfg["split"]), int(cfg["scene"]))
     gt = Trajectory(s["timestamps"], s["poses"].astype(np.float64))
