@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 
 import numpy as np
@@ -68,19 +69,31 @@ def test_fps_stats_and_int8_without_calibration(tmp_path):
     assert make_backend("torch_fp32", Student(), tmp_path / "none.onnx").run(x).shape == (1, 1, 16, 16)
 
 
+STREAM_CHECK = """
+import json, sys
+import numpy as np
+from cream.export.backends import make_backend
+from cream.export.onnx_export import ExportInfo, export_student
+from cream.models import Student
+
+net = Student().eval()
+export_student(net, 32, 48, sys.argv[1], 17, ExportInfo(regime="untrained"))
+calib = np.random.default_rng(0).random((2, 3, 32, 48), dtype=np.float32)
+stream = make_backend("openvino_int8_stream", net, sys.argv[1], threads=2, calib=calib)
+sync = make_backend("openvino_int8", net, sys.argv[1], threads=2, calib=calib)
+diff = float(np.abs(stream.run(calib[:1]) - sync.run(calib[:1])).max())
+print(json.dumps({"note": stream.note, "diff": diff, "ms": stream.timer(calib[:1], 2, 7)}))
+"""
+
+
 def test_openvino_stream_backend_times_a_pipeline(tmp_path):
+    """In a child process: OpenVINO's stream threads, once started, can crash this process's later forks."""
     pytest.importorskip("openvino")
     pytest.importorskip("nncf")
-    from cream.export.onnx_export import ExportInfo, export_student
-
-    net = Student().eval()
-    onnx_path = tmp_path / "s.onnx"
-    export_student(net, 32, 48, onnx_path, 17, ExportInfo(regime="untrained"))
-    calib = np.random.default_rng(0).random((2, 3, 32, 48), dtype=np.float32)
-    stream = make_backend("openvino_int8_stream", net, onnx_path, threads=2, calib=calib)
-    sync = make_backend("openvino_int8", net, onnx_path, threads=2, calib=calib)
-    assert stream.timer is not None and "2 frames in flight" in stream.note
-    x = calib[:1]
-    assert np.allclose(stream.run(x), sync.run(x), atol=1e-3)  # the same quantized model
-    ms = stream.timer(x, 2, 7)
-    assert len(ms) == 7 and all(m > 0 for m in ms)
+    out = subprocess.run(
+        [sys.executable, "-c", STREAM_CHECK, str(tmp_path / "s.onnx")], capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert "2 frames in flight" in got["note"] and got["diff"] < 1e-3  # the same quantized model
+    assert len(got["ms"]) == 7 and all(m > 0 for m in got["ms"])

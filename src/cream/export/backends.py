@@ -131,28 +131,32 @@ def _ov_compile(model, precision: str, threads: int) -> Runner:
 
 def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int]:
     """A video pipeline: one stream per core (1 thread each), so that a frame is in flight on every core;
-    each frame is still batch 1 and its latency is about streams / fps. The timer gives, for each of `runs`
-    frames, the time since the frame `streams` completions earlier, divided by streams (the first frames
-    count from the start), so mean fps = runs / wall time and min/max show the steadiness of the stream."""
+    each frame is still batch 1 and its latency is about streams / fps. Frames go to the requests in turn and
+    complete in order; the timer gives, for each of `runs` frames, the time since the frame `streams`
+    completions earlier divided by streams (the first frames count from the start), so mean fps = runs / wall
+    time and min/max show the steadiness of the stream."""
     ov = _openvino_core()
     streams = threads if threads > 0 else (os.cpu_count() or 1)
     config = {"PERFORMANCE_HINT": "THROUGHPUT", "NUM_STREAMS": streams, **_ov_config(precision)}
     compiled = ov.Core().compile_model(model, "CPU", config)
     streams = int(compiled.get_property("NUM_STREAMS"))
-    queue = ov.AsyncInferQueue(compiled, streams)
-    done: list[float] = []
-    queue.set_callback(lambda request, userdata: done.append(time.perf_counter()))
+    requests = [compiled.create_infer_request() for _ in range(streams)]
+
+    def stream(x: np.ndarray, frames: int) -> list[float]:
+        done = []
+        for i in range(frames + streams):
+            request = requests[i % streams]
+            if i >= streams:
+                request.wait()
+                done.append(time.perf_counter())
+            if i < frames:
+                request.start_async({0: x})
+        return done
 
     def timer(x: np.ndarray, warmup: int, runs: int) -> list[float]:
-        for _ in range(warmup):
-            queue.start_async({0: x})
-        queue.wait_all()
-        done.clear()
+        stream(x, warmup)
         start = time.perf_counter()
-        for _ in range(runs):
-            queue.start_async({0: x})
-        queue.wait_all()
-        stamps = [start] * streams + sorted(done)
+        stamps = [start] * streams + stream(x, runs)
         return [(stamps[i + streams] - stamps[i]) * 1000.0 / streams for i in range(runs)]
 
     return _ov_runner(compiled), timer, streams
