@@ -188,20 +188,20 @@ def make_backend(
     name: str, net: nn.Module, onnx_path: Path, threads: int = 0, calib: np.ndarray | None = None
 ) -> Backend:
     """Build one backend for the static shape of `onnx_path` (the folded fp32 export)."""
-    builders: dict[str, Callable[[], Runner]] = {
+    builders: dict[str, Callable[[], Runner | Backend]] = {
         "torch_fp32": lambda: _torch(net, channels_last=False, bf16=False),
         "torch_cl_bf16": lambda: _torch(net, channels_last=True, bf16=True),
         "ort_fp32": lambda: _ort(onnx_path, threads),
         "openvino_fp32": lambda: _ov_compile(_openvino_model(onnx_path, "fp32", None), "fp32", threads),
         "openvino_bf16": lambda: _ov_compile(_openvino_model(onnx_path, "bf16", None), "bf16", threads),
         "openvino_int8": lambda: _ov_compile(_openvino_model(onnx_path, "int8", calib), "int8", threads),
+        "openvino_int8_stream": lambda: _stream_backend(onnx_path, threads, calib),
         "cuda_fp16": lambda: _cuda_fp16(net),
     }
-    if name not in builders and name != "openvino_int8_stream":
+    if name not in builders:
         raise ValueError(f"unknown backend '{name}' (valid: {', '.join(BACKENDS)})")
     try:
-        if name == "openvino_int8_stream":
-            return _stream_backend(onnx_path, threads, calib)
-        return Backend(name, PRECISION[name], builders[name]())
+        built = builders[name]()  # a Runner, or a whole Backend where it brings its own timer and note
+        return built if isinstance(built, Backend) else Backend(name, PRECISION[name], built)
     except Unavailable as why:
         return Backend(name, PRECISION[name], None, f"skipped: {why}")
