@@ -64,12 +64,12 @@ def _run(
     timestamps: np.ndarray,
     start: np.ndarray,
     step: Callable[[object, object], np.ndarray | None],
-    max_speed: float,
+    max_step: np.ndarray,
     what: str,
 ) -> OdometryRun:
-    """Chain relative motions: `step(prev, cur)` gives prev-to-cur point transform (None if lost)."""
+    """Chain relative motions: `step(prev, cur)` gives prev-to-cur point transform (None if lost, or if it
+    moves farther than max_step[i] metres into frame i)."""
     poses, lost, spent, prev = [np.asarray(start, np.float64)], [], 0.0, None
-    max_step = _steps(timestamps, max_speed)
     for i, cur in enumerate(frames):
         if prev is not None:
             tic = time.perf_counter()
@@ -112,7 +112,8 @@ def rgbd_odometry(
     settings.setCameraMatrix(np.asarray(K, np.float32))
     settings.setMinDepth(float(min_depth))
     settings.setMaxDepth(float(max_depth))
-    settings.setMaxTranslation(float(np.max(_steps(timestamps, max_speed))))
+    max_step = _steps(timestamps, max_speed)
+    settings.setMaxTranslation(float(np.max(max_step)))
     settings.setMaxDepthDiff(float(max_depth_diff))  # metres: larger depth disagreements are not ICP matches
     odo = cv2.Odometry(getattr(cv2, f"OdometryType_{METHODS[method]}"), settings, cv2.OdometryAlgoType_COMMON)
 
@@ -129,7 +130,7 @@ def rgbd_odometry(
             yield _gray(rgb), d
 
     start = np.eye(4) if start is None else start
-    return _run(frames(), timestamps, start, step, max_speed, f"RGB-D ({method})")
+    return _run(frames(), timestamps, start, step, max_step, f"RGB-D ({method})")
 
 
 def _relative_pose(a: np.ndarray, b: np.ndarray, K: np.ndarray, max_corners: int, min_inliers: int):
