@@ -11,7 +11,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf, open_dict
 
-from conftest import compose_cfg, run_cli
+from conftest import compose_cfg, reference_metrics, run_cli
 from cream.checkpoints import load_trained
 from cream.data import build_datamodule
 from cream.errors import CreamError
@@ -58,21 +58,10 @@ def run_eval(runs: dict, data_dir: Path, out: str, *extra: str) -> dict:
     return json.loads((runs["root"] / out / "metrics.json").read_text())
 
 
-def reference_metrics(pred: np.ndarray, gt: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """The 8 metrics of one image, straight from their definitions (numpy, float64)."""
+def image_metrics(pred: np.ndarray, gt: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """The 8 metrics of one image over its valid pixels (float64), by the shared numpy reference."""
     mask = (gt > lo) & (gt < hi)
-    d, g = np.clip(pred[mask].astype(np.float64), lo, hi), gt[mask].astype(np.float64)
-    ratio = np.maximum(d / g, g / d)
-    return np.array(
-        [
-            np.mean(np.abs(d - g) / g),
-            np.mean((d - g) ** 2 / g),
-            np.sqrt(np.mean((d - g) ** 2)),
-            np.sqrt(np.mean((np.log(d) - np.log(g)) ** 2)),
-            np.mean(np.abs(np.log10(d) - np.log10(g))),
-            *(np.mean(ratio < 1.25**k) for k in (1, 2, 3)),
-        ]
-    )
+    return reference_metrics(pred[mask].astype(np.float64), gt[mask].astype(np.float64), lo, hi)
 
 
 def test_metrics_json_equals_metrics_recomputed_from_saved_predictions(runs, data_dir):
@@ -85,7 +74,7 @@ def test_metrics_json_equals_metrics_recomputed_from_saved_predictions(runs, dat
     test = dm.make_dataset("test")
     assert sorted(saved["index"].tolist()) == list(range(len(test)))
     per_image = [
-        reference_metrics(pred, test[int(i)]["depth"][0].numpy(), 1e-3, 10.0)
+        image_metrics(pred, test[int(i)]["depth"][0].numpy(), 1e-3, 10.0)
         for pred, i in zip(saved["pred"], saved["index"], strict=True)
     ]
     expected = dict(zip(METRIC_KEYS, np.mean(per_image, axis=0), strict=True))

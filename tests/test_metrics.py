@@ -9,36 +9,20 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import reference_metrics
 from cream.metrics import METRIC_KEYS, DepthMetrics, compute_depth_metrics, crop_mask, format_metrics
 
 GARG = (0.40810811, 0.99189189, 0.03594771, 0.96405229)
 
 
-def ref_image(pred: np.ndarray, gt: np.ndarray, min_depth: float, max_depth: float) -> np.ndarray:
-    """Independent per-image reference (monodepth2 style) over already-valid 1D arrays."""
-    pred = np.clip(pred, min_depth, max_depth)
-    thresh = np.maximum(gt / pred, pred / gt)
-    return np.array(
-        [
-            np.mean(np.abs(gt - pred) / gt),
-            np.mean((gt - pred) ** 2 / gt),
-            np.sqrt(np.mean((gt - pred) ** 2)),
-            np.sqrt(np.mean((np.log(gt) - np.log(pred)) ** 2)),
-            np.mean(np.abs(np.log10(gt) - np.log10(pred))),
-            np.mean(thresh < 1.25),
-            np.mean(thresh < 1.25**2),
-            np.mean(thresh < 1.25**3),
-        ]
-    )
-
-
 def ref_batch(pred, gt, mask, min_depth=1e-3, max_depth=10.0, averaging="image") -> np.ndarray:
     if averaging == "image":
         per_image = [
-            ref_image(p[m], g[m], min_depth, max_depth) for p, g, m in zip(pred, gt, mask, strict=True)
+            reference_metrics(p[m], g[m], min_depth, max_depth)
+            for p, g, m in zip(pred, gt, mask, strict=True)
         ]
         return np.mean(per_image, axis=0)
-    return ref_image(pred[mask], gt[mask], min_depth, max_depth)
+    return reference_metrics(pred[mask], gt[mask], min_depth, max_depth)
 
 
 def as_array(d: dict) -> np.ndarray:
