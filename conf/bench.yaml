@@ -8,8 +8,8 @@ defaults:
 
 task_name: bench # top folder under logs/
 ckpt: latest # a train.py checkpoint; latest = best checkpoint of the newest run in logs/train; null = untrained Student
-# unavailable ones are skipped with a note; openvino_int8_stream: the int8 model as a video pipeline, one frame
-# in flight per core (throughput; each frame's latency is about 2 frame times on 2 cores)
+# unavailable ones are skipped with a note; openvino_int8_stream: the int8 model as a video pipeline, one stream
+# per core and one frame more in flight than streams (throughput; latency about 3 frame times on 2 cores)
 backends: [torch_fp32, torch_cl_bf16, ort_fp32, openvino_fp32, openvino_bf16, openvino_int8, openvino_int8_stream, cuda_fp16]
 resolutions: null # [[H, W], ...] to time; null = hardware.resolutions (Table V's four)
 opset: 17 # opset of the ONNX files ONNX Runtime and OpenVINO read

@@ -77,7 +77,7 @@ from cream.export.onnx_export import ExportInfo, export_student
 from cream.models import Student
 
 net = Student().eval()
-export_student(net, 32, 48, sys.argv[1], 17, ExportInfo(regime="untrained"))
+export_student(net, 32, 48, sys.argv[1], 17, ExportInfo(regime="untrained"), graph="cpu")
 calib = np.random.default_rng(0).random((2, 3, 32, 48), dtype=np.float32)
 stream = make_backend("openvino_int8_stream", net, sys.argv[1], threads=2, calib=calib)
 sync = make_backend("openvino_int8", net, sys.argv[1], threads=2, calib=calib)
@@ -95,5 +95,5 @@ def test_openvino_stream_backend_times_a_pipeline(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-2000:]
     got = json.loads(out.stdout.strip().splitlines()[-1])
-    assert "2 frames in flight" in got["note"] and got["diff"] < 1e-3  # the same quantized model
+    assert "2 streams, 3 frames in flight" in got["note"] and got["diff"] < 1e-3  # the same quantized model
     assert len(got["ms"]) == 7 and all(m > 0 for m in got["ms"])

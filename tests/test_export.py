@@ -12,6 +12,7 @@ from onnx import TensorProto, helper
 
 from cream.errors import CreamError
 from cream.export.callback import ExportOnTrainEnd
+from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
 from cream.export.onnx_checks import check_trt_ops
 from cream.export.onnx_export import ExportInfo, export_student
@@ -60,6 +61,38 @@ def test_export_for_tx2_parity_ops_metadata(student, tmp_path):
     assert meta["output_units"] == "metres" and meta["input_name"] == "image" and meta["regime"] == "r"
     assert json.loads(meta["caps_m"]) == {"min_depth": 1e-3, "max_depth": 10.0}
     assert json.loads((tmp_path / "s.json").read_text())["opset"] == 13
+
+
+def test_cpu_graph_is_the_same_function(student):
+    net = student
+    with torch.no_grad():  # negative BN scales too: the pooled channels' affine must stay after the max-pool
+        net = type(student)().eval()
+        net.load_state_dict(student.state_dict())
+        net.encoder[0].bn.weight[-3:] = torch.tensor([-1.0, 0.7, -0.4])
+    cpu = cpu_graph(fold_batchnorm(net))
+    for h, w in [(H, W), (40, 56), (8, 8)]:
+        x = torch.rand(2, 3, h, w)
+        with torch.no_grad():
+            assert torch.allclose(cpu(x), net(x), atol=1e-4), (h, w)
+    assert cpu.solver.conv.out_channels == 16  # the one-channel solver now fills 16 output lanes
+    assert cpu.first.conv.in_channels == 12  # the first layer runs on the space-to-depth image
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in cpu.modules())
+
+
+def test_export_cpu_graph(student, tmp_path):
+    cpu = export_student(student, H, W, tmp_path / "c.onnx", 17, ExportInfo(), graph="cpu")
+    trt = export_student(student, H, W, tmp_path / "t.onnx", 17, ExportInfo())
+    assert cpu["graph"] == "cpu" and trt["graph"] == "tensorrt"
+    assert cpu["ort_parity_max_abs_diff_m"] <= 1e-4
+    assert cpu["ops"]["DepthToSpace"] == 1 and "DepthToSpace" not in trt["ops"]
+    onnx.checker.check_model(onnx.load(tmp_path / "c.onnx"), full_check=True)
+    with pytest.raises(CreamError, match="graph must be one of tensorrt, cpu"):
+        export_student(student, H, W, tmp_path / "x.onnx", 17, ExportInfo(), graph="gpu")
+    profile = load_profile("x86_cpu")
+    assert profile.graph == "cpu" and load_profile("tx2").graph == "tensorrt"
+    profile.graph = "fast"
+    with pytest.raises(CreamError, match="hardware.graph must be one of tensorrt, cpu, got 'fast'"):
+        check_profile(profile)
 
 
 def _graph_with(op: str, **attrs) -> onnx.ModelProto:

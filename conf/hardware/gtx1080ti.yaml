@@ -6,6 +6,7 @@ jetpack: null # JetPack release assumed; the bundle records the real one from /e
 l4t: null # L4T release of that JetPack
 tensorrt: '8.6' # TensorRT whose ONNX parser must read the export (opset range and op set are checked against it)
 opset: 17 # ONNX opset of the export (must lie in the TensorRT version's range)
+graph: tensorrt # Table I's layers as the paper deployed them (TensorRT)
 precisions: [fp32, int8] # engines to build and time; int8 = Q/DQ model calibrated on training images
 dla_cores: 0 # DLA engines on the module; each adds an fp16 DLA run with GPU fallback
 nvpmodel_mode: null # nvpmodel -m id to time in; ids differ per module and JetPack: run.sh checks it against

@@ -6,6 +6,7 @@ jetpack: '4.6.4' # JetPack release assumed; the bundle records the real one from
 l4t: '32.7.4' # L4T release of that JetPack
 tensorrt: '8.2' # TensorRT whose ONNX parser must read the export (opset range and op set are checked against it)
 opset: 13 # ONNX opset of the export (must lie in the TensorRT version's range)
+graph: tensorrt # Table I's layers as the paper deployed them (TensorRT)
 precisions: [fp32, fp16] # engines to build and time; int8 = Q/DQ model calibrated on training images
 dla_cores: 0 # DLA engines on the module; each adds an fp16 DLA run with GPU fallback
 nvpmodel_mode: 0 # nvpmodel -m id to time in; ids differ per module and JetPack: run.sh checks it against

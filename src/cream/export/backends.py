@@ -42,6 +42,11 @@ PRECISION = {
 }
 
 
+# The ONNX graph each backend reads (cream.export.profiles.GRAPHS): OpenVINO runs the CPU rewrite, ONNX
+# Runtime the paper's graph as exported for TensorRT.
+GRAPH = {name: "cpu" if name.startswith("openvino") else "tensorrt" for name in BACKENDS}
+
+
 @dataclass
 class Backend:
     name: str
@@ -115,7 +120,7 @@ def _ov_runner(compiled) -> Runner:
     request = compiled.create_infer_request()
 
     def run(x: np.ndarray) -> np.ndarray:
-        request.infer({0: x})
+        request.infer({0: x}, share_inputs=True)  # synchronous: x is read before infer returns
         return request.get_output_tensor(0).data.copy()
 
     return run
@@ -129,37 +134,38 @@ def _ov_compile(model, precision: str, threads: int) -> Runner:
     return _ov_runner(_openvino_core().Core().compile_model(model, "CPU", config))
 
 
-def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int]:
-    """A video pipeline: one stream per core (1 thread each), so that a frame is in flight on every core;
-    each frame is still batch 1 and its latency is about streams / fps. Frames go to the requests in turn and
-    complete in order; the timer gives, for each of `runs` frames, the time since the frame `streams`
-    completions earlier divided by streams (the first frames count from the start), so mean fps = runs / wall
-    time and min/max show the steadiness of the stream."""
+def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int, int]:
+    """A video pipeline: one stream per core (1 thread each) and one frame more in flight than streams, so a
+    stream never waits for Python to hand it the next frame; each frame is still batch 1 and its latency is
+    about in_flight / fps. Frames go to the requests in turn and complete in order; the timer gives, for each
+    of `runs` frames, the time since the frame `in_flight` completions earlier divided by in_flight (the first
+    frames count from the start), so mean fps = runs / wall time and min/max show the steadiness."""
     ov = _openvino_core()
     streams = threads if threads > 0 else (os.cpu_count() or 1)
     config = {"PERFORMANCE_HINT": "THROUGHPUT", "NUM_STREAMS": streams, **_ov_config(precision)}
     compiled = ov.Core().compile_model(model, "CPU", config)
     streams = int(compiled.get_property("NUM_STREAMS"))
-    requests = [compiled.create_infer_request() for _ in range(streams)]
+    in_flight = streams + 1
+    requests = [compiled.create_infer_request() for _ in range(in_flight)]
 
     def stream(x: np.ndarray, frames: int) -> list[float]:
         done = []
-        for i in range(frames + streams):
-            request = requests[i % streams]
-            if i >= streams:
+        for i in range(frames + in_flight):
+            request = requests[i % in_flight]
+            if i >= in_flight:
                 request.wait()
                 done.append(time.perf_counter())
             if i < frames:
-                request.start_async({0: x})
+                request.start_async({0: x}, share_inputs=True)  # x is not changed while frames are in flight
         return done
 
     def timer(x: np.ndarray, warmup: int, runs: int) -> list[float]:
         stream(x, warmup)
         start = time.perf_counter()
-        stamps = [start] * streams + stream(x, runs)
-        return [(stamps[i + streams] - stamps[i]) * 1000.0 / streams for i in range(runs)]
+        stamps = [start] * in_flight + stream(x, runs)
+        return [(stamps[i + in_flight] - stamps[i]) * 1000.0 / in_flight for i in range(runs)]
 
-    return _ov_runner(compiled), timer, streams
+    return _ov_runner(compiled), timer, streams, in_flight
 
 
 def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None):
@@ -179,15 +185,15 @@ def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None):
 
 
 def _stream_backend(onnx_path: Path, threads: int, calib: np.ndarray | None) -> Backend:
-    run, timer, streams = _ov_stream(_openvino_model(onnx_path, "int8", calib), "int8", threads)
-    note = f"{streams} frames in flight (1 per stream); latency about {streams} frame times"
+    run, timer, streams, in_flight = _ov_stream(_openvino_model(onnx_path, "int8", calib), "int8", threads)
+    note = f"{streams} streams, {in_flight} frames in flight; latency about {in_flight} frame times"
     return Backend("openvino_int8_stream", "int8", run, note, timer)
 
 
 def make_backend(
     name: str, net: nn.Module, onnx_path: Path, threads: int = 0, calib: np.ndarray | None = None
 ) -> Backend:
-    """Build one backend for the static shape of `onnx_path` (the folded fp32 export)."""
+    """Build one backend for the static shape of `onnx_path` (the fp32 export of the backend's GRAPH)."""
     builders: dict[str, Callable[[], Runner | Backend]] = {
         "torch_fp32": lambda: _torch(net, channels_last=False, bf16=False),
         "torch_cl_bf16": lambda: _torch(net, channels_last=True, bf16=True),

@@ -14,9 +14,10 @@ import torch
 from torch import nn
 
 from cream.errors import CreamError
+from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
 from cream.export.onnx_checks import check_no_batchnorm, check_trt_ops, op_counts, ort_parity
-from cream.export.profiles import check_resolutions
+from cream.export.profiles import GRAPHS, check_resolutions
 from cream.io import atomic_write_bytes, atomic_write_json
 
 INPUT_NAME, OUTPUT_NAME = "image", "depth"
@@ -69,7 +70,9 @@ def to_onnx_bytes(net: nn.Module, height: int, width: int, opset: int, dynamo: b
     return buf.getvalue()
 
 
-def _metadata(net: nn.Module, height: int, width: int, opset: int, dynamo: bool, info: ExportInfo) -> dict:
+def _metadata(
+    net: nn.Module, height: int, width: int, opset: int, dynamo: bool, info: ExportInfo, graph: str
+) -> dict:
     norm = getattr(net, "normalize", None)
     mean = norm.mean.flatten().tolist() if norm is not None else None
     std = norm.std.flatten().tolist() if norm is not None else None
@@ -87,6 +90,7 @@ def _metadata(net: nn.Module, height: int, width: int, opset: int, dynamo: bool,
         "opset": opset,
         "exporter": "torch.onnx dynamo" if dynamo else "torch.onnx legacy TorchScript (dynamo=False)",
         "batchnorm_folded": True,
+        "graph": graph,
         "torch_version": torch.__version__,
         "onnx_version": onnx.__version__,
         "onnxruntime_version": onnxruntime.__version__,
@@ -111,11 +115,18 @@ def export_student(
     dynamo: bool = False,
     parity_tol: float | None = 1e-4,
     seed: int = 0,
+    graph: str = "tensorrt",
 ) -> dict[str, Any]:
-    """Write `out_path` (.onnx) and `out_path`.json; returns the sidecar. parity_tol=None skips ORT parity."""
+    """Write `out_path` (.onnx) and `out_path`.json; returns the sidecar. parity_tol=None skips ORT parity.
+
+    graph: one of GRAPHS; both are the same function (the fold/rewrite difference is recorded)."""
     ((height, width),) = check_resolutions([[height, width]])
+    if graph not in GRAPHS:
+        raise CreamError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
     net = net.eval().cpu().float()
     folded = fold_batchnorm(net)
+    if graph == "cpu":
+        folded = cpu_graph(folded)
     image = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(seed))
     reference = net(image)
     fold_diff = float((folded(image) - reference).abs().max())
@@ -123,7 +134,7 @@ def export_student(
     where = Path(out_path).name
     check_no_batchnorm(model, where)
     check_trt_ops(model, info.tensorrt, where)
-    meta = _metadata(net, height, width, opset, dynamo, info)
+    meta = _metadata(net, height, width, opset, dynamo, info, graph)
     meta["fold_max_abs_diff_m"] = fold_diff
     if parity_tol is not None:
         diff = ort_parity(model.SerializeToString(), image.numpy(), reference.numpy())

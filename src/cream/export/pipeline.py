@@ -91,7 +91,9 @@ def export_all(
     for h, w in sizes:
         label = resolution_label(h, w)
         onnx_path = out / f"student_{label}.onnx"
-        side = export_student(net, h, w, onnx_path, opset, info, dynamo=dynamo, parity_tol=parity_tol)
+        side = export_student(
+            net, h, w, onnx_path, opset, info, dynamo=dynamo, parity_tol=parity_tol, graph=profile.graph
+        )
         entry: dict[str, Any] = {"label": label, "onnx": onnx_path.name, "qdq": None, "sidecar": side}
         if "int8" in profile.precisions and calib_images > 0 and dataset_cfg is not None:
             entry.update(_int8(onnx_path, dataset_cfg, calib_images, h, w, info.tensorrt))

@@ -10,6 +10,8 @@ from cream.errors import CreamError
 
 KINDS = ("jetson", "gpu", "cpu")
 PRECISIONS = ("fp32", "fp16", "bf16", "int8")
+# tensorrt: Table I's layers as the paper deployed them; cpu: cream.export.cpu_graph's rewrite (OpenVINO)
+GRAPHS = ("tensorrt", "cpu")
 PAPER_RESOLUTIONS = [[480, 640], [240, 320], [192, 640], [96, 320]]  # Table V, as [H, W]
 
 
@@ -22,6 +24,7 @@ class HardwareConfig:
     l4t: str | None = None  # L4T release of that JetPack
     tensorrt: str | None = None  # TensorRT version the ONNX must be readable by (None: no TensorRT)
     opset: int = 17  # ONNX opset of the export
+    graph: str = "tensorrt"  # one of GRAPHS: the form of the network the ONNX files hold
     precisions: list[str] = field(default_factory=lambda: ["fp32"])
     dla_cores: int = 0  # DLA engines on the module (0: none)
     nvpmodel_mode: int | None = None  # `nvpmodel -m` id to time in (read ids off /etc/nvpmodel.conf)
@@ -47,11 +50,11 @@ TRT_MIN_OPSET = {8: 7, 10: 9}
 # Ops the student (and similar CNNs) may use that every TensorRT >= 8.2 parses; Q/DQ for explicit int8.
 TRT_OPS: frozenset[str] = frozenset(
     "Abs Add ArgMax ArgMin AveragePool BatchNormalization Cast Ceil Clip Concat Constant ConstantOfShape "
-    "Conv ConvTranspose DequantizeLinear Div Elu Equal Erf Exp Expand Flatten Floor Gather Gemm "
+    "Conv ConvTranspose DepthToSpace DequantizeLinear Div Elu Equal Erf Exp Expand Flatten Floor Gather Gemm "
     "GlobalAveragePool GlobalMaxPool Greater HardSigmoid Identity InstanceNormalization LeakyRelu Less "
     "Log LRN MatMul Max MaxPool Min Mul Neg Not Pad PRelu Pow QuantizeLinear Reciprocal ReduceMax "
     "ReduceMean ReduceMin ReduceSum Relu Reshape Resize Selu Shape Sigmoid Sign Slice Softmax Softplus "
-    "Split Sqrt Squeeze Sub Sum Tanh Tile TopK Transpose Unsqueeze Upsample Where".split()
+    "SpaceToDepth Split Sqrt Squeeze Sub Sum Tanh Tile TopK Transpose Unsqueeze Upsample Where".split()
 )
 TRT_REJECTED: frozenset[str] = frozenset(
     "Col2Im Unique ConcatFromSequence SplitToSequence Det MatMulInteger Bernoulli BitShift".split()
@@ -83,6 +86,8 @@ def check_profile(profile: Any, opset: int | None = None) -> int:
     opset = int(opset if opset is not None else profile.opset)
     if profile.kind not in KINDS:
         raise CreamError(f"hardware.kind must be one of {', '.join(KINDS)}, got {profile.kind!r}")
+    if profile.graph not in GRAPHS:
+        raise CreamError(f"hardware.graph must be one of {', '.join(GRAPHS)}, got {profile.graph!r}")
     bad = [p for p in profile.precisions if p not in PRECISIONS]
     if bad:
         raise CreamError(f"hardware.precisions: unknown {bad} (valid: {', '.join(PRECISIONS)})")

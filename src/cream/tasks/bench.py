@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf
 from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.errors import CreamError
-from cream.export.backends import BACKENDS, Backend, make_backend
+from cream.export.backends import BACKENDS, GRAPH, Backend, make_backend
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student, resolution_label
 from cream.export.pipeline import load_profile, resolve_student
@@ -61,19 +61,22 @@ class Bench:
         self.dataset = run_ds or to_dict(cfg.dataset)
         self.need_calib = any(name.startswith("openvino_int8") for name in cfg.backends)
 
-    def _onnx(self, h: int, w: int) -> Path:
-        path = self.out / "onnx" / f"student_{resolution_label(h, w)}.onnx"
-        if not path.is_file():  # exported once per resolution (timing and accuracy may share one)
-            export_student(self.net, h, w, path, int(self.cfg.opset), self.info, parity_tol=1e-4)
+    def _onnx(self, h: int, w: int, graph: str) -> Path:
+        suffix = "" if graph == "tensorrt" else f"_{graph}"
+        path = self.out / "onnx" / f"student_{resolution_label(h, w)}{suffix}.onnx"
+        if not path.is_file():  # exported once per resolution and graph (timing and accuracy may share one)
+            export_student(self.net, h, w, path, int(self.cfg.opset), self.info, parity_tol=1e-4, graph=graph)
         return path
 
     def backends(self, h: int, w: int) -> list[Backend]:
         calib = None
         if self.need_calib and int(self.cfg.calib_images) > 0:
             calib = calibration_batch(self.dataset, int(self.cfg.calib_images), h, w, split="train")
-        onnx_path = self._onnx(h, w)
         threads = int(self.cfg.threads)
-        return [make_backend(name, self.net, onnx_path, threads, calib) for name in self.cfg.backends]
+        return [
+            make_backend(name, self.net, self._onnx(h, w, GRAPH[name]), threads, calib)
+            for name in self.cfg.backends
+        ]
 
     def timings(self, roofline: dict) -> list[dict[str, Any]]:
         rows = []
@@ -89,6 +92,7 @@ class Bench:
                     "pixels": h * w,
                     "backend": be.name,
                     "precision": be.precision,
+                    "graph": GRAPH[be.name],
                     "note": be.note,
                 }
                 if be.run is not None:
@@ -152,6 +156,9 @@ def to_markdown(report: dict[str, Any]) -> str:
         "warm-up; "
         f"matmul roofline GFLOP/s: {roof}",
     ]
+    cpu = sorted({r["backend"] for r in report["rows"] if r.get("graph") == "cpu"})
+    if cpu:
+        lines.append(f"{', '.join(cpu)}: the network's CPU rewrite (cream.export.cpu_graph, same function)")
     if acc.get("images"):
         lines.append(
             f"accuracy: {acc['images']} {acc['split']} images at {acc['resolution']}, change vs torch_fp32"
