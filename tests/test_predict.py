@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import cv2
@@ -11,7 +12,9 @@ import pytest
 from conftest import compose_cfg, run_cli
 from cream.data.io import read_depth
 from cream.errors import CreamError
+from cream.pose.depth import load_predictor
 from cream.tasks.predict import predict
+from test_eval import runs  # noqa: F401  (the session's two tiny trained runs)
 
 
 def _image(seed: int) -> np.ndarray:
@@ -70,3 +73,34 @@ def test_bad_inputs_fail_with_one_line(tmp_path, data_dir):
         (tmp_path / "a.txt").write_text("x")
         with pytest.raises(CreamError, match=text):
             predict(compose_cfg([f"input={value}"], tmp_path, data_dir, name="predict"))
+
+
+def test_predict_backends_run_the_same_network(tmp_path):
+    rgb = _image(3)
+    torch_depth = load_predictor(None)(rgb)
+    ort = load_predictor(None, backend="ort_fp32", work_dir=tmp_path)
+    assert np.allclose(ort(rgb), torch_depth, atol=1e-4)
+    assert (tmp_path / "onnx" / "student_64x48_tensorrt.onnx").is_file()  # exported once per input size
+    with pytest.raises(CreamError, match="unknown backend 'tensorrt'"):
+        load_predictor(None, backend="tensorrt")
+    with pytest.raises(CreamError, match="calibrates on the checkpoint's training images"):
+        load_predictor(None, backend="openvino_int8", work_dir=tmp_path)(rgb)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("openvino") is None, reason="OpenVINO (optional) not installed")
+def test_predict_with_openvino_int8(runs, tmp_path, data_dir):  # noqa: F811
+    """A child process (OpenVINO's threads can crash this process's later forks): int8 on a trained run."""
+    cv2.imwrite(str(tmp_path / "im.png"), _image(4))
+    ckpt = next((runs["r"] / "checkpoints").glob("best-*.ckpt"))
+    out = tmp_path / "out"
+    args = [f"ckpt={ckpt}", f"input={tmp_path / 'im.png'}", f"output={out}"]
+    proc = run_cli(["predict.py", *args, "backend=openvino_int8"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads((out / "predict.json").read_text())["backend"] == "openvino_int8"
+    assert list((out / "onnx").glob("student_*_cpu.onnx"))
+    scale = json.loads((out / "depth_scale.json").read_text())["depth_scale"]
+    int8 = read_depth(out / "im_depth.png", scale)
+    proc = run_cli(["predict.py", *args[:2], f"output={tmp_path / 'ref'}"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    ref = read_depth(tmp_path / "ref" / "im_depth.png", scale)
+    assert int8.shape == ref.shape and np.median(np.abs(int8 - ref) / ref) < 0.05  # int8 near fp32

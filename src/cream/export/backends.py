@@ -30,6 +30,7 @@ BACKENDS = (
     "openvino_int8_stream",
     "cuda_fp16",
 )
+FRAME_BACKENDS = tuple(b for b in BACKENDS if b != "openvino_int8_stream")  # one frame at a time (predict.py)
 PRECISION = {
     "torch_fp32": "fp32",
     "torch_cl_bf16": "bf16",

@@ -111,6 +111,8 @@ def predict_video(
     writer, n, spent = None, 0, 0.0
     try:
         for rgb in track(frames_of(cap, limit), total=total, description="predicting depth", transient=True):
+            if n == 0:
+                predictor(rgb)  # builds the backend for this size (export, compile) outside the timing
             tic = time.perf_counter()
             depth = predictor(rgb)
             spent += time.perf_counter() - tic
@@ -140,7 +142,7 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     kind = input_kind(cfg.input)
     out = Path(cfg.output or cfg.paths.output_dir)
     cap = open_capture(cfg.input, kind) if kind in ("camera", "video") else None  # fail before loading
-    predictor = load_predictor(cfg.ckpt)
+    predictor = load_predictor(cfg.ckpt, backend=str(cfg.backend), work_dir=out)
     scale = float(cfg.depth_scale or depth_factor(predictor.max_depth))
     if predictor.max_depth * scale > 65535:
         raise CreamError(
@@ -148,7 +150,12 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
             f"use at most {65535 / predictor.max_depth:.0f}"
         )
     jet_max = float(cfg.jet_max or predictor.max_depth)
-    info: dict[str, Any] = {"input": str(cfg.input), "kind": kind, "network": predictor.label}
+    info: dict[str, Any] = {
+        "input": str(cfg.input),
+        "kind": kind,
+        "network": predictor.label,
+        "backend": predictor.backend,
+    }
     if cap is not None:
         info |= predict_video(cap, cfg, out, predictor, jet_max)
     else:
