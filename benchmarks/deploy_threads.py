@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from cream.export.backends import make_backend
+from cream.export.backends import GRAPH, make_backend
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
 from cream.export.pipeline import resolve_student
@@ -28,14 +28,15 @@ def main() -> None:
     h, w = (int(sys.argv[2]), int(sys.argv[3])) if len(sys.argv) > 3 else (240, 320)
     net, info, dataset = resolve_student(ckpt, "logs")
     with tempfile.TemporaryDirectory() as tmp:
-        onnx_path = Path(tmp) / "s.onnx"
-        export_student(net, h, w, onnx_path, 17, info)
+        onnx = {g: Path(tmp) / f"s_{g}.onnx" for g in ("tensorrt", "cpu")}
+        for graph, path in onnx.items():
+            export_student(net, h, w, path, 17, info, graph=graph)
         calib = calibration_batch(dataset, 32, h, w)
         x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
         for threads in (1, 2):
             torch.set_num_threads(threads)
             for name in ("torch_cl_bf16", "ort_fp32", "openvino_bf16", "openvino_int8"):
-                be = make_backend(name, net, onnx_path, threads, calib)
+                be = make_backend(name, net, onnx[GRAPH[name]], threads, calib)
                 if be.run is None:
                     print(f"{name:15s} threads={threads}: {be.note}")
                     continue
