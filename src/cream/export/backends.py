@@ -46,6 +46,7 @@ PRECISION = {
 # The ONNX graph each backend reads (cream.export.profiles.GRAPHS): OpenVINO runs the CPU rewrite, ONNX
 # Runtime the paper's graph as exported for TensorRT.
 GRAPH = {name: "cpu" if name.startswith("openvino") else "tensorrt" for name in BACKENDS}
+ONNX_BACKENDS = tuple(b for b in BACKENDS if b.startswith(("ort_", "openvino_")))  # the rest run the module
 
 
 @dataclass

@@ -55,7 +55,7 @@ class DepthPredictor:
     def _build(self, h: int, w: int) -> Callable[[np.ndarray], np.ndarray]:
         if self.backend == "torch_fp32":  # the trained module itself, as evaluated
             return lambda x: self.net(torch.from_numpy(x)).float().numpy()
-        from cream.export.backends import GRAPH, PRECISION, make_backend
+        from cream.export.backends import GRAPH, ONNX_BACKENDS, PRECISION, make_backend
         from cream.export.calibration import calibration_batch
         from cream.export.onnx_export import ExportInfo, export_student, resolution_label
 
@@ -69,7 +69,8 @@ class DepthPredictor:
             calib = calibration_batch(self.dataset, self.calib_images, h, w, split="train")
         graph = GRAPH[self.backend]
         onnx_path = Path(self.work_dir or ".") / "onnx" / f"student_{resolution_label(h, w)}_{graph}.onnx"
-        export_student(self.net, h, w, onnx_path, 17, ExportInfo(checkpoint=self.label), graph=graph)
+        if self.backend in ONNX_BACKENDS:  # the torch and CUDA backends run the module, not a file
+            export_student(self.net, h, w, onnx_path, 17, ExportInfo(checkpoint=self.label), graph=graph)
         backend = make_backend(self.backend, self.net, onnx_path, calib=calib)
         if backend.run is None:
             raise CreamError(f"backend={self.backend}: {backend.note.removeprefix('skipped: ')}")
