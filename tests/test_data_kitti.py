@@ -32,8 +32,54 @@ def kitti_root(tmp_path_factory):
 
 def test_calibration_text_with_calib_time(kitti_root):
     calib = read_calib(kitti_root / DATE / "calib_cam_to_cam.txt")
-    assert "calib_time" not in calib and calib["S_rect_02"].tolist() == [1242, 375]
-    assert calib["P_rect_02"].shape == (12,)
+    assert "calib_time" in calib and calib.require("S_rect_02", 2).tolist() == [1242, 375]
+    assert calib.require("P_rect_02", 12).shape == (12,)  # the date on the calib_time line is no error
+
+
+def _break_line(path, key, change) -> int:
+    """Apply change(fields) to the `key:` line of a calibration file; its 1-based line number."""
+    lines = path.read_text().splitlines()
+    n = next(i for i, line in enumerate(lines) if line.startswith(f"{key}:"))
+    lines[n] = f"{key}: " + " ".join(change(lines[n].split()[1:]))
+    path.write_text("\n".join(lines) + "\n")
+    return n + 1
+
+
+@pytest.mark.parametrize(
+    ("file", "key", "change", "needle"),
+    [
+        (
+            "calib_cam_to_cam.txt",
+            "P_rect_02",
+            lambda f: [*f[:2], "nan", *f[3:]],
+            "field 3 is nan: every calib",
+        ),
+        ("calib_cam_to_cam.txt", "S_rect_02", lambda f: [f[0], "inf"], "field 2 is inf"),
+        ("calib_velo_to_cam.txt", "R", lambda f: [*f[:4], "O.5", *f[5:]], "field 5 'O.5' is not a number"),
+        ("calib_velo_to_cam.txt", "T", lambda f: f[:2], "2 fields instead of 3"),
+    ],
+)
+def test_bad_calibration_values_name_file_line_and_field(tmp_path, file, key, change, needle):
+    write_kitti_calib(tmp_path, (375, 1242))
+    line = _break_line(tmp_path / file, key, change)
+    with pytest.raises(CreamError, match=f"{file}:{line}: {needle}.*expected lines like '{key}: <") as err:
+        velo_projection(tmp_path, 2)
+    assert "\n" not in str(err.value)
+
+
+def test_calibration_with_bytes_that_are_not_utf8(tmp_path):
+    make_kitti(tmp_path, frames=1, points=50)
+    path = tmp_path / DATE / "calib_cam_to_cam.txt"
+    lines = path.read_bytes().split(b"\n")
+    lines[3] = b"K_00: \xff\xfe 1 2"
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(CreamError, match="calib_cam_to_cam.txt:4: byte 0xff is not UTF-8 text") as err:
+        datamodule("kitti", tmp_path, *KITTI_SPLITS).setup()
+    assert "\n" not in str(err.value)
+    split = tmp_path / "splits/tiny/train_files.txt"
+    split.write_bytes(f"{DRIVE} 0 l\n".encode() + b"\xc3\x28 0 l\n")
+    with pytest.raises(CreamError, match="train_files.txt:2: byte 0xc3 is not UTF-8"):
+        datamodule("kitti", tmp_path, *KITTI_SPLITS).setup()
 
 
 def test_projection_of_hand_computed_points(tmp_path):

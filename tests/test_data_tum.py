@@ -95,3 +95,39 @@ def test_unknown_camera_and_missing_sequence(tmp_path):
         datamodule("tum", tmp_path, *tum_sequences("my_sequence")).setup()
     with pytest.raises(CreamError, match=f"TUM sequence folder not found: {tmp_path}/absent"):
         datamodule("tum", tmp_path, *tum_sequences("absent")).setup()
+
+
+@pytest.mark.parametrize(
+    ("file", "change", "needle"),
+    [
+        ("groundtruth.txt", lambda f: [*f[:3], "1,5", *f[4:]], ":5: field 4 '1,5' is not a number"),
+        (
+            "groundtruth.txt",
+            lambda f: [*f[:2], "nan", *f[3:]],
+            ":5: field 3 is nan: every timestamp and pose",
+        ),
+        ("groundtruth.txt", lambda f: [*f[:5], "-inf", *f[6:]], ":5: field 6 is -inf"),
+        ("groundtruth.txt", lambda f: f[:7], ":5: 7 fields instead of 8"),
+        ("groundtruth.txt", lambda f: [*f[:4], "0", "0", "0", "0"], ":5: quaternion 0 0 0 0 has zero length"),
+        ("depth.txt", lambda f: ["nan", f[1]], ":5: field 1 is nan: every timestamp"),
+        ("rgb.txt", lambda f: ["1305031102.O3", f[1]], ":5: field 1 '1305031102.O3' is not a number"),
+    ],
+)
+def test_bad_numbers_name_file_line_and_field(tmp_path, file, change, needle):
+    seq = make_tum(tmp_path, SEQ, frames=3, size=(24, 32))
+    lines = (seq / file).read_text().splitlines()  # 3 comment lines, then the data
+    lines[4] = " ".join(change(lines[4].split()))
+    (seq / file).write_text("\n".join(lines) + "\n")
+    with pytest.raises(CreamError, match=f"{file}{needle}.*expected lines like") as err:
+        datamodule("tum", tmp_path, *tum_sequences(SEQ)).setup()
+    assert "\n" not in str(err.value)
+
+
+def test_groundtruth_with_bytes_that_are_not_utf8(tmp_path):
+    seq = make_tum(tmp_path, SEQ, frames=3, size=(24, 32))
+    lines = (seq / "groundtruth.txt").read_bytes().split(b"\n")
+    lines[1] = b"# file: '\xe9t\xe9.bag'"  # Latin-1, not UTF-8
+    (seq / "groundtruth.txt").write_bytes(b"\n".join(lines))
+    with pytest.raises(CreamError, match="groundtruth.txt:2: byte 0xe9 is not UTF-8 text.*UTF-8") as err:
+        datamodule("tum", tmp_path, *tum_sequences(SEQ)).setup()
+    assert "\n" not in str(err.value)

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from conftest import run_cli
 from cream.data.synthetic import WorldSpec, render_scene
 from cream.errors import CreamError
 from cream.pose import Trajectory, ate, mono_odometry, read_trajectory, rgbd_odometry, write_trajectory
@@ -79,6 +80,66 @@ def test_bad_trajectory_inputs_fail_with_one_line(tmp_path):
     with pytest.raises(CreamError, match="associate within") as err:
         ate(late, traj)
     assert "\n" not in str(err.value)
+
+
+def _corrupt(path, line: int, field: int, value: str) -> None:
+    """Set one field (1-based) of one line (1-based) of a text file."""
+    lines = path.read_text().splitlines()
+    fields = lines[line - 1].split()
+    fields[field - 1] = value
+    lines[line - 1] = " ".join(fields)
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize(
+    ("fmt", "field", "value", "needle"),
+    [
+        ("tum", 3, "nan", ":4: field 3 is nan: every timestamp and pose value must be a finite number"),
+        ("tum", 7, "inf", ":4: field 7 is inf"),
+        ("tum", 2, "1.0e", ":4: field 2 '1.0e' is not a number"),
+        ("kitti", 4, "-inf", ":4: field 4 is -inf: every pose value must be a finite number"),
+        ("kitti", 12, "NaN", ":4: field 12 is NaN"),
+        ("kitti", 1, "x", ":4: field 1 'x' is not a number"),
+    ],
+)
+def test_non_finite_or_non_numeric_pose_values_name_file_and_line(tmp_path, fmt, field, value, needle):
+    traj = random_traj()
+    path = write_trajectory(tmp_path / "t.txt", traj, fmt)
+    _corrupt(path, 4, field, value)
+    with pytest.raises(CreamError, match=f"t.txt{needle}.*; expected lines like") as err:
+        read_trajectory(path, "auto", traj.timestamps if fmt == "kitti" else None)
+    assert "\n" not in str(err.value)
+
+
+def test_zero_quaternion_and_non_utf8_trajectories(tmp_path):
+    path = write_trajectory(tmp_path / "t.txt", random_traj(), "tum")
+    for k in (5, 6, 7, 8):
+        _corrupt(path, 2, k, "0")
+    with pytest.raises(CreamError, match="t.txt:2: quaternion 0 0 0 0 has zero length"):
+        read_trajectory(path)
+    path.write_bytes(b"# \x80\n" + path.read_bytes())
+    with pytest.raises(CreamError, match="t.txt:1: byte 0x80 is not UTF-8 text"):
+        read_trajectory(path)
+
+
+def test_ate_of_an_estimate_with_a_nan_pose_is_one_line():
+    traj = random_traj()
+    poses = traj.poses.copy()
+    poses[5, 1, 3] = np.nan
+    with pytest.raises(CreamError, match="1 non-finite pose\\(s\\) \\(nan/inf\\), the first at index 5"):
+        ate(Trajectory(traj.timestamps, poses), traj)
+
+
+def test_ate_cli_with_a_nan_line_exits_2_with_one_line(tmp_path, data_dir):
+    traj = random_traj()
+    ref = write_trajectory(tmp_path / "ref.txt", traj, "tum")
+    est = write_trajectory(tmp_path / "est.txt", transform(traj), "tum")
+    _corrupt(est, 7, 2, "nan")
+    proc = run_cli(["ate.py", f"est={est}", f"ref={ref}"], tmp_path, data_dir)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {est}:7: field 2 is nan"), proc.stderr
+    assert "RuntimeWarning" not in proc.stderr and "not moving" not in proc.stderr
 
 
 @pytest.mark.parametrize(("method", "bound"), [("rgbd", 0.005), ("icp", 0.005), ("rgb", 0.15)])
@@ -244,6 +305,22 @@ def test_kitti_odometry_source(tmp_path):
     assert len(seq) == 4 and np.allclose(seq.K, s["K"], atol=1e-4) and np.isclose(seq.baseline_m, 0.54)
     assert np.allclose(seq.gt.poses, s["poses"], atol=1e-5) and seq.depth is None
     assert not np.allclose(cam0.poses, s["poses"], atol=1e-2)  # the lever arm is really there
+    odo = {"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None}
+    good = calib.splitlines()
+    (folder / "calib.txt").write_text(
+        "\n".join([*good[:2], good[2].replace(good[2].split()[4], "nan"), good[3]])
+    )
+    with pytest.raises(CreamError, match="calib.txt:3: field 4 is nan: every calibration value"):
+        load_sequence(odo)
+    (folder / "calib.txt").write_text("\n".join(good[1:]))
+    with pytest.raises(CreamError, match="calib.txt: no 'P0:' line with 12 numbers \\(the camera the poses"):
+        load_sequence(odo)
+    (folder / "calib.txt").write_text(calib)
+    times = (folder / "times.txt").read_text()
+    (folder / "times.txt").write_text(times.replace(times.split()[2], "0.2s"))
+    with pytest.raises(CreamError, match="times.txt:3: field 1 '0.2s' is not a number"):
+        load_sequence(odo)
+    (folder / "times.txt").write_text(times)
     (folder / "image_2" / "000002.png").unlink()
     with pytest.raises(CreamError, match="000002.png"):
-        load_sequence({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})
+        load_sequence(odo)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -106,14 +107,27 @@ def check_same_size(rgb: np.ndarray, depth: np.ndarray, rgb_path: str, depth_pat
         )
 
 
-def text_lines(path: str | Path) -> Iterator[tuple[int, list[str]]]:
-    """(line number, whitespace-split fields) of a text list, skipping blank and '#' comment lines."""
-    path = require_file(path, "list file")
+def read_text(path: str | Path, what: str = "text file") -> str:
+    """The whole file as UTF-8 text; bytes that are not UTF-8 are one line naming the file and line."""
+    path = Path(path)
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as err:
-        raise CreamError(f"cannot read list file {path}: {err}") from None
-    for number, line in enumerate(text.splitlines(), start=1):
+        data = path.read_bytes()
+    except OSError as err:
+        raise CreamError(f"cannot read {what} {path}: {err.strerror or err}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        raise CreamError(
+            f"{path}:{line}: byte 0x{data[err.start]:02x} is not UTF-8 text: is this the right file "
+            f"(a {what}), and is it whole? Re-download it or save it as UTF-8 text"
+        ) from None
+
+
+def text_lines(path: str | Path, what: str = "list file") -> Iterator[tuple[int, list[str]]]:
+    """(line number, whitespace-split fields) of a text list, skipping blank and '#' comment lines."""
+    path = require_file(path, what)
+    for number, line in enumerate(read_text(path, what).splitlines(), start=1):
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
             yield number, stripped.split()
@@ -121,3 +135,35 @@ def text_lines(path: str | Path) -> Iterator[tuple[int, list[str]]]:
 
 def list_error(path: str | Path, line: int, problem: str, expected: str) -> CreamError:
     return CreamError(f"{path}:{line}: {problem}; expected lines like '{expected}'")
+
+
+def numbers(
+    path: str | Path,
+    line: int,
+    fields: list[str],
+    expected: str,
+    count: int | tuple[int, ...] | None = None,
+    finite: bool = True,
+    what: str = "value",
+    first: int = 1,
+) -> list[float]:
+    """The fields of one text line as floats, strictly: a field that is not a number, the wrong number of
+    fields (`count`) or, where `finite`, nan/inf is a CreamError naming the file, the 1-based line and the
+    field (numbered from `first`), with an example line. Every numeric reader of dataset and pose files
+    goes through this one parser."""
+    counts = (count,) if isinstance(count, int) else count
+    if counts is not None and len(fields) not in counts:
+        want = " or ".join(str(c) for c in counts)
+        raise list_error(path, line, f"{len(fields)} fields instead of {want}", expected)
+    out = []
+    for k, field in enumerate(fields, start=first):
+        try:
+            value = float(field)
+        except ValueError:
+            raise list_error(path, line, f"field {k} '{field}' is not a number", expected) from None
+        if finite and not math.isfinite(value):
+            raise list_error(
+                path, line, f"field {k} is {field}: every {what} must be a finite number", expected
+            )
+        out.append(value)
+    return out

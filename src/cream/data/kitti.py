@@ -12,8 +12,10 @@ from cream.data.io import (
     SampleError,
     check_same_size,
     list_error,
+    numbers,
     read_depth,
     read_rgb,
+    read_text,
     require_file,
     require_root,
     text_lines,
@@ -29,31 +31,44 @@ GT = {
 SPLIT_LINE = "2011_09_26/2011_09_26_drive_0002_sync 69 l"
 
 
-def read_calib(path: Path) -> dict[str, np.ndarray]:
-    """`key: numbers` lines of a KITTI calibration file (non-numbers such as calib_time are left out)."""
+class Calibration:
+    """The `key: numbers` lines of a KITTI calibration file, each parsed strictly when a reader asks for it.
+
+    A key no reader needs may hold text (calib_time: a date); a key that is read must hold exactly the
+    numbers expected, all finite: nan, inf, a stray word or a short line is one error naming file and line.
+    """
+
+    def __init__(self, path: Path, lines: dict[str, tuple[int, list[str]]]) -> None:
+        self.path, self.lines = path, lines
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.lines
+
+    def require(self, key: str, size: int, hint: str = "") -> np.ndarray:
+        if key not in self.lines:
+            why = f" ({hint})" if hint else ""
+            raise CreamError(
+                f"KITTI calibration {self.path}: no '{key}:' line with {size} numbers{why}; "
+                "use the calibration files that came with the data"
+            )
+        number, fields = self.lines[key]
+        expected = f"{key}: <{size} numbers>"
+        return np.array(numbers(self.path, number, fields, expected, size, what="calibration value"))
+
+
+def read_calib(path: Path) -> Calibration:
+    """`key: numbers` lines of a KITTI calibration file (raw calib_*.txt or odometry calib.txt)."""
     require_file(
         path,
         "KITTI calibration file",
         "every date folder holds calib_cam_to_cam.txt and calib_velo_to_cam.txt",
     )
-    out = {}
-    for line in path.read_text().splitlines():
+    lines = {}
+    for number, line in enumerate(read_text(path, "KITTI calibration file").splitlines(), start=1):
         key, sep, value = line.partition(":")
-        if not sep:
-            continue
-        try:
-            out[key.strip()] = np.array([float(v) for v in value.split()], np.float64)
-        except ValueError:
-            continue  # e.g. "calib_time: 09-Jan-2012 13:57:47"
-    return out
-
-
-def _get(calib: dict, key: str, size: int, path: Path) -> np.ndarray:
-    value = calib.get(key)
-    if value is None or value.size != size:
-        got = "missing" if value is None else f"{value.size} numbers"
-        raise CreamError(f"KITTI calibration {path}: '{key}' is {got}, expected {size} numbers")
-    return value
+        if sep and key.strip():
+            lines[key.strip()] = (number, value.split())
+    return Calibration(path, lines)
 
 
 def velo_projection(date_dir: Path, cam: int) -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
@@ -62,12 +77,12 @@ def velo_projection(date_dir: Path, cam: int) -> tuple[np.ndarray, tuple[int, in
     c2c_path, v2c_path = date_dir / "calib_cam_to_cam.txt", date_dir / "calib_velo_to_cam.txt"
     c2c, v2c = read_calib(c2c_path), read_calib(v2c_path)
     velo_to_cam0 = np.eye(4)
-    velo_to_cam0[:3, :3] = _get(v2c, "R", 9, v2c_path).reshape(3, 3)
-    velo_to_cam0[:3, 3] = _get(v2c, "T", 3, v2c_path)
+    velo_to_cam0[:3, :3] = v2c.require("R", 9).reshape(3, 3)
+    velo_to_cam0[:3, 3] = v2c.require("T", 3)
     rect = np.eye(4)
-    rect[:3, :3] = _get(c2c, "R_rect_00", 9, c2c_path).reshape(3, 3)
-    P = _get(c2c, f"P_rect_0{cam}", 12, c2c_path).reshape(3, 4)
-    width, height = _get(c2c, f"S_rect_0{cam}", 2, c2c_path)
+    rect[:3, :3] = c2c.require("R_rect_00", 9).reshape(3, 3)
+    P = c2c.require(f"P_rect_0{cam}", 12).reshape(3, 4)
+    width, height = c2c.require(f"S_rect_0{cam}", 2)
     return P @ rect @ velo_to_cam0, (int(round(height)), int(round(width))), P[:, :3].copy()
 
 

@@ -3,14 +3,24 @@
 from __future__ import annotations
 
 import logging
+import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cream.data.frames import Inventory, RealDataModule, Record, Source
-from cream.data.io import check_same_size, list_error, read_depth, read_rgb, require_root, text_lines
+from cream.data.io import (
+    check_same_size,
+    list_error,
+    numbers,
+    read_depth,
+    read_rgb,
+    require_root,
+    text_lines,
+)
 from cream.data.transforms import Frame, intrinsics_matrix
 from cream.errors import CreamError
 
@@ -21,27 +31,50 @@ FREIBURG = {  # fx, fy, cx, cy of the three Kinects (the dataset's published cal
     "freiburg2": (520.908620, 521.007327, 325.141442, 249.701764),
     "freiburg3": (535.4, 539.2, 320.1, 247.6),
 }
+GT_LINE = "1305031098.6659 1.3563 0.6305 1.6380 0.6132 0.5962 -0.3311 -0.3986"
+
+
+def _stamped(path: Path, fields: int, example: str, numeric: bool) -> Iterator[tuple[int, float, list[str]]]:
+    """(line number, timestamp, fields) of each data line; timestamps finite and strictly increasing;
+    `numeric`: every field a finite number."""
+    previous = None
+    for number, parts in text_lines(path):
+        if numeric:
+            t = numbers(path, number, parts, example, fields, what="timestamp and pose value")[0]
+        else:
+            if len(parts) != fields:
+                raise list_error(path, number, f"{len(parts)} fields instead of {fields}", example)
+            t = numbers(path, number, parts[:1], example, what="timestamp")[0]
+        if previous is not None and t <= previous:
+            what = "duplicate" if t == previous else "unsorted"
+            raise CreamError(
+                f"{path}:{number}: {what} timestamp {parts[0]} (previous {previous:.6f}); "
+                "TUM files list strictly increasing timestamps"
+            )
+        previous = t
+        yield number, t, parts
 
 
 def read_stamped(path: Path, fields: int, example: str) -> tuple[np.ndarray, list[list[str]]]:
-    """Timestamps and the remaining fields of a TUM text file; timestamps must be strictly increasing."""
-    times, rest = [], []
-    for number, parts in text_lines(path):
-        if len(parts) != fields:
-            raise list_error(path, number, f"{len(parts)} fields instead of {fields}", example)
-        try:
-            t = float(parts[0])
-        except ValueError:
-            raise list_error(path, number, f"timestamp '{parts[0]}' is not a number", example) from None
-        if times and t <= times[-1]:
-            what = "duplicate" if t == times[-1] else "unsorted"
-            raise CreamError(
-                f"{path}:{number}: {what} timestamp {parts[0]} (previous {times[-1]:.6f}); "
-                "TUM files list strictly increasing timestamps"
-            )
+    """Timestamps and the remaining fields of a TUM text file (rgb.txt, depth.txt)."""
+    rows = list(_stamped(path, fields, example, numeric=False))
+    return np.asarray([t for _, t, _ in rows], np.float64), [parts[1:] for _, _, parts in rows]
+
+
+def read_poses(path: Path, example: str = GT_LINE) -> tuple[np.ndarray, np.ndarray]:
+    """Timestamps (N,) and `tx ty tz qx qy qz qw` (N,7) of a TUM trajectory (groundtruth.txt or an estimate).
+
+    Every value must be a finite number and every quaternion of non-zero length, else one line naming the
+    file and line.
+    """
+    times, values = [], []
+    for number, t, parts in _stamped(path, 8, example, numeric=True):
+        row = [float(v) for v in parts[1:]]
+        if math.hypot(*row[3:]) < 1e-9:
+            raise list_error(path, number, f"quaternion {' '.join(parts[4:])} has zero length", example)
         times.append(t)
-        rest.append(parts[1:])
-    return np.asarray(times, np.float64), rest
+        values.append(row)
+    return np.asarray(times, np.float64), np.asarray(values, np.float64).reshape(-1, 7)
 
 
 def associate(a: np.ndarray, b: np.ndarray, max_dt: float) -> list[tuple[int, int]]:
@@ -136,10 +169,7 @@ class TumSource(Source):
         dep_t, dep_f = read_stamped(folder / "depth.txt", 2, "1305031102.160407 depth/1305031102.160407.png")
         gt_file = folder / "groundtruth.txt"
         if gt_file.is_file():
-            gt_t, gt_f = read_stamped(
-                gt_file, 8, "1305031098.6659 1.3563 0.6305 1.6380 0.6132 0.5962 -0.3311 -0.3986"
-            )
-            gt = np.asarray(gt_f, np.float64).reshape(-1, 7)
+            gt_t, gt = read_poses(gt_file)
         else:
             log.warning("%s has no groundtruth.txt: its frames carry NaN poses", folder)
             gt_t, gt = np.zeros(0), np.zeros((0, 7))

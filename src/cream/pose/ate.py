@@ -66,6 +66,13 @@ def ate(est: Trajectory, ref: Trajectory, alignment: str = "se3", max_dt: float 
     if alignment not in ALIGNMENTS:
         raise CreamError(f"unknown alignment '{alignment}' (valid: {', '.join(ALIGNMENTS)})")
     metrics, trajectory = require_evo()
+    bad = ~np.isfinite(est.poses).all(axis=(1, 2)) | ~np.isfinite(est.timestamps)
+    if bad.any():
+        n = int(np.argmax(bad))
+        raise CreamError(
+            f"the estimated trajectory has {int(bad.sum())} non-finite pose(s) (nan/inf), the first at "
+            f"index {n} (t={est.timestamps[n]}): drop or repair those poses before scoring"
+        )
     e, r = associated(est, ref, max_dt)
     traj_e = trajectory.PoseTrajectory3D(poses_se3=list(e.poses), timestamps=e.timestamps)
     traj_r = trajectory.PoseTrajectory3D(poses_se3=list(r.poses), timestamps=r.timestamps)

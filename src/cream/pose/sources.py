@@ -12,13 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from cream.data.io import read_depth, read_rgb, require_file, text_lines
-from cream.data.kitti import read_calib
+from cream.data.io import read_depth, read_rgb, require_file
+from cream.data.kitti import Calibration, read_calib
 from cream.data.synthetic import GAZES, WorldSpec, render_scene
 from cream.data.transforms import intrinsics_matrix
-from cream.data.tum import FREIBURG, associate, pose_at, read_stamped
+from cream.data.tum import FREIBURG, associate, pose_at, read_poses, read_stamped
 from cream.errors import CreamError
-from cream.pose.trajectory import Trajectory, read_kitti
+from cream.pose.trajectory import Trajectory, read_kitti, read_times
 
 SOURCES = ("synthetic", "tum", "kitti_odometry")
 
@@ -99,10 +99,7 @@ def tum(cfg: dict) -> Sequence:
     times = rgb_t[[i for i, _ in pairs]]
     gt = None
     if (folder / "groundtruth.txt").is_file():
-        gt_t, gt_f = read_stamped(
-            folder / "groundtruth.txt", 8, "1305031098.6659 1.3563 0.6305 1.6380 0 0 0 1"
-        )
-        values = np.asarray(gt_f, np.float64).reshape(-1, 7)
+        gt_t, values = read_poses(folder / "groundtruth.txt")
         gt = Trajectory(times, np.stack([pose_at(gt_t, values, float(t), 0.1) for t in times]))
     if cfg.get("intrinsics"):
         K = intrinsics_matrix(*cfg["intrinsics"])
@@ -117,15 +114,13 @@ def tum(cfg: dict) -> Sequence:
     return Sequence(folder.name, times, K, rgb, depth, gt, fps, float(cfg["depth_scale"]))
 
 
-def _cam0_to_cam2(calib: dict, calib_file: Path, K: np.ndarray) -> np.ndarray:
+def _cam0_to_cam2(calib: Calibration, K: np.ndarray) -> np.ndarray:
     """The pose of camera 2 (image_2) in camera 0's frame. The ground-truth poses are camera 0's (the left
     grey camera); the rectified cameras share one orientation, and P_i = K_i [I | t_i] puts camera i's
     centre at -t_i, so the colour camera sits about 6 cm to cam0's left: a lever arm the SE(3) alignment
     cannot remove once the car turns."""
-    P0 = calib.get("P0")
-    if P0 is None or P0.size != 12:
-        raise CreamError(f"{calib_file}: no 'P0:' line with 12 numbers (the camera the poses are of)")
-    P0, P2 = P0.reshape(3, 4), calib["P2"].reshape(3, 4)
+    P0 = calib.require("P0", 12, "the camera the poses are of").reshape(3, 4)
+    P2 = calib.require("P2", 12).reshape(3, 4)
     t = np.linalg.solve(K, P2[:, 3]) - np.linalg.solve(P0[:, :3], P0[:, 3])
     T = np.eye(4)
     T[:3, 3] = -t
@@ -139,29 +134,21 @@ def kitti_odometry(cfg: dict) -> Sequence:
     times_file = require_file(
         folder / "times.txt", "KITTI odometry times.txt", "expected sequences/<seq>/times.txt"
     )
-    times = []
-    for number, parts in text_lines(times_file):
-        try:
-            times.append(float(parts[0]))
-        except ValueError:
-            raise CreamError(f"{times_file}:{number}: '{parts[0]}' is not a time in seconds") from None
-    times = np.asarray(times, np.float64)
+    times = read_times(times_file)
     calib_file = folder / "calib.txt"
     calib = read_calib(calib_file)
-    if calib.get("P2") is None or calib["P2"].size != 12:
-        raise CreamError(f"{calib_file}: no 'P2:' line with 12 numbers (the left colour camera's projection)")
-    P2 = calib["P2"].reshape(3, 4)
+    P2 = calib.require("P2", 12, "the left colour camera's projection").reshape(3, 4)
     K = P2[:, :3].copy()
     baseline = 0.0
-    if calib.get("P3") is not None and calib["P3"].size == 12:
-        baseline = abs(calib["P3"].reshape(3, 4)[0, 3] - P2[0, 3]) / K[0, 0]
+    if "P3" in calib:
+        baseline = abs(calib.require("P3", 12).reshape(3, 4)[0, 3] - P2[0, 3]) / K[0, 0]
     rgb = [folder / "image_2" / f"{i:06d}.png" for i in range(len(times))]
     _check_files(rgb, folder)
     gt = None
     pose_file = root / "poses" / f"{seq}.txt"
     if pose_file.is_file():
         cam0 = read_kitti(pose_file, times)
-        gt = Trajectory(cam0.timestamps, cam0.poses @ _cam0_to_cam2(calib, calib_file, K))
+        gt = Trajectory(cam0.timestamps, cam0.poses @ _cam0_to_cam2(calib, K))
     n = int(cfg["limit"]) if cfg.get("limit") else len(times)
     gt = Trajectory(gt.timestamps[:n], gt.poses[:n]) if gt is not None else None
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 10.0

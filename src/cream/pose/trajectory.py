@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cream.data.io import list_error, text_lines
-from cream.data.tum import quat_to_matrix, read_stamped
+from cream.data.io import numbers, text_lines
+from cream.data.tum import quat_to_matrix, read_poses
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes
 
@@ -52,16 +52,10 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
 
 
 def read_tum(path: str | Path) -> Trajectory:
-    times, rest = read_stamped(Path(path), 8, TUM_LINE)
-    try:
-        values = np.asarray(rest, np.float64).reshape(-1, 7)
-    except ValueError:
-        raise CreamError(f"{path}: non-numeric pose values; expected lines like '{TUM_LINE}'") from None
+    times, values = read_poses(Path(path), TUM_LINE)
     poses = np.tile(np.eye(4), (len(times), 1, 1))
     poses[:, :3, 3] = values[:, :3]
     for n, q in enumerate(values[:, 3:]):
-        if not np.isfinite(q).all() or np.linalg.norm(q) < 1e-9:
-            raise CreamError(f"{path}: pose {n + 1} has an invalid quaternion {q.tolist()}")
         poses[n, :3, :3] = quat_to_matrix(q)
     return Trajectory(times, poses)
 
@@ -69,12 +63,7 @@ def read_tum(path: str | Path) -> Trajectory:
 def read_kitti(path: str | Path, timestamps: np.ndarray | None = None) -> Trajectory:
     rows = []
     for number, parts in text_lines(path):
-        if len(parts) != 12:
-            raise list_error(path, number, f"{len(parts)} numbers instead of 12", KITTI_LINE)
-        try:
-            rows.append([float(v) for v in parts])
-        except ValueError:
-            raise list_error(path, number, "a value is not a number", KITTI_LINE) from None
+        rows.append(numbers(path, number, parts, KITTI_LINE, 12, what="pose value"))
     if not rows:
         raise CreamError(f"trajectory file {path} holds no poses")
     poses = np.tile(np.eye(4), (len(rows), 1, 1))
@@ -84,6 +73,14 @@ def read_kitti(path: str | Path, timestamps: np.ndarray | None = None) -> Trajec
     elif len(timestamps) != len(rows):
         raise CreamError(f"{path} has {len(rows)} poses but its times list {len(timestamps)} timestamps")
     return Trajectory(np.asarray(timestamps, np.float64), poses)
+
+
+def read_times(path: str | Path) -> np.ndarray:
+    """A KITTI times.txt: one finite time in seconds per line."""
+    return np.asarray(
+        [numbers(path, n, parts, "0.000000e+00", 1, what="time")[0] for n, parts in text_lines(path)],
+        np.float64,
+    )
 
 
 def detect_format(path: str | Path) -> str:

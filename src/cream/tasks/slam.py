@@ -27,7 +27,7 @@ from cream.pose.depth import UNTRAINED, load_predictor
 from cream.pose.odometry import OdometryRun, mono_odometry, rgbd_odometry
 from cream.pose.orbslam import write_orbslam_folder
 from cream.pose.sources import Sequence, load_sequence
-from cream.pose.trajectory import read_trajectory, write_trajectory
+from cream.pose.trajectory import read_times, read_trajectory, write_trajectory
 
 log = logging.getLogger(__name__)
 ROWS = {  # Table IV: run key -> (label, alignment)
@@ -157,7 +157,7 @@ def score(cfg: DictConfig) -> dict[str, Any]:
     """`python ate.py est=... ref=...`: the ATE of two trajectory files as JSON on stdout."""
     times = None
     if cfg.times:
-        times = np.asarray([float(p[0]) for _, p in text_lines(cfg.times)], np.float64)
+        times = read_times(cfg.times)
     est = read_trajectory(cfg.est, cfg.est_format, times)
     ref = read_trajectory(cfg.ref, cfg.ref_format, times)
     result = ate(est, ref, str(cfg.alignment), float(cfg.max_dt)).to_dict()
