@@ -5,14 +5,21 @@ from __future__ import annotations
 import json
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import pytest
 import torch
 
 from conftest import ROOT, run_cli
+from cream.callbacks import AtomicCheckpointIO
+from cream.data.synthetic import WorldSpec, load_split
+from cream.export.trtexec_log import _write as write_table
+from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
+from cream.transfer.teacher_io import save_teacher
 
 EPOCHS, STEPS_PER_EPOCH = 8, 6  # 24 training frames, batch 4
 ARGS = [
@@ -133,3 +140,30 @@ def test_same_seed_same_metrics(tmp_path, data_dir):
         run = next((tmp_path / str(i) / "logs/train/runs").iterdir())
         results.append(json.loads((run / "metrics.json").read_text())["test"])
     assert results[0] == results[1]
+
+
+# ------------------------------------------------------------------------------------------ file modes
+@pytest.mark.parametrize(("mask", "mode"), [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_written_files_get_the_mode_a_plain_write_gives(tmp_path, mask, mode):
+    old = os.umask(mask)
+    try:
+        paths = [
+            atomic_write_bytes(tmp_path / "a.bin", b"x"),
+            atomic_write_json(tmp_path / "run.json", {"a": 1}),
+            atomic_torch_save({"w": torch.zeros(1)}, tmp_path / "t.pt"),
+            save_teacher(tmp_path / "teacher.pt", torch.nn.Linear(2, 2), {"name": "lin"}, {}),
+        ]
+        AtomicCheckpointIO().save_checkpoint({"state_dict": {}}, tmp_path / "last.ckpt")
+        write_table(str(tmp_path / "table_v.md"), "| fps |\n")
+        spec = WorldSpec(height=8, width=8, frames_per_scene=1, scenes=(("test", 1),))
+        load_split(tmp_path / "cache", spec, "test")
+        paths += [tmp_path / "last.ckpt", tmp_path / "table_v.md", *(tmp_path / "cache").glob("*/test.npz")]
+        (tmp_path / "plain.txt").write_text("x")
+        assert len(paths) == 7
+        for path in [*paths, tmp_path / "plain.txt"]:
+            assert stat.S_IMODE(path.stat().st_mode) == mode, path
+        os.chmod(tmp_path / "a.bin", 0o640)  # an existing file keeps its mode, as with a plain write
+        atomic_write_bytes(tmp_path / "a.bin", b"y")
+        assert stat.S_IMODE((tmp_path / "a.bin").stat().st_mode) == 0o640
+    finally:
+        os.umask(old)

@@ -11,7 +11,6 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 import time
 import zlib
 from dataclasses import asdict, dataclass
@@ -21,6 +20,7 @@ import numpy as np
 import torch
 
 from cream.data.render import CHECKER, NOISE, STRIPES, TILES, Material, Scene, Shape, render_frames
+from cream.io import temp_beside
 
 log = logging.getLogger("cream.data.synthetic")
 
@@ -338,7 +338,7 @@ def load_split(cache_dir: str | Path, spec: WorldSpec, split: str) -> dict[str, 
     folder.mkdir(parents=True, exist_ok=True)
     # Unique tmp name per writer, then an atomic rename: concurrent ranks may both render, but a reader
     # only ever sees a complete file under the final name.
-    fd, tmp = tempfile.mkstemp(prefix=f".{split}.", suffix=".tmp", dir=folder)
+    fd, tmp = temp_beside(path)
     try:
         with os.fdopen(fd, "wb") as f:
             np.savez(f, **arrays)

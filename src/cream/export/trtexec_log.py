@@ -135,6 +135,9 @@ def to_markdown(table: dict) -> str:
 def _write(path: str, text: str) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-")
+    mask = os.umask(0o022)  # mkstemp's 0600 would survive the rename: give the mode a plain write gives
+    os.umask(mask)
+    os.fchmod(fd, 0o666 & ~mask)
     with os.fdopen(fd, "w") as f:
         f.write(text)
     os.replace(tmp, path)
