@@ -1,4 +1,5 @@
-"""Training survives being killed: SIGKILL mid-epoch and during a save, then `resume=auto`."""
+"""Training survives being killed (SIGKILL mid-epoch and during a save, then `resume=auto`), a run is never
+continued twice at once, and what is written atomically gets the mode a plain write gives."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import signal
 import stat
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -17,8 +19,10 @@ import torch
 from conftest import ROOT, run_cli
 from cream.callbacks import AtomicCheckpointIO
 from cream.data.synthetic import WorldSpec, load_split
+from cream.errors import CreamError
 from cream.export.trtexec_log import _write as write_table
 from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
+from cream.tasks.resume import LOCK_FILE, claim, release_claims, resolve_resume, run_key, this_process
 from cream.transfer.teacher_io import save_teacher
 
 EPOCHS, STEPS_PER_EPOCH = 8, 6  # 24 training frames, batch 4
@@ -85,6 +89,7 @@ def test_sigkill_mid_epoch_then_resume_auto(tmp_path, data_dir):
     assert json.loads((second / "run.json").read_text())["status"] == "finished"
     assert json.loads((first / "run.json").read_text())["status"] == "running"  # the killed one
     assert (first / "checkpoints/last.ckpt").is_file()  # the old checkpoints are kept
+    assert not (first / "resume.lock").exists()  # the claim on it ended with the run that continued it
 
 
 def test_a_finished_run_is_not_resumed(tmp_path, data_dir):
@@ -140,6 +145,108 @@ def test_same_seed_same_metrics(tmp_path, data_dir):
         run = next((tmp_path / str(i) / "logs/train/runs").iterdir())
         results.append(json.loads((run / "metrics.json").read_text())["test"])
     assert results[0] == results[1]
+
+
+# ------------------------------------------------------------------------------------ resume=auto claims
+def fake_run(cfg, name: str = "2024-01-01_00-00-00-000000", **record) -> Path:
+    """An unfinished run folder of cfg's experiment, as a killed run leaves it: run.json and a checkpoint."""
+    run = Path(cfg.paths.log_dir) / cfg.task_name / "runs" / name
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints/last.ckpt").write_bytes(b"weights")
+    rec = {"key": run_key(cfg), "started": 1.0, "status": "running", "wandb_id": "abc123", **record}
+    (run / "run.json").write_text(json.dumps(rec))
+    return run
+
+
+def sleeper() -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+
+
+def lock_of(proc: subprocess.Popen, out: Path) -> str:
+    start = int(Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
+    return json.dumps({**this_process(), "pid": proc.pid, "proc_start": start, "output_dir": str(out)})
+
+
+def test_a_run_being_resumed_is_not_resumed_twice(make_cfg, tmp_path):
+    cfg = make_cfg(["resume=auto"])
+    old = fake_run(cfg)
+    first, second = tmp_path / "logs/train/runs/a", tmp_path / "logs/train/runs/b"
+    ckpt, record = resolve_resume(cfg, first)
+    assert ckpt == old / "checkpoints/last.ckpt" and record["wandb_id"] == "abc123"
+    lock = json.loads((old / LOCK_FILE).read_text())
+    assert lock["pid"] == os.getpid() and lock["output_dir"] == str(first)
+    with pytest.raises(CreamError) as err:  # started together: the second must not continue the same run
+        resolve_resume(cfg, second)
+    assert str(err.value) == (
+        f"run {old} is being resumed by pid {os.getpid()} ({first}); "
+        "wait for it or start fresh with resume=null"
+    )
+    release_claims(first)  # what the first does when it finishes (write_record status=finished) or exits
+    assert not (old / LOCK_FILE).exists()
+    assert resolve_resume(cfg, second)[0] == ckpt
+    release_claims(second)
+
+
+def test_a_claim_by_a_live_process_holds_and_a_dead_ones_is_taken_over(make_cfg, tmp_path):
+    cfg = make_cfg(["resume=auto"])
+    old = fake_run(cfg)
+    other = tmp_path / "logs/train/runs/other"
+    child = sleeper()
+    try:
+        (old / LOCK_FILE).write_text(lock_of(child, other))
+        with pytest.raises(
+            CreamError, match=f"^run {old} is being resumed by pid {child.pid} \\({other}\\); wait"
+        ):
+            resolve_resume(cfg, tmp_path / "mine")
+    finally:
+        child.kill()
+        child.wait()
+    # SIGKILLed claimant: its pid is dead, so the next resume=auto takes the run over
+    ckpt, _ = resolve_resume(cfg, tmp_path / "mine")
+    assert ckpt == old / "checkpoints/last.ckpt"
+    assert json.loads((old / LOCK_FILE).read_text())["pid"] == os.getpid()
+    release_claims(tmp_path / "mine")
+    # a pid reused by an unrelated process (another start time) does not hold the claim either
+    child = sleeper()
+    try:
+        lock = json.loads(lock_of(child, other))
+        (old / LOCK_FILE).write_text(json.dumps({**lock, "proc_start": lock["proc_start"] - 1}))
+        assert resolve_resume(cfg, tmp_path / "mine")[0] == ckpt
+        release_claims(tmp_path / "mine")
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_a_live_run_is_not_resumed_under_it(make_cfg, tmp_path):
+    cfg = make_cfg(["resume=auto"])
+    old = fake_run(cfg, process=this_process())  # its run.json names a live process: it is still training
+    with pytest.raises(CreamError, match=f"^run {old} is still running \\(pid {os.getpid()}\\): wait for it"):
+        resolve_resume(cfg, tmp_path / "mine")
+    assert not (old / LOCK_FILE).exists()
+
+
+def test_simultaneous_claims_exactly_one_wins(tmp_path):
+    run = tmp_path / "old"
+    run.mkdir()
+    barrier, won, lost = threading.Barrier(8), [], []
+
+    def go(i: int) -> None:
+        barrier.wait()
+        try:
+            won.append(claim(run, tmp_path / f"new{i}"))
+        except CreamError as err:
+            lost.append(str(err))
+
+    threads = [threading.Thread(target=go, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(won) == 1 and len(lost) == 7 and all("is being resumed by pid" in m for m in lost)
+    assert sorted(p.name for p in run.iterdir()) == [LOCK_FILE]  # no temporary files left
+    release_claims()
+    assert not (run / LOCK_FILE).exists()
 
 
 # ------------------------------------------------------------------------------------------ file modes

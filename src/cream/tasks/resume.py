@@ -4,12 +4,21 @@ Every training run writes `run.json` into its folder: the experiment key (experi
 network, seed), its status and its W&B run id. `resume=auto` picks the newest run with the same key; if that
 run finished, a fresh run starts. A resumed run writes into a new folder of its own (the old one keeps its
 checkpoints) and continues the same W&B run.
+
+Never two at once: a run that continues another first claims it with `<old run>/resume.lock` (pid, host,
+process start time, its own folder), created atomically; a second `resume=auto` that finds the claim held by
+a live process, or the old run itself still running, stops with one line. A claim whose process is gone
+(SIGKILL) is taken over; the claim is released when the claimant finishes or exits.
 """
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import json
 import logging
+import os
+import socket
 import time
 from pathlib import Path
 from typing import Any
@@ -21,6 +30,9 @@ from cream.io import atomic_write_json
 
 log = logging.getLogger(__name__)
 RUN_FILE = "run.json"
+LOCK_FILE = "resume.lock"
+RANK_VARS = ("RANK", "LOCAL_RANK", "NODE_RANK", "GROUP_RANK", "SLURM_PROCID")
+_claims: dict[Path, list[Path]] = {}  # this process's output folder -> the resume.lock files it holds
 
 
 def run_key(cfg: DictConfig) -> dict[str, Any]:
@@ -35,9 +47,140 @@ def run_key(cfg: DictConfig) -> dict[str, Any]:
 
 
 def write_record(out: Path, record: dict[str, Any], **changes: Any) -> dict[str, Any]:
-    record = {**record, **changes, "updated": time.time()}
+    """Write run.json (with the writing process, so a live run is never resumed under it); a finished run
+    gives up its claims on the run it continued."""
+    record = {**record, **changes, "updated": time.time(), "process": this_process()}
     atomic_write_json(out / RUN_FILE, record)
+    if record.get("status") == "finished":
+        release_claims(out)
     return record
+
+
+# ------------------------------------------------------------------------------------- who runs what
+def _proc_stat(pid: int) -> tuple[str, int] | None:
+    """(state, start time in clock ticks since boot) of a process, from Linux's /proc; None elsewhere."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return fields[0], int(fields[19])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def this_process() -> dict[str, Any]:
+    stat = _proc_stat(os.getpid())
+    return {"pid": os.getpid(), "host": socket.gethostname(), "proc_start": stat[1] if stat else None}
+
+
+def alive(proc: dict[str, Any]) -> bool | None:
+    """Whether the process a record or lock names still runs: True/False on this host (a reused pid, told
+    by its start time, or a zombie is not it), None for another host (it cannot be told from here)."""
+    if proc.get("host") != socket.gethostname():
+        return None
+    pid = proc.get("pid")
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # someone else's process, but alive
+    stat = _proc_stat(pid)
+    if stat is not None and (stat[0] == "Z" or proc.get("proc_start") not in (None, stat[1])):
+        return False
+    return True
+
+
+def is_rank_zero() -> bool:
+    """Only global rank 0 claims: the other ranks of a DDP run follow it to the same checkpoint."""
+    return all(os.environ.get(var, "0") in ("", "0") for var in RANK_VARS)
+
+
+# ------------------------------------------------------------------------------------------- claims
+def _read_lock(lock: Path) -> dict[str, Any] | None:
+    try:
+        owner = json.loads(lock.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return {}  # unreadable: no live owner can be named, so it is stale
+    return owner if isinstance(owner, dict) else {}
+
+
+@contextlib.contextmanager
+def _guard(folder: Path):
+    """An exclusive flock on the run folder while a claim is checked and taken (where flock works; the
+    lock file itself is created with an atomic link either way)."""
+    try:
+        import fcntl
+
+        fd = os.open(folder, os.O_RDONLY)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        with contextlib.suppress(OSError):
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing drops the flock
+
+
+def claim(run_dir: Path, out: Path) -> Path:
+    """Claim `run_dir` for the run writing to `out`, or one line naming the live process that holds it."""
+    lock = run_dir / LOCK_FILE
+    me = {**this_process(), "output_dir": str(out), "claimed": time.time()}
+    tmp = run_dir / f".{LOCK_FILE}.{me['pid']}.{time.time_ns()}"
+    try:
+        tmp.write_text(json.dumps(me, indent=2, sort_keys=True) + "\n")
+    except OSError as err:
+        raise CreamError(
+            f"cannot claim run {run_dir} for resume=auto ({err.strerror or err}): make its folder writable, "
+            "or start fresh with resume=null"
+        ) from None
+    try:
+        with _guard(run_dir):
+            for _ in range(3):
+                try:
+                    os.link(tmp, lock)  # atomic, whole file or nothing, and fails if a claim exists
+                    break
+                except FileExistsError:
+                    pass
+                owner = _read_lock(lock)
+                if owner is None:
+                    continue  # released meanwhile: try again
+                state = alive(owner)
+                if state is not False:
+                    where = "" if state else f" on host {owner.get('host')}"
+                    gone = "" if state else f" (if that process is gone, delete {lock})"
+                    raise CreamError(
+                        f"run {run_dir} is being resumed by pid {owner.get('pid')}{where} "
+                        f"({owner.get('output_dir')}); wait for it or start fresh with resume=null{gone}"
+                    )
+                log.warning(
+                    "resume=auto: %s was claimed by pid %s, which is gone: taking it over",
+                    run_dir,
+                    owner.get("pid"),
+                )
+                lock.unlink(missing_ok=True)
+            else:
+                raise CreamError(f"cannot claim {run_dir} for resume=auto ({lock} keeps changing): try again")
+    finally:
+        tmp.unlink(missing_ok=True)
+    if not _claims:
+        atexit.register(release_claims)
+    _claims.setdefault(Path(out), []).append(lock)
+    return lock
+
+
+def release_claims(out: Path | None = None) -> None:
+    """Remove the resume.lock files this process holds (for the run writing to `out`, or all)."""
+    me = this_process()
+    for folder in [Path(out)] if out is not None else list(_claims):
+        for lock in _claims.pop(folder, []):
+            owner = _read_lock(lock) or {}
+            if owner.get("pid") == me["pid"] and owner.get("host") == me["host"]:
+                lock.unlink(missing_ok=True)
 
 
 def newest_checkpoint(run_dir: Path) -> Path | None:
@@ -76,6 +219,15 @@ def resolve_resume(cfg: DictConfig, out: Path) -> tuple[Path | None, dict | None
         if found is None:
             log.info("resume=auto: no unfinished run of %s; starting afresh", run_key(cfg))
             return None, None
+        run_dir = found[0].parents[1]  # <run>/checkpoints/<name>.ckpt
+        if is_rank_zero():
+            proc = found[1].get("process") or {}
+            if found[1].get("status") == "running" and alive(proc):
+                raise CreamError(
+                    f"run {run_dir} is still running (pid {proc.get('pid')}): wait for it to finish or "
+                    "stop, or start fresh with resume=null"
+                )
+            claim(run_dir, out)
         log.info("resume=auto: continuing %s", found[0])
         return found
     path = Path(cfg.resume)
