@@ -35,8 +35,11 @@ def write_png(path: Path, rgb: np.ndarray) -> Path:
 
 
 # ----------------------------------------------------------------------------------------------------- NYU
-def make_nyu_labelled(root: Path, n: int = 4, train: tuple = (1, 3), test: tuple = (2, 4)) -> Path:
-    """nyu_depth_v2_labeled.mat (HDF5 with MATLAB's 512-byte userblock, column-major axes) + splits.mat."""
+def make_nyu_labelled(
+    root: Path, n: int = 4, train: tuple = (1, 3), test: tuple = (2, 4), per_scene: int = 1
+) -> Path:
+    """nyu_depth_v2_labeled.mat (HDF5 with MATLAB's 512-byte userblock, column-major axes) + splits.mat;
+    `per_scene` consecutive frames share a scene name (the `scenes` cell array of MATLAB char arrays)."""
     root.mkdir(parents=True, exist_ok=True)
     path = root / "nyu_depth_v2_labeled.mat"
     with h5py.File(path, "w", userblock_size=512, libver="earliest") as f:
@@ -54,7 +57,7 @@ def make_nyu_labelled(root: Path, n: int = 4, train: tuple = (1, 3), test: tuple
         refs = []
         for i in range(n):
             chars = names.create_dataset(
-                f"s{i}", data=np.frombuffer(f"scene_{i:04d}".encode(), np.uint8)[:, None]
+                f"s{i}", data=np.frombuffer(f"scene_{i // per_scene:04d}".encode(), np.uint8)[:, None]
             )
             refs.append(chars.ref)
         f.create_dataset("scenes", data=np.array([refs]), dtype=h5py.ref_dtype)

@@ -48,9 +48,11 @@ def test_wandb_tags_group_and_job_type(make_cfg):
     assert cfg.logger.wandb.job_type == "tr"
 
 
-def test_default_teacher_location_per_dataset_and_teacher(make_cfg, tmp_path):
+def test_default_teacher_location_per_dataset_experiment_and_seed(make_cfg, tmp_path):
     cfg = make_cfg(["teacher=resnet50"])
-    assert cfg.teacher.checkpoint == f"{tmp_path}/logs/teachers/synthetic/resnet50.pt"
+    assert cfg.teacher.checkpoint == f"{tmp_path}/logs/teachers/synthetic/default/resnet50-seed42.pt"
+    cfg = make_cfg(["experiment=ablation", "seed=3"])  # outside a multirun: the 'single' sweep key
+    assert cfg.teacher.checkpoint == f"{tmp_path}/logs/teachers/synthetic/ablation/single/small-seed3.pt"
 
 
 @pytest.mark.parametrize(
@@ -62,6 +64,8 @@ def test_default_teacher_location_per_dataset_and_teacher(make_cfg, tmp_path):
         (["loss=l3"], "unknown loss 'l3' (valid: berhu, l1, l2, silog)"),
         (["regime.epohcs=3"], "unknown key 'regime.epohcs' (valid regime keys: name, epochs"),
         (["dataset.hieght=3"], "unknown key 'dataset.hieght' (valid dataset keys: name, root"),
+        (["regime=tr", "regime.stage2.lr=1e-4"], "regime tr has 1 stage(s): regime.stage2 does not apply"),
+        (["regime=t", "regime.stage1.rl=1e-4"], "unknown key 'regime.stage1.rl' (valid: lr, weight_decay"),
     ],
 )
 def test_bad_overrides_name_the_valid_choices(argv, needle):
@@ -72,12 +76,17 @@ def test_bad_overrides_name_the_valid_choices(argv, needle):
 
 def test_good_overrides_pass():
     check_overrides(["-m", "regime=teacher,r,t,tr,t_tr", "regime.epochs=2", "dataset.height=64", "seed=1"])
+    check_overrides(["regime=t_tr", "regime.stage1.lr=1e-3", "regime.stage2.lr=1e-4"])
 
 
 @pytest.mark.parametrize(
     ("overrides", "needle"),
     [
         (["regime=t", "regime.tensor_epochs=0"], "regime t needs regime.tensor_epochs > 0"),
+        (["regime=t_tr", "regime.tensor_epochs=0"], "regime t_tr needs regime.tensor_epochs > 0"),
+        (["regime=t_tr", "regime.epochs=0"], "regime t_tr needs regime.epochs > 0 (its depth stage"),
+        (["regime=r", "+regime.stage2.lr=0.1"], "regime r has one stage: regime.stage2.* applies to t"),
+        (["regime=t", "regime.stage2.lr=-1"], "regime.stage2.lr=-1.0 is out of range"),
         (["regime=r", "regime.tensor_epochs=2"], "only used by t and t_tr"),
         (["dataset.height=100"], "divisible by 8"),
         (["regime.epochs=zero"], "invalid regime config"),

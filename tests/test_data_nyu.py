@@ -41,9 +41,10 @@ def sync_root(tmp_path_factory):
 def test_labelled_axis_order_metric_depth_and_splits(nyu_root):
     dm = datamodule("nyu", nyu_root)
     dm.setup()
-    assert [r.rgb for r in dm.datasets["train"].records] == [0, 2]  # 1-based MATLAB indices
-    assert [r.rgb for r in dm.datasets["test"].records] == [1, 3]
-    assert [r.rgb for r in dm.datasets["val"].records] == [1, 3]  # val = test unless val_count
+    assert [r.rgb for r in dm.datasets["test"].records] == [1, 3]  # 1-based MATLAB indices
+    train, val = ([r.rgb for r in dm.datasets[s].records] for s in ("train", "val"))
+    assert sorted(train + val) == [0, 2] and len(val) == 1  # one of the two training scenes, held out
+    assert dm.val_split == "val"
     frame = dm.source.load(dm.datasets["test"].records[0])
     assert frame.rgb.shape == (NYU_H, NYU_W, 3) and frame.depth.shape == (NYU_H, NYU_W)
     np.testing.assert_array_equal(frame.rgb, rgb_image(NYU_H, NYU_W, 1))
@@ -61,6 +62,31 @@ def test_labelled_axis_order_metric_depth_and_splits(nyu_root):
         "crop_fractional": False,
     }
     assert dm.protocol["gt"] == "labelled depths (filled)"
+
+
+def test_validation_holds_out_whole_training_scenes(tmp_path):
+    make_nyu_labelled(tmp_path, n=20, train=tuple(range(1, 17)), test=(17, 18, 19, 20), per_scene=2)
+    dm = datamodule("nyu", tmp_path)
+    dm.setup()
+    names = dm.source._scene_names()
+    train = {names[r.rgb] for r in dm.datasets["train"].records}
+    val = {names[r.rgb] for r in dm.datasets["val"].records}
+    assert len(val) == 1 and not train & val  # 10% of 8 scenes, rounded up to one; no room in both
+    assert len(dm.datasets["train"]) + len(dm.datasets["val"]) == 16 and dm.val_split == "val"
+    more = datamodule("nyu", tmp_path, "dataset.val_scenes=0.25")
+    more.setup()
+    assert len(more.datasets["val"]) == 4
+    on_test = datamodule("nyu", tmp_path, "dataset.val_scenes=0")
+    on_test.setup()
+    assert [r.rgb for r in on_test.datasets["val"].records] == [16, 17, 18, 19]
+    assert on_test.val_split == "test" and len(on_test.datasets["train"]) == 16
+
+
+def test_sync_validation_holds_out_scene_folders(sync_root):
+    dm = datamodule("nyu", sync_root, "dataset.layout=sync", "dataset.val_scenes=0.5")
+    dm.setup()
+    folder = lambda ds: {str(r.rgb).split("/")[-2] for r in ds.records}  # noqa: E731
+    assert folder(dm.datasets["val"]) and not folder(dm.datasets["val"]) & folder(dm.datasets["train"])
 
 
 def test_raw_depths_holes_are_invalid_and_val_count_holds_out_train(nyu_root):
@@ -89,6 +115,7 @@ def test_labelled_loader_with_two_workers(nyu_root):
         "nyu",
         nyu_root,
         "dataset.num_workers=2",
+        "dataset.val_scenes=0",
         "dataset.batch_size=2",
         "dataset.height=48",
         "dataset.width=64",
@@ -102,7 +129,8 @@ def test_labelled_loader_with_two_workers(nyu_root):
 def test_sync_layout_millimetre_pngs_and_focal(sync_root):
     dm = datamodule("nyu", sync_root, "dataset.layout=sync")
     dm.setup()
-    assert len(dm.datasets["train"]) == 3 and len(dm.datasets["test"]) == 1 and len(dm.datasets["val"]) == 1
+    # the train list's 3 frames over 2 scene folders: one folder is held out as val
+    assert len(dm.datasets["train"]) + len(dm.datasets["val"]) == 3 and len(dm.datasets["test"]) == 1
     frame = dm.source.load(dm.datasets["test"].records[0])
     np.testing.assert_allclose(frame.depth, np.round(nyu_depth(3) * 1000) / 1000, atol=1e-6)
     assert frame.K[0, 0] == frame.K[1, 1] == pytest.approx(518.8579)

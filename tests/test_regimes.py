@@ -114,3 +114,47 @@ def test_non_finite_loss_stops_with_step_and_batch(make_cfg):
         CreamError, match=r"non-finite depth loss \(nan\) at epoch 0, step 0, batch 0 \(samples \["
     ):
         trainer.fit(module, datamodule=dm)
+
+
+def _stage2_first_lr(cfg, teacher, tmp_path, ckpt_after_stage1: bool = False) -> tuple[float, list[float]]:
+    """Train cfg and return the learning rate logged at the first step of stage 2 and every logged lr;
+    with ckpt_after_stage1, stop after stage 1, save, and resume into stage 2 from that checkpoint."""
+    import csv
+
+    from lightning.pytorch.loggers import CSVLogger
+
+    dm = build_datamodule(cfg.dataset)
+    module = build_module(cfg, dm.metric_kwargs, teacher)
+    n1 = module.stages()[0][1]
+    logger = CSVLogger(tmp_path, name="lr")
+    trainer = quiet_trainer(max_epochs=module.total_epochs, logger=logger, log_every_n_steps=1)
+    ckpt = None
+    if ckpt_after_stage1:
+        first = quiet_trainer(max_epochs=n1, num_sanity_val_steps=0)
+        first.fit(module, datamodule=dm)
+        ckpt = tmp_path / "stage1.ckpt"
+        first.save_checkpoint(ckpt)
+        module = build_module(cfg, dm.metric_kwargs, teacher)  # a fresh process would rebuild it
+    trainer.fit(module, datamodule=dm, ckpt_path=ckpt)
+    rows = list(csv.DictReader(open(logger.log_dir + "/metrics.csv")))
+    lrs = [(int(r["epoch"]), float(r["train/lr"])) for r in rows if r.get("train/lr")]
+    return next(lr for epoch, lr in lrs if epoch == n1), [lr for _, lr in lrs]
+
+
+@pytest.mark.parametrize("regime", ["t", "t_tr"])
+def test_each_stage_starts_a_fresh_optimiser(regime, make_cfg, tmp_path):
+    # lr halves every epoch: one optimiser across both stages would enter stage 2 at 1e-3 / 4
+    base = ["debug=fast", f"regime={regime}", "regime.tensor_epochs=2", "regime.epochs=1"]
+    base += ["optim.lr=1e-3", "optim.lr_step_epochs=1"]
+    lr, lrs = _stage2_first_lr(make_cfg(base), small_teacher(), tmp_path)
+    assert lr == pytest.approx(1e-3)  # the recipe's own start, not 2.5e-4
+    assert lrs[0] == pytest.approx(1e-3) and min(lrs) == pytest.approx(5e-4)
+    lr, _ = _stage2_first_lr(make_cfg([*base, "regime.stage2.lr=3e-4"]), small_teacher(), tmp_path / "b")
+    assert lr == pytest.approx(3e-4)
+
+
+def test_resume_across_the_stage_boundary_starts_stage_2_fresh(make_cfg, tmp_path):
+    cfg = make_cfg(["debug=fast", "regime=t_tr", "regime.tensor_epochs=2", "regime.epochs=1"])
+    cfg.optim.lr_step_epochs = 1
+    lr, lrs = _stage2_first_lr(cfg, small_teacher(), tmp_path, ckpt_after_stage1=True)
+    assert lr == pytest.approx(cfg.optim.lr) and len(lrs) > 0

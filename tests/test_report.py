@@ -85,3 +85,58 @@ def test_folder_without_results_is_named(tmp_path, data_dir):
     (tmp_path / "empty").mkdir()
     with pytest.raises(CreamError, match=r"empty holds no metrics.json, nor do its sub-folders"):
         run_report(tmp_path, data_dir, "rep", f"runs={tmp_path / 'empty'}")
+
+
+def fake_runs(root: Path, values: dict[str, list[float]], repeat: bool = False) -> Path:
+    """A multirun folder of train.py-shaped results: abs_rel per regime and seed (others derived)."""
+    sweep = root / "seeds"
+    n = 0
+    for regime, rels in values.items():
+        for seed, rel in enumerate(rels):
+            job = sweep / f"{n}_{regime}_seed{seed}"
+            job.mkdir(parents=True)
+            test = {k: rel for k in METRIC_KEYS} | {f"delta{i}": 1 - rel * i / 4 for i in (1, 2, 3)}
+            result = {"regime": regime, "seed": 0 if repeat else seed, "experiment": "ablation", "test": test}
+            result["protocol"] = {
+                "dataset": "synthetic",
+                "split": "test",
+                "min_depth": 0.001,
+                "max_depth": 10.0,
+            }
+            (job / "metrics.json").write_text(json.dumps(result))
+            n += 1
+    return sweep
+
+
+def test_report_over_seeds_gives_mean_std_and_paired_differences(tmp_path, data_dir):
+    rels = {"teacher": [0.10, 0.12, 0.11], "r": [0.30, 0.20, 0.25], "t": [0.29, 0.21, 0.20]}
+    rels |= {"tr": [0.28, 0.19, 0.24], "t_tr": [0.31, 0.19, 0.26]}
+    result = run_report(tmp_path, data_dir, "rep", f"runs={fake_runs(tmp_path, rels)}")
+    lines = result["table"].splitlines()
+    assert lines[0] == "| Method | seeds | Rel | RMS | RMSlog | δ | δ² | δ³ |"
+    (r_row,) = [row for row in lines if row.startswith("| R | 3 |")]
+    assert "0.250 ± 0.050" in r_row  # sample std over the seeds
+    (tr_row,) = [row for row in lines if row.startswith("| TR | 3 |")]
+    assert "**0.237 ± 0.045**" in tr_row  # better than R on every seed
+    (t_row,) = [row for row in lines if row.startswith("| T | 3 |")]
+    assert "**" not in t_row  # better on average, but not on seed 1
+    (t_diff,) = [row for row in lines if row.startswith("| T − R |")]
+    assert "-0.017 ± 0.031 (2/3)" in t_diff
+    (tr_diff,) = [row for row in lines if row.startswith("| TR − R |")]
+    assert "-0.013 ± 0.006 (3/3)" in tr_diff
+    report = json.loads((tmp_path / "rep/report.json").read_text())
+    t = next(g for g in report["seeds"] if g["regime"] == "t")
+    assert t["seeds"] == [0, 1, 2] and t["paired_vs_r"]["abs_rel"]["better_seeds"] == 2
+    assert t["mean"]["abs_rel"] == pytest.approx(0.7 / 3)
+    assert sorted((r["regime"], r["seed"]) for r in report["rows"])[:2] == [("r", 0), ("r", 1)]
+    assert "seed" in (tmp_path / "rep/report.csv").read_text().splitlines()[0]
+
+
+def test_report_refuses_repeated_seeds(tmp_path, data_dir):
+    sweep = fake_runs(tmp_path, {"r": [0.3, 0.2]}, repeat=True)
+    proc = run_cli(["report.py", f"runs={sweep}"], tmp_path, data_dir)
+    assert proc.returncode == 2
+    (line,) = proc.stderr.strip().splitlines()
+    assert (
+        line.startswith("error: runs: regime r seed 0 appears twice") and "pass each seed's run once" in line
+    )

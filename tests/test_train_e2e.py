@@ -32,7 +32,7 @@ def teacher_run(root, data_dir) -> dict:
 
 
 def test_teacher_run_publishes_its_weights(teacher_run, root):
-    path = root / "logs/teachers/synthetic/small.pt"
+    path = root / "logs/teachers/synthetic/default/small-seed42.pt"
     assert teacher_run["published_teacher"] == str(path)
     obj = torch.load(path, weights_only=True)
     assert obj["format"] == "cream-teacher-v1" and obj["arch"]["arch"] == "teacher"
@@ -49,8 +49,12 @@ def test_every_regime_trains_and_tests(regime, teacher_run, root, data_dir):
     assert written["test"] == pytest.approx(result["test"])
     assert written["protocol"]["averaging"] == "image" and written["protocol"]["max_depth"] == 10.0
     assert written["constant_baseline"]["depth_m"] > 0
+    assert written["checkpoint_selection"] == {"split": "val", "monitor": None, "mode": None}  # minimal
+    assert written["seed"] == 42 and written["experiment"] == "default"
     if regime != "r":
-        assert written["teacher"]["path"].endswith("teachers/synthetic/small.pt")
+        assert written["teacher"]["path"].endswith("teachers/synthetic/default/small-seed42.pt")
+        assert len(written["teacher"]["sha256"]) == 64
+        assert json.loads((out / "run.json").read_text())["teacher"] == written["teacher"]
     ckpts = sorted(p.name for p in (out / "checkpoints").glob("*.ckpt"))
     assert "last.ckpt" in ckpts and any(n.startswith("best-") for n in ckpts)
     ckpt = torch.load(out / "checkpoints/last.ckpt", weights_only=True)  # loads without unpickling code
@@ -64,7 +68,10 @@ def test_student_without_teacher_stops_at_once_with_the_fix(tmp_path, data_dir):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
-    assert f"teacher checkpoint not found: {tmp_path}/logs/teachers/synthetic/small.pt" in lines[0]
+    assert (
+        f"teacher checkpoint not found: {tmp_path}/logs/teachers/synthetic/default/small-seed42.pt"
+        in lines[0]
+    )
     assert "python train.py regime=teacher dataset=synthetic teacher=small" in lines[0]
 
 
@@ -84,27 +91,46 @@ def test_typos_exit_non_zero_with_one_line(arg, tmp_path, data_dir):
     assert len(proc.stderr.strip().splitlines()) == 1 and "valid" in proc.stderr, proc.stderr
 
 
-def test_ablation_multirun_in_order_with_wandb_offline(tmp_path, data_dir):
-    args = [
-        "train.py",
-        "-m",
-        "debug=fast",
-        "logger=wandb",
-        "experiment=ablation",
-        "regime=teacher,r,t,tr,t_tr",
-    ]
-    proc = run_cli(args, tmp_path, data_dir, timeout=600)
+def test_ablation_multirun_over_seeds_with_wandb_lineage_and_report(tmp_path, data_dir):
+    args = ["train.py", "-m", "debug=fast", "logger=wandb", "experiment=ablation", "seed=0,1"]
+    proc = run_cli(args, tmp_path, data_dir, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     sweep = next((tmp_path / "logs/train/multiruns").iterdir())
-    jobs = sorted(p for p in sweep.iterdir() if p.is_dir() and p.name[0].isdigit())
-    assert [p.name for p in jobs] == ["0_teacher", "1_r", "2_t", "3_tr", "4_t_tr"]
+    jobs = sorted(
+        (p for p in sweep.iterdir() if p.is_dir() and p.name[0].isdigit()),
+        key=lambda p: int(p.name.split("_")[0]),
+    )
+    names = [p.name.split("_", 1)[1] for p in jobs]
+    assert names[:2] == ["teacher_seed0", "teacher_seed1"]  # every teacher before its students
+    assert sorted(names[2:]) == sorted(f"{r}_seed{s}" for r in ("r", "t", "tr", "t_tr") for s in (0, 1))
+    teachers = tmp_path / "logs/teachers/synthetic/ablation" / sweep.name
     for job in jobs:
         result = json.loads((job / "metrics.json").read_text())
-        assert result["regime"] == job.name.split("_", 1)[1]
+        regime, seed = result["regime"], result["seed"]
+        assert job.name.endswith(f"_{regime}_seed{seed}") and result["experiment"] == "ablation"
         assert list((job / "wandb").glob("offline-run-*")), f"no offline W&B run in {job}"
         config = (job / ".hydra/config.yaml").read_text()
-        assert "experiment_name: ablation" in config and "group: ${experiment_name}" in config
-        assert "job_type: ${regime.name}" in config
+        assert "group: ${experiment_name}" in config and "job_type: ${regime.name}" in config
+        teacher_artifact = f"teacher-synthetic-ablation-{sweep.name}-small-seed{seed}"
+        if regime == "teacher":
+            assert result["published_teacher"] == str(teachers / f"small-seed{seed}.pt")
+            assert result["artifacts"] == [teacher_artifact]
+        else:
+            if regime != "r":  # its own seed's teacher of this sweep, declared as the W&B input of the run
+                assert result["teacher"]["path"] == str(teachers / f"small-seed{seed}.pt")
+                assert result["artifacts"][0] == teacher_artifact
+            assert result["artifacts"][-1].startswith(f"student-{regime}-synthetic-ablation-")
+            (wandb_file,) = (job / "wandb").glob("offline-run-*/run-*.wandb")
+            blob = wandb_file.read_bytes()
+            assert result["artifacts"][-1].encode() in blob and b"best-epoch" in blob
+            assert (teacher_artifact.encode() in blob) == (regime != "r")
+    proc = run_cli(["report.py", f"runs={sweep}"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (out,) = (tmp_path / "logs/report/runs").iterdir()
+    report = json.loads((out / "report.json").read_text())
+    assert [g["regime"] for g in report["seeds"]] == ["teacher", "r", "t", "t_tr", "tr"]
+    assert all(g["seeds"] == [0, 1] for g in report["seeds"])
+    assert "| R | 2 |" in (out / "report.md").read_text()
 
 
 class Arbitrary:

@@ -22,7 +22,7 @@ model_summary:
   max_depth: 2
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
-  logging_interval: epoch
+  logging_interval: step # after the stage switch at an epoch start, so a new stage's fresh lr is what is logged
 depth_panels:
   _target_: cream.callbacks.DepthPanels
   num_images: 4 # validation images shown as RGB | ground truth | prediction

@@ -11,7 +11,8 @@ lists: # sync layout: '<rgb> <depth> <focal>' lines, paths relative to root (a l
   train: nyudepthv2_train_files_with_gt.txt
   test: nyudepthv2_test_files_with_gt.txt
 depth_scale: 1000.0 # sync layout: PNG value / depth_scale = metres (millimetres)
-val_count: 0 # 0: validate on the test split (NYU has no val split); N: hold out the last N train frames
+val_scenes: 0.1 # fraction of the training scenes held out, whole (no room in both), as the val split that picks best-*.ckpt
+val_count: 0 # N > 0: the last N training frames are the val split instead; val_scenes=0 val_count=0: val is the test split (selection on test: stated in metrics.json)
 intrinsics: null # [fx, fy, cx, cy] at 640x480; null: 518.86, 519.47, 325.58, 253.74 (sync: the list's focal)
 height: 240 # network input, the paper's 320x240 (divisible by 8)
 width: 320

@@ -2,7 +2,7 @@ run:
   dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S-%f}_${regime.name}_${dataset.name}
 sweep:
   dir: ${paths.log_dir}/${task_name}/multiruns/${now:%Y-%m-%d_%H-%M-%S-%f}
-  subdir: ${hydra.job.num}_${regime.name}
+  subdir: ${hydra.job.num}_${regime.name}_seed${seed}
 job:
   chdir: false # keep the working directory; paths are absolute
 job_logging:

@@ -4,3 +4,13 @@ name: t_tr
 tensor_epochs: 4 # N1
 epochs: 2 # N2
 tensor_loss_weight: 1.0
+stage1: # the tensor-loss stage (N1): a fresh Adam and StepLR; null keeps the optim group's value
+  lr: null
+  weight_decay: null
+  lr_step_epochs: null
+  lr_gamma: null
+stage2: # the depth stage (N2): a fresh Adam and StepLR again, so it never starts at a spent learning rate
+  lr: null
+  weight_decay: null
+  lr_step_epochs: null
+  lr_gamma: null

@@ -3,3 +3,8 @@ name: teacher
 epochs: 6 # depth-loss epochs
 tensor_epochs: 0
 tensor_loss_weight: 1.0
+stage1: # this stage's optimiser; null keeps the optim group's value
+  lr: null
+  weight_decay: null
+  lr_step_epochs: null
+  lr_gamma: null

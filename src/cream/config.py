@@ -24,17 +24,64 @@ TENSOR_REGIMES = ("t", "t_tr")  # regimes with a tensor-loss stage
 TEACHER_REGIMES = ("t", "tr", "t_tr")  # regimes that need a trained teacher
 
 
+# The stages of each regime, in order: regime.stage1 sets the first one's optimiser, regime.stage2 the second.
+REGIME_STAGES = {
+    "teacher": ("depth",),
+    "r": ("depth",),
+    "t": ("tensor", "depth"),
+    "tr": ("depth",),
+    "t_tr": ("tensor", "depth"),
+}
+
+
+@dataclass
+class StageOptim:
+    """One stage's optimiser (a fresh Adam and StepLR per stage); null keeps the optim group's value."""
+
+    lr: float | None = None
+    weight_decay: float | None = None
+    lr_step_epochs: int | None = None
+    lr_gamma: float | None = None
+
+
 @dataclass
 class RegimeConfig:
     name: str = "r"  # one of REGIMES
     epochs: int = 8  # epochs with the depth loss (for t and t_tr: the fine-tune stage, N2)
     tensor_epochs: int = 0  # epochs of tensor loss before the depth stage (t and t_tr only, N1)
     tensor_loss_weight: float = 1.0  # scale of the tensor loss (Eq. 2)
+    stage1: StageOptim = dataclasses.field(default_factory=StageOptim)  # the first stage's optimiser
+    stage2: StageOptim | None = None  # the second stage's (t and t_tr only)
+
+
+def stage_optims(regime: DictConfig) -> list[dict[str, Any]]:
+    """Per stage, the optimiser keys set in regime.stage1/stage2 (unset keys fall back to `optim`)."""
+    stages = REGIME_STAGES[regime.name]
+    nodes = [regime.get("stage1"), regime.get("stage2")][: len(stages)]
+    return [{k: v for k, v in (to_dict(n) or {}).items() if v is not None} for n in nodes]
 
 
 # Typed groups: `group.key=value` on the command line must name a field of the group's schema.
 # (The dataset's schema depends on the chosen dataset: DATASET_SCHEMAS.)
 KEY_SCHEMAS: dict[str, type] = {"regime": RegimeConfig, "hardware": HardwareConfig}
+
+
+def sweep_key() -> str:
+    """`${cream_sweep:}`: the multirun's folder name (one per sweep), or `single` outside a multirun.
+
+    Teacher files of an ablation are keyed by it, so seeds, parallel sweeps and SLURM students never read a
+    teacher from another sweep.
+    """
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return "single"
+    return Path(str(HydraConfig.get().sweep.dir)).name
+
+
+if not OmegaConf.has_resolver("cream_sweep"):
+    OmegaConf.register_new_resolver("cream_sweep", sweep_key)
 
 
 def config_groups(conf_dir: Path = CONF_DIR) -> list[str]:
@@ -73,6 +120,9 @@ def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
             continue
         key = arg.split("=", 1)[0].lstrip("~")
         group, _, sub = key.partition(".")
+        if group == "regime" and sub.startswith("stage"):
+            _check_stage_key(sub, chosen.get("regime", "r"))
+            continue
         if not sub or "." in sub:
             continue
         schema = KEY_SCHEMAS.get(group)
@@ -80,6 +130,20 @@ def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
             schema = DATASET_SCHEMAS.get(chosen.get("dataset", "synthetic"))
         if schema is not None and sub not in _fields(schema):
             raise CreamError(f"unknown key '{key}' (valid {group} keys: {', '.join(_fields(schema))})")
+
+
+def _check_stage_key(sub: str, regimes: str) -> None:
+    """`regime.stage1.lr=...`: a stage the chosen regime has, and a key of StageOptim."""
+    stage, _, field = sub.partition(".")
+    for name in regimes.split(","):
+        n = len(REGIME_STAGES.get(name, ()))
+        if stage not in [f"stage{i + 1}" for i in range(n)] and name in REGIME_STAGES:
+            raise CreamError(
+                f"regime {name} has {n} stage(s): regime.{stage} does not apply "
+                f"(stage2 is the depth stage of t and t_tr)"
+            )
+    if field not in _fields(StageOptim):
+        raise CreamError(f"unknown key 'regime.{sub}' (valid: {', '.join(_fields(StageOptim))})")
 
 
 def _typed(node: DictConfig, schema: type, where: str) -> DictConfig:
@@ -108,6 +172,24 @@ def validate(cfg: DictConfig) -> DictConfig:
         )
     if regime.epochs + regime.tensor_epochs == 0:
         raise CreamError("regime has no epochs to train: set regime.epochs")
+    if regime.name in TENSOR_REGIMES and regime.epochs == 0:
+        raise CreamError(
+            f"regime {regime.name} needs regime.epochs > 0 (its depth stage, N2: the solver is "
+            "trained or transplanted there)"
+        )
+    stage2 = to_dict(regime.stage2) or {}
+    if len(REGIME_STAGES[regime.name]) < 2 and any(v is not None for v in stage2.values()):
+        raise CreamError(
+            f"regime {regime.name} has one stage: regime.stage2.* applies to t and t_tr only "
+            "(set regime.stage1.* instead)"
+        )
+    for i, node in enumerate((regime.stage1, regime.stage2), 1):
+        for key, value in (to_dict(node) or {}).items():
+            if value is None:
+                continue
+            bad = value < 0 if key == "weight_decay" else value <= 0 or (key == "lr_gamma" and value > 1)
+            if bad:
+                raise CreamError(f"regime.stage{i}.{key}={value} is out of range (see conf/regime/*.yaml)")
     validate_dataset(cfg)
     OmegaConf.set_struct(cfg, False)
     cfg.regime = regime

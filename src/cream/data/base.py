@@ -36,6 +36,11 @@ class DepthDataModule(L.LightningDataModule):
     def make_dataset(self, split: str) -> Dataset:
         raise NotImplementedError
 
+    @property
+    def val_split(self) -> str:
+        """The split the validation images (which choose best-*.ckpt) come from: 'val', or 'test'."""
+        return "val"
+
     def setup(self, stage: str | None = None) -> None:
         for split in SPLITS:
             if split not in self.datasets:

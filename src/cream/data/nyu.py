@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -110,26 +111,54 @@ class NyuSource(Source):
     def _labelled(self, split: str) -> Inventory:
         n = len(self.h5()["images"])
         train, test = read_splits(self.root / self.cfg["splits_file"], n)
-        idx = self._pick(split, list(train), list(test))
         key = str(self.mat_path)
-        records = [Record(f"{key}[{i}]", int(i), int(i)) for i in idx]
+        use_test = split == "test" or (split == "val" and not self.holds_out())
+        records = [Record(f"{key}[{i}]", int(i), int(i)) for i in (test if use_test else train)]
+        if not use_test and self.holds_out():
+            names = self._scene_names() if not int(self.cfg["val_count"]) else {}
+            records = self._hold_out(split, records, lambda r: names.get(r.rgb, ""))
         return Inventory(split, records, source=f"{key} + {self.cfg['splits_file']}")
 
-    def _pick(self, split: str, train: list, test: list) -> list:
+    def _scene_names(self) -> dict[int, str]:
+        """Frame index -> scene name, from the labelled file's `scenes` cell array (MATLAB char arrays)."""
+        f = self.h5()
+        if "scenes" not in f:
+            raise CreamError(
+                f"{self.mat_path} has no 'scenes' field to hold whole scenes out for validation; "
+                "set dataset.val_scenes=0 dataset.val_count=N (the last N training frames) instead"
+            )
+        refs = np.asarray(f["scenes"]).ravel()
+        return {i: "".join(map(chr, np.asarray(f[ref]).ravel())) for i, ref in enumerate(refs)}
+
+    def _explicit_val(self) -> bool:
+        return self.cfg["layout"] == "sync" and "val" in (self.cfg["lists"] or {})
+
+    def holds_out(self) -> bool:
+        """Whether val is held out of the training split (an explicit sync val list wins)."""
+        held = int(self.cfg["val_count"]) > 0 or float(self.cfg["val_scenes"]) > 0
+        return held and not self._explicit_val()
+
+    def val_is_test(self) -> bool:
+        """val_scenes=0 val_count=0 without a val list: val is the test split, as most NYU code has it."""
+        return not self.holds_out() and not self._explicit_val()
+
+    def _hold_out(self, split: str, records: list, scene_of) -> list:
+        """The train or val part of the training records: the last val_count frames, or whole scenes
+        (the val_scenes fraction of them, picked by a hash of the name), so no room is in both."""
         held = int(self.cfg["val_count"])
-        if split == "test":
-            return test
-        if split == "train":
-            return train[:-held] if held else train
-        return train[-held:] if held else test
+        if held:
+            return records[-held:] if split == "val" else records[:-held]
+        scenes = sorted({scene_of(r) for r in records}, key=lambda s: (zlib.crc32(s.encode()), s))
+        count = max(1, round(float(self.cfg["val_scenes"]) * len(scenes)))
+        val = set(scenes[:count]) if len(scenes) > 1 else set()
+        return [r for r in records if (scene_of(r) in val) == (split == "val")]
 
     # ----------------------------------------------------------------------------------------------- sync
     def _sync(self, split: str) -> Inventory:
         lists = self.cfg["lists"] or {}
-        held = int(self.cfg["val_count"]) if "val" not in lists else 0  # an explicit val list wins
         which = split
         if split == "val" and "val" not in lists:
-            which = "train" if held else "test"
+            which = "train" if self.holds_out() else "test"
         if which not in lists:
             raise CreamError(f"dataset.lists.{which} is not set: name the list file of the {which} split")
         path = resolve(self.root, lists[which])
@@ -148,8 +177,8 @@ class NyuSource(Source):
             missing += gone
             if not gone:
                 records.append(Record(str(rgb), str(rgb), str(depth), {"focal": focal}))
-        if held and split in ("train", "val"):
-            records = records[-held:] if split == "val" else records[:-held]
+        if which == "train" and self.holds_out():  # the scene is the folder: <scene>/rgb_XXXXX.jpg
+            records = self._hold_out(split, records, lambda r: Path(r.rgb).parent.name)
         return Inventory(split, records, missing=missing, source=str(path))
 
     # --------------------------------------------------------------------------------------------- common
@@ -181,3 +210,7 @@ class NyuSource(Source):
 
 class NyuDataModule(RealDataModule):
     source_cls = NyuSource
+
+    @property
+    def val_split(self) -> str:
+        return "test" if self.source.val_is_test() else "val"

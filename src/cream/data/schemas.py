@@ -67,7 +67,8 @@ class NyuDatasetConfig(RealDatasetConfig):
     gt: str = "depths"  # labelled layout: depths (filled) or rawDepths (raw Kinect, holes = 0)
     lists: dict[str, str] = field(default_factory=dict)  # sync layout: split -> list file
     depth_scale: float = 1000.0  # sync layout: PNG value / depth_scale = metres
-    val_count: int = 0  # 0: val is the test split; N: the last N training frames are held out as val
+    val_scenes: float = 0.1  # fraction of the training scenes held out, whole, as the val split
+    val_count: int = 0  # N > 0: the last N training frames are the val split instead (no scene split)
 
 
 @dataclass

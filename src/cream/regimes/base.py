@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import lightning as L
@@ -15,6 +16,8 @@ from cream.losses import TensorLoss
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_parameters
 from cream.transfer.transplant import set_trainable
+
+log = logging.getLogger(__name__)
 
 
 class DepthModule(L.LightningModule):
@@ -36,6 +39,7 @@ class DepthModule(L.LightningModule):
         tensor_epochs: int = 0,
         tensor_loss_weight: float = 1.0,
         teacher: nn.Module | None = None,
+        stage_optims: list[dict[str, Any]] | None = None,
         channels_last: bool = True,
         averaging: str = "image",
         run_config: dict[str, Any] | None = None,
@@ -47,6 +51,9 @@ class DepthModule(L.LightningModule):
         self.depth_loss = depth_loss
         self.tensor_loss = TensorLoss()
         self.optim_cfg = dict(optim)
+        # Per stage: the recipe with that stage's own overrides (regime.stage1/stage2); each stage starts
+        # a fresh optimiser and schedule, so stage 2 never inherits a spent learning rate.
+        self.stage_optims = [{**self.optim_cfg, **(o or {})} for o in (stage_optims or [])]
         self.epochs, self.tensor_epochs = int(epochs), int(tensor_epochs)
         self.tensor_loss_weight = float(tensor_loss_weight)
         self.channels_last = channels_last
@@ -57,6 +64,7 @@ class DepthModule(L.LightningModule):
         self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.val_history: list[dict[str, float]] = []
         self._stage: str | None = None
+        self._opt_stage = 0  # index of the stage the current optimiser was built for
         self.start_step = 0  # the optimiser step this fit started from (> 0 after a resume)
 
     # ----- stages -------------------------------------------------------------------------------
@@ -68,13 +76,20 @@ class DepthModule(L.LightningModule):
     def total_epochs(self) -> int:
         return sum(n for _, n in self.stages())
 
-    def stage_at(self, epoch: int) -> str:
+    def stage_index(self, epoch: int) -> int:
         end = 0
-        for name, n in self.stages():
+        for i, (_, n) in enumerate(self.stages()):
             end += n
             if epoch < end:
-                return name
-        return self.stages()[-1][0]
+                return i
+        return len(self.stages()) - 1
+
+    def stage_at(self, epoch: int) -> str:
+        return self.stages()[self.stage_index(epoch)][0]
+
+    def optim_for(self, index: int) -> dict[str, Any]:
+        """The optimiser settings of stage `index` (the recipe where no per-stage key is set)."""
+        return self.stage_optims[index] if index < len(self.stage_optims) else self.optim_cfg
 
     def enter_stage(self, stage: str) -> None:
         """Called once when a stage starts (also again after a resume): freeze, unfreeze, transplant."""
@@ -108,6 +123,11 @@ class DepthModule(L.LightningModule):
 
     def on_train_epoch_start(self) -> None:
         stage = self.stage
+        index = self.stage_index(self.current_epoch)
+        if index != self._opt_stage:  # a new stage: a fresh optimiser and schedule
+            self._opt_stage = index
+            self.trainer.strategy.setup_optimizers(self.trainer)
+            log.info("stage %s: fresh optimiser, lr %g", stage, self.optim_for(index)["lr"])
         if stage != self._stage:
             self.enter_stage(stage)
             self._stage = stage
@@ -155,6 +175,7 @@ class DepthModule(L.LightningModule):
         self.log(
             "train/loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=len(batch["image"])
         )
+        self.log("train/lr", self.trainer.optimizers[0].param_groups[0]["lr"], on_step=True, on_epoch=False)
         return loss
 
     def _eval_step(self, batch: dict, metrics: DepthMetrics, prefix: str) -> torch.Tensor:
@@ -194,17 +215,24 @@ class DepthModule(L.LightningModule):
 
     # ----- optimiser and checkpoint state ---------------------------------------------------------
     def configure_optimizers(self) -> dict:
+        """The optimiser of the current stage (`_opt_stage`); called again at each stage's first epoch."""
+        cfg = self.optim_for(self._opt_stage)
         # All parameters: frozen ones have no gradient and Adam skips them, so unfreezing later just works.
-        opt = torch.optim.Adam(
-            self.net.parameters(), lr=self.optim_cfg["lr"], weight_decay=self.optim_cfg["weight_decay"]
-        )
-        sched = torch.optim.lr_scheduler.StepLR(
-            opt, step_size=self.optim_cfg["lr_step_epochs"], gamma=self.optim_cfg["lr_gamma"]
-        )
+        opt = torch.optim.Adam(self.net.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
+        sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg["lr_step_epochs"], gamma=cfg["lr_gamma"])
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
-        checkpoint["cream"] = {"val_history": self.val_history, "stage": self.stage, "regime": self.regime}
+        checkpoint["cream"] = {
+            "val_history": self.val_history,
+            "stage": self.stage,
+            "optimizer_stage": self._opt_stage,
+            "regime": self.regime,
+        }
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
-        self.val_history = list(checkpoint.get("cream", {}).get("val_history", []))
+        # Called before the optimisers are built on resume: rebuild the saved stage's optimiser so that its
+        # state loads into the right one; the next epoch start switches if the saved stage has ended.
+        saved = checkpoint.get("cream", {})
+        self.val_history = list(saved.get("val_history", []))
+        self._opt_stage = int(saved.get("optimizer_stage", 0))

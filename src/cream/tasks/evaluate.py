@@ -266,6 +266,10 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         **scored["metrics"],
         "regime": run.regime,
         "dataset": dataset.name,
+        "seed": run.config.get("seed"),
+        "experiment": run.config.get("experiment_name"),
+        # recorded by train.py since the checkpoint's validation split is stated; older ones: unknown
+        "checkpoint_selection": run.config.get("checkpoint_selection") or {"split": "unknown"},
         "protocol": protocol(dataset, dm.metric_kwargs, cfg.split, scored["images"], cfg, averaging),
         "checkpoint": {"path": str(run.path), "sha256": file_hash(run.path), "arch": run.arch},
         "precision": precision,

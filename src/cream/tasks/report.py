@@ -11,72 +11,21 @@ import csv
 import io
 import json
 import logging
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import METRIC_KEYS
+from cream.tasks.report_rows import COLUMNS, LABELS, PROTOCOL_KEYS, REGIME_ORDER, Run, protocol_line
+from cream.tasks.report_seeds import Group, aggregate_json, group_by_seed, seed_table, seeded
 from cream.viz import encode_png
 
 log = logging.getLogger(__name__)
-
-# The paper's columns: errors (lower is better), then inlier fractions printed as percentages.
-COLUMNS = (
-    ("abs_rel", "Rel"),
-    ("rmse", "RMS"),
-    ("rmse_log", "RMSlog"),
-    ("delta1", "δ"),
-    ("delta2", "δ²"),
-    ("delta3", "δ³"),
-)
-REGIME_ORDER = ("teacher", "r", "t", "t_tr", "tr")  # the paper's row order
-LABELS = {"teacher": "Teacher (baseline)", "r": "R", "t": "T", "t_tr": "T+TR", "tr": "TR"}
-# Keys two rows must share to be compared; a key a row does not record matches anything.
-PROTOCOL_KEYS = (
-    "dataset", "split", "min_depth", "max_depth", "crop", "crop_fractional", "averaging", "median_scaling",
-    "flip_tta", "gt_source", "images",
-)  # fmt: skip
-
-
-@dataclass
-class Run:
-    """One row: a train.py or eval.py result."""
-
-    name: str
-    regime: str
-    metrics: dict[str, float]
-    protocol: dict[str, Any]
-    path: Path
-    extra: dict[str, Any] = field(default_factory=dict)
-
-    @classmethod
-    def from_result(cls, name: str, result: dict[str, Any], path: Path) -> Run:
-        """From a metrics.json: eval.py's (metrics at the top) or train.py's (metrics under "test")."""
-        metrics = result.get("test") if "test" in result else result
-        if not all(isinstance(metrics.get(k), int | float) for k in METRIC_KEYS):
-            raise CreamError(
-                f"{path}/metrics.json has no test metrics (train with test_after_fit=true, or score the "
-                "checkpoint with python eval.py ckpt=...)"
-            )
-        # train.py never flips nor median-scales; what a file does not record is left out (matches any)
-        proto = {
-            "dataset": result.get("dataset"),
-            "split": "test",
-            "median_scaling": False,
-            "flip_tta": False,
-        }
-        proto.update(result.get("protocol") or {})
-        if proto.get("crop") is not None:
-            proto["crop"] = [float(c) for c in proto["crop"]]
-        return cls(
-            name, str(result.get("regime", "?")), {k: float(metrics[k]) for k in METRIC_KEYS}, proto, path
-        )
 
 
 # ----- finding the rows ----------------------------------------------------------------------------------
@@ -136,18 +85,6 @@ def protocol_conflicts(runs: list[Run]) -> dict[str, list[tuple[str, Any]]]:
     return conflicts
 
 
-def protocol_line(proto: dict[str, Any]) -> str:
-    crop = proto.get("crop")
-    crop_s = "none" if crop is None else f"{crop}{' (fractions)' if proto.get('crop_fractional') else ''}"
-    images = f", {proto['images']} images" if proto.get("images") else ""
-    return (
-        f"{proto.get('dataset')} {proto.get('split')} split{images}; caps {proto.get('min_depth')}-"
-        f"{proto.get('max_depth')} m; crop {crop_s}; "
-        f"ground truth {proto.get('gt_source') or 'dataset default'}; "
-        f"{proto.get('averaging')} averaging; flip TTA {'on' if proto.get('flip_tta') else 'off'}"
-    )
-
-
 # ----- outputs -------------------------------------------------------------------------------------------
 def _cell(key: str, value: float) -> str:
     return f"{100 * value:.1f}%" if key.startswith("delta") else f"{value:.3f}"
@@ -187,14 +124,14 @@ def csv_table(runs: list[Run]) -> str:
     """Machine-readable rows: raw metrics (deltas as fractions) and the protocol of each row."""
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["method", "regime", *METRIC_KEYS, *PROTOCOL_KEYS, "run"])
+    writer.writerow(["method", "regime", "seed", *METRIC_KEYS, *PROTOCOL_KEYS, "run"])
     for r in runs:
         proto = [
             json.dumps(r.protocol.get(k)) if isinstance(r.protocol.get(k), list) else r.protocol.get(k)
             for k in PROTOCOL_KEYS
         ]
         writer.writerow(
-            [r.name, r.regime, *(f"{r.metrics[k]:.6f}" for k in METRIC_KEYS), *proto, str(r.path)]
+            [r.name, r.regime, r.seed, *(f"{r.metrics[k]:.6f}" for k in METRIC_KEYS), *proto, str(r.path)]
         )
     return buf.getvalue()
 
@@ -202,15 +139,20 @@ def csv_table(runs: list[Run]) -> str:
 PALETTE = [(90, 90, 90), (214, 39, 40), (255, 127, 14), (44, 160, 44), (31, 119, 180), (148, 103, 189)]
 
 
-def bar_chart(runs: list[Run], panel: tuple[int, int] = (260, 320)) -> np.ndarray:
-    """One panel per table column, one bar per row (same colour per row everywhere), drawn with OpenCV."""
+def bar_chart(
+    runs: list[Run], panel: tuple[int, int] = (260, 320), errors: list[dict[str, float]] | None = None
+) -> np.ndarray:
+    """One panel per table column, one bar per row (same colour per row everywhere), drawn with OpenCV;
+    `errors` (per row, per metric) draws a +-1 std whisker over each bar."""
     ph, pw = panel
     font = cv2.FONT_HERSHEY_SIMPLEX
     tiles = []
     for key, label in COLUMNS:
         tile = np.full((ph, pw, 3), 255, np.uint8)
-        values = [r.metrics[key] * (100 if key.startswith("delta") else 1) for r in runs]
-        top = max(max(values), 1e-9) * 1.15
+        scale = 100 if key.startswith("delta") else 1
+        values = [r.metrics[key] * scale for r in runs]
+        errs = [e[key] * scale for e in errors] if errors else [0.0] * len(runs)
+        top = max(max(v + e for v, e in zip(values, errs, strict=True)), 1e-9) * 1.15
         name = key.replace("delta", "delta < 1.25^") if key.startswith("delta") else label  # Hershey: ASCII
         title = f"{name} ({'%, higher' if key.startswith('delta') else 'lower'} is better)"
         cv2.putText(tile, title, (8, 22), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
@@ -220,6 +162,9 @@ def bar_chart(runs: list[Run], panel: tuple[int, int] = (260, 320)) -> np.ndarra
             left, right = int(x0 + i * slot + slot * 0.15), int(x0 + (i + 1) * slot - slot * 0.15)
             height = int((y1 - y0) * v / top)
             cv2.rectangle(tile, (left, y1 - height), (right, y1), PALETTE[i % len(PALETTE)], -1)
+            if errs[i] > 0:
+                mid, dy = (left + right) // 2, int((y1 - y0) * errs[i] / top)
+                cv2.line(tile, (mid, y1 - height - dy), (mid, y1 - height + dy), (0, 0, 0), 1)
             text = f"{v:.1f}" if key.startswith("delta") else f"{v:.3f}"
             cv2.putText(tile, text, (left, y1 - height - 5), font, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
             name = r.name.split(" [")[0].replace(" (baseline)", "")
@@ -230,7 +175,14 @@ def bar_chart(runs: list[Run], panel: tuple[int, int] = (260, 320)) -> np.ndarra
 
 
 def wandb_log(
-    wcfg: DictConfig, out: Path, name: str, job_type: str, table: str | list[Run], images: dict, summary: dict
+    wcfg: DictConfig,
+    out: Path,
+    name: str,
+    job_type: str,
+    table: str | list,
+    images: dict,
+    summary: dict,
+    markdown: str | None = None,
 ) -> None:
     """Log a table (Markdown text or report rows), images and a summary to W&B (offline: into `out`)."""
     import wandb
@@ -245,7 +197,30 @@ def wandb_log(
         reinit=True,
     )
     payload: dict[str, Any] = {k: v for k, v in summary.items() if isinstance(v, int | float)}
-    if isinstance(table, list):
+    if isinstance(table, list) and table and isinstance(table[0], Group):
+        payload["report/table"] = wandb.Table(
+            columns=[
+                "method",
+                "regime",
+                "seeds",
+                *(f"{k}_{s}" for k in METRIC_KEYS for s in ("mean", "std")),
+            ],
+            data=[
+                [g.name, g.regime, len(g.runs), *(x for k in METRIC_KEYS for x in (g.mean[k], g.std[k]))]
+                for g in table
+            ],
+        )
+        payload["report/per_seed"] = wandb.Table(
+            columns=["method", "regime", "seed", *METRIC_KEYS],
+            data=[
+                [r.name, r.regime, r.seed, *(r.metrics[k] for k in METRIC_KEYS)]
+                for g in table
+                for r in g.runs
+            ],
+        )
+        if markdown:
+            payload["table_markdown"] = wandb.Html(f"<pre>{markdown}</pre>")
+    elif isinstance(table, list):
         payload["report/table"] = wandb.Table(
             columns=["method", "regime", *METRIC_KEYS],
             data=[[r.name, r.regime, *(r.metrics[k] for k in METRIC_KEYS)] for r in table],
@@ -272,17 +247,41 @@ def report(cfg: DictConfig) -> dict[str, Any]:
         )
     if not any(r.regime == "teacher" for r in runs):
         log.warning("no teacher run among the rows: the table has no baseline row")
-    table = markdown_table(runs, per_row_protocol=bool(conflicts))
+    groups = group_by_seed(runs) if seeded(runs) else None
+    if groups is not None and conflicts:
+        raise CreamError(
+            f"runs over seeds must share one protocol ({', '.join(conflicts)} differ); allow_mixed needs one "
+            "run per regime"
+        )
+    table = seed_table(groups, runs[0].protocol) if groups else markdown_table(runs, bool(conflicts))
     title = f"# {cfg.title}\n\n" if cfg.title else ""
     atomic_write_bytes(out / "report.md", (title + table).encode())
     atomic_write_bytes(out / "report.csv", csv_table(runs).encode())
-    chart = atomic_write_bytes(out / "report.png", encode_png(bar_chart(runs)))
+    if groups:
+        bars = [Run(g.name, g.regime, g.mean, g.runs[0].protocol, g.runs[0].path) for g in groups]
+        image = bar_chart(bars, errors=[g.std for g in groups])
+    else:
+        image = bar_chart(runs)
+    chart = atomic_write_bytes(out / "report.png", encode_png(image))
     rows = [
-        {"method": r.name, "regime": r.regime, **r.metrics, "protocol": r.protocol, "run": str(r.path)}
+        {
+            "method": r.name,
+            "regime": r.regime,
+            "seed": r.seed,
+            **r.metrics,
+            "protocol": r.protocol,
+            "run": str(r.path),
+        }
         for r in runs
     ]
-    atomic_write_json(out / "report.json", {"rows": rows, "mixed_protocol": sorted(conflicts)})
+    summary: dict[str, Any] = {"rows": rows, "mixed_protocol": sorted(conflicts)}
+    if groups:
+        summary["seeds"] = [aggregate_json(g) for g in groups]
+    atomic_write_json(out / "report.json", summary)
     if cfg.wandb.enabled:
-        wandb_log(cfg.wandb, out, cfg.title or "report", "report", runs, {"chart": chart}, {})
+        wcfg = cfg.wandb
+        if wcfg.get("group") is None:  # the W&B group of the runs' experiment, where they record one
+            wcfg = OmegaConf.merge(wcfg, {"group": next((r.experiment for r in runs if r.experiment), None)})
+        wandb_log(wcfg, out, cfg.title or "report", "report", groups or runs, {"chart": chart}, {}, table)
     print(f"\n{title}{table}\nwritten to {out} (report.md, report.csv, report.png)", flush=True)
     return {"rows": rows, "table": table, "out": str(out)}

@@ -13,11 +13,13 @@ from omegaconf import DictConfig, open_dict
 from torch import nn
 
 from cream.callbacks import AtomicCheckpointIO
-from cream.config import TEACHER_REGIMES, instantiate_group, to_dict, validate
+from cream.config import TEACHER_REGIMES, instantiate_group, stage_optims, to_dict, validate
+from cream.config import sweep_key as cream_sweep
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.evaluation import constant_baseline, median_depth, metrics_table
 from cream.io import atomic_write_bytes, atomic_write_json, safe_load
+from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
 from cream.models import build_network
 from cream.regimes import REGIME_MODULES, DepthModule
@@ -36,9 +38,22 @@ def arch_of(node: DictConfig) -> dict[str, Any]:
 def teacher_for(cfg: DictConfig) -> nn.Module | None:
     if cfg.regime.name not in TEACHER_REGIMES:
         return None
-    hint = make_hint(cfg.dataset.name, cfg.teacher.name)
+    extra = "".join(
+        f" {k}={cfg[k]}" for k, default in (("experiment_name", "default"), ("seed", 42)) if cfg[k] != default
+    )
+    hint = make_hint(cfg.dataset.name, cfg.teacher.name, extra)
     wait_for_file(Path(cfg.teacher.checkpoint), float(cfg.teacher.get("wait_min", 0)))
-    return load_teacher(cfg.teacher.checkpoint, hint=hint)
+    return load_teacher(cfg.teacher.checkpoint, hint=hint, expect=teacher_expect(cfg))
+
+
+def teacher_expect(cfg: DictConfig) -> dict[str, Any]:
+    """What a teacher file records about its training data, and must share with its students."""
+    return {"dataset": cfg.dataset.name, "height": int(cfg.dataset.height), "width": int(cfg.dataset.width)}
+
+
+def teacher_record(cfg: DictConfig) -> dict[str, str]:
+    """The teacher file a student used: path and sha256 (metrics.json, run.json)."""
+    return {"path": str(cfg.teacher.checkpoint), "sha256": file_hash(cfg.teacher.checkpoint, digits=64)}
 
 
 def wait_for_file(path: Path, minutes: float, poll_s: float = 30.0) -> None:
@@ -50,7 +65,12 @@ def wait_for_file(path: Path, minutes: float, poll_s: float = 30.0) -> None:
         time.sleep(min(poll_s, max(0.0, deadline - time.time())))
 
 
-def build_module(cfg: DictConfig, metric_kwargs: dict[str, Any], teacher: nn.Module | None) -> DepthModule:
+def build_module(
+    cfg: DictConfig,
+    metric_kwargs: dict[str, Any],
+    teacher: nn.Module | None,
+    selection: dict[str, Any] | None = None,
+) -> DepthModule:
     arch = arch_of(cfg.teacher if cfg.regime.name == "teacher" else cfg.model)
     loss_kwargs = {k: v for k, v in to_dict(cfg.loss).items() if k != "name"}
     try:
@@ -67,10 +87,21 @@ def build_module(cfg: DictConfig, metric_kwargs: dict[str, Any], teacher: nn.Mod
         tensor_epochs=cfg.regime.tensor_epochs,
         tensor_loss_weight=cfg.regime.tensor_loss_weight,
         teacher=teacher,
+        stage_optims=stage_optims(cfg.regime),
         channels_last=cfg.channels_last,
         averaging=cfg.metrics_averaging,
-        run_config={"arch": arch, **to_dict(cfg)},
+        run_config={"arch": arch, **to_dict(cfg), "checkpoint_selection": selection},
     )
+
+
+def checkpoint_selection(cfg: DictConfig, split: str) -> dict[str, Any]:
+    """Which metric on which split chooses best-*.ckpt (stated in metrics.json and the checkpoint)."""
+    ckpt = (cfg.get("callbacks") or {}).get("model_checkpoint") or {}
+    if split == "test":
+        log.warning(
+            "the validation split is the test split: best-*.ckpt is chosen on test (stated in metrics.json)"
+        )
+    return {"split": split, "monitor": ckpt.get("monitor"), "mode": ckpt.get("mode")}
 
 
 @torch.no_grad()
@@ -99,7 +130,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     dm.prepare_data()
     dm.setup("fit")
     prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
-    module = build_module(cfg, dm.metric_kwargs, teacher)
+    selection = checkpoint_selection(cfg, dm.val_split)
+    module = build_module(cfg, dm.metric_kwargs, teacher, selection)
     if cfg.solver_bias_init == "median" and cfg.regime.name not in ("tr", "t_tr"):
         init_solver_bias(module.net, prior)
     resume_from, previous = resolve_resume(cfg, out)
@@ -123,12 +155,15 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             status="running",
             wandb_id=_wandb_id(loggers),
             resumed_from=str(resume_from) if resume_from else None,
+            teacher=teacher_record(cfg) if teacher is not None else None,
         )
     trainer.fit(module, datamodule=dm, ckpt_path=str(resume_from) if resume_from else None)
     best = _load_best(module, trainer)
     result: dict[str, Any] = {
         "regime": cfg.regime.name,
         "dataset": cfg.dataset.name,
+        "seed": int(cfg.seed),
+        "experiment": cfg.experiment_name,
         "network": module.net.__class__.__name__,
         "epochs": module.total_epochs,
         "stages": module.stages(),
@@ -138,6 +173,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         if resume_from
         else None,
         "val_history": module.val_history,
+        "checkpoint_selection": selection,
         "protocol": {
             **dm.metric_kwargs,
             **getattr(dm, "protocol", {}),
@@ -146,7 +182,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         },
     }
     if teacher is not None:
-        result["teacher"] = {"path": str(cfg.teacher.checkpoint), "sha256": file_hash(cfg.teacher.checkpoint)}
+        result["teacher"] = teacher_record(cfg)
     if cfg.test_after_fit:
         tested = trainer.test(module, datamodule=dm, verbose=False)
         result["test"] = {k.removeprefix("test/"): v for k, v in tested[0].items() if k != "test/loss"}
@@ -158,12 +194,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 ),
             }
     if cfg.regime.name == "teacher" and trainer.is_global_zero:
-        info = {"dataset": cfg.dataset.name, "run": str(out), "val_delta1": _best_score(trainer)}
+        info = {**teacher_expect(cfg), "run": str(out), "val_delta1": _best_score(trainer), "seed": cfg.seed}
         path = save_teacher(cfg.teacher.checkpoint, module.net, arch_of(cfg.teacher), info)
         result["published_teacher"] = str(path)
         log.info("published teacher weights to %s", path)
     result["duration_s"] = round(time.time() - started, 1)
     if trainer.is_global_zero:
+        name = f"{cfg.regime.name}-{cfg.dataset.name}-{cfg.experiment_name}-{cream_sweep()}-s{cfg.seed}"
+        result["artifacts"] = log_lineage(loggers, result, result.get("teacher", {}).get("path"), out, name)
         atomic_write_json(out / "metrics.json", result)
         write_record(out, record, status="finished")
         if "test" in result:

@@ -21,15 +21,26 @@ def save_teacher(path: str | Path, net: nn.Module, arch: dict[str, Any], info: d
     return atomic_torch_save({"format": FORMAT, "arch": arch, "state_dict": state, "info": info}, path)
 
 
-def make_hint(dataset: str, teacher_name: str) -> str:
-    return f"train it with: python train.py regime=teacher dataset={dataset} teacher={teacher_name}"
+def make_hint(dataset: str, teacher_name: str, extra: str = "") -> str:
+    return f"train it with: python train.py regime=teacher dataset={dataset} teacher={teacher_name}{extra}"
 
 
-def load_teacher(path: str | Path, hint: str = "") -> nn.Module:
-    """Rebuild the teacher from its own recorded architecture; eval mode, no gradients."""
+def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None = None) -> nn.Module:
+    """Rebuild the teacher from its own recorded architecture; eval mode, no gradients.
+
+    `expect` ({"dataset", "height", "width"}) is checked against what the file records, where it does.
+    """
     obj = safe_load(path, what="teacher checkpoint", hint=hint)
     if obj.get("format") != FORMAT or "state_dict" not in obj or "arch" not in obj:
         raise CreamError(f"{path} is not a cream teacher file (no '{FORMAT}' header); {hint}")
+    info = obj.get("info") if isinstance(obj.get("info"), dict) else {}
+    for key, want in (expect or {}).items():
+        if info.get(key) is not None and info[key] != want:
+            raise CreamError(
+                f"teacher file {path} was trained with {key}={info[key]}, but this student uses "
+                f"{key}={want}; train a teacher for it ({hint.removeprefix('train it with: ')}) "
+                "or pass teacher.checkpoint=<a matching teacher file>"
+            )
     net = build_network(dict(obj["arch"]))
     missing, unexpected = net.load_state_dict(obj["state_dict"], strict=False)
     if missing or unexpected:
@@ -42,9 +53,9 @@ def load_teacher(path: str | Path, hint: str = "") -> nn.Module:
     return net
 
 
-def file_hash(path: str | Path) -> str:
+def file_hash(path: str | Path, digits: int = 16) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
-    return h.hexdigest()[:16]
+    return h.hexdigest()[:digits]

@@ -1,0 +1,2 @@
+# experiment=ablation_paper, regime=teacher: 25 depth epochs (as long as T+TR's N1 + N2)
+epochs: 25

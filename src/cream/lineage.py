@@ -1,0 +1,63 @@
+"""W&B lineage: teacher files and students' checkpoints as artifacts, so W&B draws teacher -> students.
+
+A teacher run logs its published file as a `teacher` artifact; every student declares the teacher artifact it
+used (`use_artifact`, matched by name and content digest when the offline runs are synced) and logs its best
+checkpoint and exported ONNX files as a `model` artifact of its own run. Offline by default, like the runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+def artifact_name(kind: str, *parts: Any) -> str:
+    """W&B artifact names allow letters, digits, '-', '_' and '.'."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", "-".join([kind, *map(str, parts)]))
+
+
+def teacher_artifact_name(teacher_file: str | Path) -> str:
+    """One name per teacher file: its dataset/experiment/sweep folders and file name (keyed like the file)."""
+    path = Path(teacher_file)
+    return artifact_name("teacher", *path.parts[-4:-1], path.stem)
+
+
+def _artifact(name: str, kind: str, files: list[Path], metadata: dict[str, Any]):
+    import wandb
+
+    art = wandb.Artifact(name, type=kind, metadata=metadata)
+    for f in files:
+        art.add_file(str(f), name=f.name if f.suffix != ".onnx" else f"onnx/{f.name}")
+    return art
+
+
+def log_lineage(
+    loggers: list, result: dict[str, Any], teacher_file: str | None, out: Path, run_name: str
+) -> list[str]:
+    """Log the run's artifacts to its W&B run (if it has one); returns the artifact names logged or used."""
+    from lightning.pytorch.loggers import WandbLogger
+
+    runs = [lg.experiment for lg in loggers if isinstance(lg, WandbLogger)]
+    if not runs:
+        return []
+    run, names = runs[0], []
+    meta = {k: result.get(k) for k in ("regime", "dataset", "seed", "experiment", "test")}
+    if result.get("published_teacher"):
+        name = teacher_artifact_name(result["published_teacher"])
+        run.log_artifact(_artifact(name, "teacher", [Path(result["published_teacher"])], meta))
+        names.append(name)
+    elif teacher_file:
+        name = teacher_artifact_name(teacher_file)
+        run.use_artifact(_artifact(name, "teacher", [Path(teacher_file)], {}))
+        names.append(name)
+    if result.get("regime") != "teacher" and result.get("best_checkpoint"):
+        files = [Path(result["best_checkpoint"]), *sorted((out / "export").glob("*/*.onnx"))]
+        name = artifact_name("student", run_name)
+        run.log_artifact(_artifact(name, "model", files, meta))
+        names.append(name)
+    log.info("W&B artifacts: %s", ", ".join(names))
+    return names
