@@ -43,25 +43,60 @@ def atomic_torch_save(obj: Any, path: str | Path) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
+# How torch words a refused global across versions: "Unsupported global: GLOBAL x.y was not an allowed global"
+# (2.4 to 2.12), "Trying to load unsupported GLOBAL x.y whose module x is blocked" (2.13), "Unsupported class
+# x.y" (older).
+REFUSED_GLOBAL = re.compile(r"unsupported\s+(?:global:?\s+)?(?:GLOBAL|class)\s+([A-Za-z_][\w.]*\w)", re.I)
+
+
+def refused_global(message: str) -> str | None:
+    """The `module.name` a weights-only load refused to unpickle, from torch's error message."""
+    found = REFUSED_GLOBAL.search(message)
+    return found.group(1) if found else None
+
+
+def _not_torch(path: Path, err: BaseException) -> str:
+    """Why torch.load failed on `path`, in words: empty, text, a zip of something else, or torch's reason."""
+    with open(path, "rb") as f:
+        head = f.read(64)
+    if not head:
+        return "the file is empty"
+    if head[:1] not in (b"\x80", b"P"):  # torch files are zip archives, legacy ones start with a pickle PROTO
+        return f"it starts with {head[:16]!r}"
+    text = str(err).strip()
+    detail = text.splitlines()[-1] if text else ""
+    if "WeightsUnpickler error:" in text:
+        detail = text.split("WeightsUnpickler error:", 1)[1].strip().splitlines()[0]
+    detail = re.sub(r"^\[enforce fail at [^\]]*\][\s.]*", "", detail).split(". ")[0]
+    if head.startswith(b"PK\x03\x04"):
+        return f"a zip archive: {detail}"
+    return f"{type(err).__name__}: {detail}" if detail else type(err).__name__
+
+
 def safe_load(path: str | Path, what: str = "checkpoint", hint: str = "") -> dict:
-    """torch.load with weights_only=True and one-line errors for missing, corrupt or unsafe files."""
+    """torch.load with weights_only=True and one-line errors for missing, corrupt, foreign or unsafe files.
+
+    Nothing in the file is ever run: an object that would need unpickling code is refused and named
+    (`posix.system`, `mymodule.MyClass`).
+    """
     path = Path(path)
     suffix = f"; {hint}" if hint else ""
     if not path.is_file():
         raise CreamError(f"{what} not found: {path}{suffix}")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as err:
-        found = re.search(r"Unsupported global: GLOBAL [\w.]+", str(err))
-        if found is None:
-            raise CreamError(f"{what} {path} is corrupt ({type(err).__name__}){suffix}") from None
-        raise CreamError(
-            f"{what} {path} needs arbitrary unpickling ({found.group(0)}), which cream refuses: "
-            "only weights load (weights_only=True)"
-        ) from None
-    except (RuntimeError, EOFError, OSError, ValueError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise CreamError(f"{what} {path} is corrupt or not a torch file ({first}){suffix}") from None
+    except Exception as err:  # a crafted or foreign file may fail anywhere in the unpickler (KeyError, ...)
+        name = refused_global(str(err)) if isinstance(err, pickle.UnpicklingError) else None
+        if name is not None:
+            raise CreamError(
+                f"{what} {path} needs arbitrary unpickling (Unsupported global: GLOBAL {name}), which cream "
+                "refuses: only weights load (weights_only=True)"
+            ) from None
+        try:
+            reason = _not_torch(path, err)
+        except OSError as read_err:
+            reason = f"cannot be read: {read_err.strerror or read_err}"
+        raise CreamError(f"{what} {path} is corrupt or not a torch file ({reason}){suffix}") from None
     if not isinstance(obj, dict):
-        raise CreamError(f"{what} {path} holds a {type(obj).__name__}, expected a dict of tensors")
+        raise CreamError(f"{what} {path} holds a {type(obj).__name__}, expected a dict of tensors{suffix}")
     return obj
