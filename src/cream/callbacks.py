@@ -9,6 +9,7 @@ import lightning as L
 from lightning.pytorch.loggers import WandbLogger
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
+from cream.checkpoints import check_state_dict
 from cream.io import atomic_torch_save, atomic_write_bytes, safe_load
 from cream.viz import depth_panel, encode_png
 
@@ -23,7 +24,9 @@ class AtomicCheckpointIO(TorchCheckpointIO):
     def load_checkpoint(
         self, path, map_location: Any | None = None, weights_only: bool | None = None
     ) -> dict:
-        return safe_load(path, what="checkpoint")
+        checkpoint = safe_load(path, what="checkpoint")
+        check_state_dict(checkpoint.get("state_dict"), path)  # Lightning loads it into the module
+        return checkpoint
 
 
 class DepthPanels(L.Callback):

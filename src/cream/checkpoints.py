@@ -1,4 +1,9 @@
-"""Reading cream's own checkpoints back: the network, its architecture and the run config that trained it."""
+"""Reading cream's own checkpoints back: the network, its architecture and the run config that trained it.
+
+Every file is untrusted: it loads weights only (safe_load) and its header is checked here, in one place, so a
+text file, a foreign checkpoint or a crafted dict stops with one line naming the file and what is wrong.
+Nothing read from a checkpoint or teacher file is ever instantiated: the network is built from ARCHS by name.
+"""
 
 from __future__ import annotations
 
@@ -6,11 +11,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
 from torch import nn
 
 from cream.errors import CreamError
 from cream.io import safe_load
+from cream.metrics import AVERAGING
 from cream.models import build_network
+
+NOT_CREAM = "was not written by cream's train.py"
 
 
 @dataclass
@@ -22,19 +31,90 @@ class TrainedRun:
     path: Path
 
 
+def _kind(value: Any) -> str:
+    return type(value).__name__
+
+
+def _dict(value: Any) -> dict:
+    return value if isinstance(value, dict) else {}
+
+
+def check_state_dict(state: Any, path: str | Path, what: str = "checkpoint", key: str = "state_dict") -> dict:
+    """`state` if it is a dict of parameter names to tensors; else a CreamError naming the file."""
+    if not isinstance(state, dict):
+        raise CreamError(f"{what} {path}: {key} is a {_kind(state)}, expected a dict of tensors")
+    for name, value in state.items():
+        if not isinstance(name, str):
+            raise CreamError(f"{what} {path}: {key} has a {_kind(name)} key {name!r}, expected names")
+        if not isinstance(value, torch.Tensor):
+            raise CreamError(f"{what} {path}: {key}[{name!r}] is a {_kind(value)}, expected a tensor")
+    return state
+
+
+def check_arch(arch: Any, path: str | Path, what: str = "checkpoint", key: str = "arch") -> dict[str, Any]:
+    """`arch` if it is a build_network() dict like {'arch': 'student', ...}; else a CreamError."""
+    if not isinstance(arch, dict):
+        raise CreamError(
+            f"{what} {path}: {key} is a {_kind(arch)}, expected a dict like {{'arch': 'student'}}"
+        )
+    if not isinstance(arch.get("arch"), str) or not all(isinstance(k, str) for k in arch):
+        raise CreamError(f"{what} {path}: {key} {arch!r} names no network ('arch': 'student' or 'teacher')")
+    return dict(arch)
+
+
+def build_checked(arch: dict[str, Any], path: str | Path, what: str = "checkpoint") -> nn.Module:
+    """build_network(arch), with a bad architecture reported as one line naming the file."""
+    try:
+        return build_network(arch)
+    except (CreamError, TypeError, ValueError, RuntimeError, IndexError, KeyError) as err:
+        first = (str(err).strip().splitlines() or [_kind(err)])[0]
+        raise CreamError(f"{what} {path}: architecture {arch} does not build ({first})") from None
+
+
+def read_header(ckpt: dict, path: str | Path) -> tuple[str, dict[str, Any], dict[str, Any], dict]:
+    """(regime, arch, run config, state_dict) of a train.py checkpoint, each checked; CreamError otherwise."""
+    hp = ckpt.get("hyper_parameters")
+    if "state_dict" not in ckpt or hp is None:
+        raise CreamError(f"checkpoint {path} {NOT_CREAM} (no run config inside)")
+    if not isinstance(hp, dict):
+        raise CreamError(
+            f"checkpoint {path}: hyper_parameters is a {_kind(hp)}, expected a dict ({NOT_CREAM}?)"
+        )
+    config = hp.get("config")
+    if not isinstance(config, dict):
+        raise CreamError(f"checkpoint {path}: hyper_parameters.config is a {_kind(config)}, expected a dict")
+    if "arch" not in config:
+        raise CreamError(f"checkpoint {path} {NOT_CREAM} (no run config inside)")
+    arch = check_arch(config["arch"], path, key="config.arch")
+    for key in ("dataset", "regime"):
+        if not isinstance(config.get(key), dict):
+            raise CreamError(
+                f"checkpoint {path}: config.{key} is a {_kind(config.get(key))}, expected a dict"
+            )
+    teacher = config.get("teacher")
+    if not isinstance(teacher, dict | None) or not isinstance(_dict(teacher).get("checkpoint"), str | None):
+        raise CreamError(f"checkpoint {path}: config.teacher {teacher!r} is not a teacher config")
+    if config.get("metrics_averaging") not in (None, *AVERAGING):
+        raise CreamError(
+            f"checkpoint {path}: config.metrics_averaging {config['metrics_averaging']!r} is not one of "
+            f"{', '.join(AVERAGING)}"
+        )
+    regime = hp.get("regime", "?")
+    if not isinstance(regime, str):
+        raise CreamError(f"checkpoint {path}: hyper_parameters.regime is a {_kind(regime)}, expected a name")
+    return regime, arch, config, check_state_dict(ckpt["state_dict"], path)
+
+
 def load_trained(path: str | Path) -> TrainedRun:
     """Load a Lightning checkpoint written by `python train.py` (weights only, never code)."""
     path = Path(path)
     ckpt = safe_load(path, what="checkpoint", hint="pass ckpt=<run>/checkpoints/best-*.ckpt or last.ckpt")
-    hp = ckpt.get("hyper_parameters", {})
-    config = hp.get("config") or {}
-    if "state_dict" not in ckpt or "arch" not in config:
-        raise CreamError(f"checkpoint {path} was not written by cream's train.py (no run config inside)")
-    state = {k.removeprefix("net."): v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
-    net = build_network(dict(config["arch"]))
+    regime, arch, config, state_dict = read_header(ckpt, path)
+    state = {k.removeprefix("net."): v for k, v in state_dict.items() if k.startswith("net.")}
+    net = build_checked(arch, path)
     try:
         net.load_state_dict(state)
     except RuntimeError as err:
         first = str(err).strip().splitlines()[0]
-        raise CreamError(f"checkpoint {path} does not fit architecture {config['arch']}: {first}") from None
-    return TrainedRun(net.eval(), hp.get("regime", "?"), dict(config["arch"]), config, path)
+        raise CreamError(f"checkpoint {path} does not fit architecture {arch}: {first}") from None
+    return TrainedRun(net.eval(), regime, arch, config, path)

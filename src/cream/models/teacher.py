@@ -199,6 +199,10 @@ class Teacher(DepthNet):
         report = EncoderLoadReport()
         usable: dict[str, Tensor] = {}
         for key, value in state.items():
+            if not isinstance(key, str):
+                raise NetworkError(
+                    f"encoder weights{where} have a {type(key).__name__} key {key!r}, expected names"
+                )
             if key.startswith("fc."):
                 report.ignored.append(key)
             elif key not in own:

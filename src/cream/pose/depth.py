@@ -94,14 +94,11 @@ def load_predictor(
         return DepthPredictor(net, None, None, 1e-3, max_depth, UNTRAINED, backend, work_dir)
     run = load_trained(ckpt)
     d = run.config["dataset"]
-    return DepthPredictor(
-        run.net,
-        int(d["height"]),
-        int(d["width"]),
-        float(d["min_depth"]),
-        float(d["max_depth"]),
-        str(run.path),
-        backend,
-        work_dir,
-        dict(d),
-    )
+    try:
+        size = (int(d["height"]), int(d["width"]), float(d["min_depth"]), float(d["max_depth"]))
+    except (KeyError, TypeError, ValueError) as err:
+        raise CreamError(
+            f"checkpoint {run.path}: config.dataset lacks a number for height, width, min_depth or max_depth "
+            f"({type(err).__name__}: {err})"
+        ) from None
+    return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import io
 import logging
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -40,24 +41,37 @@ PRECISIONS = ("auto", "bf16", "fp32")
 
 
 # ----- before the task: the output folder's name and whether it can be written ----------------------------
+def _name(value: Any) -> str | None:
+    """A name read from a file, safe inside a folder name (no '/', no spaces); None if it is not a string."""
+    return re.sub(r"[^\w.+-]", "_", value)[:64] if isinstance(value, str) and value else None
+
+
+def _dict(value: Any) -> dict:
+    return value if isinstance(value, dict) else {}
+
+
 @functools.lru_cache(maxsize=8)
-def _header(path: str) -> dict[str, Any]:
-    """The checkpoint's small entries (mmap: the weights are not read); {} if it cannot be read."""
+def _header(path: str) -> dict[str, str | None]:
+    """The checkpoint's format, regime and dataset name (mmap: the weights are not read), each None where the
+    file lacks it or cannot be read: the task reports the real problem in one line (load_trained)."""
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-    except Exception:  # the task reports the real problem in one line; a folder name needs no error
-        return {}
-    return (
-        {"format": obj.get("format"), **(obj.get("hyper_parameters") or {})} if isinstance(obj, dict) else {}
-    )
+    except Exception:  # a folder name needs no error
+        return {"format": None, "regime": None, "dataset": None}
+    hp = _dict(_dict(obj).get("hyper_parameters"))
+    dataset = _dict(_dict(hp.get("config")).get("dataset"))
+    return {
+        "format": _name(_dict(obj).get("format")),
+        "regime": _name(hp.get("regime")),
+        "dataset": _name(dataset.get("name")),
+    }
 
 
 def eval_label(ckpt: Any, overrides: Any) -> str:
     """`<regime>_<dataset>` for the folder name: the checkpoint's regime, the dataset per the rule."""
     head = _header(str(ckpt))
     group, _ = dataset_overrides([str(o) for o in (overrides or [])])
-    dataset = group or (head.get("config") or {}).get("dataset", {}).get("name", "unknown")
-    return f"{head.get('regime', 'unknown')}_{dataset}"
+    return f"{head['regime'] or 'unknown'}_{_name(group) or head['dataset'] or 'unknown'}"
 
 
 OmegaConf.register_new_resolver("cream_eval_label", eval_label, replace=True)

@@ -13,6 +13,7 @@ from omegaconf import DictConfig, open_dict
 from torch import nn
 
 from cream.callbacks import AtomicCheckpointIO
+from cream.checkpoints import check_state_dict
 from cream.config import TEACHER_REGIMES, instantiate_group, to_dict, validate
 from cream.data import build_datamodule
 from cream.errors import CreamError
@@ -83,7 +84,7 @@ def init_solver_bias(net: nn.Module, depth: float) -> None:
 def _load_best(module: DepthModule, trainer: L.Trainer) -> str | None:
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
     if best:
-        module.load_state_dict(safe_load(best)["state_dict"])
+        module.load_state_dict(check_state_dict(safe_load(best).get("state_dict"), best))
     return best
 
 

@@ -8,9 +8,9 @@ from typing import Any
 
 from torch import nn
 
+from cream.checkpoints import build_checked, check_arch, check_state_dict
 from cream.errors import CreamError
 from cream.io import atomic_torch_save, safe_load
-from cream.models import build_network
 from cream.transfer.transplant import set_trainable
 
 FORMAT = "cream-teacher-v1"
@@ -30,8 +30,16 @@ def load_teacher(path: str | Path, hint: str = "") -> nn.Module:
     obj = safe_load(path, what="teacher checkpoint", hint=hint)
     if obj.get("format") != FORMAT or "state_dict" not in obj or "arch" not in obj:
         raise CreamError(f"{path} is not a cream teacher file (no '{FORMAT}' header); {hint}")
-    net = build_network(dict(obj["arch"]))
-    missing, unexpected = net.load_state_dict(obj["state_dict"], strict=False)
+    what = "teacher file"
+    net = build_checked(check_arch(obj["arch"], path, what), path, what)
+    state = check_state_dict(obj["state_dict"], path, what)
+    try:
+        missing, unexpected = net.load_state_dict(state, strict=False)
+    except RuntimeError as err:  # a weight of the wrong shape
+        first = str(err).strip().splitlines()[0]
+        raise CreamError(
+            f"teacher file {path} does not fit its architecture {obj['arch']}: {first}"
+        ) from None
     if missing or unexpected:
         raise CreamError(
             f"teacher file {path} does not match its architecture: missing {missing[:3]}, "
