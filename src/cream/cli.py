@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import sys
 import tempfile
 from collections.abc import Callable
@@ -13,19 +14,42 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from cream.config import CONF_DIR, check_overrides
+from cream.config import CONF_DIR, check_config, check_overrides
 from cream.errors import exit_on_error
 
 
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:
-    """Pre-check the overrides, then hand over to Hydra (which also handles -m multiruns)."""
+    """Pre-check the overrides, then hand over to Hydra (which also handles -m multiruns), checking every
+    config it composes before it builds anything from it."""
     exit_on_error(check_overrides)(sys.argv[1:])
+    check_compositions()
 
     @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=config_name)
     def main(cfg: DictConfig) -> None:
         exit_on_error(task)(cfg)
 
     main()
+
+
+def check_compositions() -> None:
+    """Run cream.config.check_config on every config Hydra composes (the run's or the multirun's, each sweep
+    job's, the one behind --cfg/--help) the moment it is composed: Hydra builds hydra.callbacks, its logging
+    handlers, the launcher and the sweeper from it before cream's task starts, so this is the one place to
+    refuse them. A refusal is one line and exit code 2, before anything is built."""
+    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+
+    load = ConfigLoaderImpl.load_configuration
+    if getattr(load, "cream_checked", False):
+        return
+
+    @functools.wraps(load)
+    def load_checked(self: ConfigLoaderImpl, *args: Any, **kwargs: Any) -> DictConfig:
+        cfg = load(self, *args, **kwargs)
+        exit_on_error(check_config)(cfg)
+        return cfg
+
+    load_checked.cream_checked = True  # type: ignore[attr-defined]
+    ConfigLoaderImpl.load_configuration = load_checked  # type: ignore[method-assign]
 
 
 class CheckWritable(Callback):
