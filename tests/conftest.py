@@ -25,11 +25,14 @@ def data_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("data")
 
 
-def compose_cfg(overrides: list[str], root: Path, data_dir: Path, name: str = "train") -> DictConfig:
-    """The config `python train.py <overrides>` would run, with every path inside `root`."""
+def compose_cfg(
+    overrides: list[str], root: Path, data_dir: Path, name: str = "train", hydra: bool = False
+) -> DictConfig:
+    """The config `python train.py <overrides>` would run, with every path inside `root` (hydra=True: with
+    the `hydra` node, as Hydra composes it before building its callbacks, logging and launcher)."""
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose(config_name=name, overrides=overrides)
+        cfg = compose(config_name=name, overrides=overrides, return_hydra_config=hydra)
     with open_dict(cfg):
         cfg.paths.root_dir = str(root)
         cfg.paths.data_dir = str(data_dir)
