@@ -169,6 +169,13 @@ def test_targets_in_config_files_are_checked(yaml, needle, tmp_path, data_dir):
 
 
 @pytest.mark.parametrize("name", ROOT_CONFIGS)
+def test_every_root_script_goes_through_the_checked_entry(name):
+    script = (CONF_DIR.parent / f"{name}.py").read_text()
+    assert "from cream.cli import run" in script and "hydra.main" not in script
+    assert script.rstrip().endswith(f'"{name}")')  # run(task, "<name>") as its last line
+
+
+@pytest.mark.parametrize("name", ROOT_CONFIGS)
 def test_every_shipped_config_passes_the_check(name, tmp_path, data_dir):
     check_config(hydra_cfg([], tmp_path, data_dir, name=name))
 
