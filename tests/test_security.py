@@ -97,6 +97,22 @@ def test_logging_factory_from_a_config_file_is_refused(tmp_path, data_dir, marke
     assert "hydra.job_logging.handlers.x: logging config key '()' is not allowed" in one_line_error(proc)
 
 
+@pytest.mark.parametrize("flag", ["--experimental-rerun", "--exp"])  # argparse takes abbreviations
+def test_hydra_rerun_which_unpickles_is_refused(flag, tmp_path, marker, monkeypatch, capsys):
+    import pickle
+
+    from cream.cli import run
+
+    path = tmp_path / "config.pickle"
+    path.write_bytes(pickle.dumps(Evil(marker)))
+    monkeypatch.setattr("sys.argv", ["ate.py", flag, str(path)])
+    with pytest.raises(SystemExit) as stop:
+        run(lambda cfg: None, "ate")
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: --experimental-rerun {path} is refused") and "\n" not in err
+
+
 def hydra_cfg(overrides: list[str], tmp_path: Path, data_dir: Path, name: str = "train"):
     return compose_cfg(overrides, tmp_path, data_dir, name=name, hydra=True)
 

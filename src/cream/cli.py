@@ -15,12 +15,13 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from cream.config import CONF_DIR, check_config, check_overrides
-from cream.errors import exit_on_error
+from cream.errors import CreamError, exit_on_error
 
 
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:
     """Pre-check the overrides, then hand over to Hydra (which also handles -m multiruns), checking every
     config it composes before it builds anything from it."""
+    exit_on_error(check_flags)(sys.argv[1:])
     exit_on_error(check_overrides)(sys.argv[1:])
     check_compositions()
 
@@ -29,6 +30,19 @@ def run(task: Callable[[DictConfig], object], config_name: str) -> None:
         exit_on_error(task)(cfg)
 
     main()
+
+
+def check_flags(argv: list[str]) -> None:
+    """Refuse Hydra's --experimental-rerun (however abbreviated): it unpickles a run folder's config.pickle,
+    which can run any code, and skips every check."""
+    from hydra._internal.utils import get_args_parser
+
+    args, _ = get_args_parser().parse_known_args(argv)
+    if getattr(args, "experimental_rerun", None) is not None:
+        raise CreamError(
+            f"--experimental-rerun {args.experimental_rerun} is refused: it unpickles a file, which can run "
+            "code; rerun with the overrides in <run>/.hydra/overrides.yaml instead"
+        )
 
 
 def check_compositions() -> None:
