@@ -25,7 +25,10 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         self, path, map_location: Any | None = None, weights_only: bool | None = None
     ) -> dict:
         checkpoint = safe_load(path, what="checkpoint")
-        check_state_dict(checkpoint.get("state_dict"), path)  # Lightning loads it into the module
+        if "state_dict" in checkpoint:  # Lightning loads it into the module
+            check_state_dict(checkpoint["state_dict"], path)
+        else:  # ddp_spawn hands the weights back to the main process as a bare state_dict
+            check_state_dict(checkpoint, path, key="its weights")
         return checkpoint
 
 
