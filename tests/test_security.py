@@ -196,7 +196,10 @@ def test_every_shipped_config_passes_the_check(name, tmp_path, data_dir):
     check_config(hydra_cfg([], tmp_path, data_dir, name=name))
 
 
-@pytest.mark.parametrize("group", [g for g in config_groups() if g != "debug_dataset"])  # debug=fast has it
+# debug_dataset and regime_schedule are chosen by interpolation (debug=fast, experiment=ablation_paper)
+@pytest.mark.parametrize(
+    "group", [g for g in config_groups() if g not in ("debug_dataset", "regime_schedule")]
+)
 def test_every_shipped_option_passes_the_check(group, tmp_path, data_dir):
     for option in group_options(group):
         extra = ["regime.tensor_epochs=1"] if group == "regime" else []
