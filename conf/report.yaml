@@ -11,10 +11,10 @@ runs: ??? # a multirun folder (logs/train/multiruns/<time>), one run/eval folder
 title: null # a heading for report.md (and the W&B run name), e.g. "Table II, NYUv2"
 allow_mixed: false # rows scored under different protocols: false refuses; true prints the protocol per row
 wandb:
-  enabled: false # also log the table and the chart to Weights & Biases
+  enabled: true # also log the table (wandb.Table, per seed too) and the chart to Weights & Biases, offline by default
   offline: true # no account, no network: the run lands in the output folder; `wandb sync` uploads it
   project: cream # W&B project
-  group: null # W&B group, e.g. the experiment name of the training runs
+  group: null # W&B group; null: the experiment of the runs (their metrics.json), so it sits in the ablation's group
 
 hydra:
   run: # as conf/hydra/default.yaml, without a regime or dataset in the name

@@ -75,6 +75,30 @@ def test_student_without_teacher_stops_at_once_with_the_fix(tmp_path, data_dir):
     assert "python train.py regime=teacher dataset=synthetic teacher=small" in lines[0]
 
 
+def test_teacher_of_another_dataset_or_size_is_one_line(tmp_path, data_dir):
+    from cream.models import Teacher
+    from cream.transfer.teacher_io import save_teacher
+
+    arch = {"arch": "teacher", "layers": [1, 1, 1, 1], "width": 8}
+    for info, needle in (
+        (
+            {"dataset": "nyu", "height": 48, "width": 64},
+            "was trained with dataset=nyu, but this student uses dataset=synthetic",
+        ),
+        (
+            {"dataset": "synthetic", "height": 96, "width": 64},
+            "was trained with height=96, but this student uses height=48",
+        ),
+    ):
+        path = save_teacher(tmp_path / "other.pt", Teacher(layers=(1, 1, 1, 1), width=8), arch, info)
+        proc = run_cli(
+            ["train.py", "debug=fast", "regime=tr", f"teacher.checkpoint={path}"], tmp_path, data_dir
+        )
+        assert proc.returncode == 2
+        (line,) = proc.stderr.strip().splitlines()
+        assert needle in line and "teacher.checkpoint=" in line
+
+
 def test_corrupt_teacher_file_is_one_line(tmp_path, data_dir):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a torch file")

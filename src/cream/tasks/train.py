@@ -121,7 +121,7 @@ def _load_best(module: DepthModule, trainer: L.Trainer) -> str | None:
 
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Train one regime on one dataset; returns (and writes to metrics.json) what the run measured."""
-    started = time.time()
+    started, cpu_started = time.time(), time.process_time()
     cfg = validate(cfg)
     out = Path(cfg.paths.output_dir)
     teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
@@ -200,6 +200,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         result["published_teacher"] = str(path)
         log.info("published teacher weights to %s", path)
     result["duration_s"] = round(time.time() - started, 1)
+    result["cpu_s"] = round(time.process_time() - cpu_started, 1)  # all threads of this process
     if trainer.is_global_zero:
         name = f"{cfg.regime.name}-{cfg.dataset.name}-{cfg.experiment_name}-{cream_sweep()}-s{cfg.seed}"
         result["artifacts"] = log_lineage(loggers, result, result.get("teacher", {}).get("path"), out, name)
