@@ -16,7 +16,7 @@ scenes: # rooms per split; the splits use disjoint rooms
   test: 10
 rgb_noise: 0.01 # sensor noise, std in [0, 1] RGB units
 depth_noise: 0.0 # relative depth noise on the ground truth
-limit: {} # optional cap on frames per split, e.g. {train: 24} (debug)
+limit: {train: null, val: null, test: null} # frames per split (>= 1; null: all), e.g. 'dataset.limit={train: 24}'
 min_depth: 0.001 # caps in metres for loss and metrics
 max_depth: 10.0
 crop: null # no evaluation crop: every pixel is rendered

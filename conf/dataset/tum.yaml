@@ -23,4 +23,4 @@ eval_batch_size: 12
 num_workers: 4 # loader processes
 hflip: true # random horizontal flip in training (updates K and the pose)
 skip_corrupt: false # true: skip (and count in the log) missing or corrupt training samples instead of failing
-limit: {} # optional cap on frames per split, e.g. {train: 24} (debug)
+limit: {train: null, val: null, test: null} # frames per split (>= 1; null: all), e.g. 'dataset.limit={train: 24}'

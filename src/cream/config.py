@@ -17,6 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
+from cream.validate import check_dataset_values, check_limit_overrides, check_values
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 REGIMES = ("teacher", "r", "t", "tr", "t_tr")
@@ -80,6 +81,7 @@ def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
             schema = DATASET_SCHEMAS.get(chosen.get("dataset", "synthetic"))
         if schema is not None and sub not in _fields(schema):
             raise CreamError(f"unknown key '{key}' (valid {group} keys: {', '.join(_fields(schema))})")
+    check_limit_overrides(argv)
 
 
 def _typed(node: DictConfig, schema: type, where: str) -> DictConfig:
@@ -109,6 +111,7 @@ def validate(cfg: DictConfig) -> DictConfig:
     if regime.epochs + regime.tensor_epochs == 0:
         raise CreamError("regime has no epochs to train: set regime.epochs")
     validate_dataset(cfg)
+    check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
     OmegaConf.set_struct(cfg, False)
     cfg.regime = regime
     OmegaConf.set_struct(cfg, True)
@@ -123,6 +126,7 @@ def validate_dataset(cfg: DictConfig) -> DictConfig:
             f"unknown dataset.name '{cfg.dataset.get('name')}' (valid: {', '.join(DATASET_SCHEMAS)})"
         )
     dataset = _typed(cfg.dataset, schema, f"dataset '{cfg.dataset.name}'")
+    check_dataset_values(dataset)
     if dataset.height % 8 or dataset.width % 8:
         raise CreamError(
             f"dataset.height and dataset.width must be divisible by 8, got {dataset.height}x{dataset.width}"

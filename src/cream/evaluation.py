@@ -40,8 +40,12 @@ def median_depth(loader: DataLoader, max_batches: int = 50) -> float:
 def constant_baseline(
     loader: DataLoader, depth: float, metric_kwargs: dict[str, Any], averaging: str
 ) -> dict:
-    """Metrics of predicting one constant depth everywhere: the floor any learnt model must beat."""
-    metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
+    """Metrics of predicting one constant depth everywhere: the floor any learnt model must beat.
+
+    One process scores the whole loader, so nothing is synced: under DDP only rank 0 calls this, and a sync
+    would wait for ranks that never join (trainer.devices=2 on the CPU crashed there).
+    """
+    metrics = DepthMetrics(**metric_kwargs, averaging=averaging, sync_on_compute=False)
     for batch in loader:
         for gt, valid in gt_pairs(batch):
             metrics.update(torch.full_like(gt, depth), gt, valid)

@@ -5,6 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 
+def no_limit() -> dict[str, int | None]:
+    """`limit` with every split named, so `dataset.limit={train: 24}` merges into it (null: no cap)."""
+    return {"train": None, "val": None, "test": None}
+
+
 @dataclass
 class DatasetConfig:
     """Keys every dataset shares; each dataset adds its own in a subclass."""
@@ -32,7 +37,7 @@ class SyntheticDatasetConfig(DatasetConfig):
     rgb_noise: float = 0.01  # std of gaussian RGB noise, [0, 1] units
     depth_noise: float = 0.0  # relative std of depth noise
     fps: float = 2.0  # trajectory frame rate: frames far apart give varied training views
-    limit: dict[str, int] = field(default_factory=dict)  # optional cap on frames per split (debug)
+    limit: dict[str, int | None] = field(default_factory=no_limit)  # frames per split (debug); null: all
 
 
 @dataclass
@@ -54,7 +59,7 @@ class RealDatasetConfig(DatasetConfig):
 
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     skip_corrupt: bool = False  # true: skip (and count) missing/corrupt training samples instead of failing
-    limit: dict[str, int] = field(default_factory=dict)  # optional cap on frames per split (debug)
+    limit: dict[str, int | None] = field(default_factory=no_limit)  # frames per split (debug); null: all
     intrinsics: list[float] | None = None  # fx, fy, cx, cy at the native resolution; null: the dataset's own
 
 

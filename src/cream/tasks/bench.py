@@ -24,6 +24,7 @@ from cream.export.timing import fps_stats, matmul_roofline, time_runs
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_macs
+from cream.validate import check_values
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +57,7 @@ class Bench:
         for name in cfg.backends:
             if name not in BACKENDS:
                 raise CreamError(f"unknown backend '{name}' in backends (valid: {', '.join(BACKENDS)})")
+        check_values(cfg)  # the dataset.* keys give the accuracy split of an untrained student (ckpt=null)
         self.out = Path(cfg.out_dir or cfg.paths.output_dir)
         self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
         self.dataset = run_ds or to_dict(cfg.dataset)

@@ -33,6 +33,7 @@ from cream.metrics import DepthMetrics, format_metrics
 from cream.tasks.report import LABELS, Run, markdown_table, wandb_log
 from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
 from cream.transfer.teacher_io import file_hash, load_teacher
+from cream.validate import check_values
 
 log = logging.getLogger(__name__)
 GT_SOURCE_KEYS = ("gt", "gt_source", "depth_source")  # how a dataset config may name its ground truth
@@ -250,6 +251,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
 
     `overrides` are the command-line overrides for the dataset rule (default: Hydra's, when run by eval.py).
     """
+    check_values(cfg)  # batch_size and the dataset.* values given (the dataset used is validated below)
     out = Path(cfg.paths.output_dir)
     run = load_checkpoint(cfg.ckpt)
     dataset = resolve_dataset(cfg, run, _task_overrides(overrides))

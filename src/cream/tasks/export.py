@@ -10,11 +10,13 @@ from omegaconf import DictConfig
 
 from cream.config import to_dict
 from cream.export.pipeline import export_all, load_profile, resolve_student
+from cream.validate import check_values
 
 log = logging.getLogger(__name__)
 
 
 def export(cfg: DictConfig) -> dict[str, Any]:
+    check_values(cfg)  # the dataset.* keys calibrate an untrained student (ckpt=null)
     profile = load_profile(cfg.hardware)
     net, info, run_dataset = resolve_student(cfg.ckpt, cfg.paths.log_dir)
     dataset = run_dataset or to_dict(cfg.dataset)  # calibrate on the data the student was trained on

@@ -23,6 +23,7 @@ from cream.models import build_network
 from cream.regimes import REGIME_MODULES, DepthModule
 from cream.tasks.resume import resolve_resume, run_key, write_record
 from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
+from cream.validate import check_trainer
 
 log = logging.getLogger(__name__)
 NON_ARCH_KEYS = ("name", "checkpoint", "wait_min")
@@ -80,6 +81,33 @@ def init_solver_bias(net: nn.Module, depth: float) -> None:
     log.info("solver bias initialised to the median training depth, %.3f m", depth)
 
 
+def trainer_callbacks(cfg: DictConfig, loggers: list) -> list:
+    """The callbacks group, less those the rest of the config switches off.
+
+    `debug=fast callbacks=default`: debug=fast turns off the progress bar and model summary
+    (trainer.enable_*=false) and the logger (logger=none); Lightning then refuses a progress-bar callback
+    and an LR monitor. The trainer flags and the logger choice win; the other callbacks (checkpoints,
+    panels, export) stay.
+    """
+    from lightning.pytorch.callbacks import LearningRateMonitor, ModelSummary, ProgressBar
+
+    off: list[tuple[type, str]] = [
+        (kind, f"trainer.{flag}=false")
+        for flag, kind in (("enable_progress_bar", ProgressBar), ("enable_model_summary", ModelSummary))
+        if cfg.trainer.get(flag) is False
+    ]
+    if not loggers:
+        off.append((LearningRateMonitor, "no logger"))
+    kept = []
+    for cb in instantiate_group(cfg, "callbacks"):
+        why = next((reason for kind, reason in off if isinstance(cb, kind)), None)
+        if why is None:
+            kept.append(cb)
+        else:
+            log.info("callbacks: leaving out %s (%s)", type(cb).__name__, why)
+    return kept
+
+
 def _load_best(module: DepthModule, trainer: L.Trainer) -> str | None:
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
     if best:
@@ -91,6 +119,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     """Train one regime on one dataset; returns (and writes to metrics.json) what the run measured."""
     started = time.time()
     cfg = validate(cfg)
+    check_trainer(cfg)  # a GPU trainer on a machine without one: one line before anything is built
     out = Path(cfg.paths.output_dir)
     teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
     L.seed_everything(cfg.seed, workers=True)
@@ -111,7 +140,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         **to_dict(cfg.trainer),
         max_epochs=module.total_epochs,
         logger=loggers or False,
-        callbacks=instantiate_group(cfg, "callbacks"),
+        callbacks=trainer_callbacks(cfg, loggers),
         plugins=[AtomicCheckpointIO()],
         default_root_dir=str(out),
     )

@@ -1,0 +1,186 @@
+"""Bad input ends in one line on stderr and exit code 2, never a traceback (issue 13, items 3 to 6).
+
+Resume checkpoints of another regime or network, values that are valid YAML but not valid settings,
+`dataset.limit`, and folders or disks that cannot be written. The checks run in-process where they can; one
+subprocess per item checks the exit code and the single stderr line.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from conftest import compose_cfg, run_cli
+from cream.config import check_overrides, group_options, validate, validate_dataset
+from cream.errors import CreamError
+
+
+def one_error_line(proc) -> str:
+    """Exit code 2 and one `error:` line, the last on stderr (log lines such as the seed's may precede)."""
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    lines = proc.stderr.strip().splitlines()
+    errors = [line for line in lines if "error" in line.lower() or "Traceback" in line]
+    assert errors == [lines[-1]] and lines[-1].startswith("error: "), proc.stderr[-3000:]
+    return lines[-1]
+
+
+# ----- item 4: valid YAML, invalid settings ---------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("seed=abc", "seed must be an integer in [0, 2**32), got 'abc'"),
+        ("seed=-1", "seed must be an integer in [0, 2**32), got -1"),
+        ("dataset.batch_size=0", "dataset.batch_size must be an integer >= 1, got 0"),
+        ("dataset.eval_batch_size=-2", "dataset.eval_batch_size must be an integer >= 1, got -2"),
+        ("dataset.height=0", "dataset.height must be > 0 and divisible by 8, got 0"),
+        ("dataset.width=-64", "dataset.width must be > 0 and divisible by 8, got -64"),
+        ("dataset.num_workers=-1", "dataset.num_workers must be an integer >= 0, got -1"),
+        ("dataset.min_depth=0", "dataset.min_depth must be > 0 metres"),
+        ("dataset.max_depth=0.0001", "dataset.max_depth must be greater than dataset.min_depth"),
+        ("optim.lr=-1", "optim.lr must be a number > 0, got -1"),
+        ("optim.lr=abc", "optim.lr must be a number > 0, got 'abc'"),
+        ("optim.weight_decay=-0.1", "optim.weight_decay must be a number >= 0"),
+        ("optim.lr_step_epochs=0", "optim.lr_step_epochs must be an integer >= 1, got 0"),
+        ("optim.lr_gamma=0", "optim.lr_gamma must be in (0, 1], got 0"),
+        ("optim.lr_gamma=1.5", "optim.lr_gamma must be in (0, 1], got 1.5"),
+    ],
+)
+def test_invalid_values_are_one_line(override, needle, make_cfg):
+    with pytest.raises(CreamError) as err:
+        validate(make_cfg(["debug=fast", override]))
+    assert needle in str(err.value)
+
+
+def test_eval_batch_size_and_export_dataset_values(tmp_path, data_dir):
+    from cream.tasks.evaluate import evaluate
+    from cream.tasks.export import export
+
+    cfg = compose_cfg([f"ckpt={tmp_path}/none.ckpt", "batch_size=0"], tmp_path, data_dir, name="eval")
+    with pytest.raises(CreamError, match="batch_size must be an integer >= 1, got 0"):
+        evaluate(cfg, overrides=[])
+    cfg = compose_cfg(["ckpt=null", "dataset.height=0"], tmp_path, data_dir, name="export")
+    with pytest.raises(CreamError, match="dataset.height must be > 0"):
+        export(cfg)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "cuda", "needle"),
+    [
+        (["trainer=gpu"], (False, 0), "trainer.accelerator=gpu needs a CUDA GPU, but this machine has none"),
+        (["trainer=ddp"], (False, 0), "use trainer=cpu"),
+        (
+            ["trainer=gpu", "trainer.devices=4"],
+            (True, 1),
+            "trainer.devices=4 asks for 4 GPUs, but this machine",
+        ),
+        (["trainer=gpu", "trainer.devices=[0,2]"], (True, 2), "asks for 3 GPUs, but this machine has 2"),
+        (["trainer.devices=0"], (False, 0), "trainer.devices must be an integer >= 1"),
+        (["trainer.devices=[0,1]"], (False, 0), "on the CPU, devices is a number of processes"),
+    ],
+)
+def test_trainer_the_machine_lacks(overrides, cuda, needle, make_cfg, monkeypatch):
+    from cream.validate import check_trainer
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: cuda[0])
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: cuda[1])
+    with pytest.raises(CreamError) as err:
+        check_trainer(make_cfg(overrides))
+    assert needle in str(err.value)
+
+
+def test_trainers_this_machine_has_pass(make_cfg, monkeypatch):
+    from cream.validate import check_trainer
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    for overrides in (
+        ["trainer=gpu"],
+        ["trainer=ddp"],
+        ["trainer=gpu", "trainer.devices=auto"],
+        ["trainer=cpu"],
+    ):
+        check_trainer(make_cfg(overrides))
+    check_trainer(make_cfg(["trainer.devices=4"]))  # CPU: devices are processes, any number
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a GPU: trainer=gpu is valid here")
+@pytest.mark.parametrize("arg", ["trainer=gpu", "seed=abc", "optim.lr=-1"])
+def test_invalid_settings_exit_with_one_line(arg, tmp_path, data_dir):
+    line = one_error_line(run_cli(["train.py", "debug=fast", arg], tmp_path, data_dir))
+    key = arg.split("=")[0]
+    assert line.startswith(f"error: {arg if key == 'trainer' else key}"), line
+    if key == "trainer":
+        assert line.endswith("use trainer=cpu")
+
+
+def test_debug_fast_with_the_default_callbacks_builds_a_trainer(make_cfg):
+    import lightning as L
+    from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
+
+    from cream.config import to_dict
+    from cream.tasks.train import trainer_callbacks
+
+    cfg = make_cfg(["debug=fast", "callbacks=default"])
+    callbacks = trainer_callbacks(cfg, [])
+    names = {type(cb).__name__ for cb in callbacks}
+    assert {"ModelCheckpoint", "DepthPanels", "ExportOnTrainEnd"} <= names
+    assert not any(isinstance(cb, ProgressBar | LearningRateMonitor) for cb in callbacks)
+    L.Trainer(**to_dict(cfg.trainer), logger=False, callbacks=callbacks)  # Lightning refused it before
+
+
+def test_constant_baseline_never_syncs_across_ranks(make_cfg, monkeypatch):
+    """Under DDP only rank 0 scores the baseline: a sync would wait for ranks that never join (devices=4)."""
+    from cream.data import build_datamodule
+    from cream.evaluation import constant_baseline
+
+    dm = build_datamodule(make_cfg(["debug=fast"]).dataset)
+    dm.prepare_data()
+    dm.setup()
+    batches = list(dm.test_dataloader())
+    monkeypatch.setattr(torch.distributed, "is_initialized", lambda: True)  # as inside a DDP run
+    scores = constant_baseline(batches, 3.0, dm.metric_kwargs, "image")
+    assert 0.0 <= scores["delta1"] <= 1.0
+
+
+# ----- item 5: dataset.limit -------------------------------------------------------------------------------
+@pytest.mark.parametrize("dataset", group_options("dataset"))
+def test_the_documented_limit_composes_for_every_dataset(dataset, make_cfg):
+    cfg = make_cfg([f"dataset={dataset}", "dataset.limit={train: 24}", "dataset.limit.test=5"])
+    limit = validate_dataset(cfg).limit
+    assert dict(limit) == {"train": 24, "val": None, "test": 5}
+
+
+def test_limit_caps_the_frames_of_a_split(make_cfg):
+    from cream.data import build_datamodule
+
+    dm = build_datamodule(validate(make_cfg(["debug=fast", "dataset.limit={train: 5}"])).dataset)
+    dm.setup()
+    assert len(dm.datasets["train"]) == 5 and len(dm.datasets["val"]) == 6  # val: the whole split
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("dataset.limit={train: 0}", "dataset.limit.train must be >= 1, got 0 (omit it for no limit)"),
+        ("dataset.limit.val=-3", "dataset.limit.val must be >= 1, got -3 (omit it for no limit)"),
+    ],
+)
+def test_limit_of_zero_is_not_no_limit(override, needle, make_cfg):
+    with pytest.raises(CreamError) as err:
+        validate(make_cfg(["debug=fast", override]))
+    assert needle in str(err.value)
+
+
+@pytest.mark.parametrize("arg", ["dataset.limit={trian: 24}", "dataset.limit.trian=24", "+dataset.limit.x=1"])
+def test_unknown_split_in_limit(arg):
+    with pytest.raises(
+        CreamError, match=r"unknown split '(trian|x)' in dataset.limit \(valid: train, val, test\)"
+    ):
+        check_overrides(["dataset=nyu", arg])
+
+
+def test_unknown_split_in_limit_exits_with_one_line(tmp_path, data_dir):
+    line = one_error_line(
+        run_cli(["train.py", "debug=fast", "dataset.limit={trian: 24}"], tmp_path, data_dir)
+    )
+    assert line == "error: unknown split 'trian' in dataset.limit (valid: train, val, test)"
