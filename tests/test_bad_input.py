@@ -7,6 +7,8 @@ subprocess per item checks the exit code and the single stderr line.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -22,6 +24,61 @@ def one_error_line(proc) -> str:
     errors = [line for line in lines if "error" in line.lower() or "Traceback" in line]
     assert errors == [lines[-1]] and lines[-1].startswith("error: "), proc.stderr[-3000:]
     return lines[-1]
+
+
+# ----- item 3: resume= a checkpoint of another regime or network ------------------------------------------
+def fake_checkpoint(make_cfg, path: Path, overrides: list[str], regime: str | None = None) -> Path:
+    """What train.py's last.ckpt holds for these overrides, without training (weights and hparams)."""
+    from cream.tasks.train import build_module
+
+    cfg = validate(make_cfg(["debug=fast", *overrides]))
+    module = build_module(cfg, {}, None)
+    hparams = dict(module.hparams)
+    if regime is not None:
+        hparams["regime"] = regime
+    torch.save({"state_dict": module.state_dict(), "hyper_parameters": hparams, "global_step": 3}, path)
+    return path
+
+
+def test_resume_of_a_teacher_checkpoint_in_a_student_run(make_cfg, tmp_path):
+    from cream.tasks.train import train
+
+    ckpt = fake_checkpoint(make_cfg, tmp_path / "teacher_last.ckpt", ["regime=teacher"])
+    with pytest.raises(CreamError) as err:
+        train(make_cfg(["debug=fast", f"resume={ckpt}"]))
+    msg = str(err.value)
+    assert msg.startswith(
+        f"resume checkpoint {ckpt} holds regime teacher, network teacher(layers=[1, 1, 1, 1]"
+    )
+    assert "this run trains regime r, network student(nd_kernels=[5, 5, 7]" in msg
+    assert msg.endswith("use resume=auto, or a checkpoint of this regime and network")
+
+
+def test_resume_of_another_regime_of_the_same_network(make_cfg, tmp_path):
+    from cream.tasks.train import train
+
+    ckpt = fake_checkpoint(make_cfg, tmp_path / "tr_last.ckpt", [], regime="tr")
+    with pytest.raises(
+        CreamError, match=r"holds regime tr, network student.*trains regime r.*another regime"
+    ):
+        train(make_cfg(["debug=fast", f"resume={ckpt}"]))
+
+
+def test_resume_of_a_fitting_checkpoint_passes(make_cfg, tmp_path):
+    from cream.tasks.resume import check_resume_fits
+    from cream.tasks.train import build_module
+
+    ckpt = fake_checkpoint(make_cfg, tmp_path / "r_last.ckpt", [])
+    check_resume_fits(ckpt, build_module(validate(make_cfg(["debug=fast"])), {}, None))
+    bigger = build_module(validate(make_cfg(["debug=fast", "model.nd_kernels=[5,5,9]"])), {}, None)
+    with pytest.raises(CreamError, match=r"is \S+ there, \S+ here\); set resume=null to start afresh$"):
+        check_resume_fits(ckpt, bigger, auto=True)
+
+
+def test_resume_mismatch_exits_with_one_line(make_cfg, tmp_path, data_dir):
+    ckpt = fake_checkpoint(make_cfg, tmp_path / "teacher_last.ckpt", ["regime=teacher"])
+    line = one_error_line(run_cli(["train.py", "debug=fast", f"resume={ckpt}"], tmp_path, data_dir))
+    assert line.startswith(f"error: resume checkpoint {ckpt} holds regime teacher") and "resume=auto" in line
 
 
 # ----- item 4: valid YAML, invalid settings ---------------------------------------------------------------

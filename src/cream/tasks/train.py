@@ -21,7 +21,7 @@ from cream.io import atomic_write_bytes, atomic_write_json, safe_load
 from cream.losses import build_depth_loss
 from cream.models import build_network
 from cream.regimes import REGIME_MODULES, DepthModule
-from cream.tasks.resume import resolve_resume, run_key, write_record
+from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
 from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
 from cream.validate import check_trainer
 
@@ -132,6 +132,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if cfg.solver_bias_init == "median" and cfg.regime.name not in ("tr", "t_tr"):
         init_solver_bias(module.net, prior)
     resume_from, previous = resolve_resume(cfg, out)
+    if resume_from:  # another regime's or network's checkpoint: one line, not a size-mismatch traceback
+        check_resume_fits(resume_from, module, auto=cfg.resume == "auto")
     if previous and previous.get("wandb_id") and "wandb" in (cfg.get("logger") or {}):
         with open_dict(cfg):  # the resumed run continues its W&B run
             cfg.logger.wandb.id, cfg.logger.wandb.resume = previous["wandb_id"], "allow"
