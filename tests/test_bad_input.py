@@ -7,14 +7,17 @@ subprocess per item checks the exit code and the single stderr line.
 
 from __future__ import annotations
 
+import errno
+import os
 from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import open_dict
 
 from conftest import compose_cfg, run_cli
 from cream.config import check_overrides, group_options, validate, validate_dataset
-from cream.errors import CreamError
+from cream.errors import CreamError, exit_on_error
 
 
 def one_error_line(proc) -> str:
@@ -24,6 +27,13 @@ def one_error_line(proc) -> str:
     errors = [line for line in lines if "error" in line.lower() or "Traceback" in line]
     assert errors == [lines[-1]] and lines[-1].startswith("error: "), proc.stderr[-3000:]
     return lines[-1]
+
+
+def a_file(tmp_path: Path) -> Path:
+    """A regular file where a folder should be: mkdir below it fails (ENOTDIR) even for root."""
+    path = tmp_path / "file"
+    path.write_text("not a folder")
+    return path
 
 
 # ----- item 3: resume= a checkpoint of another regime or network ------------------------------------------
@@ -241,3 +251,104 @@ def test_unknown_split_in_limit_exits_with_one_line(tmp_path, data_dir):
         run_cli(["train.py", "debug=fast", "dataset.limit={trian: 24}"], tmp_path, data_dir)
     )
     assert line == "error: unknown split 'trian' in dataset.limit (valid: train, val, test)"
+
+
+# ----- item 6: folders and disks that cannot be written ----------------------------------------------------
+@pytest.mark.parametrize("script", ["export.py", "bench.py"])
+def test_export_and_bench_check_the_run_folder(script, tmp_path, data_dir):
+    args = [script, "ckpt=null", f"paths.log_dir={a_file(tmp_path)}/logs"]
+    line = one_error_line(run_cli(args, tmp_path, data_dir))
+    assert line.startswith(f"error: output folder {tmp_path}/file/logs/{script[:-3]}/runs/"), line
+    assert "is not writable" in line and "paths.log_dir=" in line
+
+
+def test_export_checks_out_dir_before_any_work(tmp_path, data_dir):
+    from cream.tasks.export import export
+
+    cfg = compose_cfg(["ckpt=null", f"out_dir={a_file(tmp_path)}/out"], tmp_path, data_dir, name="export")
+    with pytest.raises(
+        CreamError, match=rf"cannot write into {tmp_path}/file/out: Not a directory \(ENOTDIR\)"
+    ):
+        export(cfg)
+
+
+def test_read_only_data_dir_is_one_line_before_rendering(make_cfg, tmp_path, monkeypatch):
+    import cream.data.synthetic as synthetic
+    from cream.tasks.train import train
+
+    rendered = []
+    monkeypatch.setattr(synthetic, "_render_split", lambda *a: rendered.append(a))
+    cfg = make_cfg(["debug=fast"])
+    with open_dict(cfg):
+        cfg.paths.data_dir = str(a_file(tmp_path) / "data")
+    with pytest.raises(CreamError) as err:
+        train(cfg)
+    assert str(err.value).startswith(
+        f"cannot write the synthetic world cache {tmp_path}/file/data/synthetic/"
+    )
+    assert "Not a directory (ENOTDIR)" in str(err.value) and "paths.data_dir=" in str(err.value)
+    assert not rendered  # it failed before the minutes of rendering
+
+
+def test_read_only_data_dir_exits_with_one_line(tmp_path):
+    line = one_error_line(run_cli(["train.py", "debug=fast"], tmp_path, a_file(tmp_path) / "data"))
+    assert line.startswith(f"error: cannot write the synthetic world cache {tmp_path}/file/data/"), line
+
+
+def no_space(*args, **kwargs):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_full_disk_leaves_no_file_and_names_it(tmp_path, monkeypatch):
+    import cream.io
+    from cream.io import atomic_write_json
+
+    monkeypatch.setattr(cream.io.os, "fsync", no_space)
+    with pytest.raises(CreamError) as err:
+        atomic_write_json(tmp_path / "metrics.json", {"a": 1})
+    assert str(err.value).startswith(
+        f"cannot write {tmp_path}/metrics.json: No space left on device (ENOSPC); free space on that disk"
+    )
+    assert list(tmp_path.iterdir()) == []  # neither the file nor its temporary
+
+
+def test_full_disk_in_export_is_one_line(tmp_path, data_dir, monkeypatch, capsys):
+    import cream.io
+    from cream.tasks.export import export
+
+    args = ["ckpt=null", "hardware=xavier_nx", "resolutions=[[48,64]]", "calib_images=0", "bundle=false"]
+    cfg = compose_cfg([*args, "parity_tol=null"], tmp_path, data_dir, name="export")
+    monkeypatch.setattr(cream.io.os, "fsync", no_space)
+    with pytest.raises(SystemExit) as stop:
+        exit_on_error(export)(cfg)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: cannot write {tmp_path}/run/student_64x48.onnx: No space left on device")
+    assert "\n" not in err
+
+
+@pytest.mark.parametrize(
+    ("code", "start"),
+    [
+        (errno.EROFS, "error: cannot write /results/x.json: Read-only file system (EROFS); that file system"),
+        (errno.EACCES, "error: cannot access /results/x.json: Permission denied (EACCES); fix the folder"),
+        (errno.ENOSPC, "error: cannot write /results/x.json: No space left on device (ENOSPC); free space"),
+    ],
+)
+def test_write_errors_at_the_task_boundary_are_one_line(code, start, capsys):
+    def task():
+        raise OSError(code, os.strerror(code), "/results/x.json")
+
+    with pytest.raises(SystemExit) as stop:
+        exit_on_error(task)()
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(start) and "paths.log_dir=" in err and "\n" not in err
+
+
+def test_other_errors_still_raise():
+    def task():
+        raise FileNotFoundError(errno.ENOENT, "No such file or directory", "/x")  # a bug, not the disk
+
+    with pytest.raises(FileNotFoundError):
+        exit_on_error(task)()

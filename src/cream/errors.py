@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import functools
 import re
 import sys
@@ -27,14 +28,58 @@ def exit_on_error(fn: F) -> F:
         except Exception as err:  # a library re-raised ours inside its own exception
             if type(err).__name__ == "ProcessRaisedException" and "CreamError: " in str(err):
                 _die(err)
-            cause = err
-            while cause is not None and not isinstance(cause, CreamError):
-                cause = cause.__cause__ or cause.__context__
+            cause = _cause(err, CreamError)
             if cause is None:
-                raise
+                failed = _cause(err, OSError)
+                if failed is None or failed.errno not in WRITE_ERRNOS:
+                    raise
+                cause = CreamError(os_error_line(failed))
             _die(cause)
 
     return wrapper  # type: ignore[return-value]
+
+
+# OSErrors of a folder or disk the user can fix (a full disk, a read-only folder, a file where a folder should
+# be): at the task boundary these become one line naming the path, instead of a traceback.
+NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+WRITE_ERRNOS = NO_SPACE_ERRNOS | {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EISDIR}
+RESULTS = "set paths.log_dir=<folder>, or out_dir/output where the command has one"
+
+
+def os_error_text(err: OSError) -> str:
+    """The errno text and its name, e.g. 'No space left on device (ENOSPC)'."""
+    code = errno.errorcode.get(err.errno or 0)
+    text = err.strerror or str(err) or type(err).__name__
+    return f"{text} ({code})" if code else text
+
+
+def os_error_fix(err: OSError) -> str:
+    if err.errno in NO_SPACE_ERRNOS:
+        return "free space on that disk or write to another one"
+    if err.errno == errno.EROFS:
+        return "that file system is read-only: write elsewhere"
+    return "fix the folder (its permissions, or a file where a folder should be) or use another one"
+
+
+def cannot_write(path: object, err: OSError, where: str = RESULTS) -> CreamError:
+    """The one-line error for a failed write of `path`: what failed, errno, and where else to write."""
+    return CreamError(f"cannot write {path}: {os_error_text(err)}; {os_error_fix(err)} ({where})")
+
+
+def os_error_line(err: OSError) -> str:
+    """One line for a file-system OSError that reached the task boundary (see WRITE_ERRNOS)."""
+    verb = "cannot write" if err.errno in NO_SPACE_ERRNOS | {errno.EROFS} else "cannot access"
+    path = f" {err.filename}" if err.filename else ""
+    where = "paths.log_dir=<folder> for results, paths.data_dir=<folder> for data and caches"
+    return f"{verb}{path}: {os_error_text(err)}; {os_error_fix(err)} ({where})"
+
+
+def _cause(err: BaseException, kind: type) -> BaseException | None:
+    """err or the first exception of that kind in its cause/context chain."""
+    cause: BaseException | None = err
+    while cause is not None and not isinstance(cause, kind):
+        cause = cause.__cause__ or cause.__context__
+    return cause
 
 
 def one_line(err: BaseException) -> str:

@@ -8,13 +8,15 @@ from __future__ import annotations
 
 import logging
 import os
+import tempfile
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
 from cream.data.base import SPLITS
-from cream.errors import CreamError
+from cream.errors import CreamError, cannot_write
 
 log = logging.getLogger(__name__)
 
@@ -194,3 +196,16 @@ def check_limit_overrides(argv: list[str]) -> None:
         elif key.startswith("dataset.limit."):
             split = key.removeprefix("dataset.limit.")
             check_limit({split: ov.value()})
+
+
+# ----- output folders --------------------------------------------------------------------------------------
+def check_writable(folder: str | Path, key: str) -> Path:
+    """Make `folder` and write a scratch file there, before any work; one line naming `key` otherwise."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        raise cannot_write(f"into {folder}", err, f"set {key}=<a writable folder>") from err
+    return folder

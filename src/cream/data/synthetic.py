@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from cream.data.render import CHECKER, NOISE, STRIPES, TILES, Material, Scene, Shape, render_frames
+from cream.errors import cannot_write
 
 log = logging.getLogger("cream.data.synthetic")
 
@@ -327,6 +328,9 @@ def _read(path: Path) -> dict[str, np.ndarray]:
         return {k: z[k] for k in z.files}
 
 
+CACHE_FIX = "set paths.data_dir=<a writable folder>, or dataset.root=<folder> for this cache alone"
+
+
 def load_split(cache_dir: str | Path, spec: WorldSpec, split: str) -> dict[str, np.ndarray]:
     """All frames of a split, rendered on first use and cached as cache_dir/<spec.key()>/<split>.npz."""
     folder = Path(cache_dir) / spec.key()
@@ -334,8 +338,13 @@ def load_split(cache_dir: str | Path, spec: WorldSpec, split: str) -> dict[str, 
     if path.exists():
         log.info("loading cached synthetic %s split from %s", split, path)
         return _read(path)
+    try:  # a read-only data_dir fails here, before minutes of rendering
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        raise cannot_write(f"the synthetic world cache {folder}", err, CACHE_FIX) from err
     arrays = _render_split(spec, split)
-    folder.mkdir(parents=True, exist_ok=True)
     # Unique tmp name per writer, then an atomic rename: concurrent ranks may both render, but a reader
     # only ever sees a complete file under the final name.
     fd, tmp = tempfile.mkstemp(prefix=f".{split}.", suffix=".tmp", dir=folder)
@@ -343,8 +352,10 @@ def load_split(cache_dir: str | Path, spec: WorldSpec, split: str) -> dict[str, 
         with os.fdopen(fd, "wb") as f:
             np.savez(f, **arrays)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(err, OSError):
+            raise cannot_write(path, err, CACHE_FIX) from err
         raise
     log.info("cached synthetic %s split at %s", split, path)
     return arrays

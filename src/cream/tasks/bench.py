@@ -24,7 +24,7 @@ from cream.export.timing import fps_stats, matmul_roofline, time_runs
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_macs
-from cream.validate import check_values
+from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,9 @@ class Bench:
             if name not in BACKENDS:
                 raise CreamError(f"unknown backend '{name}' in backends (valid: {', '.join(BACKENDS)})")
         check_values(cfg)  # the dataset.* keys give the accuracy split of an untrained student (ckpt=null)
-        self.out = Path(cfg.out_dir or cfg.paths.output_dir)
+        self.out = check_writable(
+            cfg.out_dir or cfg.paths.output_dir, "out_dir" if cfg.out_dir else "paths.log_dir"
+        )
         self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
         self.dataset = run_ds or to_dict(cfg.dataset)
         self.need_calib = any(name.startswith("openvino_int8") for name in cfg.backends)

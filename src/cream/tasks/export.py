@@ -3,20 +3,20 @@
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig
 
 from cream.config import to_dict
 from cream.export.pipeline import export_all, load_profile, resolve_student
-from cream.validate import check_values
+from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)
 
 
 def export(cfg: DictConfig) -> dict[str, Any]:
     check_values(cfg)  # the dataset.* keys calibrate an untrained student (ckpt=null)
+    out = check_writable(cfg.out_dir or cfg.paths.output_dir, "out_dir" if cfg.out_dir else "paths.log_dir")
     profile = load_profile(cfg.hardware)
     net, info, run_dataset = resolve_student(cfg.ckpt, cfg.paths.log_dir)
     dataset = run_dataset or to_dict(cfg.dataset)  # calibrate on the data the student was trained on
@@ -25,7 +25,7 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     summary = export_all(
         net,
         profile,
-        Path(cfg.out_dir or cfg.paths.output_dir),
+        out,
         info,
         resolutions=to_dict(cfg.resolutions),
         opset=cfg.opset,
