@@ -158,3 +158,17 @@ def test_resume_across_the_stage_boundary_starts_stage_2_fresh(make_cfg, tmp_pat
     cfg.optim.lr_step_epochs = 1
     lr, lrs = _stage2_first_lr(cfg, small_teacher(), tmp_path, ckpt_after_stage1=True)
     assert lr == pytest.approx(cfg.optim.lr) and len(lrs) > 0
+
+
+def test_a_busy_cpu_is_detected_before_training():
+    import subprocess
+    import sys
+
+    from cream.tasks.train import busy_elsewhere
+
+    child = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        assert busy_elsewhere(0.5) > 0.5  # the child keeps about one core busy
+    finally:
+        child.kill()
+        child.wait()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -96,6 +97,37 @@ def build_module(
     )
 
 
+def busy_elsewhere(seconds: float = 0.3) -> float:
+    """Cores kept busy by other processes over a short window (Linux /proc/stat); 0 where unknown."""
+
+    def jiffies() -> tuple[int, int]:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+        return sum(fields) - fields[3] - fields[4], sum(fields)  # busy (all but idle, iowait), all
+
+    try:
+        (busy0, all0), own0 = jiffies(), time.process_time()
+        time.sleep(seconds)
+        (busy1, all1), own1 = jiffies(), time.process_time()
+    except (OSError, ValueError, IndexError):
+        return 0.0
+    cores = (busy1 - busy0) / max(all1 - all0, 1) * (os.cpu_count() or 1)
+    return max(0.0, cores - (own1 - own0) / seconds)
+
+
+def warn_if_shared_cpu() -> None:
+    """torch's threads wait for one another at every layer: on a CPU another process keeps busy, training runs
+    several times slower than its share of the cores (README, Measured), so say so at the start."""
+    others = busy_elsewhere()
+    if others > 0.5:
+        log.warning(
+            "other processes keep %.1f of %d CPU cores busy: training shares them and runs several times "
+            "slower than alone; run one job per machine",
+            others,
+            os.cpu_count() or 1,
+        )
+
+
 def checkpoint_selection(cfg: DictConfig, split: str) -> dict[str, Any]:
     """Which metric on which split chooses best-*.ckpt (stated in metrics.json and the checkpoint)."""
     ckpt = (cfg.get("callbacks") or {}).get("model_checkpoint") or {}
@@ -154,6 +186,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     check_trainer(cfg)  # a GPU trainer on a machine without one: one line before anything is built
     out = Path(cfg.paths.output_dir)
     teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
+    if cfg.trainer.get("accelerator") == "cpu":
+        warn_if_shared_cpu()
     L.seed_everything(cfg.seed, workers=True)
     dm = build_datamodule(cfg.dataset)
     dm.seed = int(cfg.seed)
