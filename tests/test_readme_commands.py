@@ -1,0 +1,241 @@
+"""Every command README.md shows runs as written when pasted into a shell.
+
+Each `python <root script>.py ...` line of the README's fenced code blocks and indented command lines is split
+the way bash splits it (quotes removed, `# comments` dropped) and handed to what the script does with its
+arguments before any work: Hydra's argument parser, cream's pre-checks (cream.cli.check_flags,
+cream.config.check_overrides) and Hydra's composition of the script's config, for a multirun every job the
+basic sweeper would launch, each composed config checked by cream.config.check_config as cream.cli does.
+Nothing is trained or evaluated: placeholders such as `<run>` or `ckpt=...` become a dummy path, since the
+point is that the command line parses and composes, not that the files exist. One cheap command (report.py on
+two fake metrics.json files) really runs, pasted through bash.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra._internal.utils import get_args_parser
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
+
+from conftest import CONF, ROOT
+from cream.cli import check_flags
+from cream.config import check_config, check_overrides
+from cream.metrics import METRIC_KEYS
+
+README = ROOT / "README.md"
+SCRIPTS = ("train", "eval", "export", "bench", "predict", "slam", "ate", "report", "check_data")
+COMMAND = re.compile(rf"python (?:{'|'.join(SCRIPTS)})\.py(?=\s|$)")
+INDENTED = re.compile(r"^ {4,}(\S.*)$")  # an indented command line outside a fence
+DUMMY = "placeholder"  # stands in for `<run>`, `<time>`, `<teacher eval>`, `ckpt=...`
+TITLE = "Table II, synthetic"
+
+# README commands that do not compose because of a defect in cream (not in the README line): xfail(strict)
+# keeps the suite green while recording the defect; the entry goes once the code is fixed.
+KNOWN_DEFECTS: dict[str, str] = {}
+
+
+def readme_commands(text: str) -> list[str]:
+    """The `python <root script>.py ...` lines of the README's fenced code blocks (backslash continuations
+    joined) and of its 4-space indented command lines; inline `code` spans and tables never count."""
+    commands, fenced, pending = [], False, ""
+    for line in text.splitlines():
+        if line.lstrip().startswith("```"):
+            fenced, pending = not fenced, ""
+            continue
+        if fenced:
+            if line.rstrip().endswith("\\"):
+                pending += line.rstrip()[:-1].strip() + " "
+                continue
+            command, pending = (pending + line.strip()).strip(), ""
+        else:
+            match = INDENTED.match(line)
+            if match is None:
+                continue
+            command = match.group(1).strip()
+        if COMMAND.match(command):
+            commands.append(command)
+    return commands
+
+
+def substitute_placeholders(command: str) -> str:
+    """`<anything>` and a `...` value become a dummy path; a bare `...` (more arguments) is dropped."""
+    command = re.sub(r"<[^<>]*>", DUMMY, command)
+    command = re.sub(r"(?<==)\.\.\.(?=\s|$)", DUMMY, command)
+    return re.sub(r"(?:^|\s)\.\.\.(?=\s|$)", "", command)
+
+
+def shell_words(command: str) -> list[str]:
+    """The argv bash passes for the line: quotes removed, a trailing `# comment` dropped."""
+    return shlex.split(substitute_placeholders(command), comments=True)
+
+
+def config_name(script: str) -> str:
+    """The config a root script composes: its `run(task, "<name>")` (cream.cli.run)."""
+    source = (ROOT / script).read_text()
+    names = re.findall(r"""^\s*run\(\s*\w+\s*,\s*["']([\w/]+)["']\s*\)""", source, re.M)
+    assert len(names) == 1, f"{script}: expected one run(task, '<config name>') call, found {names}"
+    return names[0]
+
+
+def import_script_modules(script: str) -> None:
+    """Import the cream modules a root script imports: they register the resolvers its config uses (eval.py's
+    output folder is named by cream.tasks.evaluate's `${cream_eval_label:...}`)."""
+    for module in re.findall(r"^from (cream[\w.]*) import", (ROOT / script).read_text(), re.M):
+        importlib.import_module(module)
+
+
+COMMANDS = readme_commands(README.read_text())
+
+
+def _param(command: str):
+    reason = KNOWN_DEFECTS.get(command)
+    marks = [pytest.mark.xfail(strict=True, reason=reason)] if reason else []
+    return pytest.param(command, id=command, marks=marks)
+
+
+def _output_dir(cfg: DictConfig, key: str) -> str:
+    """Resolve the output folder Hydra makes first (as cream.cli.CheckWritable does before it exists)."""
+    hydra_config = HydraConfig.instance()
+    before = hydra_config.cfg
+    try:
+        hydra_config.set_config(cfg)
+        return str(OmegaConf.select(cfg, key, throw_on_resolution_failure=True))
+    finally:
+        hydra_config.cfg = before
+
+
+def sweep_jobs(master: DictConfig) -> list[list[str]]:
+    """The overrides of every job Hydra's basic sweeper launches for this multirun config (its
+    hydra.sweeper.params, then the command line's overrides, which replace a param of the same key)."""
+    sweeper = OmegaConf.select(master, "hydra.sweeper._target_")
+    assert sweeper == "hydra._internal.core_plugins.basic_sweeper.BasicSweeper", f"sweeper {sweeper}"
+    params = [f"{k}={v}" for k, v in (master.hydra.sweeper.params or {}).items()]
+    task = list(OmegaConf.to_container(master.hydra.overrides.task, resolve=False))
+    parsed = OverridesParser.create().parse_overrides(params + task)
+    return [job for batch in BasicSweeper.split_arguments(parsed, max_batch_size=None) for job in batch]
+
+
+def compose_command(command: str) -> list[DictConfig]:
+    """What the README line's script does with its arguments before any work; the composed config of the
+    run, or of every job of a multirun. Raises where the script would stop."""
+    words = shell_words(command)
+    assert words[0] == "python" and words[1].endswith(".py"), words
+    name, argv = config_name(words[1]), words[2:]
+    import_script_modules(words[1])
+    check_flags(argv)  # cream.cli.run's pre-checks, in its order
+    check_overrides(argv)
+    args = get_args_parser().parse_args(argv)  # hydra.main's own argument parser
+    # Every override parses, and a multirun's sweeps expand to their values (a sweep in a single run is
+    # refused by Hydra's composition below, with Hydra's message)
+    for override in OverridesParser.create().parse_overrides(args.overrides):
+        if args.multirun and override.is_sweep_override():
+            assert list(override.sweep_string_iterator()), override.input_line
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        if not args.multirun:
+            cfg = compose(config_name=name, overrides=args.overrides, return_hydra_config=True)
+            check_config(cfg)
+            assert _output_dir(cfg, "hydra.run.dir")
+            return [cfg]
+        hydra = GlobalHydra.instance().hydra
+        master = hydra.compose_config(name, args.overrides, run_mode=RunMode.MULTIRUN)
+        check_config(master)
+        assert _output_dir(master, "hydra.sweep.dir")
+        jobs = []
+        for job in sweep_jobs(master):
+            cfg = hydra.config_loader.load_sweep_config(master_config=master, sweep_overrides=job)
+            check_config(cfg)
+            jobs.append(cfg)
+        assert jobs, "the multirun has no job"
+        return jobs
+
+
+def test_the_readme_shows_commands_of_every_kind():
+    """The extraction finds the README's commands: fenced, continued over lines, indented, multirun."""
+    scripts = {shell_words(c)[1] for c in COMMANDS}
+    assert scripts == {f"{s}.py" for s in SCRIPTS}, scripts
+    assert any(c.startswith("python check_data.py") and "dataset.max_depth=10" in c for c in COMMANDS)
+    assert any(c.startswith("python ate.py") for c in COMMANDS)  # an indented block
+    assert any(" -m " in c for c in COMMANDS)
+    assert not any(c.startswith("python benchmarks/") for c in COMMANDS)
+
+
+def test_extraction_follows_markdown_and_the_shell():
+    text = (
+        "Inline `python train.py seed=1` and a table | `python eval.py ckpt=x` | do not count.\n\n"
+        "```bash\npython train.py seed=0,1  # a comment\npython check_data.py dataset=folder \\\n"
+        "    dataset.max_depth=10\n```\n\n    python ate.py est=a.txt ref=b.txt # SE(3)\n\n"
+        "```\n$ python train.py regime=trr\nerror: unknown regime 'trr'\n```\n"
+    )
+    assert readme_commands(text) == [
+        "python train.py seed=0,1  # a comment",
+        "python check_data.py dataset=folder dataset.max_depth=10",
+        "python ate.py est=a.txt ref=b.txt # SE(3)",
+    ]
+    assert shell_words("python train.py seed=0,1  # a comment") == ["python", "train.py", "seed=0,1"]
+    words = shell_words("python eval.py ckpt=<T or TR student ckpt> x=logs/<run>/a.ckpt ... y=...")
+    assert words == ["python", "eval.py", f"ckpt={DUMMY}", f"x=logs/{DUMMY}/a.ckpt", f"y={DUMMY}"]
+
+
+@pytest.mark.parametrize("command", [_param(c) for c in COMMANDS])
+def test_readme_command_composes(command):
+    try:
+        configs = compose_command(command)
+    except BaseException as err:  # noqa: B036  (argparse exits; a Hydra or cream error names the problem)
+        pytest.fail(f"README command does not run as written:\n  {command}\n{type(err).__name__}: {err}")
+    assert configs
+
+
+def _report_line() -> str:
+    lines = [c for c in COMMANDS if c.startswith("python report.py") and "title=" in c]
+    assert len(lines) == 1, lines
+    return lines[0]
+
+
+def test_the_report_title_with_a_comma_reaches_hydra_whole():
+    """`title="Table II, synthetic"` unquoted by bash is `title=Table II, synthetic`, which Hydra reads as a
+    sweep; the README's line keeps the double quotes for Hydra."""
+    (cfg,) = compose_command(_report_line())
+    assert cfg.title == TITLE
+
+
+def test_the_report_command_runs_pasted_into_bash(tmp_path):
+    """The README's report line, pasted into bash, on a multirun folder of two fake train.py results."""
+    sweep = tmp_path / "logs" / "train" / "multiruns" / "2026-01-01_00-00-00"
+    protocol = {"dataset": "synthetic", "split": "test", "min_depth": 0.001, "max_depth": 10.0}
+    for job, regime in (("0_teacher_seed0", "teacher"), ("1_r_seed0", "r")):
+        metrics = {k: 0.5 if k.startswith("delta") else 0.25 for k in METRIC_KEYS}
+        result = {"regime": regime, "seed": 0, "experiment": "x", "test": metrics, "protocol": protocol}
+        (sweep / job).mkdir(parents=True)
+        (sweep / job / "metrics.json").write_text(json.dumps(result))
+    line = _report_line()
+    assert line.startswith("python report.py ") and "<time>" in line
+    pasted = line.replace("<time>", sweep.name).removeprefix("python report.py ")
+    python = f"{shlex.quote(sys.executable)} {shlex.quote(str(ROOT / 'report.py'))}"
+    env = {**os.environ, "CREAM_ROOT": str(tmp_path), "WANDB_SILENT": "true"}
+    proc = subprocess.run(
+        ["bash", "-c", f"{python} {pasted} wandb.enabled=false"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (report_md,) = (tmp_path / "logs" / "report" / "runs").glob("*/report.md")
+    assert report_md.read_text().startswith(f"# {TITLE}\n")
+    assert Path(report_md).parent.joinpath("report.csv").is_file()
