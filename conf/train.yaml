@@ -13,7 +13,7 @@ defaults:
   - logger: wandb
   - callbacks: default
   - experiment: null
-  - optional regime_schedule@regime: ${experiment}_${regime} # per-regime epochs of an experiment, e.g. ablation_paper_t
+  - optional regime_schedule: ${experiment}_${regime} # per-regime settings of an experiment, e.g. ablation_paper_t
   - debug: null
   - optional debug_dataset@dataset: ${debug}_${dataset} # e.g. debug=fast shrinks the synthetic world
 

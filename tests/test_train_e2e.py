@@ -147,7 +147,7 @@ def test_ablation_multirun_over_seeds_with_wandb_lineage_and_report(tmp_path, da
             (wandb_file,) = (job / "wandb").glob("offline-run-*/run-*.wandb")
             blob = wandb_file.read_bytes()
             assert result["artifacts"][-1].encode() in blob and b"best-epoch" in blob
-            assert (teacher_artifact.encode() in blob) == (regime != "r")
+            assert (teacher_artifact.encode() in blob) == (regime != "r")  # its config's teacher_artifact
     proc = run_cli(["report.py", f"runs={sweep}"], tmp_path, data_dir)
     assert proc.returncode == 0, proc.stderr[-2000:]
     (out,) = (tmp_path / "logs/report/runs").iterdir()

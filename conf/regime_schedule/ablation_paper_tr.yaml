@@ -1,2 +1,4 @@
+# @package _global_
 # experiment=ablation_paper, regime=tr: 25 depth epochs (as long as T+TR's N1 + N2)
-epochs: 25
+regime:
+  epochs: 25

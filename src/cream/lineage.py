@@ -1,8 +1,10 @@
 """W&B lineage: teacher files and students' checkpoints as artifacts, so W&B draws teacher -> students.
 
-A teacher run logs its published file as a `teacher` artifact; every student declares the teacher artifact it
-used (`use_artifact`, matched by name and content digest when the offline runs are synced) and logs its best
-checkpoint and exported ONNX files as a `model` artifact of its own run. Offline by default, like the runs.
+A teacher run logs its published file as a `teacher` artifact; every student logs its best checkpoint and
+exported ONNX files as a `model` artifact of its own run and declares the teacher artifact it used. W&B
+refuses `use_artifact` in an offline run, so offline (the default) the student records the name in its run
+config (`teacher_artifact`) and in metrics.json; after `wandb sync`, `python -m cream.lineage <multirun or
+run folders>` declares each student's teacher online, and the lineage graph shows teacher -> students.
 """
 
 from __future__ import annotations
@@ -52,7 +54,9 @@ def log_lineage(
         names.append(name)
     elif teacher_file:
         name = teacher_artifact_name(teacher_file)
-        run.use_artifact(_artifact(name, "teacher", [Path(teacher_file)], {}))
+        run.config.update({"teacher_artifact": name}, allow_val_change=True)
+        if not run.offline:  # offline runs cannot declare inputs: `python -m cream.lineage` after the sync
+            run.use_artifact(f"{name}:latest")
         names.append(name)
     if result.get("regime") != "teacher" and result.get("best_checkpoint"):
         files = [Path(result["best_checkpoint"]), *sorted((out / "export").glob("*/*.onnx"))]
@@ -61,3 +65,35 @@ def log_lineage(
         names.append(name)
     log.info("W&B artifacts: %s", ", ".join(names))
     return names
+
+
+def link(folders: list[str]) -> list[tuple[str, str]]:
+    """Online, after `wandb sync`: declare each student run's teacher artifact (from its metrics.json).
+
+    Returns (W&B run id, teacher artifact) per run linked.
+    """
+    import json
+
+    import wandb
+
+    linked = []
+    for folder in folders:
+        for path in sorted(Path(folder).glob("**/metrics.json")):
+            result = json.loads(path.read_text())
+            teacher = (result.get("teacher") or {}).get("path")
+            record = path.parent / "run.json"
+            run_id = json.loads(record.read_text()).get("wandb_id") if record.is_file() else None
+            if not teacher or not run_id:
+                continue
+            run = wandb.init(id=run_id, resume="must", project=result.get("wandb_project") or "cream")
+            run.use_artifact(f"{teacher_artifact_name(teacher)}:latest")
+            run.finish()
+            linked.append((run_id, teacher_artifact_name(teacher)))
+    return linked
+
+
+if __name__ == "__main__":
+    import sys
+
+    for run_id, name in link(sys.argv[1:]):
+        print(f"{run_id} uses {name}")
