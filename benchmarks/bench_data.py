@@ -25,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from fixtures_data import (  # noqa: E402
+from helpers.data import (  # noqa: E402
     KITTI_SPLITS,
     datamodule,
     make_folder,

@@ -15,9 +15,10 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from conftest import compose_cfg, run_cli
 from cream.config import check_overrides, group_options, validate, validate_dataset
 from cream.errors import CreamError, exit_on_error
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
 
 
 def one_error_line(proc) -> str:

@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import compose_cfg
 from cream.errors import CreamError
 from cream.export.backends import make_backend
 from cream.export.timing import fps_stats
 from cream.models import Student
 from cream.tasks.bench import bench
+from helpers.config import compose_cfg
 
 TINY = [
     "ckpt=null",

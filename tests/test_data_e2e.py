@@ -8,12 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from conftest import compose_cfg, run_cli
 from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.tasks.check_data import check_data
 from cream.tasks.train import train
-from fixtures_data import KITTI_SPLITS, make_folder, make_kitti, make_nyu_labelled, make_tum, tum_sequences
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
+from helpers.data import KITTI_SPLITS, make_folder, make_kitti, make_nyu_labelled, make_tum, tum_sequences
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cream.errors import CreamError
-from fixtures_data import datamodule, make_folder, nyu_depth, rgb_image, write_png
+from helpers.data import datamodule, make_folder, nyu_depth, rgb_image, write_png
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import pytest
 from cream.data.base import collate
 from cream.data.kitti import project_velodyne, read_calib, velo_projection
 from cream.errors import CreamError
-from fixtures_data import (
+from helpers.data import (
     KITTI_CX,
     KITTI_CY,
     KITTI_F,

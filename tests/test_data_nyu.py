@@ -12,7 +12,7 @@ import torch
 
 from cream.data.nyu import NyuSource
 from cream.errors import CreamError
-from fixtures_data import (
+from helpers.data import (
     NYU_H,
     NYU_W,
     datamodule,

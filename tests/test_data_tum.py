@@ -7,7 +7,7 @@ import pytest
 
 from cream.data.tum import FREIBURG, associate, quat_to_matrix
 from cream.errors import CreamError
-from fixtures_data import TUM_T0, datamodule, make_tum, nyu_depth, tum_pose, tum_sequences
+from helpers.data import TUM_T0, datamodule, make_tum, nyu_depth, tum_pose, tum_sequences
 
 SEQ = "rgbd_dataset_freiburg1_xyz"
 

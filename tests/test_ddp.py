@@ -6,10 +6,11 @@ import json
 
 import pytest
 
-from conftest import quiet_trainer, run_cli
 from cream.data import build_datamodule
 from cream.metrics import METRIC_KEYS
 from cream.tasks.train import build_module
+from helpers.cli import run_cli
+from helpers.trainer import quiet_trainer
 
 
 def test_two_processes_score_like_one(make_cfg):

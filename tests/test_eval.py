@@ -11,38 +11,15 @@ import pytest
 import torch
 from omegaconf import OmegaConf, open_dict
 
-from conftest import compose_cfg, reference_metrics, run_cli
 from cream.checkpoints import load_trained
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.figures import Pearson, band_height, tensor_maps
 from cream.metrics import METRIC_KEYS
 from cream.tasks.evaluate import Predictor, eval_label, evaluate, load_any_teacher, resolve_dataset
-from cream.tasks.train import train
-
-
-def _train(root: Path, data_dir: Path, regime: str) -> Path:
-    cfg = compose_cfg(["debug=fast", f"regime={regime}", "test_after_fit=true"], root, data_dir)
-    with open_dict(cfg):
-        cfg.paths.output_dir = str(root / f"run_{regime}")
-    train(cfg)
-    return root / f"run_{regime}"
-
-
-_TRAINED: dict[Path, dict[str, Path]] = {}  # per session data folder: test_report.py imports `runs` too
-
-
-@pytest.fixture(scope="session")
-def runs(tmp_path_factory, data_dir) -> dict[str, Path]:
-    """A tiny teacher and a tiny R student, trained once per session (shared with test_report.py)."""
-    if data_dir not in _TRAINED:
-        root = tmp_path_factory.mktemp("eval_runs")
-        _TRAINED[data_dir] = {
-            "root": root,
-            "teacher": _train(root, data_dir, "teacher"),
-            "r": _train(root, data_dir, "r"),
-        }
-    return _TRAINED[data_dir]
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
+from helpers.metrics import reference_metrics
 
 
 def ckpt_of(run: Path) -> Path:
@@ -131,7 +108,7 @@ def test_qualitative_figure_has_one_row_per_image(runs, data_dir):
 
 
 def test_tensor_diagnostics_write_stats_and_one_row_per_chosen_image(runs, data_dir):
-    teacher_file = runs["root"] / "logs/teachers/synthetic/small.pt"
+    teacher_file = runs["teacher_file"]
     extra = ["figure.indices=[1,3]", "diagnostics.images=4", f"diagnostics.teacher={teacher_file}"]
     diag = run_eval(runs, data_dir, "ev_diag", *extra)["diagnostics"]
     assert diag["images"] == 4 and -1 <= diag["mean_cosine"] <= 1 and diag["teacher"] == str(teacher_file)
@@ -145,7 +122,7 @@ def test_tensor_diagnostics_write_stats_and_one_row_per_chosen_image(runs, data_
 
 def test_teacher_from_a_published_file_or_its_run_checkpoint_is_the_same_network(runs):
     student = load_trained(ckpt_of(runs["r"]))
-    by_file, _ = load_any_teacher(str(runs["root"] / "logs/teachers/synthetic/small.pt"), student)
+    by_file, _ = load_any_teacher(str(runs["teacher_file"]), student)
     by_ckpt, _ = load_any_teacher(str(ckpt_of(runs["teacher"])), student)
     ckpt_state = by_ckpt.state_dict()
     assert all(torch.equal(v, ckpt_state[k]) for k, v in by_file.state_dict().items())

@@ -148,7 +148,7 @@ def test_callback_exports_students_only(student, tmp_path):
 
 
 def test_export_cli(tmp_path, data_dir):
-    from conftest import run_cli
+    from helpers.cli import run_cli
 
     ds = [
         "dataset.height=48",
@@ -174,10 +174,10 @@ def test_export_cli(tmp_path, data_dir):
 
 
 def test_export_errors_are_one_line(tmp_path, data_dir, capsys):
-    from conftest import compose_cfg
     from cream.config import check_overrides
     from cream.errors import exit_on_error
     from cream.tasks.export import export
+    from helpers.config import compose_cfg
 
     cfg = compose_cfg([f"ckpt={tmp_path / 'missing.ckpt'}"], tmp_path, data_dir, name="export")
     with pytest.raises(SystemExit) as stop:

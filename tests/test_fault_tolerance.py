@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 import torch
 
-from conftest import ROOT, run_cli
 from cream.callbacks import AtomicCheckpointIO
 from cream.data.synthetic import WorldSpec, load_split
 from cream.errors import CreamError
@@ -24,6 +23,8 @@ from cream.export.trtexec_log import _write as write_table
 from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
 from cream.tasks.resume import LOCK_FILE, claim, release_claims, resolve_resume, run_key, this_process
 from cream.transfer.teacher_io import save_teacher
+from helpers.cli import run_cli
+from helpers.config import ROOT
 
 EPOCHS, STEPS_PER_EPOCH = 8, 6  # 24 training frames, batch 4
 ARGS = [

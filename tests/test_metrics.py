@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import reference_metrics
 from cream.metrics import METRIC_KEYS, DepthMetrics, compute_depth_metrics, crop_mask, format_metrics
+from helpers.metrics import reference_metrics
 
 GARG = (0.40810811, 0.99189189, 0.03594771, 0.96405229)
 

@@ -6,13 +6,14 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import run_cli
 from cream.data.synthetic import WorldSpec, render_scene
 from cream.errors import CreamError
 from cream.pose import Trajectory, ate, mono_odometry, read_trajectory, rgbd_odometry, write_trajectory
-from cream.pose.orbslam import encode_depth_png, write_orbslam_folder
+from cream.pose.orbslam import write_orbslam_folder
 from cream.pose.sources import load_sequence
 from cream.pose.trajectory import matrix_to_quat
+from helpers.cli import run_cli
+from helpers.data import tum_folder_of_scene
 
 pytest.importorskip("evo")
 SYN = dict(source="synthetic", seed=0, height=96, width=128, frames=24, fps=30.0, split="test", scene=0)
@@ -213,30 +214,11 @@ def test_orbslam_folder_and_yaml_are_consistent(tmp_path, seq):
     assert summary["command"].startswith("./Examples/RGB-D/rgbd_tum Vocabulary/ORBvoc.txt ")
 
 
-def _tum_folder(root, s, drop=None):
-    folder = root / "rgbd_dataset_freiburg1_tiny"
-    (folder / "rgb").mkdir(parents=True)
-    (folder / "depth").mkdir()
-    rgb_lines, depth_lines, gt_lines = [], [], []
-    for i, t in enumerate(s["timestamps"] + 1000.0):
-        name = f"{t:.6f}.png"
-        cv2.imwrite(str(folder / "rgb" / name), s["rgb"][i][..., ::-1])
-        if i != drop:
-            (folder / "depth" / name).write_bytes(encode_depth_png(s["depth"][i], 5000.0))
-        rgb_lines.append(f"{t:.6f} rgb/{name}")
-        depth_lines.append(f"{t + 0.005:.6f} depth/{name}")
-        q = matrix_to_quat(s["poses"][i][:3, :3])
-        gt_lines.append(f"{t:.6f} " + " ".join(f"{v:.9f}" for v in (*s["poses"][i][:3, 3], *q)))
-    for name, lines in (("rgb", rgb_lines), ("depth", depth_lines), ("groundtruth", gt_lines)):
-        (folder / f"{name}.txt").write_text("# tum\n" + "\n".join(lines) + "\n")
-    return folder
-
-
 def test_tum_source_reads_pairs_poses_and_intrinsics(tmp_path):
     s = render_scene(
         WorldSpec(height=48, width=64, frames_per_scene=6, fps=30.0, scenes=(("test", 1),)), "test", 0
     )
-    folder = _tum_folder(tmp_path, s)
+    folder = tum_folder_of_scene(tmp_path, s)
     seq = load_sequence(
         {
             "source": "tum",
@@ -251,7 +233,7 @@ def test_tum_source_reads_pairs_poses_and_intrinsics(tmp_path):
     assert len(seq) == 6 and np.isclose(seq.K[0, 0], 517.306408)
     assert np.allclose(seq.gt.poses, s["poses"], atol=1e-6)
     assert np.abs(next(seq.gt_depths()) - s["depth"][0]).max() < 1e-3
-    broken = _tum_folder(tmp_path / "b", s, drop=3)
+    broken = tum_folder_of_scene(tmp_path / "b", s, drop=3)
     with pytest.raises(CreamError, match="missing"):
         load_sequence(
             {

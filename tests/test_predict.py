@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import compose_cfg, run_cli
 from cream.data.io import read_depth
 from cream.errors import CreamError
 from cream.pose.depth import load_predictor
 from cream.tasks.predict import predict
-from test_eval import runs  # noqa: F401  (the session's two tiny trained runs)
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
 
 
 def _image(seed: int) -> np.ndarray:
@@ -90,7 +90,7 @@ def test_predict_backends_run_the_same_network(tmp_path):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("openvino") is None, reason="OpenVINO (optional) not installed")
-def test_predict_with_openvino_int8(runs, tmp_path, data_dir):  # noqa: F811
+def test_predict_with_openvino_int8(runs, tmp_path, data_dir):
     """A child process (OpenVINO's threads can crash this process's later forks): int8 on a trained run."""
     cv2.imwrite(str(tmp_path / "im.png"), _image(4))
     ckpt = next((runs["r"] / "checkpoints").glob("best-*.ckpt"))

@@ -31,10 +31,10 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from conftest import CONF, ROOT
 from cream.cli import check_flags
 from cream.config import check_config, check_overrides
 from cream.metrics import METRIC_KEYS
+from helpers.config import CONF, ROOT
 
 README = ROOT / "README.md"
 SCRIPTS = ("train", "eval", "export", "bench", "predict", "slam", "ate", "report", "check_data")

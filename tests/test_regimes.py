@@ -6,12 +6,12 @@ import lightning as L
 import pytest
 import torch
 
-from conftest import quiet_trainer
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.models import Student, Teacher
 from cream.tasks.train import build_module
 from cream.transfer.transplant import transplant_solver
+from helpers.trainer import quiet_trainer
 
 
 def small_teacher() -> Teacher:

@@ -11,11 +11,11 @@ import cv2
 import pytest
 from omegaconf import open_dict
 
-from conftest import compose_cfg, run_cli
 from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.tasks.report import report
-from test_eval import runs  # noqa: F401  (the session's two tiny trained runs)
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
 
 
 def run_report(root: Path, data_dir: Path, out: str, *overrides: str) -> dict:
@@ -34,7 +34,7 @@ def multirun(root: Path, trained: dict) -> Path:
     return sweep
 
 
-def test_report_on_two_runs_has_the_teacher_as_baseline_row(runs, data_dir):  # noqa: F811
+def test_report_on_two_runs_has_the_teacher_as_baseline_row(runs, data_dir):
     result = run_report(runs["root"], data_dir, "rep", f"runs=[{runs['r']},{runs['teacher']}]", "title=Tiny")
     out = runs["root"] / "rep"
     lines = (out / "report.md").read_text().splitlines()
@@ -54,7 +54,7 @@ def test_report_on_two_runs_has_the_teacher_as_baseline_row(runs, data_dir):  # 
     assert [r["regime"] for r in result["rows"]] == ["teacher", "r"]
 
 
-def test_mixed_protocols_are_refused_or_printed_per_row(runs, data_dir):  # noqa: F811
+def test_mixed_protocols_are_refused_or_printed_per_row(runs, data_dir):
     other = runs["root"] / "cropped"
     other.mkdir(exist_ok=True)
     result = json.loads((runs["r"] / "metrics.json").read_text())
@@ -71,7 +71,7 @@ def test_mixed_protocols_are_refused_or_printed_per_row(runs, data_dir):  # noqa
     )
 
 
-def test_report_command_reads_a_multirun_folder_and_logs_to_wandb_offline(runs, data_dir, tmp_path):  # noqa: F811
+def test_report_command_reads_a_multirun_folder_and_logs_to_wandb_offline(runs, data_dir, tmp_path):
     sweep = multirun(tmp_path, runs)
     proc = run_cli(["report.py", f"runs={sweep}", "wandb.enabled=true"], tmp_path, data_dir)
     assert proc.returncode == 0, proc.stderr[-2000:]

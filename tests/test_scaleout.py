@@ -12,10 +12,11 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import OmegaConf
 
-from conftest import CONF, quiet_trainer
 from cream.data import build_datamodule
 from cream.errors import CreamError, one_line
 from cream.tasks.train import build_module, wait_for_file
+from helpers.config import CONF
+from helpers.trainer import quiet_trainer
 
 
 def compose_with_hydra(overrides: list[str]):

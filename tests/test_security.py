@@ -14,9 +14,10 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from conftest import compose_cfg, run_cli
 from cream.config import CONF_DIR, check_config, config_groups, group_options, instantiate_group
 from cream.errors import CreamError, exit_on_error
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
 
 ROOT_CONFIGS = sorted(p.stem for p in CONF_DIR.glob("*.yaml"))  # one per root script
 

@@ -8,10 +8,12 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import compose_cfg, run_cli
 from cream.errors import CreamError
 from cream.pose import Trajectory, write_trajectory
 from cream.tasks.slam import score, slam
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
+from helpers.data import tum_folder_of_scene
 
 pytest.importorskip("evo")
 TINY = ["sequence.height=48", "sequence.width=64", "sequence.frames=12"]
@@ -43,14 +45,12 @@ def test_slam_cli_writes_the_sequence_table_and_figures(tmp_path, data_dir):
 
 
 def test_slam_on_a_tum_folder_without_groundtruth_depth_run(tmp_path, data_dir):
-    from test_pose import _tum_folder
-
     from cream.data.synthetic import WorldSpec, render_scene
 
     s = render_scene(
         WorldSpec(height=48, width=64, frames_per_scene=8, fps=30.0, scenes=(("test", 1),)), "test", 0
     )
-    folder = _tum_folder(tmp_path / "tum", s)
+    folder = tum_folder_of_scene(tmp_path / "tum", s)
     overrides = [
         "sequence.source=tum",
         f"sequence.root={tmp_path / 'tum'}",

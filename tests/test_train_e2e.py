@@ -9,9 +9,10 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from conftest import compose_cfg, run_cli
 from cream.metrics import METRIC_KEYS
 from cream.tasks.train import train
+from helpers.cli import run_cli
+from helpers.config import compose_cfg
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,8 @@ import h5py
 import numpy as np
 import scipy.io
 
+from helpers.config import compose_cfg
+
 NYU_H, NYU_W = 480, 640
 
 
@@ -212,6 +214,30 @@ def make_tum(root: Path, name: str = "rgbd_dataset_freiburg1_xyz", frames: int =
     return seq
 
 
+def tum_folder_of_scene(root: Path, s: dict, drop: int | None = None) -> Path:
+    """A TUM RGB-D sequence folder (rgb/, depth/ at scale 5000, the three lists) of a rendered synthetic scene
+    (cream.data.synthetic.render_scene); `drop`: the index of a frame left without its depth file."""
+    from cream.pose.orbslam import encode_depth_png
+    from cream.pose.trajectory import matrix_to_quat
+
+    folder = root / "rgbd_dataset_freiburg1_tiny"
+    (folder / "rgb").mkdir(parents=True)
+    (folder / "depth").mkdir()
+    rgb_lines, depth_lines, gt_lines = [], [], []
+    for i, t in enumerate(s["timestamps"] + 1000.0):
+        name = f"{t:.6f}.png"
+        cv2.imwrite(str(folder / "rgb" / name), s["rgb"][i][..., ::-1])
+        if i != drop:
+            (folder / "depth" / name).write_bytes(encode_depth_png(s["depth"][i], 5000.0))
+        rgb_lines.append(f"{t:.6f} rgb/{name}")
+        depth_lines.append(f"{t + 0.005:.6f} depth/{name}")
+        q = matrix_to_quat(s["poses"][i][:3, :3])
+        gt_lines.append(f"{t:.6f} " + " ".join(f"{v:.9f}" for v in (*s["poses"][i][:3, 3], *q)))
+    for name, lines in (("rgb", rgb_lines), ("depth", depth_lines), ("groundtruth", gt_lines)):
+        (folder / f"{name}.txt").write_text("# tum\n" + "\n".join(lines) + "\n")
+    return folder
+
+
 # -------------------------------------------------------------------------------------------------- folder
 def make_folder(root: Path, per_split: int = 3, size=(120, 160)) -> Path:
     """<split>/rgb/<name>.png and <split>/depth/<name>.png (uint16 mm), one unpaired image in train."""
@@ -237,7 +263,6 @@ def tum_sequences(name: str = "rgbd_dataset_freiburg1_xyz") -> list[str]:
 
 def dataset_cfg(name: str, root: Path, *overrides: str):
     """The validated dataset node `python train.py dataset=<name> dataset.root=<root> <overrides>` uses."""
-    from conftest import compose_cfg  # here, so the benchmark can import the builders without pytest
     from cream.config import validate
 
     args = [f"dataset={name}", f"dataset.root={root}", "dataset.num_workers=0", *overrides]
