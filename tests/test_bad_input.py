@@ -171,8 +171,19 @@ def test_trainers_this_machine_has_pass(make_cfg, monkeypatch):
     check_trainer(make_cfg(["trainer.devices=4"]))  # CPU: devices are processes, any number
 
 
-@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has a GPU: trainer=gpu is valid here")
-@pytest.mark.parametrize("arg", ["trainer=gpu", "seed=abc", "optim.lr=-1"])
+@pytest.mark.parametrize(
+    "arg",
+    [
+        pytest.param(
+            "trainer=gpu",
+            marks=pytest.mark.skipif(
+                torch.cuda.is_available(), reason="this machine has a GPU: trainer=gpu is valid here"
+            ),
+        ),
+        "seed=abc",
+        "optim.lr=-1",
+    ],
+)
 def test_invalid_settings_exit_with_one_line(arg, tmp_path, data_dir):
     line = one_error_line(run_cli(["train.py", "debug=fast", arg], tmp_path, data_dir))
     key = arg.split("=")[0]

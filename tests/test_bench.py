@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import torch
 
 from cream.errors import CreamError
 from cream.export.backends import make_backend
@@ -43,8 +44,13 @@ def test_bench_table_structure(tmp_path, data_dir, monkeypatch):
     assert timed["runs"] == 2 and timed["fps"]["min"] <= timed["fps"]["mean"] <= timed["fps"]["max"]
     assert timed["gflops"] > 0 and timed["roofline_fraction"] > 0 and timed["pixels"] == 48 * 64
     assert rows[("64x48", "openvino_bf16")]["note"].startswith("skipped: OpenVINO not installed")
-    assert rows[("48x32", "cuda_fp16")]["note"].startswith("skipped")
     acc = report["accuracy"]
+    cuda = rows[("48x32", "cuda_fp16")]
+    if torch.cuda.is_available():  # timed like the CPU backends, and within fp16's rounding of fp32
+        assert cuda["runs"] == 2 and cuda["fps"]["mean"] > 0 and not cuda["note"]
+        assert abs(acc["backends"]["cuda_fp16"]["rmse_change_m"]) < 0.05
+    else:
+        assert cuda["note"].startswith("skipped: no CUDA GPU") and "fps" not in cuda
     assert acc["images"] == 2 and acc["backends"]["torch_fp32"]["delta1_change_pp"] == 0.0
     assert abs(acc["backends"]["ort_fp32"]["rmse_change_m"]) < 1e-3
     assert set(report["roofline"]) >= {"fp32", "bf16", "int8"}
