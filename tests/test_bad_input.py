@@ -86,6 +86,7 @@ def test_resume_of_a_fitting_checkpoint_passes(make_cfg, tmp_path):
         check_resume_fits(ckpt, bigger, auto=True)
 
 
+@pytest.mark.slow
 def test_resume_mismatch_exits_with_one_line(make_cfg, tmp_path, data_dir):
     ckpt = fake_checkpoint(make_cfg, tmp_path / "teacher_last.ckpt", ["regime=teacher"])
     line = one_error_line(run_cli(["train.py", "debug=fast", f"resume={ckpt}"], tmp_path, data_dir))
@@ -184,6 +185,7 @@ def test_trainers_this_machine_has_pass(make_cfg, monkeypatch):
         "optim.lr=-1",
     ],
 )
+@pytest.mark.slow
 def test_invalid_settings_exit_with_one_line(arg, tmp_path, data_dir):
     line = one_error_line(run_cli(["train.py", "debug=fast", arg], tmp_path, data_dir))
     key = arg.split("=")[0]
@@ -258,6 +260,7 @@ def test_unknown_split_in_limit(arg):
         check_overrides(["dataset=nyu", arg])
 
 
+@pytest.mark.slow
 def test_unknown_split_in_limit_exits_with_one_line(tmp_path, data_dir):
     line = one_error_line(
         run_cli(["train.py", "debug=fast", "dataset.limit={trian: 24}"], tmp_path, data_dir)
@@ -267,6 +270,7 @@ def test_unknown_split_in_limit_exits_with_one_line(tmp_path, data_dir):
 
 # ----- item 6: folders and disks that cannot be written ----------------------------------------------------
 @pytest.mark.parametrize("script", ["export.py", "bench.py"])
+@pytest.mark.slow
 def test_export_and_bench_check_the_run_folder(script, tmp_path, data_dir):
     args = [script, "ckpt=null", f"paths.log_dir={a_file(tmp_path)}/logs"]
     line = one_error_line(run_cli(args, tmp_path, data_dir))
@@ -302,6 +306,7 @@ def test_read_only_data_dir_is_one_line_before_rendering(make_cfg, tmp_path, mon
     assert not rendered  # it failed before the minutes of rendering
 
 
+@pytest.mark.slow
 def test_read_only_data_dir_exits_with_one_line(tmp_path):
     line = one_error_line(run_cli(["train.py", "debug=fast"], tmp_path, a_file(tmp_path) / "data"))
     assert line.startswith(f"error: cannot write the synthetic world cache {tmp_path}/file/data/"), line

@@ -34,6 +34,7 @@ TINY = [
 ]
 
 
+@pytest.mark.slow
 def test_bench_table_structure(tmp_path, data_dir, monkeypatch):
     monkeypatch.setitem(sys.modules, "openvino", None)  # as if the optional extra were not installed
     cfg = compose_cfg(TINY, tmp_path, data_dir, name="bench")
@@ -92,6 +93,7 @@ print(json.dumps({"note": stream.note, "diff": diff, "ms": stream.timer(calib[:1
 """
 
 
+@pytest.mark.slow
 def test_openvino_stream_backend_times_a_pipeline(tmp_path):
     """In a child process: OpenVINO's stream threads, once started, can crash this process's later forks."""
     pytest.importorskip("openvino")

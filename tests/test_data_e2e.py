@@ -16,6 +16,8 @@ from helpers.cli import run_cli
 from helpers.config import compose_cfg
 from helpers.data import KITTI_SPLITS, make_folder, make_kitti, make_nyu_labelled, make_tum, tum_sequences
 
+pytestmark = pytest.mark.slow  # every test trains on or runs check_data.py over the four dataset trees
+
 
 @pytest.fixture(scope="module")
 def trees(tmp_path_factory) -> Path:

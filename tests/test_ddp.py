@@ -12,6 +12,8 @@ from cream.tasks.train import build_module
 from helpers.cli import run_cli
 from helpers.trainer import quiet_trainer
 
+pytestmark = pytest.mark.slow  # two processes (ddp_spawn) or train.py in a child process
+
 
 def test_two_processes_score_like_one(make_cfg):
     cfg = make_cfg(["debug=fast"])

@@ -41,6 +41,7 @@ def image_metrics(pred: np.ndarray, gt: np.ndarray, lo: float, hi: float) -> np.
     return reference_metrics(pred[mask].astype(np.float64), gt[mask].astype(np.float64), lo, hi)
 
 
+@pytest.mark.slow
 def test_metrics_json_equals_metrics_recomputed_from_saved_predictions(runs, data_dir):
     result = run_eval(
         runs, data_dir, "ev_fp32", "precision=fp32", "save_predictions=true", "figure.indices=[]"
@@ -69,6 +70,7 @@ def test_metrics_json_equals_metrics_recomputed_from_saved_predictions(runs, dat
     assert {k: result[k] for k in METRIC_KEYS} == pytest.approx(trained, abs=1e-2)
 
 
+@pytest.mark.slow
 def test_bf16_and_flip_tta_are_stated_and_close_to_fp32(runs, data_dir):
     bf16 = run_eval(runs, data_dir, "ev_bf16", "precision=bf16", "figure.indices=[]", "flip_tta=true")
     fp32 = run_eval(runs, data_dir, "ev_flip32", "precision=fp32", "figure.indices=[]", "flip_tta=true")
@@ -90,6 +92,7 @@ def test_flip_tta_averages_the_unmirrored_prediction_of_the_mirror():
     assert torch.allclose(got, want, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_dataset_rule_checkpoint_settings_unless_a_group_is_named(runs, data_dir):
     run = load_trained(ckpt_of(runs["r"]))
     keys = [f"ckpt={run.path}", "dataset.eval_batch_size=2", "dataset.max_depth=8"]
@@ -101,12 +104,14 @@ def test_dataset_rule_checkpoint_settings_unless_a_group_is_named(runs, data_dir
     assert (group.height, group.width, group.max_depth) == (120, 160, 8.0)  # conf/dataset/synthetic.yaml
 
 
+@pytest.mark.slow
 def test_qualitative_figure_has_one_row_per_image(runs, data_dir):
     run_eval(runs, data_dir, "ev_fig", "figure.indices=[0,2,5]")
     png = cv2.imread(str(runs["root"] / "ev_fig/qualitative.png"))
     assert png.shape == (3 * (48 + band_height(64)), 4 * 64, 3)
 
 
+@pytest.mark.slow
 def test_tensor_diagnostics_write_stats_and_one_row_per_chosen_image(runs, data_dir):
     teacher_file = runs["teacher_file"]
     extra = ["figure.indices=[1,3]", "diagnostics.images=4", f"diagnostics.teacher={teacher_file}"]
@@ -120,6 +125,7 @@ def test_tensor_diagnostics_write_stats_and_one_row_per_chosen_image(runs, data_
     assert png.shape == (2 * (48 + band_height(64)), 7 * 64, 3)
 
 
+@pytest.mark.slow
 def test_teacher_from_a_published_file_or_its_run_checkpoint_is_the_same_network(runs):
     student = load_trained(ckpt_of(runs["r"]))
     by_file, _ = load_any_teacher(str(runs["teacher_file"]), student)
@@ -143,6 +149,7 @@ def test_tensor_maps_and_pearson():
     assert p.value() == pytest.approx(np.corrcoef(x.numpy(), (y + x).numpy())[0, 1], abs=1e-6)
 
 
+@pytest.mark.slow
 def test_output_folder_is_named_after_the_checkpoint_and_the_dataset_rule(runs):
     ckpt = str(ckpt_of(runs["r"]))
     assert eval_label(ckpt, [f"ckpt={ckpt}", "dataset.root=/x"]) == "r_synthetic"
@@ -150,6 +157,7 @@ def test_output_folder_is_named_after_the_checkpoint_and_the_dataset_rule(runs):
     assert eval_label("/no/such.ckpt", []) == "unknown_unknown"  # the task then names the problem
 
 
+@pytest.mark.slow
 def test_checkpoint_of_another_architecture_is_one_line(runs, data_dir, tmp_path):
     ckpt = torch.load(ckpt_of(runs["r"]), weights_only=True)
     ckpt["hyper_parameters"]["config"]["arch"] = {"arch": "teacher", "layers": [1, 1, 1, 1], "width": 16}
@@ -161,11 +169,13 @@ def test_checkpoint_of_another_architecture_is_one_line(runs, data_dir, tmp_path
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_dataset_without_a_test_split_is_named(runs, data_dir):
     with pytest.raises(CreamError, match="dataset 'synthetic' has no test split"):
         run_eval(runs, data_dir, "ev_nosplit", "dataset.scenes.test=0")
 
 
+@pytest.mark.slow
 def test_unwritable_output_folder_is_one_line(runs, data_dir, tmp_path):
     (tmp_path / "file").write_text("not a folder")
     args = ["eval.py", f"ckpt={ckpt_of(runs['r'])}", f"paths.log_dir={tmp_path}/file/logs"]

@@ -147,6 +147,7 @@ def test_callback_exports_students_only(student, tmp_path):
     assert json.loads((out / "student_64x48.json").read_text())["regime"] == "r"
 
 
+@pytest.mark.slow
 def test_export_cli(tmp_path, data_dir):
     from helpers.cli import run_cli
 

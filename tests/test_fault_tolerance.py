@@ -71,6 +71,7 @@ def step_of(ckpt: Path) -> int:
     return int(torch.load(ckpt, weights_only=True)["global_step"])
 
 
+@pytest.mark.slow
 def test_sigkill_mid_epoch_then_resume_auto(tmp_path, data_dir):
     proc = start(tmp_path, data_dir, ARGS)
     last = lambda: next(iter(tmp_path.glob("logs/train/runs/*/checkpoints/last.ckpt")), None)  # noqa: E731
@@ -93,6 +94,7 @@ def test_sigkill_mid_epoch_then_resume_auto(tmp_path, data_dir):
     assert not (first / "resume.lock").exists()  # the claim on it ended with the run that continued it
 
 
+@pytest.mark.slow
 def test_a_finished_run_is_not_resumed(tmp_path, data_dir):
     for _ in range(2):
         assert run_cli(["train.py", "debug=fast", "resume=auto"], tmp_path, data_dir).returncode == 0
@@ -117,6 +119,7 @@ runpy.run_path(sys.argv[0], run_name="__main__")
 """
 
 
+@pytest.mark.slow
 def test_sigkill_during_a_save_leaves_no_half_checkpoint(tmp_path, data_dir, monkeypatch):
     flag = tmp_path / "saving"
     monkeypatch.setenv("CREAM_FLAG", str(flag))
@@ -136,6 +139,7 @@ def test_sigkill_during_a_save_leaves_no_half_checkpoint(tmp_path, data_dir, mon
     )
 
 
+@pytest.mark.slow
 def test_same_seed_same_metrics(tmp_path, data_dir):
     results = []
     for i in range(2):

@@ -131,6 +131,7 @@ def test_ate_of_an_estimate_with_a_nan_pose_is_one_line():
         ate(Trajectory(traj.timestamps, poses), traj)
 
 
+@pytest.mark.slow
 def test_ate_cli_with_a_nan_line_exits_2_with_one_line(tmp_path, data_dir):
     traj = random_traj()
     ref = write_trajectory(tmp_path / "ref.txt", traj, "tum")
@@ -175,6 +176,7 @@ def test_a_step_faster_than_max_speed_counts_as_lost(seq):
     assert fast and slow and fast <= set(run.lost) and not slow & set(run.lost)
 
 
+@pytest.mark.slow
 def test_ground_truth_depth_tracks_a_ten_second_walk():
     """300 frames of a SLAM sequence (test room 2, where the training heading sweep faced a bare wall and
     every odometry drifted by metres): with ground-truth depth the RGB-D odometry never loses track."""

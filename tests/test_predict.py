@@ -16,6 +16,8 @@ from cream.tasks.predict import predict
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 
+pytestmark = pytest.mark.slow  # predict.py in a child process, or a network exported and run per backend
+
 
 def _image(seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)

@@ -213,6 +213,7 @@ def test_the_report_title_with_a_comma_reaches_hydra_whole():
     assert cfg.title == TITLE
 
 
+@pytest.mark.slow
 def test_the_report_command_runs_pasted_into_bash(tmp_path):
     """The README's report line, pasted into bash, on a multirun folder of two fake train.py results."""
     sweep = tmp_path / "logs" / "train" / "multiruns" / "2026-01-01_00-00-00"

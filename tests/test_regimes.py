@@ -60,6 +60,7 @@ def test_transplant_rejects_a_solver_of_another_shape():
         transplant_solver(teacher, student)
 
 
+@pytest.mark.slow
 def test_tr_solver_is_the_teacher_s_and_unchanged_by_training(make_cfg):
     teacher = small_teacher()
     module, before, states = fit(make_cfg(["debug=fast", "regime=tr", "regime.epochs=2"]), teacher)
@@ -70,6 +71,7 @@ def test_tr_solver_is_the_teacher_s_and_unchanged_by_training(make_cfg):
     assert changed(before, after, "encoder.") and changed(before, after, "decoder.")
 
 
+@pytest.mark.slow
 def test_t_trains_features_first_then_everything(make_cfg):
     teacher = small_teacher()
     cfg = make_cfg(["debug=fast", "regime=t", "regime.tensor_epochs=1", "regime.epochs=1"])
@@ -80,6 +82,7 @@ def test_t_trains_features_first_then_everything(make_cfg):
     assert not torch.equal(after_tensor["solver.weight"], after_depth["solver.weight"])  # freed in stage 2
 
 
+@pytest.mark.slow
 def test_t_tr_transplants_at_the_start_of_the_depth_stage(make_cfg):
     teacher = small_teacher()
     cfg = make_cfg(["debug=fast", "regime=t_tr", "regime.tensor_epochs=1", "regime.epochs=2"])
@@ -142,6 +145,7 @@ def _stage2_first_lr(cfg, teacher, tmp_path, ckpt_after_stage1: bool = False) ->
 
 
 @pytest.mark.parametrize("regime", ["t", "t_tr"])
+@pytest.mark.slow
 def test_each_stage_starts_a_fresh_optimiser(regime, make_cfg, tmp_path):
     # lr halves every epoch: one optimiser across both stages would enter stage 2 at 1e-3 / 4
     base = ["debug=fast", f"regime={regime}", "regime.tensor_epochs=2", "regime.epochs=1"]
@@ -153,6 +157,7 @@ def test_each_stage_starts_a_fresh_optimiser(regime, make_cfg, tmp_path):
     assert lr == pytest.approx(3e-4)
 
 
+@pytest.mark.slow
 def test_resume_across_the_stage_boundary_starts_stage_2_fresh(make_cfg, tmp_path):
     cfg = make_cfg(["debug=fast", "regime=t_tr", "regime.tensor_epochs=2", "regime.epochs=1"])
     cfg.optim.lr_step_epochs = 1

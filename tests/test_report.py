@@ -34,6 +34,7 @@ def multirun(root: Path, trained: dict) -> Path:
     return sweep
 
 
+@pytest.mark.slow
 def test_report_on_two_runs_has_the_teacher_as_baseline_row(runs, data_dir):
     result = run_report(runs["root"], data_dir, "rep", f"runs=[{runs['r']},{runs['teacher']}]", "title=Tiny")
     out = runs["root"] / "rep"
@@ -54,6 +55,7 @@ def test_report_on_two_runs_has_the_teacher_as_baseline_row(runs, data_dir):
     assert [r["regime"] for r in result["rows"]] == ["teacher", "r"]
 
 
+@pytest.mark.slow
 def test_mixed_protocols_are_refused_or_printed_per_row(runs, data_dir):
     other = runs["root"] / "cropped"
     other.mkdir(exist_ok=True)
@@ -71,6 +73,7 @@ def test_mixed_protocols_are_refused_or_printed_per_row(runs, data_dir):
     )
 
 
+@pytest.mark.slow
 def test_report_command_reads_a_multirun_folder_and_logs_to_wandb_offline(runs, data_dir, tmp_path):
     sweep = multirun(tmp_path, runs)
     proc = run_cli(["report.py", f"runs={sweep}", "wandb.enabled=true"], tmp_path, data_dir)
@@ -132,6 +135,7 @@ def test_report_over_seeds_gives_mean_std_and_paired_differences(tmp_path, data_
     assert "seed" in (tmp_path / "rep/report.csv").read_text().splitlines()[0]
 
 
+@pytest.mark.slow
 def test_report_refuses_repeated_seeds(tmp_path, data_dir):
     sweep = fake_runs(tmp_path, {"r": [0.3, 0.2]}, repeat=True)
     proc = run_cli(["report.py", f"runs={sweep}"], tmp_path, data_dir)

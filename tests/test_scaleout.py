@@ -77,6 +77,7 @@ class FailOnRankOne(L.Callback):
             raise CreamError("rank one failed on purpose")
 
 
+@pytest.mark.slow
 def test_one_failing_rank_stops_the_whole_run_with_its_error(make_cfg):
     cfg = make_cfg(["debug=fast"])
     dm = build_datamodule(cfg.dataset)

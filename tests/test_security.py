@@ -77,12 +77,14 @@ def evil_group(tmp_path: Path, text: str) -> list[str]:
         (["eval.py", "ckpt=x.ckpt"], "it is the function pathlib.Path.touch"),
     ],
 )
+@pytest.mark.slow
 def test_hydra_callbacks_are_refused_before_hydra_builds_them(args, needle, tmp_path, data_dir, marker):
     line = one_line_error(run_cli([*args, *touch_callback(marker)], tmp_path, data_dir, timeout=60))
     assert needle in line and "defined in cream" in line
     assert not (tmp_path / "logs").exists()  # refused before Hydra made the run folder
 
 
+@pytest.mark.slow
 def test_train_refuses_a_callback_that_unpickles(tmp_path, data_dir, evil_pt):
     args = ["+callbacks.x._target_=cream.io.torch.load", f"+callbacks.x.f={evil_pt}"]
     proc = run_cli(["train.py", "debug=fast", *args, "+callbacks.x.weights_only=false"], tmp_path, data_dir)
@@ -91,6 +93,7 @@ def test_train_refuses_a_callback_that_unpickles(tmp_path, data_dir, evil_pt):
     assert "the function torch.serialization.load" in line
 
 
+@pytest.mark.slow
 def test_logging_factory_from_a_config_file_is_refused(tmp_path, data_dir, marker):
     handler = "hydra:\n  job_logging:\n    handlers:\n      x:\n        (): pathlib.Path.touch\n"
     handler += f"        self: {marker}\n"
@@ -359,6 +362,7 @@ def test_eval_and_export_tasks_stop_with_one_line(command, name, tmp_path, data_
 @pytest.mark.parametrize(
     ("command", "name"), [("eval.py", "text"), ("eval.py", "hp_list"), ("export.py", "arch_str")]
 )
+@pytest.mark.slow
 def test_crafted_checkpoint_on_the_command_line(command, name, tmp_path, data_dir):
     path = crafted(tmp_path, name)
     line = one_line_error(run_cli([command, f"ckpt={path}"], tmp_path, data_dir, timeout=120))

@@ -15,6 +15,8 @@ from helpers.cli import run_cli
 from helpers.config import compose_cfg
 from helpers.data import tum_folder_of_scene
 
+pytestmark = pytest.mark.slow  # slam.py / ate.py end to end
+
 pytest.importorskip("evo")
 TINY = ["sequence.height=48", "sequence.width=64", "sequence.frames=12"]
 

@@ -32,6 +32,7 @@ def teacher_run(root, data_dir) -> dict:
     return run_regime(root, data_dir, "teacher")
 
 
+@pytest.mark.slow
 def test_teacher_run_publishes_its_weights(teacher_run, root):
     path = root / "logs/teachers/synthetic/default/small-seed42.pt"
     assert teacher_run["published_teacher"] == str(path)
@@ -41,6 +42,7 @@ def test_teacher_run_publishes_its_weights(teacher_run, root):
 
 
 @pytest.mark.parametrize("regime", ["r", "t", "tr", "t_tr"])
+@pytest.mark.slow
 def test_every_regime_trains_and_tests(regime, teacher_run, root, data_dir):
     extra = ["regime.tensor_epochs=1"] if regime in ("t", "t_tr") else []
     result = run_regime(root, data_dir, regime, *extra)
@@ -64,6 +66,7 @@ def test_every_regime_trains_and_tests(regime, teacher_run, root, data_dir):
     assert (out / "metrics.md").read_text().startswith("| run |")
 
 
+@pytest.mark.slow
 def test_student_without_teacher_stops_at_once_with_the_fix(tmp_path, data_dir):
     proc = run_cli(["train.py", "debug=fast", "regime=tr"], tmp_path, data_dir)
     assert proc.returncode == 2
@@ -76,6 +79,7 @@ def test_student_without_teacher_stops_at_once_with_the_fix(tmp_path, data_dir):
     assert "python train.py regime=teacher dataset=synthetic teacher=small" in lines[0]
 
 
+@pytest.mark.slow
 def test_teacher_of_another_dataset_or_size_is_one_line(tmp_path, data_dir):
     from cream.models import Teacher
     from cream.transfer.teacher_io import save_teacher
@@ -100,6 +104,7 @@ def test_teacher_of_another_dataset_or_size_is_one_line(tmp_path, data_dir):
         assert needle in line and "teacher.checkpoint=" in line
 
 
+@pytest.mark.slow
 def test_corrupt_teacher_file_is_one_line(tmp_path, data_dir):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a torch file")
@@ -110,12 +115,14 @@ def test_corrupt_teacher_file_is_one_line(tmp_path, data_dir):
 
 
 @pytest.mark.parametrize("arg", ["regime=trr", "regime.epohcs=2", "loss=l3"])
+@pytest.mark.slow
 def test_typos_exit_non_zero_with_one_line(arg, tmp_path, data_dir):
     proc = run_cli(["train.py", arg], tmp_path, data_dir)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "valid" in proc.stderr, proc.stderr
 
 
+@pytest.mark.slow
 def test_ablation_multirun_over_seeds_with_wandb_lineage_and_report(tmp_path, data_dir):
     args = ["train.py", "-m", "debug=fast", "logger=wandb", "experiment=ablation", "seed=0,1"]
     proc = run_cli(args, tmp_path, data_dir, timeout=900)
@@ -178,6 +185,7 @@ def test_checkpoint_that_needs_unpickling_is_refused(tmp_path):
         safe_load(truncated)
 
 
+@pytest.mark.slow
 def test_default_callbacks_write_panels_and_log_to_wandb_offline(tmp_path, data_dir):
     import cv2
 
