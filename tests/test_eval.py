@@ -131,7 +131,7 @@ def test_qualitative_figure_has_one_row_per_image(runs, data_dir):
 
 
 def test_tensor_diagnostics_write_stats_and_one_row_per_chosen_image(runs, data_dir):
-    teacher_file = runs["root"] / "logs/teachers/synthetic/small.pt"
+    teacher_file = runs["root"] / "logs/teachers/synthetic/default/small-seed42.pt"
     extra = ["figure.indices=[1,3]", "diagnostics.images=4", f"diagnostics.teacher={teacher_file}"]
     diag = run_eval(runs, data_dir, "ev_diag", *extra)["diagnostics"]
     assert diag["images"] == 4 and -1 <= diag["mean_cosine"] <= 1 and diag["teacher"] == str(teacher_file)
@@ -145,7 +145,7 @@ def test_tensor_diagnostics_write_stats_and_one_row_per_chosen_image(runs, data_
 
 def test_teacher_from_a_published_file_or_its_run_checkpoint_is_the_same_network(runs):
     student = load_trained(ckpt_of(runs["r"]))
-    by_file, _ = load_any_teacher(str(runs["root"] / "logs/teachers/synthetic/small.pt"), student)
+    by_file, _ = load_any_teacher(str(runs["root"] / "logs/teachers/synthetic/default/small-seed42.pt"), student)
     by_ckpt, _ = load_any_teacher(str(ckpt_of(runs["teacher"])), student)
     ckpt_state = by_ckpt.state_dict()
     assert all(torch.equal(v, ckpt_state[k]) for k, v in by_file.state_dict().items())
