@@ -19,7 +19,7 @@ from fixtures_data import KITTI_SPLITS, make_folder, make_kitti, make_nyu_labell
 @pytest.fixture(scope="module")
 def trees(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("trees")
-    make_nyu_labelled(base / "nyu", n=4, train=(1, 2), test=(3, 4))
+    make_nyu_labelled(base / "nyu", n=6, train=(1, 2, 3, 4), test=(5, 6), per_scene=2)  # 2 scenes
     make_kitti(
         base / "kitti", frames=2, points=4000, sizes={"2011_09_26": (375, 1242), "2011_09_28": (370, 1224)}
     )
@@ -68,6 +68,13 @@ def test_train_runs_end_to_end(name, trees, tmp_path):
     assert written["protocol"]["max_depth"] == {"kitti": 50.0}.get(name, 10.0)
     assert result["test"]["abs_rel"] >= 0
     assert written["protocol"].get("gt") or name == "folder"  # the ground truth source is named
+
+
+def test_a_training_split_smaller_than_a_batch_is_one_line(trees, tmp_path):
+    with pytest.raises(
+        CreamError, match=r"nyu training split has 2 frame\(s\), fewer than dataset.batch_size=3"
+    ):
+        train(fast_cfg("nyu", trees, tmp_path, "dataset.batch_size=3"))
 
 
 def test_check_command_reports_previews_and_dumps(trees, tmp_path):

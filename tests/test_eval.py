@@ -145,7 +145,9 @@ def test_tensor_diagnostics_write_stats_and_one_row_per_chosen_image(runs, data_
 
 def test_teacher_from_a_published_file_or_its_run_checkpoint_is_the_same_network(runs):
     student = load_trained(ckpt_of(runs["r"]))
-    by_file, _ = load_any_teacher(str(runs["root"] / "logs/teachers/synthetic/default/small-seed42.pt"), student)
+    by_file, _ = load_any_teacher(
+        str(runs["root"] / "logs/teachers/synthetic/default/small-seed42.pt"), student
+    )
     by_ckpt, _ = load_any_teacher(str(ckpt_of(runs["teacher"])), student)
     ckpt_state = by_ckpt.state_dict()
     assert all(torch.equal(v, ckpt_state[k]) for k, v in by_file.state_dict().items())

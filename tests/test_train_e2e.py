@@ -49,7 +49,7 @@ def test_every_regime_trains_and_tests(regime, teacher_run, root, data_dir):
     assert written["test"] == pytest.approx(result["test"])
     assert written["protocol"]["averaging"] == "image" and written["protocol"]["max_depth"] == 10.0
     assert written["constant_baseline"]["depth_m"] > 0
-    assert written["checkpoint_selection"] == {"split": "val", "monitor": None, "mode": None}  # minimal
+    assert written["checkpoint_selection"] == {"split": "val", "monitor": "val/delta1", "mode": "max"}
     assert written["seed"] == 42 and written["experiment"] == "default"
     if regime != "r":
         assert written["teacher"]["path"].endswith("teachers/synthetic/default/small-seed42.pt")

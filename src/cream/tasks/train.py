@@ -193,6 +193,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     dm.seed = int(cfg.seed)
     dm.prepare_data()
     dm.setup("fit")
+    frames, batch = len(dm.datasets["train"]), int(cfg.dataset.batch_size)
+    if frames < batch:  # the last partial batch is dropped: there would be nothing to train on
+        raise CreamError(
+            f"the {cfg.dataset.name} training split has {frames} frame(s), fewer than "
+            f"dataset.batch_size={batch}: lower dataset.batch_size, or check the split (limit, val_scenes)"
+        )
     prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
     selection = checkpoint_selection(cfg, dm.val_split)
     module = build_module(cfg, dm.metric_kwargs, teacher, selection)
