@@ -1,5 +1,5 @@
 # @package _global_
-# experiment=ablation, regime=t_tr: 3 tensor-loss epochs (N1), then 2 depth epochs (N2), each with a fresh optimiser
+# experiment=ablation, regime=t_tr: 2 tensor-loss epochs (N1), then 1 depth epoch (N2), each stage with a fresh optimiser
 regime:
-  tensor_epochs: 3
-  epochs: 2
+  tensor_epochs: 2
+  epochs: 1
