@@ -1,6 +1,7 @@
 """Training throughput of the student: cream's Lightning module against a bare PyTorch loop.
 
     python benchmarks/bench_train.py [--steps 30] [--out logs/bench_train.json]
+    python benchmarks/bench_train.py --contention 1 --steps 8   # alone, then beside 1 busy process
 
 Both loops use the same network, loss, optimiser, DataLoader, bf16 autocast and channels_last, and time the
 same steps after a warm-up, so the difference is the framework's overhead.
@@ -20,7 +21,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from cream.losses import L2Loss
-from cream.models import Student
+from cream.models import Student, Teacher
 from cream.regimes import RandomRegime
 
 OPTIM = {"lr": 1e-4, "weight_decay": 0.0, "lr_step_epochs": 2, "lr_gamma": 0.5}
@@ -39,9 +40,9 @@ class RandomDepth(Dataset):
         return {"image": self.image[i], "depth": self.depth[i], "valid": self.depth[i] > 0, "index": i}
 
 
-def bare_loop(loader: DataLoader, bf16: bool, warmup: int, steps: int) -> float:
+def bare_loop(loader: DataLoader, bf16: bool, warmup: int, steps: int, make_net=Student) -> float:
     torch.manual_seed(0)
-    net = Student().to(memory_format=torch.channels_last).train()
+    net = make_net().to(memory_format=torch.channels_last).train()
     opt = torch.optim.Adam(net.parameters(), lr=OPTIM["lr"])
     loss_fn = L2Loss()
     done, start = 0, 0.0
@@ -92,13 +93,33 @@ def lightning_loop(loader: DataLoader, bf16: bool, warmup: int, steps: int) -> f
     return timer.n * loader.batch_size / (timer.end - timer.start)
 
 
+def contention(args) -> None:
+    """Student and the small teacher at 160x120 in bf16, alone and beside busy single-threaded processes."""
+    import subprocess
+
+    nets = {"student": Student, "teacher small": lambda: Teacher(layers=(1, 1, 1, 1), width=16)}
+    loader = DataLoader(RandomDepth(args.batch * 8, 120, 160), batch_size=args.batch, drop_last=True)
+    print("| network | busy processes beside it | img/s |\n|---|---|---|")
+    for busy in (0, *args.contention):
+        hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
+        try:
+            for name, make in nets.items():
+                print(f"| {name} | {busy} | {bare_loop(loader, True, args.warmup, args.steps, make):.1f} |")
+        finally:
+            for h in hogs:
+                h.kill()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--warmup", type=int, default=3)
     ap.add_argument("--batch", type=int, default=12)
     ap.add_argument("--out", default="logs/bench_train.json")
+    ap.add_argument("--contention", type=int, nargs="*", default=None, help="busy processes beside, e.g. 1")
     args = ap.parse_args()
+    if args.contention is not None:
+        return contention(args)
     rows = []
     for h, w in ((120, 160), (240, 320)):
         for bf16 in (False, True):
