@@ -86,7 +86,7 @@ def test_good_overrides_pass():
         (["regime=t_tr", "regime.tensor_epochs=0"], "regime t_tr needs regime.tensor_epochs > 0"),
         (["regime=t_tr", "regime.epochs=0"], "regime t_tr needs regime.epochs > 0 (its depth stage"),
         (["regime=r", "+regime.stage2.lr=0.1"], "regime r has one stage: regime.stage2.* applies to t"),
-        (["regime=t", "regime.stage2.lr=-1"], "regime.stage2.lr=-1.0 is out of range"),
+        (["regime=t", "regime.stage2.lr=-1"], "regime.stage2.lr must be a number > 0, got -1.0"),
         (["regime=r", "regime.tensor_epochs=2"], "only used by t and t_tr"),
         (["dataset.height=100"], "divisible by 8"),
         (["regime.epochs=zero"], "invalid regime config"),

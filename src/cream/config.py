@@ -20,7 +20,7 @@ from omegaconf.errors import OmegaConfBaseException
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
-from cream.validate import check_dataset_values, check_limit_overrides, check_values
+from cream.validate import check_dataset_values, check_limit_overrides, check_optim, check_values
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 REGIMES = ("teacher", "r", "t", "tr", "t_tr")
@@ -189,12 +189,8 @@ def validate(cfg: DictConfig) -> DictConfig:
             "(set regime.stage1.* instead)"
         )
     for i, node in enumerate((regime.stage1, regime.stage2), 1):
-        for key, value in (to_dict(node) or {}).items():
-            if value is None:
-                continue
-            bad = value < 0 if key == "weight_decay" else value <= 0 or (key == "lr_gamma" and value > 1)
-            if bad:
-                raise CreamError(f"regime.stage{i}.{key}={value} is out of range (see conf/regime/*.yaml)")
+        if node is not None:
+            check_optim(node, f"regime.stage{i}")
     validate_dataset(cfg)
     check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
     OmegaConf.set_struct(cfg, False)

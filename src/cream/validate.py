@@ -73,18 +73,19 @@ def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
 
 
 # ----- run settings ----------------------------------------------------------------------------------------
-def check_optim(optim: DictConfig) -> None:
+def check_optim(optim: DictConfig, key: str = "optim") -> None:
+    """Optimiser values of `optim` or of a regime stage (key `regime.stage1`); None keeps the recipe's."""
     lr = optim.get("lr")
     if lr is not None and (not _is_number(lr) or lr <= 0):
-        raise CreamError(f"optim.lr must be a number > 0, got {lr!r} (e.g. optim.lr=1e-4)")
+        raise CreamError(f"{key}.lr must be a number > 0, got {lr!r} (e.g. {key}.lr=1e-4)")
     wd = optim.get("weight_decay")
     if wd is not None and (not _is_number(wd) or wd < 0):
-        raise CreamError(f"optim.weight_decay must be a number >= 0, got {wd!r} (0 for none)")
+        raise CreamError(f"{key}.weight_decay must be a number >= 0, got {wd!r} (0 for none)")
     if optim.get("lr_step_epochs") is not None:
-        require_int(optim.lr_step_epochs, "optim.lr_step_epochs", 1, "2")
+        require_int(optim.lr_step_epochs, f"{key}.lr_step_epochs", 1, "2")
     gamma = optim.get("lr_gamma")
     if gamma is not None and (not _is_number(gamma) or not 0 < gamma <= 1):
-        raise CreamError(f"optim.lr_gamma must be in (0, 1], got {gamma!r} (1 keeps the learning rate)")
+        raise CreamError(f"{key}.lr_gamma must be in (0, 1], got {gamma!r} (1 keeps the learning rate)")
 
 
 def check_values(cfg: DictConfig) -> None:
