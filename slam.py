@@ -4,8 +4,7 @@ import os
 
 os.environ.setdefault("CREAM_ROOT", os.path.dirname(os.path.abspath(__file__)))
 
-from cream.cli import run  # noqa: E402
-from cream.tasks.slam import slam  # noqa: E402
+from cream.__main__ import launch  # noqa: E402
 
 if __name__ == "__main__":
-    run(slam, "slam")
+    launch("slam")

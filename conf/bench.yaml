@@ -2,7 +2,6 @@
 defaults:
   - paths: default
   - hydra: default # the writable-folder check (cream.cli.CheckWritable); the run folder is set below
-  - optim: adam # unused here; dataset configs may override the optimiser recipe, which needs the group
   - dataset: synthetic # test split for the accuracy deltas when ckpt=null (otherwise the checkpoint's dataset)
   - hardware: x86_cpu # resolutions to time (hardware.resolutions)
   - _self_

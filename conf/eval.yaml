@@ -4,12 +4,11 @@
 defaults:
   - paths: default
   - hydra: default
-  - optim: adam # unused here; present because a dataset file may choose its training recipe
   - dataset: synthetic # composed so dataset.* overrides are checked; see the dataset rule above
   - _self_ # last, so the output folder below replaces the training one
 
 task_name: eval # top folder under logs/
-ckpt: ??? # a train.py checkpoint: <run>/checkpoints/best-*.ckpt or last.ckpt
+ckpt: ??? # a train.py checkpoint: <run>/checkpoints/best-*.ckpt or last.ckpt; latest = best checkpoint of the newest run in logs/train
 split: test # the split to score: test (the paper's tables) or val
 batch_size: null # images per forward pass; null: the dataset's eval_batch_size
 device: auto # auto: cuda if available, else cpu; or cpu, cuda, cuda:1
@@ -32,4 +31,4 @@ wandb:
 
 hydra:
   run: # as conf/hydra/default.yaml, named by the checkpoint's regime and the evaluated dataset
-    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S-%f}_${cream_eval_label:${ckpt},${hydra:overrides.task}}
+    dir: ${paths.log_dir}/${task_name}/runs/${now:%Y-%m-%d_%H-%M-%S-%f}_${cream_eval_label:${ckpt},${hydra:overrides.task},${paths.log_dir}}

@@ -2,7 +2,6 @@
 defaults:
   - paths: default
   - hydra: default # the writable-folder check (cream.cli.CheckWritable); the run folder is set below
-  - optim: adam # unused here; dataset configs may override the optimiser recipe, which needs the group
   - dataset: synthetic # calibration images when ckpt=null (otherwise the checkpoint's own dataset)
   - hardware: tx2 # the deployment target: TensorRT version, opset, precisions, resolutions, power mode
   - _self_

@@ -7,7 +7,7 @@ defaults:
   - _self_
 
 task_name: predict # top folder under logs/
-ckpt: null # a train.py checkpoint; null: an untrained Student, for smoke tests only (the depth is meaningless)
+ckpt: null # a train.py checkpoint; latest = the best of the newest run in logs/train; null: an untrained Student, for smoke tests only (the depth is meaningless)
 input: ??? # an image file, a folder of images, a video file, or a camera index (0, 1, ...)
 output: null # output folder; null: this run's folder under logs/predict/runs/
 depth_scale: null # stored PNG value / depth_scale = metres; null: the largest of 5000, 2000, 1000, ... that fits the cap

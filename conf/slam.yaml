@@ -7,7 +7,7 @@ defaults:
   - _self_ # last, so the output folder below replaces the training one
 
 task_name: slam # top folder under logs/
-ckpt: null # a train.py checkpoint (best-*.ckpt); null: an untrained Student, for smoke tests only
+ckpt: null # a train.py checkpoint (best-*.ckpt); latest = the best of the newest run in logs/train; null: an untrained Student, for smoke tests only
 sequence:
   source: synthetic # synthetic (built-in world), tum (a TUM RGB-D folder) or kitti_odometry
   root: ${paths.data_dir}/tum # tum: the folder holding sequence folders; kitti_odometry: the folder with sequences/ and poses/

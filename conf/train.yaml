@@ -3,8 +3,9 @@ defaults:
   - _self_ # first, so experiment and debug overlays override the keys below
   - paths: default
   - hydra: default
-  - optim: adam # before dataset, so a dataset may choose its own recipe
+  - optim: adam # the paper's recipe
   - dataset: synthetic
+  - optional optim_dataset@optim: ${dataset} # a dataset's own recipe over it, e.g. optim_dataset/synthetic.yaml
   - model: student
   - teacher: small
   - loss: l2
@@ -12,6 +13,7 @@ defaults:
   - trainer: cpu
   - logger: wandb
   - callbacks: default
+  - hardware: tx2 # the deployment target of the export callback (conf/hardware/)
   - experiment: null
   - optional regime_schedule: ${experiment}_${regime} # per-regime settings of an experiment, e.g. ablation_paper_t
   - debug: null

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import pytest
+from omegaconf import open_dict
 
 from cream.config import CONF_DIR, check_overrides, group_options, validate
 from cream.errors import CreamError
+from helpers.config import compose_cfg
 
 GROUPS = [
     "dataset",
@@ -32,13 +34,27 @@ def test_every_option_composes(group, make_cfg):
         validate(cfg)
 
 
+@pytest.mark.parametrize("command", ["check_data", "eval", "export", "bench"])
+@pytest.mark.parametrize("dataset", sorted(group_options("dataset")))
+def test_every_dataset_composes_in_every_command_without_an_optim_group(command, dataset, tmp_path, data_dir):
+    cfg = compose_cfg([f"dataset={dataset}"], tmp_path, data_dir, name=command)
+    assert cfg.dataset.name == dataset and "optim" not in cfg
+
+
+def test_a_dataset_recipe_goes_over_the_optim_group_and_the_command_line_wins(make_cfg):
+    assert make_cfg(["optim=adam"]).optim.lr == 1e-3  # conf/optim_dataset/synthetic.yaml
+    assert make_cfg(["optim.lr=1e-4"]).optim.lr == 1e-4
+    assert make_cfg(["dataset=kitti"]).optim.lr == 1e-4  # no recipe of its own: the paper's
+    assert make_cfg(["experiment=ablation_paper"]).optim.lr == 1e-4  # an experiment goes over both
+
+
 def test_defaults_are_the_main_job(make_cfg):
     cfg = validate(make_cfg([]))
     assert cfg.regime.name == "r" and cfg.dataset.name == "synthetic" and cfg.model.arch == "student"
     assert cfg.trainer.precision == "bf16-mixed" and cfg.channels_last
     assert cfg.logger.wandb.offline is True
     assert cfg.loss.name == "l2" and cfg.optim.lr == 1e-3 and cfg.optim.lr_gamma == 0.5  # synthetic recipe
-    paper = make_cfg(["optim=adam"])  # what the real datasets use: Adam 1e-4, halved every 2 epochs
+    paper = make_cfg(["dataset=nyu"])  # what the real datasets use: Adam 1e-4, halved every 2 epochs
     assert paper.optim.lr == 1e-4 and paper.optim.lr_step_epochs == 2 and paper.dataset.batch_size == 12
 
 
@@ -136,3 +152,13 @@ def test_every_logger_builds_and_logs_offline(logger, make_cfg, tmp_path, monkey
 
         wandb.finish()
         assert list((tmp_path / "run/wandb").glob("offline-run-*"))
+
+
+def test_the_dataset_file_is_the_one_source_of_its_values(make_cfg):
+    """The schema has types only: a key the YAML leaves out is named, never silently defaulted."""
+    cfg = make_cfg([])
+    with open_dict(cfg):
+        del cfg.dataset["hflip"]
+    with pytest.raises(CreamError, match=r"dataset 'synthetic' config sets no value for dataset\.hflip"):
+        validate(cfg)
+    assert validate(make_cfg(["dataset=nyu"])).dataset.height == 240  # conf/dataset/nyu.yaml's

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cream.data.base import collate
+from cream.data.datamodule import collate
 from cream.data.kitti import project_velodyne, read_calib, velo_projection
 from cream.errors import CreamError
 from helpers.data import (
@@ -102,7 +102,7 @@ def test_velodyne_frames_metric_depth_native_size_and_ragged_batches(kitti_root)
     dm = datamodule("kitti", kitti_root, *KITTI_SPLITS)
     dm.setup()
     test = dm.datasets["test"]
-    assert len(test) == 6 and dm.protocol["gt"].startswith("velodyne")
+    assert len(test) == 6 and dm.protocol().source["gt"].startswith("velodyne")
     s0, s1 = test[0], test[3]
     assert s0["image"].shape == (3, 192, 640) and s0["depth"].shape == (1, 375, 1242)
     assert s1["depth"].shape == (1, 370, 1224)

@@ -61,7 +61,7 @@ def test_labelled_axis_order_metric_depth_and_splits(nyu_root):
         "crop": (45, 471, 41, 601),
         "crop_fractional": False,
     }
-    assert dm.protocol["gt"] == "labelled depths (filled)"
+    assert dm.protocol().source["gt"] == "labelled depths (filled)"
 
 
 def test_validation_holds_out_whole_training_scenes(tmp_path):
@@ -98,7 +98,7 @@ def test_raw_depths_holes_are_invalid_and_val_count_holds_out_train(nyu_root):
     s = dm.datasets["test"][0]
     assert not s["valid"][0, ::7, ::5].any() and s["valid"][0, 1::7, 1::5].all()
     assert (s["depth"][~s["valid"]] == 0).all()
-    assert "rawDepths" in dm.protocol["gt"]
+    assert "rawDepths" in dm.protocol().source["gt"]
 
 
 def test_labelled_file_is_opened_lazily_per_process_and_pickles(nyu_root):

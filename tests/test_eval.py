@@ -11,12 +11,13 @@ import pytest
 import torch
 from omegaconf import OmegaConf, open_dict
 
-from cream.checkpoints import load_trained
 from cream.data import build_datamodule
 from cream.errors import CreamError
-from cream.figures import Pearson, band_height, tensor_maps
+from cream.figures.eval_panels import Pearson, band_height, tensor_maps
 from cream.metrics import METRIC_KEYS
-from cream.tasks.evaluate import Predictor, eval_label, evaluate, load_any_teacher, resolve_dataset
+from cream.runtime.checkpoint import load_trained
+from cream.runtime.predictor import Predictor
+from cream.tasks.evaluate import eval_label, evaluate, load_any_teacher, resolve_dataset
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 from helpers.metrics import reference_metrics

@@ -10,14 +10,15 @@ import pytest
 import torch
 from onnx import TensorProto, helper
 
+from cream.config import instantiate_group
 from cream.errors import CreamError
-from cream.export.callback import ExportOnTrainEnd
 from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
+from cream.export.on_train_end import ExportOnTrainEnd
 from cream.export.onnx_checks import check_trt_ops
 from cream.export.onnx_export import ExportInfo, export_student
-from cream.export.pipeline import load_profile, resolve_student
-from cream.export.profiles import check_profile
+from cream.export.pipeline import resolve_student
+from cream.export.profiles import check_profile, load_profile
 from cream.models import Student
 
 H, W = 48, 64
@@ -190,3 +191,15 @@ def test_export_errors_are_one_line(tmp_path, data_dir, capsys):
         check_overrides(["hardware.opsett=13"])
     with pytest.raises(CreamError, match="unknown hardware 'tx3'"):
         check_overrides(["hardware=tx3"])
+
+
+def test_train_s_hardware_group_chooses_the_export_callback_s_profile(make_cfg):
+    cfg = make_cfg(["hardware=xavier_nx", "hardware.opset=11"])
+    cb = next(c for c in instantiate_group(cfg, "callbacks") if isinstance(c, ExportOnTrainEnd))
+    assert (cb.profile.name, cb.profile.opset) == ("xavier_nx", 11)
+    assert (
+        next(
+            c for c in instantiate_group(make_cfg([]), "callbacks") if isinstance(c, ExportOnTrainEnd)
+        ).profile.name
+        == "tx2"
+    )

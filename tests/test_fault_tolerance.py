@@ -35,7 +35,7 @@ ARGS = [
     "dataset.width=128",
     "dataset.scenes={train:4,val:1,test:1}",
     "dataset.batch_size=4",
-    "optim=adam",
+    "optim.lr=1e-4",
 ]
 
 

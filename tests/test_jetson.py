@@ -13,7 +13,7 @@ import pytest
 
 from cream.config import group_options
 from cream.export.jetson import PARSER_NAME, TEMPLATE, render_template, write_bundle
-from cream.export.pipeline import load_profile
+from cream.export.profiles import load_profile
 from cream.export.trtexec_log import main, parse_dir, parse_log
 
 SUMMARY = """\

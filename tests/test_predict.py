@@ -9,9 +9,9 @@ import cv2
 import numpy as np
 import pytest
 
-from cream.data.io import read_depth
+from cream.data.readers import read_depth
 from cream.errors import CreamError
-from cream.pose.depth import load_predictor
+from cream.runtime.predictor import load_predictor
 from cream.tasks.predict import predict
 from helpers.cli import run_cli
 from helpers.config import compose_cfg

@@ -31,14 +31,18 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from cream.__main__ import COMMANDS as CREAM_COMMANDS
 from cream.cli import check_flags
 from cream.config import check_config, check_overrides
 from cream.metrics import METRIC_KEYS
 from helpers.config import CONF, ROOT
 
 README = ROOT / "README.md"
-SCRIPTS = ("train", "eval", "export", "bench", "predict", "slam", "ate", "report", "check_data")
-COMMAND = re.compile(rf"python (?:{'|'.join(SCRIPTS)})\.py(?=\s|$)")
+SCRIPTS = tuple(CREAM_COMMANDS)  # train, eval, ...: the root scripts, `python -m cream <c>`, `cream-<c>`
+COMMAND = re.compile(
+    rf"(?:python (?:{'|'.join(SCRIPTS)})\.py|python -m cream (?:{'|'.join(SCRIPTS)})"
+    rf"|cream-(?:{'|'.join(s.replace('_', '-') for s in SCRIPTS)}))(?=\s|$)"
+)
 INDENTED = re.compile(r"^ {4,}(\S.*)$")  # an indented command line outside a fence
 DUMMY = "placeholder"  # stands in for `<run>`, `<time>`, `<teacher eval>`, `ckpt=...`
 TITLE = "Table II, synthetic"
@@ -84,18 +88,26 @@ def shell_words(command: str) -> list[str]:
 
 
 def config_name(script: str) -> str:
-    """The config a root script composes: its `run(task, "<name>")` (cream.cli.run)."""
+    """The config a root script composes: its command's entry in cream.__main__.COMMANDS."""
     source = (ROOT / script).read_text()
-    names = re.findall(r"""^\s*run\(\s*\w+\s*,\s*["']([\w/]+)["']\s*\)""", source, re.M)
-    assert len(names) == 1, f"{script}: expected one run(task, '<config name>') call, found {names}"
-    return names[0]
+    names = re.findall(r"""^\s*launch\(["'](\w+)["']\)""", source, re.M)
+    assert names == [Path(script).stem], f"{script}: expected launch('{Path(script).stem}'), found {names}"
+    return CREAM_COMMANDS[names[0]][2]
 
 
 def import_script_modules(script: str) -> None:
-    """Import the cream modules a root script imports: they register the resolvers its config uses (eval.py's
+    """Import the task module of the script's command: it registers the resolvers its config uses (eval.py's
     output folder is named by cream.tasks.evaluate's `${cream_eval_label:...}`)."""
-    for module in re.findall(r"^from (cream[\w.]*) import", (ROOT / script).read_text(), re.M):
-        importlib.import_module(module)
+    importlib.import_module(CREAM_COMMANDS[Path(script).stem][0])
+
+
+def as_root_script(words: list[str]) -> list[str]:
+    """`python -m cream train ...` and `cream-train ...` are `python train.py ...`."""
+    if words[:3] == ["python", "-m", "cream"]:
+        return ["python", f"{words[3]}.py", *words[4:]]
+    if words[0].startswith("cream-"):
+        return ["python", f"{words[0].removeprefix('cream-').replace('-', '_')}.py", *words[1:]]
+    return words
 
 
 COMMANDS = readme_commands(README.read_text())
@@ -132,7 +144,7 @@ def sweep_jobs(master: DictConfig) -> list[list[str]]:
 def compose_command(command: str) -> list[DictConfig]:
     """What the README line's script does with its arguments before any work; the composed config of the
     run, or of every job of a multirun. Raises where the script would stop."""
-    words = shell_words(command)
+    words = as_root_script(shell_words(command))
     assert words[0] == "python" and words[1].endswith(".py"), words
     name, argv = config_name(words[1]), words[2:]
     import_script_modules(words[1])
@@ -166,8 +178,10 @@ def compose_command(command: str) -> list[DictConfig]:
 
 def test_the_readme_shows_commands_of_every_kind():
     """The extraction finds the README's commands: fenced, continued over lines, indented, multirun."""
-    scripts = {shell_words(c)[1] for c in COMMANDS}
+    scripts = {as_root_script(shell_words(c))[1] for c in COMMANDS}
     assert scripts == {f"{s}.py" for s in SCRIPTS}, scripts
+    assert any(c.startswith("python -m cream ") for c in COMMANDS)
+    assert any(c.startswith("cream-train ") for c in COMMANDS)
     assert any(c.startswith("python check_data.py") and "dataset.max_depth=10" in c for c in COMMANDS)
     assert any(c.startswith("python ate.py") for c in COMMANDS)  # an indented block
     assert any(" -m " in c for c in COMMANDS)

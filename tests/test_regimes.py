@@ -6,9 +6,14 @@ import lightning as L
 import pytest
 import torch
 
+from cream.config import validate
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.models import Student, Teacher
+from cream.regimes import REGIME_MODULES, REGIMES, regime_spec
+from cream.regimes.table import BASELINE
+from cream.reporting.rows import Run
+from cream.tasks.report import order_and_label
 from cream.tasks.train import build_module
 from cream.transfer.transplant import transplant_solver
 from helpers.trainer import quiet_trainer
@@ -177,3 +182,42 @@ def test_a_busy_cpu_is_detected_before_training():
     finally:
         child.kill()
         child.wait()
+
+
+# ----- the regime table: every row is a module with its stages, transplant and network -----------------
+@pytest.mark.parametrize("spec", list(REGIMES.values()), ids=list(REGIMES))
+def test_each_table_row_builds_its_module_with_its_stages(spec, make_cfg):
+    epochs = ["regime.tensor_epochs=2"] if spec.tensor_stage else []
+    cfg = make_cfg(["debug=fast", f"regime={spec.name}", "regime.epochs=3", *epochs])
+    dm = build_datamodule(cfg.dataset)
+    module = build_module(cfg, dm.metric_kwargs, small_teacher() if spec.needs_teacher else None)
+    assert type(module) is REGIME_MODULES[spec.name] and module.spec is spec
+    assert module.stages() == [(s, 2 if s == "tensor" else 3) for s in spec.stages]
+    assert type(module.net) is (Teacher if spec.is_teacher else Student)
+    before = module.net.solver.weight.detach().clone()
+    module.enter_stage("depth")
+    if spec.transplant:  # the teacher's solver, frozen
+        assert torch.equal(module.net.solver.weight, module.teacher.solver.weight)
+        assert not module.net.solver.weight.requires_grad
+    else:
+        assert torch.equal(module.net.solver.weight, before) and module.net.solver.weight.requires_grad
+
+
+@pytest.mark.parametrize("spec", list(REGIMES.values()), ids=list(REGIMES))
+def test_the_config_check_follows_the_table(spec, make_cfg):
+    wrong_tensor = "regime.tensor_epochs=0" if spec.tensor_stage else "regime.tensor_epochs=1"
+    with pytest.raises(CreamError, match="tensor"):
+        validate(make_cfg(["debug=fast", f"regime={spec.name}", wrong_tensor]))
+    if len(spec.stages) < 2:
+        with pytest.raises(CreamError, match="has one stage"):
+            validate(make_cfg(["debug=fast", f"regime={spec.name}", "+regime.stage2.lr=0.1"]))
+
+
+def test_report_rows_follow_the_table_order_and_labels(tmp_path):
+    runs = [Run("", name, {}, {}, tmp_path / name) for name in reversed(list(REGIMES))]
+    ordered = order_and_label(runs)
+    assert [r.regime for r in ordered] == list(REGIMES)
+    assert [r.name for r in ordered] == [s.label for s in REGIMES.values()]
+    assert regime_spec("t_tr").label == "T+TR" and list(REGIMES)[:2] == ["teacher", BASELINE]
+    with pytest.raises(CreamError, match=r"unknown regime 'trr' \(valid: r, t, t_tr, teacher, tr\)"):
+        regime_spec("trr")

@@ -6,6 +6,8 @@ the command stops with one line `error: ...` and exit code 2.
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import os
 import zipfile
 from pathlib import Path
@@ -191,8 +193,10 @@ def test_targets_in_config_files_are_checked(yaml, needle, tmp_path, data_dir):
 @pytest.mark.parametrize("name", ROOT_CONFIGS)
 def test_every_root_script_goes_through_the_checked_entry(name):
     script = (CONF_DIR.parent / f"{name}.py").read_text()
-    assert "from cream.cli import run" in script and "hydra.main" not in script
-    assert script.rstrip().endswith(f'"{name}")')  # run(task, "<name>") as its last line
+    assert "from cream.__main__ import launch" in script and "hydra.main" not in script
+    assert script.rstrip().endswith(f'launch("{name}")')  # its last line
+    launch = inspect.getsource(importlib.import_module("cream.__main__").launch)
+    assert "from cream.cli import run" in launch and "run(" in launch  # the checked entry
 
 
 @pytest.mark.parametrize("name", ROOT_CONFIGS)
@@ -200,9 +204,10 @@ def test_every_shipped_config_passes_the_check(name, tmp_path, data_dir):
     check_config(hydra_cfg([], tmp_path, data_dir, name=name))
 
 
-# debug_dataset and regime_schedule are chosen by interpolation (debug=fast, experiment=ablation_paper)
+# debug_dataset, regime_schedule and optim_dataset are chosen by interpolation (debug=fast,
+# experiment=ablation_paper, dataset=synthetic): the shipped configs above compose them
 @pytest.mark.parametrize(
-    "group", [g for g in config_groups() if g not in ("debug_dataset", "regime_schedule")]
+    "group", [g for g in config_groups() if g not in ("debug_dataset", "regime_schedule", "optim_dataset")]
 )
 def test_every_shipped_option_passes_the_check(group, tmp_path, data_dir):
     for option in group_options(group):
@@ -319,7 +324,7 @@ def crafted(tmp_path: Path, name: str) -> Path:
 
 @pytest.mark.parametrize("name", sorted(CRAFTED))
 def test_crafted_checkpoint_is_one_line_naming_the_file(name, tmp_path):
-    from cream.checkpoints import load_trained
+    from cream.runtime.checkpoint import load_trained
 
     path = crafted(tmp_path, name)
     with pytest.raises(CreamError) as err:
@@ -329,7 +334,7 @@ def test_crafted_checkpoint_is_one_line_naming_the_file(name, tmp_path):
 
 
 def test_crafted_checkpoint_base_loads(tmp_path):
-    from cream.checkpoints import load_trained
+    from cream.runtime.checkpoint import load_trained
 
     path = tmp_path / "good.ckpt"
     torch.save(student_checkpoint(), path)

@@ -28,8 +28,8 @@ depth_panels:
   num_images: 4 # validation images shown as RGB | ground truth | prediction
   every_n_epochs: 1
 onnx_export:
-  _target_: cream.export.callback.ExportOnTrainEnd # students only (skips regime=teacher), best checkpoint, into <run>/export/<hardware>/
-  hardware: tx2 # profile in conf/hardware/: opset, TensorRT op check and the timing bundle (run.sh)
+  _target_: cream.export.on_train_end.ExportOnTrainEnd # students only (skips regime=teacher), best checkpoint, into <run>/export/<hardware>/
+  hardware: ${hardware} # train.py's hardware group (hardware=xavier_nx): opset, TensorRT op check, timing bundle
   resolutions: [[240, 320]] # [H, W]; one keeps train.py fast; null = the profile's four (python export.py does all)
   parity_tol: 1.0e-4 # ONNX Runtime vs PyTorch max |diff| in metres; null skips the check
   bundle: true # also write the trtexec timing bundle for the profile

@@ -1,7 +1,5 @@
 # The embedded synthetic RGB-D world: ray-cast rooms with metric depth and camera poses, made on first use.
-defaults:
-  - override /optim@_global_.optim: adam_synthetic # real datasets keep the paper's Adam 1e-4
-
+# Its training recipe (Adam 1e-3) is conf/optim_dataset/synthetic.yaml; real datasets keep the paper's 1e-4.
 name: synthetic
 root: ${paths.data_dir}/synthetic # cache folder; one sub-folder per world spec
 seed: 0 # world seed: rooms, objects, textures, trajectories

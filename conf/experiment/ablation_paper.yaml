@@ -7,7 +7,7 @@ defaults:
   - override /trainer: gpu
   - override /teacher: resnet50
 experiment_name: ablation_paper
-optim: # the paper's recipe, also where a dataset file would choose another
+optim: # the paper's recipe, over a dataset's own (conf/optim_dataset/)
   lr: 1.0e-4
   weight_decay: 0.0
   lr_step_epochs: 2

@@ -9,9 +9,9 @@ import lightning as L
 from lightning.pytorch.loggers import WandbLogger
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
-from cream.checkpoints import check_state_dict
+from cream.figures.colour import depth_panel, encode_png
 from cream.io import atomic_torch_save, atomic_write_bytes, safe_load
-from cream.viz import depth_panel, encode_png
+from cream.runtime.checkpoint import check_state_dict
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):

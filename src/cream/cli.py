@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 import sys
 import tempfile
 from collections.abc import Callable
@@ -16,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from cream.config import CONF_DIR, check_config, check_overrides
 from cream.errors import CreamError, exit_on_error
+from cream.validate import OWNED_TRAINER_KEYS
 
 
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:
@@ -58,12 +60,40 @@ def check_compositions() -> None:
 
     @functools.wraps(load)
     def load_checked(self: ConfigLoaderImpl, *args: Any, **kwargs: Any) -> DictConfig:
-        cfg = load(self, *args, **kwargs)
+        cfg = exit_on_error(_compose_one_line(load))(self, *args, **kwargs)
         exit_on_error(check_config)(cfg)
         return cfg
 
     load_checked.cream_checked = True  # type: ignore[attr-defined]
     ConfigLoaderImpl.load_configuration = load_checked  # type: ignore[method-assign]
+
+
+def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConfig]:
+    """Hydra's composition errors (a key not in the config, a bad override, a type) as one CreamError line."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    @functools.wraps(load)
+    def composed(*args: Any, **kwargs: Any) -> DictConfig:
+        try:
+            return load(*args, **kwargs)
+        except (HydraException, OmegaConfBaseException) as err:
+            raise CreamError(composition_error(err)) from None
+
+    return composed
+
+
+def composition_error(err: BaseException) -> str:
+    """One line from Hydra's multi-line message: its unindented lines; a trainer key cream sets itself
+    (`trainer.max_epochs=5`) names the key to use instead."""
+    text = str(err) or type(err).__name__
+    owned = re.search(r"\+trainer\.(\w+)=(\S*)", text)
+    if owned and owned.group(1) in OWNED_TRAINER_KEYS:
+        key, value = owned.groups()
+        fix = OWNED_TRAINER_KEYS[key].format(value=value)
+        return f"trainer.{key} is set by cream, not by the trainer group: {fix}"
+    lines = [line.strip().rstrip(".") for line in text.splitlines() if line.strip() and not line[0].isspace()]
+    return "; ".join([lines[0], *(line[:1].lower() + line[1:] for line in lines[1:])])
 
 
 class CheckWritable(Callback):

@@ -15,27 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 
+from cream import CONF_DIR
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
+from cream.regimes.table import REGIMES, regime_spec
+from cream.typed import fields, typed
 from cream.validate import check_dataset_values, check_limit_overrides, check_optim, check_values
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-REGIMES = ("teacher", "r", "t", "tr", "t_tr")
-TENSOR_REGIMES = ("t", "t_tr")  # regimes with a tensor-loss stage
-TEACHER_REGIMES = ("t", "tr", "t_tr")  # regimes that need a trained teacher
-
-
-# The stages of each regime, in order: regime.stage1 sets the first one's optimiser, regime.stage2 the second.
-REGIME_STAGES = {
-    "teacher": ("depth",),
-    "r": ("depth",),
-    "t": ("tensor", "depth"),
-    "tr": ("depth",),
-    "t_tr": ("tensor", "depth"),
-}
+_TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
 
 
 @dataclass
@@ -60,7 +49,7 @@ class RegimeConfig:
 
 def stage_optims(regime: DictConfig) -> list[dict[str, Any]]:
     """Per stage, the optimiser keys set in regime.stage1/stage2 (unset keys fall back to `optim`)."""
-    stages = REGIME_STAGES[regime.name]
+    stages = regime_spec(regime.name).stages
     nodes = [regime.get("stage1"), regime.get("stage2")][: len(stages)]
     return [{k: v for k, v in (to_dict(n) or {}).items() if v is not None} for n in nodes]
 
@@ -98,10 +87,6 @@ def group_options(group: str, conf_dir: Path = CONF_DIR) -> list[str]:
     return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
 
 
-def _fields(schema: type) -> list[str]:
-    return [f.name for f in dataclasses.fields(schema)]
-
-
 def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
     """Reject unknown group options and misspelt keys of typed groups before Hydra composes anything."""
     chosen: dict[str, str] = {}
@@ -132,8 +117,8 @@ def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
         schema = KEY_SCHEMAS.get(group)
         if group == "dataset":
             schema = DATASET_SCHEMAS.get(chosen.get("dataset", "synthetic"))
-        if schema is not None and sub not in _fields(schema):
-            raise CreamError(f"unknown key '{key}' (valid {group} keys: {', '.join(_fields(schema))})")
+        if schema is not None and sub not in fields(schema):
+            raise CreamError(f"unknown key '{key}' (valid {group} keys: {', '.join(fields(schema))})")
     check_limit_overrides(argv)
 
 
@@ -141,51 +126,41 @@ def _check_stage_key(sub: str, regimes: str) -> None:
     """`regime.stage1.lr=...`: a stage the chosen regime has, and a key of StageOptim."""
     stage, _, field = sub.partition(".")
     for name in regimes.split(","):
-        n = len(REGIME_STAGES.get(name, ()))
-        if stage not in [f"stage{i + 1}" for i in range(n)] and name in REGIME_STAGES:
+        n = len(REGIMES[name].stages) if name in REGIMES else 0
+        if stage not in [f"stage{i + 1}" for i in range(n)] and name in REGIMES:
             raise CreamError(
                 f"regime {name} has {n} stage(s): regime.{stage} does not apply "
-                f"(stage2 is the depth stage of t and t_tr)"
+                f"(stage2 is the depth stage of {_TWO_STAGES})"
             )
-    if field not in _fields(StageOptim):
-        raise CreamError(f"unknown key 'regime.{sub}' (valid: {', '.join(_fields(StageOptim))})")
-
-
-def _typed(node: DictConfig, schema: type, where: str) -> DictConfig:
-    try:
-        return OmegaConf.merge(OmegaConf.structured(schema), node)
-    except OmegaConfBaseException as err:
-        key = getattr(err, "full_key", None) or getattr(err, "key", "")
-        msg = str(err).splitlines()[0]
-        raise CreamError(
-            f"invalid {where} config: {msg} (key '{key}'; valid keys: {', '.join(_fields(schema))})"
-        ) from None
+    if field not in fields(StageOptim):
+        raise CreamError(f"unknown key 'regime.{sub}' (valid: {', '.join(fields(StageOptim))})")
 
 
 def validate(cfg: DictConfig) -> DictConfig:
     """Check the regime and dataset nodes against their schemas; returns cfg with typed nodes merged in."""
-    regime = _typed(cfg.regime, RegimeConfig, "regime")
+    regime = typed(cfg.regime, RegimeConfig, "regime")
     if regime.name not in REGIMES:
-        raise CreamError(f"unknown regime.name '{regime.name}' (valid: {', '.join(REGIMES)})")
+        raise CreamError(f"unknown regime.name '{regime.name}' (valid: {', '.join(sorted(REGIMES))})")
+    spec = REGIMES[regime.name]
     if regime.epochs < 0 or regime.tensor_epochs < 0:
         raise CreamError("regime.epochs and regime.tensor_epochs must be >= 0")
-    if regime.name in TENSOR_REGIMES and regime.tensor_epochs == 0:
+    if spec.tensor_stage and regime.tensor_epochs == 0:
         raise CreamError(f"regime {regime.name} needs regime.tensor_epochs > 0 (its tensor-loss stage)")
-    if regime.name not in TENSOR_REGIMES and regime.tensor_epochs:
+    if not spec.tensor_stage and regime.tensor_epochs:
         raise CreamError(
-            f"regime.tensor_epochs is only used by t and t_tr, not by {regime.name}; set it to 0"
+            f"regime.tensor_epochs is only used by {_TWO_STAGES}, not by {regime.name}; set it to 0"
         )
     if regime.epochs + regime.tensor_epochs == 0:
         raise CreamError("regime has no epochs to train: set regime.epochs")
-    if regime.name in TENSOR_REGIMES and regime.epochs == 0:
+    if spec.tensor_stage and regime.epochs == 0:
         raise CreamError(
             f"regime {regime.name} needs regime.epochs > 0 (its depth stage, N2: the solver is "
             "trained or transplanted there)"
         )
     stage2 = to_dict(regime.stage2) or {}
-    if len(REGIME_STAGES[regime.name]) < 2 and any(v is not None for v in stage2.values()):
+    if len(spec.stages) < 2 and any(v is not None for v in stage2.values()):
         raise CreamError(
-            f"regime {regime.name} has one stage: regime.stage2.* applies to t and t_tr only "
+            f"regime {regime.name} has one stage: regime.stage2.* applies to {_TWO_STAGES} only "
             "(set regime.stage1.* instead)"
         )
     for i, node in enumerate((regime.stage1, regime.stage2), 1):
@@ -206,7 +181,7 @@ def validate_dataset(cfg: DictConfig) -> DictConfig:
         raise CreamError(
             f"unknown dataset.name '{cfg.dataset.get('name')}' (valid: {', '.join(DATASET_SCHEMAS)})"
         )
-    dataset = _typed(cfg.dataset, schema, f"dataset '{cfg.dataset.name}'")
+    dataset = typed(cfg.dataset, schema, f"dataset '{cfg.dataset.name}'")
     check_dataset_values(dataset)
     if dataset.height % 8 or dataset.width % 8:
         raise CreamError(
@@ -215,7 +190,25 @@ def validate_dataset(cfg: DictConfig) -> DictConfig:
     OmegaConf.set_struct(cfg, False)
     cfg.dataset = dataset
     OmegaConf.set_struct(cfg, True)
+    missing = ", ".join(f"dataset.{k}" for k in _missing(cfg.dataset))
+    if missing:  # the schema has types only: conf/dataset/<name>.yaml is the one source of values
+        raise CreamError(
+            f"dataset '{dataset.name}' config sets no value for {missing}: "
+            f"conf/dataset/{dataset.name}.yaml must set every key (copy it from the file cream ships)"
+        )
     return cfg.dataset
+
+
+def _missing(node: DictConfig, prefix: str = "") -> list[str]:
+    """Keys left at MISSING (???), without resolving any interpolation."""
+    out = []
+    for key in node:
+        child = node._get_node(key)
+        if OmegaConf.is_missing(node, key):
+            out.append(f"{prefix}{key}")
+        elif isinstance(child, DictConfig) and not OmegaConf.is_interpolation(node, key):
+            out += _missing(child, f"{prefix}{key}.")
+    return out
 
 
 def to_dict(node: Any) -> Any:

@@ -14,6 +14,8 @@ import re
 from pathlib import Path
 from typing import Any
 
+from cream.regimes.table import is_teacher
+
 log = logging.getLogger(__name__)
 
 
@@ -58,7 +60,7 @@ def log_lineage(
         if not run.offline:  # offline runs cannot declare inputs: `python -m cream.lineage` after the sync
             run.use_artifact(f"{name}:latest")
         names.append(name)
-    if result.get("regime") != "teacher" and result.get("best_checkpoint"):
+    if not is_teacher(result.get("regime", "")) and result.get("best_checkpoint"):
         files = [Path(result["best_checkpoint"]), *sorted((out / "export").glob("*/*.onnx"))]
         name = artifact_name("student", run_name)
         run.log_artifact(_artifact(name, "model", files, meta))

@@ -17,6 +17,10 @@ import torch
 import torch.nn.functional as F
 from torchmetrics import Metric
 
+from cream.protocol import crop_mask, scored_mask
+
+__all__ = ["METRIC_KEYS", "DepthMetrics", "compute_depth_metrics", "crop_mask", "format_metrics"]
+
 METRIC_KEYS = ("abs_rel", "sq_rel", "rmse", "rmse_log", "log10", "delta1", "delta2", "delta3")
 AVERAGING = ("image", "pixel")
 
@@ -24,46 +28,6 @@ AVERAGING = ("image", "pixel")
 _SQRT_IDX = (2, 3)
 
 ArrayLike = np.ndarray | torch.Tensor
-
-
-def crop_mask(
-    height: int, width: int, crop: Sequence[float] | None, fractional: bool = False
-) -> torch.Tensor:
-    """Boolean (H, W) mask that is True inside the evaluation crop.
-
-    Args:
-        height: Image height H (of the ground truth).
-        width: Image width W.
-        crop: None (whole image) or (top, bottom, left, right), half-open like python slicing. Pixel
-            values are defined at the ground truth's resolution (NYU Eigen crop: (45, 471, 41, 601)).
-        fractional: The four numbers are fractions of H and W (KITTI Garg crop), converted with
-            ``int(frac * size)`` as the monodepth2/BTS evaluation code does.
-
-    Raises:
-        ValueError: If the crop is malformed, empty or falls outside the image.
-    """
-    mask = torch.zeros(height, width, dtype=torch.bool)
-    if crop is None:
-        mask[:] = True
-        return mask
-    if len(crop) != 4:
-        raise ValueError(f"crop must be (top, bottom, left, right), got {tuple(crop)}")
-    if fractional:
-        if not all(0.0 <= float(c) <= 1.0 for c in crop):
-            raise ValueError(f"fractional crop values must lie in [0, 1], got {tuple(crop)}")
-        top, bottom = int(crop[0] * height), int(crop[1] * height)
-        left, right = int(crop[2] * width), int(crop[3] * width)
-    else:
-        if not all(float(c).is_integer() for c in crop):
-            raise ValueError(f"pixel crop must be integers, got {tuple(crop)} (use crop_fractional=True?)")
-        top, bottom, left, right = (int(c) for c in crop)
-    if not (0 <= top < bottom <= height and 0 <= left < right <= width):
-        raise ValueError(
-            f"crop rows {top}:{bottom}, cols {left}:{right} falls outside (or is empty in) the "
-            f"{height}x{width} ground truth"
-        )
-    mask[top:bottom, left:right] = True
-    return mask
 
 
 def _to_bhw(x: ArrayLike, name: str) -> torch.Tensor:
@@ -110,13 +74,12 @@ def _batch_term_sums(
         pred_t = F.interpolate(pred_t[:, None], size=(height, width), mode="bilinear", align_corners=False)
         pred_t = pred_t[:, 0]
 
-    mask = torch.isfinite(gt_t) & (gt_t > min_depth) & (gt_t < max_depth)
-    mask &= crop_mask(height, width, crop, crop_fractional).to(gt_t.device)
+    valid_t = None
     if valid is not None:
         valid_t = _to_bhw(valid, "valid").to(device=gt_t.device, dtype=torch.bool)
         if valid_t.shape != gt_t.shape:
             raise ValueError(f"valid shape {tuple(valid_t.shape)} does not match gt {tuple(gt_t.shape)}")
-        mask &= valid_t
+    mask = scored_mask(gt_t, valid_t, min_depth, max_depth, crop, crop_fractional)
 
     if median_scaling:
         ratios = torch.ones(gt_t.shape[0], dtype=torch.float64, device=gt_t.device)

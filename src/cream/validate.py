@@ -15,7 +15,7 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from cream.data.base import SPLITS
+from cream.data.datamodule import SPLITS
 from cream.errors import CreamError, cannot_write
 
 log = logging.getLogger(__name__)
@@ -98,6 +98,31 @@ def check_values(cfg: DictConfig) -> None:
         check_optim(cfg.optim)
     if cfg.get("batch_size") is not None:  # eval.py's per-pass override of dataset.eval_batch_size
         require_int(cfg.batch_size, "batch_size", 1, "12")
+    check_owned_trainer_keys(cfg)
+
+
+# trainer.* keys that train.py sets itself, and what to set instead (Lightning habits get an answer)
+OWNED_TRAINER_KEYS = {
+    "max_epochs": "set regime.epochs={value} (t and t_tr: regime.tensor_epochs + regime.epochs; the trainer "
+    "runs the regime's stages)",
+    "min_epochs": "the regime's stages fix the epochs: set regime.epochs",
+    "logger": "choose logger=wandb|csv|tensorboard|none",
+    "callbacks": "choose callbacks=default|minimal, or set callbacks.<name>.<key>",
+    "plugins": "cream writes checkpoints atomically with its own plugin",
+    "default_root_dir": "the run folder is hydra.run.dir",
+}
+
+
+def check_owned_trainer_keys(cfg: DictConfig) -> None:
+    trainer = cfg.get("trainer")
+    if not isinstance(trainer, DictConfig):
+        return
+    for key, fix in OWNED_TRAINER_KEYS.items():
+        if key in trainer:
+            value = trainer.get(key)
+            raise CreamError(
+                f"trainer.{key} is set by cream, not by the trainer group: {fix.format(value=value)}"
+            )
 
 
 # ----- trainer ---------------------------------------------------------------------------------------------

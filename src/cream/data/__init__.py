@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from cream.data.base import DepthDataModule
+from cream.data.datamodule import DepthDataModule
 from cream.errors import CreamError
 
 

@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from cream.data.frames import Inventory, RealDataModule, Record, Source
-from cream.data.io import (
+from cream.data.readers import (
     DEPTH_EXTS,
     IMAGE_EXTS,
     check_same_size,
@@ -16,6 +15,7 @@ from cream.data.io import (
     require_root,
     text_lines,
 )
+from cream.data.real import Inventory, RealDataModule, Record, Source
 from cream.data.transforms import Frame, intrinsics_matrix
 from cream.errors import CreamError
 

@@ -7,8 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from cream.data.frames import Inventory, RealDataModule, Record, Source
-from cream.data.io import (
+from cream.data.readers import (
     SampleError,
     check_same_size,
     list_error,
@@ -20,6 +19,7 @@ from cream.data.io import (
     require_root,
     text_lines,
 )
+from cream.data.real import Inventory, RealDataModule, Record, Source
 from cream.data.transforms import Frame, intrinsics_matrix
 from cream.errors import CreamError
 

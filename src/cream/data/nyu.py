@@ -11,8 +11,7 @@ import h5py
 import numpy as np
 import scipy.io
 
-from cream.data.frames import Inventory, RealDataModule, Record, Source
-from cream.data.io import (
+from cream.data.readers import (
     SampleError,
     check_same_size,
     list_error,
@@ -22,6 +21,7 @@ from cream.data.io import (
     require_root,
     text_lines,
 )
+from cream.data.real import Inventory, RealDataModule, Record, Source
 from cream.data.transforms import Frame, intrinsics_matrix
 from cream.errors import CreamError
 

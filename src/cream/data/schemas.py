@@ -1,8 +1,15 @@
-"""Typed schemas of the dataset configs: a misspelt or unknown dataset key fails loudly."""
+"""Typed schemas of the dataset configs: a misspelt or unknown dataset key fails loudly.
+
+Types only: the values live in conf/dataset/<name>.yaml, the one source of defaults (MISSING here; a
+dataset file that leaves a key out stops with one line naming it). `limit` keeps its all-splits default so
+that `dataset.limit={train: 24}` merges into it.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+from omegaconf import MISSING
 
 
 def no_limit() -> dict[str, int | None]:
@@ -14,29 +21,29 @@ def no_limit() -> dict[str, int | None]:
 class DatasetConfig:
     """Keys every dataset shares; each dataset adds its own in a subclass."""
 
-    name: str = "synthetic"
-    root: str = "data"  # where the files are (or, for synthetic, the cache)
-    height: int = 120  # training resolution
-    width: int = 160
-    min_depth: float = 1e-3  # evaluation and loss caps, metres
-    max_depth: float = 10.0
-    crop: list[float] | None = None  # evaluation crop (top, bottom, left, right)
-    crop_fractional: bool = False  # crop given as fractions of H, W instead of pixels
-    batch_size: int = 12
-    eval_batch_size: int = 12
-    num_workers: int = 0
-    hflip: bool = True  # random horizontal flip in training
+    name: str = MISSING
+    root: str = MISSING  # where the files are (or, for synthetic, the cache)
+    height: int = MISSING  # training resolution
+    width: int = MISSING
+    min_depth: float = MISSING  # evaluation and loss caps, metres
+    max_depth: float = MISSING
+    crop: list[float] | None = MISSING  # evaluation crop (top, bottom, left, right)
+    crop_fractional: bool = MISSING  # crop given as fractions of H, W instead of pixels
+    batch_size: int = MISSING
+    eval_batch_size: int = MISSING
+    num_workers: int = MISSING
+    hflip: bool = MISSING  # random horizontal flip in training
 
 
 @dataclass
 class SyntheticDatasetConfig(DatasetConfig):
-    seed: int = 0  # world seed: scenes, textures, trajectories
-    hfov_deg: float = 60.0
-    frames_per_scene: int = 40
-    scenes: dict[str, int] = field(default_factory=lambda: {"train": 30, "val": 4, "test": 4})
-    rgb_noise: float = 0.01  # std of gaussian RGB noise, [0, 1] units
-    depth_noise: float = 0.0  # relative std of depth noise
-    fps: float = 2.0  # trajectory frame rate: frames far apart give varied training views
+    seed: int = MISSING  # world seed: scenes, textures, trajectories
+    hfov_deg: float = MISSING
+    frames_per_scene: int = MISSING
+    scenes: dict[str, int] = MISSING
+    rgb_noise: float = MISSING  # std of gaussian RGB noise, [0, 1] units
+    depth_noise: float = MISSING  # relative std of depth noise
+    fps: float = MISSING  # trajectory frame rate: frames far apart give varied training views
     limit: dict[str, int | None] = field(default_factory=no_limit)  # frames per split (debug); null: all
 
 
@@ -44,65 +51,67 @@ class SyntheticDatasetConfig(DatasetConfig):
 class AugmentConfig:
     """Training augmentation of the real datasets (evaluation transforms are deterministic)."""
 
-    enabled: bool = True
-    scale: list[float] = field(default_factory=lambda: [1.0, 1.15])  # random zoom range before the crop
-    rotate_deg: float = 2.5  # random roll in [-x, x] degrees
-    brightness: float = 0.2  # colour jitter factors in [1 - x, 1 + x]
-    contrast: float = 0.2
-    saturation: float = 0.2
-    gamma: float = 0.1
+    enabled: bool = MISSING
+    scale: list[float] = MISSING  # random zoom range before the crop
+    rotate_deg: float = MISSING  # random roll in [-x, x] degrees
+    brightness: float = MISSING  # colour jitter factors in [1 - x, 1 + x]
+    contrast: float = MISSING
+    saturation: float = MISSING
+    gamma: float = MISSING
 
 
 @dataclass
 class RealDatasetConfig(DatasetConfig):
     """Keys of every file-backed dataset."""
 
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    skip_corrupt: bool = False  # true: skip (and count) missing/corrupt training samples instead of failing
+    augment: AugmentConfig = MISSING
+    skip_corrupt: bool = MISSING  # true: skip (and count) missing/corrupt training samples instead of failing
     limit: dict[str, int | None] = field(default_factory=no_limit)  # frames per split (debug); null: all
-    intrinsics: list[float] | None = None  # fx, fy, cx, cy at the native resolution; null: the dataset's own
+    intrinsics: list[float] | None = (
+        MISSING  # fx, fy, cx, cy at the native resolution; null: the dataset's own
+    )
 
 
 @dataclass
 class NyuDatasetConfig(RealDatasetConfig):
-    name: str = "nyu"
-    layout: str = "labelled"  # labelled: nyu_depth_v2_labeled.mat + splits.mat; sync: list files of PNGs
-    labelled_file: str = "nyu_depth_v2_labeled.mat"
-    splits_file: str = "splits.mat"
-    gt: str = "depths"  # labelled layout: depths (filled) or rawDepths (raw Kinect, holes = 0)
-    lists: dict[str, str] = field(default_factory=dict)  # sync layout: split -> list file
-    depth_scale: float = 1000.0  # sync layout: PNG value / depth_scale = metres
-    val_scenes: float = 0.1  # fraction of the training scenes held out, whole, as the val split
-    val_count: int = 0  # N > 0: the last N training frames are the val split instead (no scene split)
+    name: str = MISSING
+    layout: str = MISSING  # labelled: nyu_depth_v2_labeled.mat + splits.mat; sync: list files of PNGs
+    labelled_file: str = MISSING
+    splits_file: str = MISSING
+    gt: str = MISSING  # labelled layout: depths (filled) or rawDepths (raw Kinect, holes = 0)
+    lists: dict[str, str] = MISSING  # sync layout: split -> list file
+    depth_scale: float = MISSING  # sync layout: PNG value / depth_scale = metres
+    val_scenes: float = MISSING  # fraction of the training scenes held out, whole, as the val split
+    val_count: int = MISSING  # N > 0: the last N training frames are the val split instead (no scene split)
 
 
 @dataclass
 class KittiDatasetConfig(RealDatasetConfig):
-    name: str = "kitti"
-    splits: dict[str, str] = field(default_factory=dict)  # split -> monodepth2-format split file
-    gt: str = "velodyne"  # velodyne: projected scans; annotated: the depth benchmark's PNGs
-    annotated_dir: str = "data_depth_annotated"  # the benchmark's train/ and val/ folders
-    image_ext: str = ".png"
+    name: str = MISSING
+    splits: dict[str, str] = MISSING  # split -> monodepth2-format split file
+    gt: str = MISSING  # velodyne: projected scans; annotated: the depth benchmark's PNGs
+    annotated_dir: str = MISSING  # the benchmark's train/ and val/ folders
+    image_ext: str = MISSING
 
 
 @dataclass
 class TumDatasetConfig(RealDatasetConfig):
-    name: str = "tum"
-    sequences: dict[str, list[str]] = field(default_factory=dict)  # split -> sequence folders
-    max_dt: float = 0.02  # rgb/depth pairing tolerance, seconds
-    pose_max_gap: float = 0.1  # longest groundtruth gap to interpolate a pose across, seconds
-    depth_scale: float = 5000.0
-    frame_step: int = 1  # keep every n-th associated frame
+    name: str = MISSING
+    sequences: dict[str, list[str]] = MISSING  # split -> sequence folders
+    max_dt: float = MISSING  # rgb/depth pairing tolerance, seconds
+    pose_max_gap: float = MISSING  # longest groundtruth gap to interpolate a pose across, seconds
+    depth_scale: float = MISSING
+    frame_step: int = MISSING  # keep every n-th associated frame
 
 
 @dataclass
 class FolderDatasetConfig(RealDatasetConfig):
-    name: str = "folder"
-    splits: dict[str, str] = field(default_factory=dict)  # split -> sub-folder or list file
-    rgb_dir: str = "rgb"
-    depth_dir: str = "depth"
-    depth_scale: float = 1000.0  # stored value / depth_scale = metres
-    invalid_value: float | None = 0.0  # stored value that means "no depth"
+    name: str = MISSING
+    splits: dict[str, str] = MISSING  # split -> sub-folder or list file
+    rgb_dir: str = MISSING
+    depth_dir: str = MISSING
+    depth_scale: float = MISSING  # stored value / depth_scale = metres
+    invalid_value: float | None = MISSING  # stored value that means "no depth"
 
 
 DATASET_SCHEMAS: dict[str, type[DatasetConfig]] = {

@@ -23,6 +23,7 @@ import torch
 from cream.data.render import CHECKER, NOISE, STRIPES, TILES, Material, Scene, Shape, render_frames
 from cream.errors import cannot_write
 from cream.io import temp_beside
+from cream.protocol import in_caps
 
 log = logging.getLogger("cream.data.synthetic")
 
@@ -390,7 +391,7 @@ class SyntheticDepthDataset(torch.utils.data.Dataset):
             rgb, depth = rgb[:, ::-1], depth[:, ::-1]
             K[0, 2] = rgb.shape[1] - 1 - K[0, 2]
         depth_t = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))[None]
-        valid = torch.isfinite(depth_t) & (depth_t > self.min_depth) & (depth_t < self.max_depth)
+        valid = in_caps(depth_t, self.min_depth, self.max_depth)
         return {
             "image": torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float() / 255.0,
             "depth": torch.where(valid, depth_t, torch.zeros_like(depth_t)),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from torch.utils.data import Dataset, Subset
 
-from cream.data.base import DepthDataModule
+from cream.data.datamodule import DepthDataModule
 from cream.data.synthetic import SyntheticDepthDataset, WorldSpec, load_split
 
 

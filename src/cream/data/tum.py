@@ -11,8 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from cream.data.frames import Inventory, RealDataModule, Record, Source
-from cream.data.io import (
+from cream.data.readers import (
     check_same_size,
     list_error,
     numbers,
@@ -21,6 +20,7 @@ from cream.data.io import (
     require_root,
     text_lines,
 )
+from cream.data.real import Inventory, RealDataModule, Record, Source
 from cream.data.transforms import Frame, intrinsics_matrix
 from cream.errors import CreamError
 

@@ -1,8 +1,8 @@
 """Deployment: TensorRT-ready ONNX export, hardware profiles, Jetson timing bundles, CPU backends.
 
-Modules: profiles (HardwareConfig, TensorRT opsets and ops), fold (BatchNorm folding), onnx_export
+Modules: profiles (HardwareConfig, load_profile, TensorRT opsets and ops), fold (BN folding), onnx_export
 (export_student), onnx_checks, calibration (int8 data and Q/DQ), pipeline (export_all, resolve_student),
-callback (ExportOnTrainEnd), jetson (write_bundle), trtexec_log (stdlib-only Table V parser), backends and
+on_train_end (ExportOnTrainEnd), jetson (write_bundle), trtexec_log (stdlib-only Table V parser), backends and
 timing (bench.py). This package root stays light: cream.config imports the hardware schema from it.
 """
 

@@ -38,6 +38,13 @@ class ExportInfo:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+def onnx_file(folder: str | Path, height: int, width: int, graph: str = "tensorrt") -> Path:
+    """The one name of an exported network: student_<W>x<H>.onnx (Table I's TensorRT graph), or
+    student_<W>x<H>_<graph>.onnx for another graph (the CPU rewrite: cpu). Caches and bundles use it."""
+    suffix = "" if graph == "tensorrt" else f"_{graph}"
+    return Path(folder) / f"student_{resolution_label(height, width)}{suffix}.onnx"
+
+
 def resolution_label(height: int, width: int) -> str:
     """Table V's W x H label (640x480), also used in file names."""
     return f"{width}x{height}"

@@ -8,54 +8,30 @@ from typing import Any
 
 import numpy as np
 import onnx
-from omegaconf import OmegaConf
 from torch import nn
 
-from cream.checkpoints import TrainedRun, load_trained
 from cream.errors import CreamError
 from cream.export.calibration import calibration_batch, quantize_qdq
 from cream.export.jetson import write_bundle
 from cream.export.onnx_checks import check_trt_ops, ort_parity
-from cream.export.onnx_export import ExportInfo, export_student, resolution_label
+from cream.export.onnx_export import ExportInfo, export_student, onnx_file, resolution_label
 from cream.export.profiles import HardwareConfig, check_profile, check_resolutions
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.models import Student
+from cream.regimes.table import is_teacher
+from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 from cream.transfer.teacher_io import file_hash
 
 log = logging.getLogger(__name__)
 
 
-def load_profile(node: Any) -> HardwareConfig:
-    """A typed profile from a config node, a dict or a profile name in conf/hardware/."""
-    from cream.config import CONF_DIR, _typed
-
-    if isinstance(node, str):
-        path = CONF_DIR / "hardware" / f"{node}.yaml"
-        if not path.is_file():
-            valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.yaml")))
-            raise CreamError(f"unknown hardware profile '{node}' (valid: {valid})")
-        node = OmegaConf.load(path)
-    node = OmegaConf.create(node) if isinstance(node, dict) else node
-    return OmegaConf.to_object(_typed(node, HardwareConfig, "hardware"))
-
-
-def find_latest_checkpoint(log_dir: str | Path) -> Path:
-    """The best checkpoint of the newest train.py run under log_dir/train."""
-    found = sorted(
-        Path(log_dir).glob("train/*runs/**/checkpoints/best-*.ckpt"), key=lambda p: p.stat().st_mtime
-    )
-    if not found:
-        raise CreamError(f"no train.py checkpoint under {log_dir}/train; pass ckpt=PATH, or ckpt=null")
-    return found[-1]
-
-
 def resolve_student(ckpt: str | None, log_dir: str | Path) -> tuple[nn.Module, ExportInfo, dict | None]:
     """(net, info, run dataset config or None) for ckpt = PATH | 'latest' | None (an untrained Student)."""
-    if ckpt is None:
+    path = resolve_ckpt(ckpt, log_dir)
+    if path is None:
         return Student().eval(), ExportInfo(regime="untrained"), None
-    path = find_latest_checkpoint(log_dir) if ckpt == "latest" else Path(ckpt)
     run: TrainedRun = load_trained(path)
-    if run.regime == "teacher" or run.arch.get("arch") != "student":
+    if is_teacher(run.regime) or run.arch.get("arch") != "student":
         raise CreamError(f"{path} holds a {run.arch.get('arch')} ({run.regime} regime); export a student")
     data = run.config.get("dataset") or {}
     info = ExportInfo(
@@ -90,7 +66,7 @@ def export_all(
     models = []
     for h, w in sizes:
         label = resolution_label(h, w)
-        onnx_path = out / f"student_{label}.onnx"
+        onnx_path = onnx_file(out, h, w)
         side = export_student(
             net, h, w, onnx_path, opset, info, dynamo=dynamo, parity_tol=parity_tol, graph=profile.graph
         )

@@ -6,7 +6,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from omegaconf import OmegaConf
+
+from cream import CONF_DIR
 from cream.errors import CreamError
+from cream.typed import typed
 
 KINDS = ("jetson", "gpu", "cpu")
 PRECISIONS = ("fp32", "fp16", "bf16", "int8")
@@ -115,3 +119,15 @@ def check_resolutions(resolutions: Sequence[Sequence[int]]) -> list[tuple[int, i
             )
         out.append((h, w))
     return out
+
+
+def load_profile(node: Any) -> HardwareConfig:
+    """A typed profile from a config node, a dict or a profile name in conf/hardware/."""
+    if isinstance(node, str):
+        path = CONF_DIR / "hardware" / f"{node}.yaml"
+        if not path.is_file():
+            valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.yaml")))
+            raise CreamError(f"unknown hardware profile '{node}' (valid: {valid})")
+        node = OmegaConf.load(path)
+    node = OmegaConf.create(node) if isinstance(node, dict) else node
+    return OmegaConf.to_object(typed(node, HardwareConfig, "hardware"))

@@ -1,4 +1,4 @@
-"""The SLAM application: trajectories, ATE (evo), RGB-D and monocular odometry, ORB-SLAM2 sequences, plots."""
+"""The SLAM application: trajectories, ATE (evo), RGB-D and monocular odometry, ORB-SLAM2 sequences."""
 
 from cream.pose.ate import AteResult, ate, local_scale
 from cream.pose.odometry import OdometryRun, mono_odometry, rgbd_odometry

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cream.data.io import read_depth, read_rgb, require_file
 from cream.data.kitti import Calibration, read_calib
+from cream.data.readers import read_depth, read_rgb, require_file
 from cream.data.synthetic import GAZES, WorldSpec, render_scene
 from cream.data.transforms import intrinsics_matrix
 from cream.data.tum import FREIBURG, associate, pose_at, read_poses, read_stamped

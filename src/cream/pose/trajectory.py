@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cream.data.io import numbers, text_lines
+from cream.data.readers import numbers, text_lines
 from cream.data.tum import quat_to_matrix, read_poses
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes

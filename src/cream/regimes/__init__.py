@@ -1,9 +1,13 @@
-"""One LightningModule per training regime of the paper, over the shared DepthModule."""
+"""One LightningModule per training regime of the paper, over the shared DepthModule.
+
+What a regime is (its stages, whether it transplants, which network it trains) is its row of the regime table
+(`cream.regimes.table`); DepthModule reads it, so each module here only names its row.
+"""
 
 from __future__ import annotations
 
-from cream.regimes.base import DepthModule
-from cream.transfer.transplant import transplant_solver
+from cream.regimes.depth_module import DepthModule
+from cream.regimes.table import REGIMES, RegimeSpec, regime_spec
 
 
 class TeacherRegime(DepthModule):
@@ -23,20 +27,11 @@ class TensorRegime(DepthModule):
 
     regime = "t"
 
-    # The solver gets no gradient from the tensor loss, so it stays as initialised in stage 1 and is
-    # trained with everything else in stage 2. Its requires_grad is never toggled: a layer frozen when DDP
-    # wraps the model would never have its gradients synchronised after being freed.
-    def stages(self) -> list[tuple[str, int]]:
-        return [("tensor", self.tensor_epochs), ("depth", self.epochs)]
-
 
 class TransplantRegime(DepthModule):
     """TR: the teacher's solver copied into the student and frozen; the depth loss trains the rest."""
 
     regime = "tr"
-
-    def enter_stage(self, stage: str) -> None:
-        transplant_solver(self.teacher, self.net, freeze=True)
 
 
 class TensorTransplantRegime(DepthModule):
@@ -44,16 +39,16 @@ class TensorTransplantRegime(DepthModule):
 
     regime = "t_tr"
 
-    def stages(self) -> list[tuple[str, int]]:
-        return [("tensor", self.tensor_epochs), ("depth", self.epochs)]
-
-    def enter_stage(self, stage: str) -> None:
-        if stage == "depth":  # the solver is untouched by the tensor stage (no gradient reaches it)
-            transplant_solver(self.teacher, self.net, freeze=True)
-
 
 REGIME_MODULES: dict[str, type[DepthModule]] = {
     m.regime: m for m in (TeacherRegime, RandomRegime, TensorRegime, TransplantRegime, TensorTransplantRegime)
 }
 
-__all__ = ["DepthModule", "REGIME_MODULES", *[m.__name__ for m in REGIME_MODULES.values()]]
+__all__ = [
+    "REGIMES",
+    "DepthModule",
+    "REGIME_MODULES",
+    "RegimeSpec",
+    "regime_spec",
+    *[m.__name__ for m in REGIME_MODULES.values()],
+]

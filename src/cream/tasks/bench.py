@@ -15,15 +15,15 @@ from omegaconf import DictConfig, OmegaConf
 from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.errors import CreamError
-from cream.export.backends import BACKENDS, GRAPH, Backend, make_backend
-from cream.export.calibration import calibration_batch
-from cream.export.onnx_export import export_student, resolution_label
-from cream.export.pipeline import load_profile, resolve_student
-from cream.export.profiles import check_resolutions
+from cream.export.backends import BACKENDS, GRAPH, Backend
+from cream.export.onnx_export import resolution_label
+from cream.export.pipeline import resolve_student
+from cream.export.profiles import check_resolutions, load_profile
 from cream.export.timing import fps_stats, matmul_roofline, time_runs
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_macs
+from cream.runtime.predictor import DepthPredictor
 from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)
@@ -63,24 +63,30 @@ class Bench:
         )
         self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
         self.dataset = run_ds or to_dict(cfg.dataset)
-        self.need_calib = any(name.startswith("openvino_int8") for name in cfg.backends)
-
-    def _onnx(self, h: int, w: int, graph: str) -> Path:
-        suffix = "" if graph == "tensorrt" else f"_{graph}"
-        path = self.out / "onnx" / f"student_{resolution_label(h, w)}{suffix}.onnx"
-        if not path.is_file():  # exported once per resolution and graph (timing and accuracy may share one)
-            export_student(self.net, h, w, path, int(self.cfg.opset), self.info, parity_tol=1e-4, graph=graph)
-        return path
+        d = self.dataset
+        self.predictors = [
+            DepthPredictor(
+                self.net,
+                None,
+                None,
+                float(d.get("min_depth", 1e-3)),
+                float(d.get("max_depth", 10.0)),
+                self.info.checkpoint or "untrained",
+                backend=name,
+                work_dir=self.out,
+                dataset=self.dataset,
+                calib_images=int(cfg.calib_images),
+                opset=int(cfg.opset),
+                threads=int(cfg.threads),
+                info=self.info,
+            )
+            for name in cfg.backends
+        ]
 
     def backends(self, h: int, w: int) -> list[Backend]:
-        calib = None
-        if self.need_calib and int(self.cfg.calib_images) > 0:
-            calib = calibration_batch(self.dataset, int(self.cfg.calib_images), h, w, split="train")
-        threads = int(self.cfg.threads)
-        return [
-            make_backend(name, self.net, self._onnx(h, w, GRAPH[name]), threads, calib)
-            for name in self.cfg.backends
-        ]
+        """Each backend at (h, w), built by the runtime's DepthPredictor: the same objects predict.py and
+        slam.py run, timed here and scored by accuracy()."""
+        return [p.backend_for(h, w) for p in self.predictors]
 
     def timings(self, roofline: dict) -> list[dict[str, Any]]:
         rows = []

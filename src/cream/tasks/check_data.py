@@ -13,10 +13,10 @@ from omegaconf import DictConfig
 from cream.config import to_dict, validate_dataset
 from cream.data import build_datamodule
 from cream.data.check import grid, markdown, problems, split_report
-from cream.data.frames import RealDataModule
+from cream.data.real import RealDataModule
 from cream.errors import CreamError
+from cream.figures.colour import encode_png
 from cream.io import atomic_write_bytes, atomic_write_json
-from cream.viz import encode_png
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +48,7 @@ def check_data(cfg: DictConfig) -> dict[str, Any]:
     report: dict[str, Any] = {
         "dataset": dataset.name,
         "root": str(dataset.root),
-        "protocol": dm.source.protocol(),
+        "protocol": dm.protocol().to_json(),
         "config": to_dict(dataset),
         "splits": {},
     }

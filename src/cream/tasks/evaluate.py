@@ -22,23 +22,24 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
-from cream.checkpoints import TrainedRun, load_trained
 from cream.config import to_dict, validate
 from cream.data import build_datamodule
-from cream.data.base import SPLITS
+from cream.data.datamodule import SPLITS
 from cream.errors import CreamError
 from cream.evaluation import split_by_gt
-from cream.figures import diagnose, qualitative
+from cream.figures.eval_panels import diagnose, qualitative
 from cream.io import atomic_write_bytes, atomic_write_json, safe_load
 from cream.metrics import DepthMetrics, format_metrics
-from cream.tasks.report import LABELS, Run, markdown_table, wandb_log
+from cream.regimes.table import REGIMES, label
+from cream.reporting.rows import Run
+from cream.reporting.tables import markdown_table, wandb_log
+from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
+from cream.runtime.predictor import Predictor, resolve_device, resolve_precision
 from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
 from cream.transfer.teacher_io import file_hash, load_teacher
 from cream.validate import check_values
 
 log = logging.getLogger(__name__)
-GT_SOURCE_KEYS = ("gt", "gt_source", "depth_source")  # how a dataset config may name its ground truth
-PRECISIONS = ("auto", "bf16", "fp32")
 
 
 # ----- before the task: the output folder's name and whether it can be written ----------------------------
@@ -68,8 +69,13 @@ def _header(path: str) -> dict[str, str | None]:
     }
 
 
-def eval_label(ckpt: Any, overrides: Any) -> str:
+def eval_label(ckpt: Any, overrides: Any, log_dir: Any = None) -> str:
     """`<regime>_<dataset>` for the folder name: the checkpoint's regime, the dataset per the rule."""
+    if str(ckpt) == "latest" and log_dir is not None:
+        try:
+            ckpt = resolve_ckpt(ckpt, str(log_dir))
+        except CreamError:  # the task says so in one line
+            pass
     head = _header(str(ckpt))
     group, _ = dataset_overrides([str(o) for o in (overrides or [])])
     return f"{head['regime'] or 'unknown'}_{_name(group) or head['dataset'] or 'unknown'}"
@@ -130,7 +136,9 @@ def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
     """A published teacher file or a train.py checkpoint; `auto` = the teacher the student learnt from."""
     if spec == "auto":
         spec = (
-            (run.config.get("teacher") or {}).get("checkpoint") if run.regime in ("t", "tr", "t_tr") else None
+            (run.config.get("teacher") or {}).get("checkpoint")
+            if run.regime in REGIMES and REGIMES[run.regime].needs_teacher
+            else None
         )
         if not spec:
             raise CreamError(
@@ -164,56 +172,6 @@ def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
 
 
 # ----- inference -----------------------------------------------------------------------------------------
-def resolve_device(name: str) -> torch.device:
-    return torch.device(
-        "cuda" if name == "auto" and torch.cuda.is_available() else "cpu" if name == "auto" else name
-    )
-
-
-def resolve_precision(name: str, device: torch.device) -> str:
-    """auto: bf16 where the hardware has it (AVX512-BF16/AMX CPUs, Ampere+ GPUs), else fp32."""
-    if name not in PRECISIONS:
-        raise CreamError(f"unknown precision '{name}' (valid: {', '.join(PRECISIONS)})")
-    if name != "auto":
-        return name
-    if device.type == "cuda":
-        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
-    return "bf16" if torch.ops.mkldnn._is_mkldnn_bf16_supported() else "fp32"
-
-
-class Predictor:
-    """A network ready for scoring: device, memory layout, precision and optional flip TTA in one call.
-
-    Under bf16 only the body runs in bf16; the 64->1 solver runs in fp32 on the fp32-cast features, so the
-    linear depth output keeps its full precision (bf16 would round 5 m to steps of 2 cm).
-    """
-
-    def __init__(self, net: nn.Module, device: torch.device, precision: str, channels_last: bool, flip: bool):
-        self.net = net.eval().to(device)
-        self.device, self.precision, self.channels_last, self.flip = device, precision, channels_last, flip
-        if channels_last:
-            self.net.to(memory_format=torch.channels_last)
-
-    def _input(self, image: torch.Tensor) -> torch.Tensor:
-        x = image.to(self.device, non_blocking=True)
-        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
-
-    def features(self, image: torch.Tensor) -> torch.Tensor:
-        """The penultimate tensor (B,64,H,W) as float32 (no flip TTA: it is a per-view quantity)."""
-        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
-            return self.net.features(self._input(image)).float()
-
-    def __call__(self, image: torch.Tensor) -> torch.Tensor:
-        """Depth (B,1,H,W) float32 metres; with flip TTA the mean of the image's and its mirror's."""
-        if self.flip:
-            image = torch.cat([image, image.flip(-1)])
-        depth = self.net.solver(self.features(image))
-        if self.flip:
-            direct, mirrored = depth.chunk(2)
-            depth = (direct + mirrored.flip(-1)) / 2
-        return depth
-
-
 def score(predict: Predictor, loader, metrics: DepthMetrics, keep: bool = False) -> dict[str, Any]:
     """Stream a loader through the network and the metrics; optionally keep the raw predictions."""
     preds, indices, n = [], [], 0
@@ -236,22 +194,6 @@ def score(predict: Predictor, loader, metrics: DepthMetrics, keep: bool = False)
 
 
 # ----- the task ------------------------------------------------------------------------------------------
-def protocol(dataset: DictConfig, metric_kwargs: dict, split: str, images: int, cfg: DictConfig, avg: str):
-    """Everything besides the weights that decides the numbers: two runs compare only if these agree."""
-    gt_source = next((dataset.get(k) for k in GT_SOURCE_KEYS if dataset.get(k) is not None), None)
-    crop = metric_kwargs["crop"]
-    return {
-        "dataset": dataset.name,
-        "split": split,
-        "images": images,
-        **metric_kwargs,
-        "crop": list(crop) if crop is not None else None,
-        "gt_source": gt_source,
-        "averaging": avg,
-        "median_scaling": False,
-        "flip_tta": bool(cfg.flip_tta),
-        "input_size": [int(dataset.height), int(dataset.width)],
-    }
 
 
 def _npz(**arrays: np.ndarray) -> bytes:
@@ -267,7 +209,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     """
     check_values(cfg)  # batch_size and the dataset.* values given (the dataset used is validated below)
     out = Path(cfg.paths.output_dir)
-    run = load_checkpoint(cfg.ckpt)
+    run = load_checkpoint(resolve_ckpt(cfg.ckpt, cfg.paths.log_dir, untrained=False))
     dataset = resolve_dataset(cfg, run, _task_overrides(overrides))
     teacher = load_any_teacher(str(cfg.diagnostics.teacher), run) if cfg.diagnostics.teacher else None
     averaging = cfg.metrics_averaging or run.config.get("metrics_averaging", "image")
@@ -286,7 +228,12 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         "experiment": run.config.get("experiment_name"),
         # recorded by train.py since the checkpoint's validation split is stated; older ones: unknown
         "checkpoint_selection": run.config.get("checkpoint_selection") or {"split": "unknown"},
-        "protocol": protocol(dataset, dm.metric_kwargs, cfg.split, scored["images"], cfg, averaging),
+        "protocol": dm.protocol(
+            cfg.split,
+            images=scored["images"],
+            averaging=averaging,
+            flip_tta=bool(cfg.flip_tta),
+        ).to_json(),
         "checkpoint": {"path": str(run.path), "sha256": file_hash(run.path), "arch": run.arch},
         "precision": precision,
         "device": str(device),
@@ -309,8 +256,8 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         result["diagnostics"] = {"teacher": teacher[1], **diag["summary"]}
         figures.update(diag["figures"])
     result["figures"] = {k: str(v) for k, v in figures.items()}
-    label = f"{LABELS.get(run.regime, run.regime)} ({run.path.name})"
-    table = markdown_table([Run.from_result(label, result, out)])
+    row = f"{label(run.regime)} ({run.path.name})"
+    table = markdown_table([Run.from_result(row, result, out)])
     atomic_write_json(out / "metrics.json", result)
     atomic_write_bytes(out / "metrics.md", table.encode())
     if cfg.wandb.enabled:

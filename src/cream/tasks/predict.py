@@ -19,12 +19,12 @@ import numpy as np
 from omegaconf import DictConfig
 from rich.progress import track
 
-from cream.data.io import IMAGE_EXTS, read_rgb
+from cream.data.readers import IMAGE_EXTS, read_rgb
 from cream.errors import CreamError
+from cream.figures.colour import colorize, encode_png
 from cream.io import atomic_write_bytes, atomic_write_json
-from cream.pose.depth import UNTRAINED, DepthPredictor, load_predictor
 from cream.pose.orbslam import depth_factor, encode_depth_png
-from cream.viz import colorize, encode_png
+from cream.runtime.predictor import UNTRAINED, DepthPredictor, load_predictor
 
 log = logging.getLogger(__name__)
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
@@ -142,7 +142,7 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     kind = input_kind(cfg.input)
     out = Path(cfg.output or cfg.paths.output_dir)
     cap = open_capture(cfg.input, kind) if kind in ("camera", "video") else None  # fail before loading
-    predictor = load_predictor(cfg.ckpt, backend=str(cfg.backend), work_dir=out)
+    predictor = load_predictor(cfg.ckpt, backend=str(cfg.backend), work_dir=out, log_dir=cfg.paths.log_dir)
     scale = float(cfg.depth_scale or depth_factor(predictor.max_depth))
     if predictor.max_depth * scale > 65535:
         raise CreamError(

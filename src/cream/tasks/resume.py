@@ -27,6 +27,7 @@ from omegaconf import DictConfig
 
 from cream.errors import CreamError
 from cream.io import atomic_write_json
+from cream.regimes.table import REGIMES
 
 log = logging.getLogger(__name__)
 RUN_FILE = "run.json"
@@ -36,7 +37,7 @@ _claims: dict[Path, list[Path]] = {}  # this process's output folder -> the resu
 
 
 def run_key(cfg: DictConfig) -> dict[str, Any]:
-    network = cfg.teacher.name if cfg.regime.name == "teacher" else cfg.model.name
+    network = cfg[REGIMES[cfg.regime.name].network].name
     return {
         "experiment": cfg.experiment_name,
         "dataset": cfg.dataset.name,

@@ -19,15 +19,15 @@ from omegaconf import DictConfig
 from rich.progress import track
 
 from cream.config import to_dict
-from cream.data.io import read_depth, text_lines
+from cream.data.readers import read_depth, text_lines
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.pose.ate import AteResult, ate, require_evo
-from cream.pose.depth import UNTRAINED, load_predictor
 from cream.pose.odometry import OdometryRun, mono_odometry, rgbd_odometry
 from cream.pose.orbslam import write_orbslam_folder
 from cream.pose.sources import Sequence, load_sequence
 from cream.pose.trajectory import read_times, read_trajectory, write_trajectory
+from cream.runtime.predictor import UNTRAINED, load_predictor
 
 log = logging.getLogger(__name__)
 ROWS = {  # Table IV: run key -> (label, alignment)
@@ -79,7 +79,7 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
     seq = load_sequence(to_dict(cfg.sequence))
     if len(seq) < 2:
         raise CreamError(f"sequence {seq.name} has {len(seq)} frame(s): odometry needs at least 2")
-    predictor = load_predictor(cfg.ckpt)
+    predictor = load_predictor(cfg.ckpt, log_dir=cfg.paths.log_dir)
     max_depth = float(cfg.odometry.max_depth or predictor.max_depth)
     spent = [0.0]
 
@@ -119,7 +119,10 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
 
 def score_runs(seq: Sequence, runs: dict[str, OdometryRun], out: Path, cfg: DictConfig, label: str) -> list:
     require_evo()  # before the rows: a missing extra is one line, not n/a everywhere
-    from cream.pose.plots import plot_scale, plot_trajectories  # matplotlib comes with the slam extra
+    from cream.figures.trajectories import (  # matplotlib comes with the slam extra
+        plot_scale,
+        plot_trajectories,
+    )
 
     results: dict[str, AteResult] = {}
     rows = []

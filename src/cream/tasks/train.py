@@ -14,8 +14,7 @@ from omegaconf import DictConfig, open_dict
 from torch import nn
 
 from cream.callbacks import AtomicCheckpointIO
-from cream.checkpoints import check_state_dict
-from cream.config import TEACHER_REGIMES, instantiate_group, stage_optims, to_dict, validate
+from cream.config import instantiate_group, stage_optims, to_dict, validate
 from cream.config import sweep_key as cream_sweep
 from cream.data import build_datamodule
 from cream.errors import CreamError
@@ -24,7 +23,8 @@ from cream.io import atomic_write_bytes, atomic_write_json, safe_load
 from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
 from cream.models import build_network
-from cream.regimes import REGIME_MODULES, DepthModule
+from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
+from cream.runtime.checkpoint import check_state_dict
 from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
 from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
 from cream.validate import check_trainer
@@ -39,7 +39,7 @@ def arch_of(node: DictConfig) -> dict[str, Any]:
 
 
 def teacher_for(cfg: DictConfig) -> nn.Module | None:
-    if cfg.regime.name not in TEACHER_REGIMES:
+    if not REGIMES[cfg.regime.name].needs_teacher:
         return None
     extra = "".join(
         f" {k}={cfg[k]}" for k, default in (("experiment_name", "default"), ("seed", 42)) if cfg[k] != default
@@ -74,7 +74,7 @@ def build_module(
     teacher: nn.Module | None,
     selection: dict[str, Any] | None = None,
 ) -> DepthModule:
-    arch = arch_of(cfg.teacher if cfg.regime.name == "teacher" else cfg.model)
+    arch = arch_of(cfg[REGIMES[cfg.regime.name].network])
     loss_kwargs = {k: v for k, v in to_dict(cfg.loss).items() if k != "name"}
     try:
         net = build_network(arch)
@@ -202,7 +202,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
     selection = checkpoint_selection(cfg, dm.val_split)
     module = build_module(cfg, dm.metric_kwargs, teacher, selection)
-    if cfg.solver_bias_init == "median" and cfg.regime.name not in ("tr", "t_tr"):
+    if cfg.solver_bias_init == "median" and not REGIMES[cfg.regime.name].transplant:
         init_solver_bias(module.net, prior)
     resume_from, previous = resolve_resume(cfg, out)
     if resume_from:  # another regime's or network's checkpoint: one line, not a size-mismatch traceback
@@ -246,12 +246,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         else None,
         "val_history": module.val_history,
         "checkpoint_selection": selection,
-        "protocol": {
-            **dm.metric_kwargs,
-            **getattr(dm, "protocol", {}),
-            "averaging": cfg.metrics_averaging,
-            "split": "test",
-        },
+        "protocol": dm.protocol(
+            averaging=cfg.metrics_averaging,
+            images=len(dm.datasets["test"]) if cfg.test_after_fit else None,
+        ).to_json(),
     }
     if teacher is not None:
         result["teacher"] = teacher_record(cfg)
@@ -265,7 +263,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                     dm.test_dataloader(), prior, dm.metric_kwargs, cfg.metrics_averaging
                 ),
             }
-    if cfg.regime.name == "teacher" and trainer.is_global_zero:
+    if REGIMES[cfg.regime.name].is_teacher and trainer.is_global_zero:
         info = {**teacher_expect(cfg), "run": str(out), "val_delta1": _best_score(trainer), "seed": cfg.seed}
         path = save_teacher(cfg.teacher.checkpoint, module.net, arch_of(cfg.teacher), info)
         result["published_teacher"] = str(path)

@@ -1,1 +1,1 @@
-"""Knowledge transfer: tensor loss, solver transplant, teacher files."""
+"""Knowledge transfer: the solver transplant and teacher files (the tensor loss: cream.losses)."""

@@ -8,9 +8,9 @@ from typing import Any
 
 from torch import nn
 
-from cream.checkpoints import build_checked, check_arch, check_state_dict
 from cream.errors import CreamError
 from cream.io import atomic_torch_save, safe_load
+from cream.runtime.checkpoint import build_checked, check_arch, check_state_dict
 from cream.transfer.transplant import set_trainable
 
 FORMAT = "cream-teacher-v1"

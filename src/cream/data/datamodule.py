@@ -8,8 +8,10 @@ import lightning as L
 from torch.utils.data import DataLoader, Dataset, default_collate
 
 from cream.data.resumable import ResumableLoader, ResumableSampler
+from cream.protocol import Protocol
 
 SPLITS = ("train", "val", "test")
+GT_SOURCE_KEYS = ("gt", "gt_source", "depth_source")  # how a dataset config may name its ground truth
 NATIVE_KEYS = ("depth", "valid")  # evaluation ground truth stays at its native, possibly varying, size
 
 
@@ -46,16 +48,30 @@ class DepthDataModule(L.LightningDataModule):
             if split not in self.datasets:
                 self.datasets[split] = self.make_dataset(split)
 
+    def source_protocol(self) -> dict[str, Any]:
+        """What the dataset adds to the protocol (its ground-truth kind, layout, ...)."""
+        return {}
+
+    def protocol(self, split: str = "test", **settings: Any) -> Protocol:
+        """How `split` of this dataset is scored; settings: averaging, images, flip_tta, gt_source, ..."""
+        c = self.cfg
+        return Protocol(
+            dataset=str(c.name),
+            min_depth=float(c.min_depth),
+            max_depth=float(c.max_depth),
+            crop=tuple(c.crop) if c.crop is not None else None,
+            crop_fractional=bool(c.crop_fractional),
+            split=split,
+            input_size=(int(c.height), int(c.width)),
+            gt_source=next((c.get(k) for k in GT_SOURCE_KEYS if c.get(k) is not None), None),
+            source=self.source_protocol(),
+            **settings,
+        )
+
     @property
     def metric_kwargs(self) -> dict[str, Any]:
         """Caps and crop of this dataset's evaluation protocol (for DepthMetrics)."""
-        crop = self.cfg.crop
-        return {
-            "min_depth": float(self.cfg.min_depth),
-            "max_depth": float(self.cfg.max_depth),
-            "crop": tuple(crop) if crop is not None else None,
-            "crop_fractional": bool(self.cfg.crop_fractional),
-        }
+        return self.protocol().metric_kwargs
 
     def _loader(self, split: str, train: bool) -> DataLoader:
         workers = int(self.cfg.num_workers)

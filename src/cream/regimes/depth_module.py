@@ -15,13 +15,14 @@ from cream.evaluation import split_by_gt
 from cream.losses import TensorLoss
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_parameters
-from cream.transfer.transplant import set_trainable
+from cream.regimes.table import REGIMES, RegimeSpec
+from cream.transfer.transplant import set_trainable, transplant_solver
 
 log = logging.getLogger(__name__)
 
 
 class DepthModule(L.LightningModule):
-    """Trains `net` with a depth loss; subclasses add stages (tensor loss) and the transplant.
+    """Trains `net` through its regime's stages (cream.regimes.table): tensor loss, depth loss, transplant.
 
     The teacher, where a regime has one, is held outside the module's registered children: it is never
     trained, never in `state_dict()` (so never inside a student checkpoint) and always in eval mode.
@@ -68,9 +69,14 @@ class DepthModule(L.LightningModule):
         self.start_step = 0  # the optimiser step this fit started from (> 0 after a resume)
 
     # ----- stages -------------------------------------------------------------------------------
+    @property
+    def spec(self) -> RegimeSpec:
+        return REGIMES[self.regime]
+
     def stages(self) -> list[tuple[str, int]]:
-        """(stage name, epochs) in order; the base trains with the depth loss throughout."""
-        return [("depth", self.epochs)]
+        """(stage name, epochs) in order, from the regime table."""
+        epochs = {"tensor": self.tensor_epochs, "depth": self.epochs}
+        return [(s, epochs[s]) for s in self.spec.stages]
 
     @property
     def total_epochs(self) -> int:
@@ -92,7 +98,14 @@ class DepthModule(L.LightningModule):
         return self.stage_optims[index] if index < len(self.stage_optims) else self.optim_cfg
 
     def enter_stage(self, stage: str) -> None:
-        """Called once when a stage starts (also again after a resume): freeze, unfreeze, transplant."""
+        """Called once when a stage starts (also again after a resume): freeze, unfreeze, transplant.
+
+        A transplanting regime copies the teacher's solver in when its depth stage starts; the tensor stage
+        leaves the solver untouched (Eq. 2 sends it no gradient). requires_grad is never toggled otherwise: a
+        layer frozen when DDP wraps the model would never have its gradients synchronised after being freed.
+        """
+        if stage == "depth" and self.spec.transplant:
+            transplant_solver(self.teacher, self.net, freeze=True)
 
     @property
     def stage(self) -> str:

@@ -13,13 +13,14 @@ from typing import Any
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 from torch.utils.data import Dataset
 
-from cream.config import to_dict
-from cream.data.base import DepthDataModule
-from cream.data.io import SampleError
+from cream.data.datamodule import DepthDataModule
+from cream.data.readers import SampleError
 from cream.data.transforms import AugmentSpec, Frame, eval_transform, train_transform
 from cream.errors import CreamError
+from cream.protocol import in_caps
 
 log = logging.getLogger(__name__)
 SHOW = 3  # paths named in a message
@@ -65,15 +66,9 @@ class Source:
         raise NotImplementedError
 
     def protocol(self) -> dict[str, Any]:
-        """What the reports name: ground-truth kind, crop, caps."""
-        c = self.cfg
-        return {
-            "dataset": self.name,
-            "crop": c["crop"],
-            "crop_fractional": c["crop_fractional"],
-            "min_depth": c["min_depth"],
-            "max_depth": c["max_depth"],
-        }
+        """What the dataset adds to the evaluation protocol (cream.protocol.Protocol.source): its
+        ground-truth kind and the like; the caps and the crop are the protocol's own."""
+        return {}
 
 
 class FrameDataset(Dataset):
@@ -125,7 +120,7 @@ class FrameDataset(Dataset):
         # numpy, not torch: tiny elementwise torch ops pay for their thread pool in every loader process
         depth = np.ascontiguousarray(f.depth, dtype=np.float32)
         with np.errstate(invalid="ignore"):
-            valid = np.isfinite(depth) & (depth > self.min_depth) & (depth < self.max_depth)
+            valid = in_caps(depth, self.min_depth, self.max_depth)
         out = {
             "image": torch.from_numpy(np.ascontiguousarray(f.rgb.transpose(2, 0, 1), dtype=np.float32)),
             "depth": torch.from_numpy(np.where(valid, depth, np.float32(0)))[None],
@@ -178,11 +173,11 @@ class RealDataModule(DepthDataModule):
 
     def __init__(self, cfg: Any) -> None:
         super().__init__(cfg)
-        self.source = self.source_cls(to_dict(cfg))
+        self.source = self.source_cls(
+            OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else cfg
+        )
 
-    @property
-    def protocol(self) -> dict[str, Any]:
-        """The evaluation protocol including the ground-truth kind, for reports (metric_kwargs + names)."""
+    def source_protocol(self) -> dict[str, Any]:
         return self.source.protocol()
 
     def make_dataset(self, split: str) -> Dataset:
@@ -191,7 +186,7 @@ class RealDataModule(DepthDataModule):
         records = checked_records(inv, self.source.name, bool(c.get("skip_corrupt", False)))
         limit = (c.get("limit") or {}).get(split)
         records = records[: int(limit)] if limit else records
-        gt = self.protocol.get("gt", "")
+        gt = self.source_protocol().get("gt", "")
         log.info(
             "%s %s: %d frames from %s (ground truth: %s)",
             self.source.name,

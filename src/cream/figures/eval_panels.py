@@ -18,11 +18,12 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
-from cream.data.base import collate
+from cream.data.datamodule import collate
 from cream.errors import CreamError
+from cream.figures.colour import colorize, encode_png, image_to_uint8, to_numpy
 from cream.io import atomic_write_bytes, atomic_write_json
-from cream.metrics import compute_depth_metrics, crop_mask
-from cream.viz import colorize, encode_png, image_to_uint8, to_numpy
+from cream.metrics import compute_depth_metrics
+from cream.protocol import scored_mask
 
 Predict = Any  # cream.tasks.evaluate.Predictor: __call__(image) -> depth, features(image) -> (B,64,H,W)
 
@@ -86,8 +87,7 @@ def _per_image(batch: dict) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.
 
 def metric_mask(gt: torch.Tensor, valid: torch.Tensor, metric_kwargs: dict[str, Any]) -> torch.Tensor:
     """The pixels the metrics score: valid, inside the caps and the evaluation crop (H,W) bool."""
-    crop = crop_mask(*gt.shape, metric_kwargs["crop"], metric_kwargs["crop_fractional"])
-    return valid & (gt > metric_kwargs["min_depth"]) & (gt < metric_kwargs["max_depth"]) & crop
+    return scored_mask(gt, valid, **metric_kwargs)
 
 
 def _to(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:

@@ -1,5 +1,8 @@
 """Reading cream's own checkpoints back: the network, its architecture and the run config that trained it.
 
+`ckpt` means the same in every command: a path, `latest` (the best checkpoint of the newest train.py run
+under logs/train) or null (an untrained Student, where a command can use one): resolve_ckpt.
+
 Every file is untrusted: it loads weights only (safe_load) and its header is checked here, in one place, so a
 text file, a foreign checkpoint or a crafted dict stops with one line naming the file and what is wrong.
 Nothing read from a checkpoint or teacher file is ever instantiated: the network is built from ARCHS by name.
@@ -118,3 +121,25 @@ def load_trained(path: str | Path) -> TrainedRun:
         first = str(err).strip().splitlines()[0]
         raise CreamError(f"checkpoint {path} does not fit architecture {arch}: {first}") from None
     return TrainedRun(net.eval(), regime, arch, config, path)
+
+
+def find_latest_checkpoint(log_dir: str | Path) -> Path:
+    """The best checkpoint of the newest train.py run under log_dir/train."""
+    found = sorted(
+        Path(log_dir).glob("train/*runs/**/checkpoints/best-*.ckpt"), key=lambda p: p.stat().st_mtime
+    )
+    if not found:
+        raise CreamError(f"no train.py checkpoint under {log_dir}/train; pass ckpt=PATH, or ckpt=null")
+    return found[-1]
+
+
+def resolve_ckpt(ckpt: str | Path | None, log_dir: str | Path, untrained: bool = True) -> Path | None:
+    """`ckpt` as every command reads it: a path, `latest`, or None (an untrained network; untrained=False:
+    the command needs a trained one)."""
+    if ckpt is None:
+        if not untrained:
+            raise CreamError(
+                "ckpt=null: this command scores a trained network; pass ckpt=PATH or ckpt=latest"
+            )
+        return None
+    return find_latest_checkpoint(log_dir) if str(ckpt) == "latest" else Path(ckpt)

@@ -5,10 +5,12 @@ from __future__ import annotations
 import logging
 import time
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 
 from cream.export.onnx_export import ExportInfo
+from cream.regimes.table import is_teacher
 
 log = logging.getLogger(__name__)
 
@@ -17,7 +19,7 @@ class ExportOnTrainEnd(L.Callback):
     """Export the trained student (never a teacher run) for one hardware profile, cheaply.
 
     Args:
-        hardware: a profile name in conf/hardware/ (tx2, xavier_nx, ...).
+        hardware: a profile: train.py's `hardware` node, or a name in conf/hardware/ (tx2, xavier_nx, ...).
         resolutions: [[H, W], ...] to export; None = the profile's resolutions.
         parity_tol: ONNX Runtime vs PyTorch tolerance in metres; None skips the parity run.
         bundle: also write the profile's trtexec timing bundle (run.sh + parser) beside the ONNX files.
@@ -25,13 +27,12 @@ class ExportOnTrainEnd(L.Callback):
 
     def __init__(
         self,
-        hardware: str = "tx2",
+        hardware: Any = "tx2",
         resolutions: list[list[int]] | None = None,
         parity_tol: float | None = 1e-4,
         bundle: bool = True,
     ) -> None:
-        from cream.export.pipeline import load_profile
-        from cream.export.profiles import check_profile, check_resolutions
+        from cream.export.profiles import check_profile, check_resolutions, load_profile
 
         self.profile = load_profile(hardware)  # a bad profile fails before training, not after
         check_profile(self.profile)
@@ -44,7 +45,7 @@ class ExportOnTrainEnd(L.Callback):
         from cream.export.pipeline import export_all, resolve_student
 
         regime = pl_module.hparams.get("regime", "?") if hasattr(pl_module, "hparams") else "?"
-        if not trainer.is_global_zero or regime == "teacher" or trainer.sanity_checking:
+        if not trainer.is_global_zero or is_teacher(regime) or trainer.sanity_checking:
             return
         started = time.time()
         best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None

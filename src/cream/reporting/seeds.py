@@ -13,7 +13,8 @@ import numpy as np
 
 from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
-from cream.tasks.report_rows import COLUMNS, LABELS, REGIME_ORDER, Run, protocol_line
+from cream.regimes.table import BASELINE, is_teacher, label, row_rank
+from cream.reporting.rows import COLUMNS, Run, protocol_line, table_lines
 
 
 @dataclass
@@ -41,7 +42,6 @@ def seeded(runs: list[Run]) -> bool:
 
 def group_by_seed(runs: list[Run]) -> list[Group]:
     """Rows grouped per regime (the paper's order); a (regime, seed) seen twice is refused."""
-    rank = {r: i for i, r in enumerate(REGIME_ORDER)}
     by: dict[str, list[Run]] = {}
     for r in runs:
         by.setdefault(r.regime, []).append(r)
@@ -55,21 +55,21 @@ def group_by_seed(runs: list[Run]) -> list[Group]:
                 )
             seen[r.seed] = r.path
     groups = []
-    for regime in sorted(by, key=lambda g: rank.get(g, len(rank))):
+    for regime in sorted(by, key=row_rank):
         rows = sorted(by[regime], key=lambda r: r.seed)
         values = {k: np.array([r.metrics[k] for r in rows]) for k in METRIC_KEYS}
         groups.append(
             Group(
                 regime,
-                LABELS.get(regime, regime),
+                label(regime),
                 rows,
                 {k: float(v.mean()) for k, v in values.items()},
                 {k: float(v.std(ddof=1)) if len(v) > 1 else 0.0 for k, v in values.items()},
             )
         )
-    base = next((g for g in groups if g.regime == "r"), None)
+    base = next((g for g in groups if g.regime == BASELINE), None)
     for g in groups:
-        if base is None or g.regime in ("r", "teacher"):
+        if base is None or g.regime == BASELINE or is_teacher(g.regime):
             continue
         ref = {r.seed: r for r in base.runs}
         pairs = [(r, ref[r.seed]) for r in g.runs if r.seed in ref]
@@ -92,23 +92,22 @@ def _pm(key: str, mean: float, std: float, signed: bool = False) -> str:
 def seed_table(groups: list[Group], proto: dict[str, Any]) -> str:
     """Table II over seeds: mean ± std per regime; bold where the regime beats R on every paired seed;
     then each transfer regime's per-seed paired difference against R."""
-    head = ["Method", "seeds", *(label for _, label in COLUMNS)]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for i, g in enumerate(groups):
-        if g.regime != "teacher" and i > 0 and groups[i - 1].regime == "teacher":
-            lines.append("| Real-time networks |" + " |" * (len(head) - 1))
-        cells = []
+    head = ["Method", "seeds", *(name for _, name in COLUMNS)]
+    rows = []
+    for g in groups:
+        cells = [g.name, str(len(g.runs))]
         for key, _ in COLUMNS:
             text = _pm(key, g.mean[key], g.std[key])
             wins = g.diff is not None and g.pairs == len(g.runs) and g.diff[key][2] == g.pairs
             cells.append(f"**{text}**" if wins else text)
-        lines.append(f"| {g.name} | {len(g.runs)} | " + " | ".join(cells) + " |")
+        rows.append((g.regime, cells))
+    lines = table_lines(head, rows)
     table = "\n".join(lines) + "\n"
     diffs = [g for g in groups if g.diff]
     if diffs:
         table += "\nPaired difference against R (regime − R on the same seed; mean ± std over seeds; "
         table += "better on k of n seeds):\n\n"
-        table += "| Method | " + " | ".join(label for _, label in COLUMNS) + " |\n"
+        table += "| Method | " + " | ".join(name for _, name in COLUMNS) + " |\n"
         table += "|" + "---|" * (len(COLUMNS) + 1) + "\n"
         for g in diffs:
             cells = [f"{_pm(k, *g.diff[k][:2], signed=True)} ({g.diff[k][2]}/{g.pairs})" for k, _ in COLUMNS]

@@ -1,4 +1,4 @@
-"""One report row (a train.py or eval.py result), the paper's columns and row order, the protocol line."""
+"""One report row (a train.py or eval.py result), the paper's columns, the table layout."""
 
 from __future__ import annotations
 
@@ -8,6 +8,9 @@ from typing import Any
 
 from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
+from cream.protocol import COMPARED as PROTOCOL_KEYS
+from cream.protocol import protocol_line
+from cream.regimes.table import is_teacher
 
 # The paper's columns: errors (lower is better), then inlier fractions printed as percentages.
 COLUMNS = (
@@ -18,13 +21,6 @@ COLUMNS = (
     ("delta2", "δ²"),
     ("delta3", "δ³"),
 )
-REGIME_ORDER = ("teacher", "r", "t", "t_tr", "tr")  # the paper's row order
-LABELS = {"teacher": "Teacher (baseline)", "r": "R", "t": "T", "t_tr": "T+TR", "tr": "TR"}
-# Keys two rows must share to be compared; a key a row does not record matches anything.
-PROTOCOL_KEYS = (
-    "dataset", "split", "min_depth", "max_depth", "crop", "crop_fractional", "averaging", "median_scaling",
-    "flip_tta", "gt_source", "images",
-)  # fmt: skip
 
 
 @dataclass
@@ -71,13 +67,15 @@ class Run:
         )
 
 
-def protocol_line(proto: dict[str, Any]) -> str:
-    crop = proto.get("crop")
-    crop_s = "none" if crop is None else f"{crop}{' (fractions)' if proto.get('crop_fractional') else ''}"
-    images = f", {proto['images']} images" if proto.get("images") else ""
-    return (
-        f"{proto.get('dataset')} {proto.get('split')} split{images}; caps {proto.get('min_depth')}-"
-        f"{proto.get('max_depth')} m; crop {crop_s}; "
-        f"ground truth {proto.get('gt_source') or 'dataset default'}; "
-        f"{proto.get('averaging')} averaging; flip TTA {'on' if proto.get('flip_tta') else 'off'}"
-    )
+def table_lines(head: list[str], rows: list[tuple[str, list[str]]]) -> list[str]:
+    """Markdown lines of Table II: the head, then (regime, cells) rows in order, with the paper's
+    "Real-time networks" divider between the teacher rows and the students."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, (regime, cells) in enumerate(rows):
+        if i > 0 and is_teacher(rows[i - 1][0]) and not is_teacher(regime):
+            lines.append("| Real-time networks |" + " |" * (len(head) - 1))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+__all__ = ["COLUMNS", "PROTOCOL_KEYS", "Run", "protocol_line", "table_lines"]

@@ -1,0 +1,75 @@
+"""The regime table: what each training regime of the paper is, in one place.
+
+Config validation, the LightningModules' stages, report ordering and labels, resume, export and evaluation
+all read this table; adding a regime means one row here and one module in `cream.regimes`.
+Pure data (no torch), so the config checks can import it cheaply.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cream.errors import CreamError
+
+
+@dataclass(frozen=True)
+class RegimeSpec:
+    name: str  # the `regime=` option and conf/regime/<name>.yaml
+    label: str  # its Table II row label
+    network: str  # the config node it trains: "teacher" or "model" (the student)
+    stages: tuple[str, ...]  # in order: "tensor" (Eq. 2, regime.tensor_epochs), "depth" (regime.epochs)
+    transplant: bool = False  # the teacher's solver is copied in and frozen when the depth stage starts
+
+    @property
+    def tensor_stage(self) -> bool:
+        return "tensor" in self.stages
+
+    @property
+    def needs_teacher(self) -> bool:
+        """Reads a trained teacher file (the tensor loss's target or the transplanted solver)."""
+        return self.tensor_stage or self.transplant
+
+    @property
+    def is_teacher(self) -> bool:
+        return self.network == "teacher"
+
+    @property
+    def exportable(self) -> bool:
+        """A real-time student: the export callback and export.py emit its ONNX."""
+        return self.network == "model"
+
+
+BASELINE = "r"  # the student trained alone: every transfer regime is compared with it
+
+# In the paper's Table II row order.
+REGIMES: dict[str, RegimeSpec] = {
+    s.name: s
+    for s in (
+        RegimeSpec("teacher", "Teacher (baseline)", "teacher", ("depth",)),
+        RegimeSpec("r", "R", "model", ("depth",)),
+        RegimeSpec("t", "T", "model", ("tensor", "depth")),
+        RegimeSpec("t_tr", "T+TR", "model", ("tensor", "depth"), transplant=True),
+        RegimeSpec("tr", "TR", "model", ("depth",), transplant=True),
+    )
+}
+
+
+def regime_spec(name: str) -> RegimeSpec:
+    try:
+        return REGIMES[name]
+    except KeyError:
+        raise CreamError(f"unknown regime '{name}' (valid: {', '.join(sorted(REGIMES))})") from None
+
+
+def label(name: str) -> str:
+    """The Table II label of a regime; an unknown name (an older run) is shown as it is."""
+    return REGIMES[name].label if name in REGIMES else name
+
+
+def row_rank(name: str) -> int:
+    """Position in the paper's row order; unknown names last."""
+    return list(REGIMES).index(name) if name in REGIMES else len(REGIMES)
+
+
+def is_teacher(name: str) -> bool:
+    return name in REGIMES and REGIMES[name].is_teacher

@@ -1,0 +1,4 @@
+"""Reports of scored runs: one row per result (rows), rows over seeds (seeds), Table II, CSV, chart, W&B.
+
+Shared by `python report.py` and `python eval.py` (which writes its own one-row table).
+"""

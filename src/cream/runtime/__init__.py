@@ -1,0 +1,3 @@
+"""One runtime for trained networks: resolving and loading checkpoints (checkpoint: `ckpt` = PATH, latest or
+null in every command, weights only, the architecture, input size, caps and dataset travel with the file) and
+running them (predictor: Predictor for batches, DepthPredictor for frames on any backend)."""

@@ -1,0 +1,174 @@
+"""Running a network: Predictor (batches of tensors, torch, for eval and the diagnostics) and DepthPredictor
+(whole frames on any backend: torch, ONNX Runtime, OpenVINO, CUDA; resized to the network's training
+resolution and back), for eval, predict, slam and bench."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from cream.errors import CreamError
+from cream.models import Student
+from cream.runtime.checkpoint import load_trained, resolve_ckpt
+
+if TYPE_CHECKING:
+    from cream.export.backends import Backend
+
+log = logging.getLogger(__name__)
+UNTRAINED = "untrained Student (ckpt=null): smoke test only, the depth is meaningless"
+PRECISIONS = ("auto", "bf16", "fp32")
+
+
+@dataclass
+class DepthPredictor:
+    net: nn.Module
+    height: int | None  # the network's input size; None: the frame's own, rounded down to multiples of 8
+    width: int | None
+    min_depth: float
+    max_depth: float
+    label: str  # the checkpoint path, or UNTRAINED
+    backend: str = "torch_fp32"  # one of FRAME_BACKENDS: what runs the network
+    work_dir: Path | None = None  # ONNX files of the ONNX-reading backends land in work_dir/onnx
+    dataset: dict[str, Any] | None = None  # the checkpoint's dataset: int8 calibrates on its training images
+    calib_images: int = 64  # int8 calibration images (0: none, the backend then says it is skipped)
+    opset: int = 17  # of the ONNX file the ONNX-reading backends load
+    threads: int = 0  # 0: the backend's default
+    info: Any = None  # the ExportInfo its ONNX files record (None: the checkpoint path only)
+    _runners: dict = field(default_factory=dict, repr=False)  # (h, w) -> Backend
+
+    @torch.no_grad()
+    def __call__(self, rgb: np.ndarray) -> np.ndarray:
+        """(H,W,3) uint8 RGB -> (H,W) float32 metres, clipped to the training dataset's caps."""
+        h, w = rgb.shape[:2]
+        size = (self.width or max(8, w // 8 * 8), self.height or max(8, h // 8 * 8))
+        small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        x = np.ascontiguousarray(small.transpose(2, 0, 1), np.float32)[None] / np.float32(255.0)
+        pred = self.runner(size[1], size[0])(x)[0, 0]
+        pred = cv2.resize(np.asarray(pred, np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+        return np.clip(pred, self.min_depth, self.max_depth).astype(np.float32)
+
+    def runner(self, h: int, w: int) -> Callable[[np.ndarray], np.ndarray]:
+        """The backend's run for one input size: (1,3,h,w) float32 in [0, 1] -> (1,1,h,w) metres."""
+        backend = self.backend_for(h, w)
+        if backend.run is None:
+            raise CreamError(f"backend={self.backend}: {backend.note.removeprefix('skipped: ')}")
+        return backend.run
+
+    def backend_for(self, h: int, w: int) -> Backend:
+        """The backend for one input size, built on first use (static ONNX shapes: one per size); bench.py
+        times and scores these same objects."""
+        if (h, w) not in self._runners:
+            self._runners[(h, w)] = self._build(h, w)
+        return self._runners[(h, w)]
+
+    def _build(self, h: int, w: int) -> Backend:
+        from cream.export.backends import GRAPH, ONNX_BACKENDS, PRECISION, make_backend
+        from cream.export.calibration import calibration_batch
+        from cream.export.onnx_export import ExportInfo, export_student, onnx_file
+
+        calib = None
+        if PRECISION[self.backend] == "int8" and self.calib_images > 0:
+            if self.dataset is None:
+                raise CreamError(
+                    f"backend={self.backend} calibrates on the checkpoint's training images: give a train.py "
+                    "checkpoint (ckpt=PATH), or use backend=openvino_bf16"
+                )
+            calib = calibration_batch(self.dataset, self.calib_images, h, w, split="train")
+        graph = GRAPH[self.backend]
+        onnx_path = onnx_file(Path(self.work_dir or ".") / "onnx", h, w, graph)
+        if self.backend in ONNX_BACKENDS and not onnx_path.is_file():  # torch and CUDA run the module
+            info = self.info or ExportInfo(checkpoint=self.label)
+            export_student(self.net, h, w, onnx_path, self.opset, info, parity_tol=1e-4, graph=graph)
+        backend = make_backend(self.backend, self.net, onnx_path, self.threads, calib)
+        log.info("depth by %s at %dx%d", self.backend, w, h)
+        return backend
+
+
+def load_predictor(
+    ckpt: str | None,
+    max_depth: float = 10.0,
+    backend: str = "torch_fp32",
+    work_dir: Path | None = None,
+    log_dir: str | Path = "logs",
+) -> DepthPredictor:
+    """From a train.py checkpoint (PATH or latest: its dataset's resolution and caps), or (None) an untrained
+    Student for smoke tests (run at the frame's own size, so tests on tiny frames stay fast). backend: one of
+    FRAME_BACKENDS."""
+    from cream.export.backends import FRAME_BACKENDS
+
+    if backend not in FRAME_BACKENDS:
+        raise CreamError(f"unknown backend '{backend}' (valid: {', '.join(FRAME_BACKENDS)})")
+    ckpt = resolve_ckpt(ckpt, log_dir)
+    if ckpt is None:
+        log.warning("using an %s", UNTRAINED)
+        torch.manual_seed(0)
+        net = Student().eval()
+        return DepthPredictor(net, None, None, 1e-3, max_depth, UNTRAINED, backend, work_dir)
+    run = load_trained(ckpt)
+    d = run.config["dataset"]
+    try:
+        size = (int(d["height"]), int(d["width"]), float(d["min_depth"]), float(d["max_depth"]))
+    except (KeyError, TypeError, ValueError) as err:
+        raise CreamError(
+            f"checkpoint {run.path}: config.dataset lacks a number for height, width, min_depth or max_depth "
+            f"({type(err).__name__}: {err})"
+        ) from None
+    return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d))
+
+
+def resolve_device(name: str) -> torch.device:
+    return torch.device(
+        "cuda" if name == "auto" and torch.cuda.is_available() else "cpu" if name == "auto" else name
+    )
+
+
+def resolve_precision(name: str, device: torch.device) -> str:
+    """auto: bf16 where the hardware has it (AVX512-BF16/AMX CPUs, Ampere+ GPUs), else fp32."""
+    if name not in PRECISIONS:
+        raise CreamError(f"unknown precision '{name}' (valid: {', '.join(PRECISIONS)})")
+    if name != "auto":
+        return name
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    return "bf16" if torch.ops.mkldnn._is_mkldnn_bf16_supported() else "fp32"
+
+
+class Predictor:
+    """A network ready for scoring: device, memory layout, precision and optional flip TTA in one call.
+
+    Under bf16 only the body runs in bf16; the 64->1 solver runs in fp32 on the fp32-cast features, so the
+    linear depth output keeps its full precision (bf16 would round 5 m to steps of 2 cm).
+    """
+
+    def __init__(self, net: nn.Module, device: torch.device, precision: str, channels_last: bool, flip: bool):
+        self.net = net.eval().to(device)
+        self.device, self.precision, self.channels_last, self.flip = device, precision, channels_last, flip
+        if channels_last:
+            self.net.to(memory_format=torch.channels_last)
+
+    def _input(self, image: torch.Tensor) -> torch.Tensor:
+        x = image.to(self.device, non_blocking=True)
+        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
+
+    def features(self, image: torch.Tensor) -> torch.Tensor:
+        """The penultimate tensor (B,64,H,W) as float32 (no flip TTA: it is a per-view quantity)."""
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
+            return self.net.features(self._input(image)).float()
+
+    def __call__(self, image: torch.Tensor) -> torch.Tensor:
+        """Depth (B,1,H,W) float32 metres; with flip TTA the mean of the image's and its mirror's."""
+        if self.flip:
+            image = torch.cat([image, image.flip(-1)])
+        depth = self.net.solver(self.features(image))
+        if self.flip:
+            direct, mirrored = depth.chunk(2)
+            depth = (direct + mirrored.flip(-1)) / 2
+        return depth
