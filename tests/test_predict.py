@@ -82,7 +82,7 @@ def test_predict_backends_run_the_same_network(tmp_path):
     torch_depth = load_predictor(None)(rgb)
     ort = load_predictor(None, backend="ort_fp32", work_dir=tmp_path)
     assert np.allclose(ort(rgb), torch_depth, atol=1e-4)
-    assert (tmp_path / "onnx" / "student_64x48_tensorrt.onnx").is_file()  # exported once per input size
+    assert (tmp_path / "onnx" / "student_64x48.onnx").is_file()  # cream's one ONNX name (onnx_file)
     bf16 = load_predictor(None, backend="torch_cl_bf16", work_dir=tmp_path / "bf16")
     assert np.abs(bf16(rgb) - torch_depth).max() < 0.1 and not (tmp_path / "bf16").exists()  # no ONNX written
     with pytest.raises(CreamError, match="unknown backend 'tensorrt'"):
