@@ -17,7 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from cream.config import CONF_DIR, check_config, check_overrides
 from cream.errors import CreamError, exit_on_error
-from cream.validate import OWNED_TRAINER_KEYS
+from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
 
 
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:
@@ -89,9 +89,7 @@ def composition_error(err: BaseException) -> str:
     text = str(err) or type(err).__name__
     owned = re.search(r"\+trainer\.(\w+)=(\S*)", text)
     if owned and owned.group(1) in OWNED_TRAINER_KEYS:
-        key, value = owned.groups()
-        fix = OWNED_TRAINER_KEYS[key].format(value=value)
-        return f"trainer.{key} is set by cream, not by the trainer group: {fix}"
+        return owned_trainer_key(*owned.groups())
     lines = [line.strip().rstrip(".") for line in text.splitlines() if line.strip() and not line[0].isspace()]
     return "; ".join([lines[0], *(line[:1].lower() + line[1:] for line in lines[1:])])
 

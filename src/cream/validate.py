@@ -113,16 +113,19 @@ OWNED_TRAINER_KEYS = {
 }
 
 
+def owned_trainer_key(key: str, value: Any) -> str:
+    """The one line for a trainer.* key cream sets itself (composed, or refused by Hydra's composition)."""
+    fix = OWNED_TRAINER_KEYS[key].format(value=value)
+    return f"trainer.{key} is set by cream, not by the trainer group: {fix}"
+
+
 def check_owned_trainer_keys(cfg: DictConfig) -> None:
     trainer = cfg.get("trainer")
     if not isinstance(trainer, DictConfig):
         return
-    for key, fix in OWNED_TRAINER_KEYS.items():
+    for key in OWNED_TRAINER_KEYS:
         if key in trainer:
-            value = trainer.get(key)
-            raise CreamError(
-                f"trainer.{key} is set by cream, not by the trainer group: {fix.format(value=value)}"
-            )
+            raise CreamError(owned_trainer_key(key, trainer.get(key)))
 
 
 # ----- trainer ---------------------------------------------------------------------------------------------
