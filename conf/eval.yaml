@@ -13,6 +13,7 @@ split: test # the split to score: test (the paper's tables) or val
 batch_size: null # images per forward pass; null: the dataset's eval_batch_size
 device: auto # auto: cuda if available, else cpu; or cpu, cuda, cuda:1
 precision: auto # auto: bf16 body + fp32 solver where the CPU/GPU has bf16 (metrics within 1e-3 of fp32), else fp32
+backend: torch # torch: the module (device, precision); or a bench.py backend (ort_fp32, openvino_int8, ...): the exported network there, at batch 1
 channels_last: true # NHWC memory layout: faster convolutions on CPU (oneDNN) and GPU tensor cores
 flip_tta: false # flip test-time augmentation: average the prediction with the un-mirrored one of the mirror
 metrics_averaging: null # image (per image, then mean) or pixel (pooled); null: the checkpoint's own setting

@@ -72,6 +72,19 @@ def test_metrics_json_equals_metrics_recomputed_from_saved_predictions(runs, dat
 
 
 @pytest.mark.slow
+def test_an_exported_backend_is_scored_through_the_runtime(runs, data_dir):
+    ort = run_eval(runs, data_dir, "ev_ort", "backend=ort_fp32", "figure.indices=[0]", "flip_tta=true")
+    ref = run_eval(runs, data_dir, "ev_ref", "precision=fp32", "figure.indices=[]", "flip_tta=true")
+    assert ort["backend"] == "ort_fp32" and ref["backend"] == "torch"
+    assert {k: ort[k] for k in METRIC_KEYS} == pytest.approx({k: ref[k] for k in METRIC_KEYS}, abs=1e-4)
+    assert (runs["root"] / "ev_ort/onnx/student_64x48.onnx").is_file()  # cream's one ONNX file name
+    with pytest.raises(CreamError, match=r"unknown backend 'tensorrt' \(valid: torch, torch_fp32"):
+        run_eval(runs, data_dir, "ev_bad", "backend=tensorrt")
+    with pytest.raises(CreamError, match="diagnostics.teacher reads the penultimate tensors in PyTorch"):
+        run_eval(runs, data_dir, "ev_bad2", "backend=ort_fp32", f"diagnostics.teacher={runs['teacher_file']}")
+
+
+@pytest.mark.slow
 def test_bf16_and_flip_tta_are_stated_and_close_to_fp32(runs, data_dir):
     bf16 = run_eval(runs, data_dir, "ev_bf16", "precision=bf16", "figure.indices=[]", "flip_tta=true")
     fp32 = run_eval(runs, data_dir, "ev_flip32", "precision=fp32", "figure.indices=[]", "flip_tta=true")

@@ -55,6 +55,18 @@ class DepthPredictor:
         pred = cv2.resize(np.asarray(pred, np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
         return np.clip(pred, self.min_depth, self.max_depth).astype(np.float32)
 
+    def batch(self, image: torch.Tensor, flip: bool = False) -> torch.Tensor:
+        """(B,3,h,w) in [0, 1] at the network's resolution -> (B,1,h,w) metres, image by image at batch 1
+        (static shapes); flip: the mean with the un-mirrored prediction of the mirror, as Predictor does."""
+        run = self.runner(*image.shape[-2:])
+        views = [image, image.flip(-1)] if flip else [image]
+        out = []
+        for k, view in enumerate(views):
+            x = view.detach().cpu().float().numpy()
+            pred = torch.from_numpy(np.concatenate([run(x[i : i + 1]) for i in range(len(x))]))
+            out.append(pred.flip(-1) if k else pred)
+        return sum(out) / len(out)
+
     def runner(self, h: int, w: int) -> Callable[[np.ndarray], np.ndarray]:
         """The backend's run for one input size: (1,3,h,w) float32 in [0, 1] -> (1,1,h,w) metres."""
         backend = self.backend_for(h, w)

@@ -12,6 +12,7 @@ import io
 import logging
 import re
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +35,7 @@ from cream.regimes.table import REGIMES, label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
-from cream.runtime.predictor import Predictor, resolve_device, resolve_precision
+from cream.runtime.predictor import DepthPredictor, Predictor, resolve_device, resolve_precision
 from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
 from cream.transfer.teacher_io import file_hash, load_teacher
 from cream.validate import check_values
@@ -196,6 +197,29 @@ def score(predict: Predictor, loader, metrics: DepthMetrics, keep: bool = False)
 # ----- the task ------------------------------------------------------------------------------------------
 
 
+def backend_predict(cfg: DictConfig, run: TrainedRun, backend: str, out: Path, teacher: Any) -> Callable:
+    """backend=<a bench.py backend>: the checkpoint exported and run there (its accuracy, not PyTorch's)."""
+    from cream.export.backends import FRAME_BACKENDS
+
+    if backend not in FRAME_BACKENDS:
+        raise CreamError(f"unknown backend '{backend}' (valid: torch, {', '.join(FRAME_BACKENDS)})")
+    if teacher is not None:
+        raise CreamError("diagnostics.teacher reads the penultimate tensors in PyTorch: use backend=torch")
+    d = run.config["dataset"]
+    runner = DepthPredictor(
+        run.net,
+        None,
+        None,
+        float(d["min_depth"]),
+        float(d["max_depth"]),
+        str(run.path),
+        backend,
+        out,
+        dict(d),
+    )
+    return functools.partial(runner.batch, flip=bool(cfg.flip_tta))
+
+
 def _npz(**arrays: np.ndarray) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
@@ -215,7 +239,15 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     averaging = cfg.metrics_averaging or run.config.get("metrics_averaging", "image")
     device = resolve_device(cfg.device)
     precision = resolve_precision(cfg.precision, device)
-    predict = Predictor(run.net, device, precision, bool(cfg.channels_last), bool(cfg.flip_tta))
+    backend = str(cfg.get("backend", "torch"))
+    if backend == "torch":
+        predict = Predictor(run.net, device, precision, bool(cfg.channels_last), bool(cfg.flip_tta))
+    else:  # the exported network on another runtime, image by image, through cream.runtime
+        predict, precision, device = (
+            backend_predict(cfg, run, backend, out, teacher),
+            backend,
+            torch.device("cpu"),
+        )
     dm, loader = split_loader(dataset, cfg.split, cfg.batch_size)
     metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging).to(device)
     log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, cfg.split, precision)
@@ -236,6 +268,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         ).to_json(),
         "checkpoint": {"path": str(run.path), "sha256": file_hash(run.path), "arch": run.arch},
         "precision": precision,
+        "backend": backend,
         "device": str(device),
         "seconds": round(scored["seconds"], 3),
         "images_per_s": round(scored["images"] / max(scored["seconds"], 1e-9), 2),
