@@ -17,7 +17,7 @@ from torch import nn
 
 from cream.errors import CreamError
 from cream.models import Student
-from cream.runtime.checkpoint import load_trained, resolve_ckpt
+from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 
 if TYPE_CHECKING:
     from cream.export.backends import Backend
@@ -42,6 +42,7 @@ class DepthPredictor:
     opset: int = 17  # of the ONNX file the ONNX-reading backends load
     threads: int = 0  # 0: the backend's default
     info: Any = None  # the ExportInfo its ONNX files record (None: the checkpoint path only)
+    calib_cache: dict = field(default_factory=dict, repr=False)  # (h, w) -> int8 calibration batch; shareable
     _runners: dict = field(default_factory=dict, repr=False)  # (h, w) -> Backend
 
     @torch.no_grad()
@@ -93,7 +94,11 @@ class DepthPredictor:
                     f"backend={self.backend} calibrates on the checkpoint's training images: give a train.py "
                     "checkpoint (ckpt=PATH), or use backend=openvino_bf16"
                 )
-            calib = calibration_batch(self.dataset, self.calib_images, h, w, split="train")
+            if (h, w) not in self.calib_cache:
+                self.calib_cache[(h, w)] = calibration_batch(
+                    self.dataset, self.calib_images, h, w, split="train"
+                )
+            calib = self.calib_cache[(h, w)]
         graph = GRAPH[self.backend]
         onnx_path = onnx_file(Path(self.work_dir or ".") / "onnx", h, w, graph)
         if self.backend in ONNX_BACKENDS and not onnx_path.is_file():  # torch and CUDA run the module
@@ -124,7 +129,14 @@ def load_predictor(
         torch.manual_seed(0)
         net = Student().eval()
         return DepthPredictor(net, None, None, 1e-3, max_depth, UNTRAINED, backend, work_dir)
-    run = load_trained(ckpt)
+    return predictor_for(load_trained(ckpt), backend, work_dir)
+
+
+def predictor_for(
+    run: TrainedRun, backend: str, work_dir: Path | None, at_own_size: bool = True
+) -> DepthPredictor:
+    """A trained run's DepthPredictor: its dataset's caps (and input size, unless at_own_size=False: the
+    caller's tensors are already at the size to run) and training images for int8 calibration."""
     d = run.config["dataset"]
     try:
         size = (int(d["height"]), int(d["width"]), float(d["min_depth"]), float(d["max_depth"]))
@@ -133,6 +145,8 @@ def load_predictor(
             f"checkpoint {run.path}: config.dataset lacks a number for height, width, min_depth or max_depth "
             f"({type(err).__name__}: {err})"
         ) from None
+    if not at_own_size:
+        size = (None, None, *size[2:])
     return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d))
 
 

@@ -63,7 +63,7 @@ class Bench:
         )
         self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
         self.dataset = run_ds or to_dict(cfg.dataset)
-        d = self.dataset
+        d, calib = self.dataset, {}  # one int8 calibration batch per size, shared by the int8 backends
         self.predictors = [
             DepthPredictor(
                 self.net,
@@ -79,6 +79,7 @@ class Bench:
                 opset=int(cfg.opset),
                 threads=int(cfg.threads),
                 info=self.info,
+                calib_cache=calib,
             )
             for name in cfg.backends
         ]

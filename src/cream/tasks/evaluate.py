@@ -35,7 +35,7 @@ from cream.regimes.table import REGIMES, label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
-from cream.runtime.predictor import DepthPredictor, Predictor, resolve_device, resolve_precision
+from cream.runtime.predictor import Predictor, predictor_for, resolve_device, resolve_precision
 from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
 from cream.transfer.teacher_io import file_hash, load_teacher
 from cream.validate import check_values
@@ -205,18 +205,7 @@ def backend_predict(cfg: DictConfig, run: TrainedRun, backend: str, out: Path, t
         raise CreamError(f"unknown backend '{backend}' (valid: torch, {', '.join(FRAME_BACKENDS)})")
     if teacher is not None:
         raise CreamError("diagnostics.teacher reads the penultimate tensors in PyTorch: use backend=torch")
-    d = run.config["dataset"]
-    runner = DepthPredictor(
-        run.net,
-        None,
-        None,
-        float(d["min_depth"]),
-        float(d["max_depth"]),
-        str(run.path),
-        backend,
-        out,
-        dict(d),
-    )
+    runner = predictor_for(run, backend, out, at_own_size=False)
     return functools.partial(runner.batch, flip=bool(cfg.flip_tta))
 
 
