@@ -32,3 +32,14 @@ def test_ckpt_is_a_path_latest_or_null_everywhere(tmp_path):
 def test_exported_networks_have_one_name(tmp_path):
     assert onnx_file(tmp_path, 240, 320) == tmp_path / "student_320x240.onnx"
     assert onnx_file(tmp_path, 240, 320, "cpu") == tmp_path / "student_320x240_cpu.onnx"
+
+
+def test_a_predictor_moves_to_another_backend_with_its_settings():
+    from cream.models.student import Student
+    from cream.runtime.predictor import DepthPredictor
+
+    one = DepthPredictor(Student().eval(), None, None, 1e-3, 10.0, "untrained", calib_images=8, opset=13)
+    one.backend_for(16, 16)  # torch_fp32, built on first use
+    other = one.on("ort_fp32")
+    assert (other.backend, other.calib_images, other.opset, other.net) == ("ort_fp32", 8, 13, one.net)
+    assert other.calib_cache is one.calib_cache and not other._runners and one._runners

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -74,6 +74,10 @@ class DepthPredictor:
         if backend.run is None:
             raise CreamError(f"backend={self.backend}: {backend.note.removeprefix('skipped: ')}")
         return backend.run
+
+    def on(self, backend: str) -> DepthPredictor:
+        """The same network and settings on another backend (sharing the int8 calibration batches)."""
+        return replace(self, backend=backend, _runners={})
 
     def backend_for(self, h: int, w: int) -> Backend:
         """The backend for one input size, built on first use (static ONNX shapes: one per size); bench.py

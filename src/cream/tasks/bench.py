@@ -63,26 +63,22 @@ class Bench:
         )
         self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
         self.dataset = run_ds or to_dict(cfg.dataset)
-        d, calib = self.dataset, {}  # one int8 calibration batch per size, shared by the int8 backends
-        self.predictors = [
-            DepthPredictor(
-                self.net,
-                None,
-                None,
-                float(d.get("min_depth", 1e-3)),
-                float(d.get("max_depth", 10.0)),
-                self.info.checkpoint or "untrained",
-                backend=name,
-                work_dir=self.out,
-                dataset=self.dataset,
-                calib_images=int(cfg.calib_images),
-                opset=int(cfg.opset),
-                threads=int(cfg.threads),
-                info=self.info,
-                calib_cache=calib,
-            )
-            for name in cfg.backends
-        ]
+        d = self.dataset
+        one = DepthPredictor(
+            self.net,
+            None,
+            None,
+            float(d.get("min_depth", 1e-3)),
+            float(d.get("max_depth", 10.0)),
+            self.info.checkpoint or "untrained",
+            work_dir=self.out,
+            dataset=self.dataset,
+            calib_images=int(cfg.calib_images),
+            opset=int(cfg.opset),
+            threads=int(cfg.threads),
+            info=self.info,
+        )
+        self.predictors = [one.on(name) for name in cfg.backends]  # one int8 calibration batch per size
 
     def backends(self, h: int, w: int) -> list[Backend]:
         """Each backend at (h, w), built by the runtime's DepthPredictor: the same objects predict.py and
