@@ -15,10 +15,10 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from cream.config import check_overrides, group_options, validate, validate_dataset
+from cream.config import group_options, validate, validate_dataset
 from cream.errors import CreamError, exit_on_error
 from helpers.cli import run_cli
-from helpers.config import compose_cfg
+from helpers.config import compose_cfg, composition_message
 
 
 def one_error_line(proc) -> str:
@@ -252,20 +252,28 @@ def test_limit_of_zero_is_not_no_limit(override, needle, make_cfg):
     assert needle in str(err.value)
 
 
-@pytest.mark.parametrize("arg", ["dataset.limit={trian: 24}", "dataset.limit.trian=24", "+dataset.limit.x=1"])
+@pytest.mark.parametrize("arg", ["dataset.limit={trian: 24}", "dataset.limit.trian=24"])
 def test_unknown_split_in_limit(arg):
-    with pytest.raises(
-        CreamError, match=r"unknown split '(trian|x)' in dataset.limit \(valid: train, val, test\)"
-    ):
-        check_overrides(["dataset=nyu", arg])
+    needle = "unknown key 'dataset.limit.trian' (valid dataset.limit keys: train, val, test)"
+    assert composition_message(["dataset=nyu", arg]) == needle
 
 
 @pytest.mark.slow
-def test_unknown_split_in_limit_exits_with_one_line(tmp_path, data_dir):
-    line = one_error_line(
-        run_cli(["train.py", "debug=fast", "dataset.limit={trian: 24}"], tmp_path, data_dir)
+@pytest.mark.parametrize(
+    ("args", "line"),
+    [
+        (["dataset.limit={trian: 24}"], "unknown key 'dataset.limit.trian' (valid dataset.limit keys: "),
+        (["-m", "regime=r,tx"], "unknown regime 'tx' (valid: r, t, t_tr, teacher, tr)"),
+    ],
+)
+def test_composition_errors_exit_with_one_line(args, line, tmp_path, data_dir):
+    """Hydra composes every job of a multirun before the first runs: a bad option in a sweep stops it all."""
+    assert one_error_line(run_cli(["train.py", *args, "debug=fast"], tmp_path, data_dir)).startswith(
+        f"error: {line}"
     )
-    assert line == "error: unknown split 'trian' in dataset.limit (valid: train, val, test)"
+    assert not (tmp_path / "logs" / "train" / "multiruns").exists() or not any(
+        (tmp_path / "logs" / "train" / "multiruns").rglob("*.ckpt")
+    )
 
 
 # ----- item 6: folders and disks that cannot be written ----------------------------------------------------

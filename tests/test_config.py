@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 from omegaconf import open_dict
 
-from cream.config import CONF_DIR, check_overrides, group_options, validate
+from cream.config import CONF_DIR, group_options, validate
 from cream.errors import CreamError
-from helpers.config import compose_cfg
+from helpers.config import compose_cfg, composition_message
 
 GROUPS = [
     "dataset",
@@ -34,6 +34,7 @@ def test_every_option_composes(group, make_cfg):
         validate(cfg)
 
 
+@pytest.mark.slow  # an exhaustive sweep (datasets x commands): the full suite runs it
 @pytest.mark.parametrize("command", ["check_data", "eval", "export", "bench"])
 @pytest.mark.parametrize("dataset", sorted(group_options("dataset")))
 def test_every_dataset_composes_in_every_command_without_an_optim_group(command, dataset, tmp_path, data_dir):
@@ -75,24 +76,26 @@ def test_default_teacher_location_per_dataset_experiment_and_seed(make_cfg, tmp_
     ("argv", "needle"),
     [
         (["regime=trr"], "unknown regime 'trr' (valid: r, t, t_tr, teacher, tr)"),
-        (["-m", "regime=r,tx"], "unknown regime 'tx'"),
         (["dataset=nyuu"], "unknown dataset 'nyuu' (valid: "),
         (["loss=l3"], "unknown loss 'l3' (valid: berhu, l1, l2, silog)"),
         (["regime.epohcs=3"], "unknown key 'regime.epohcs' (valid regime keys: name, epochs"),
         (["dataset.hieght=3"], "unknown key 'dataset.hieght' (valid dataset keys: name, root"),
-        (["regime=tr", "regime.stage2.lr=1e-4"], "regime tr has 1 stage(s): regime.stage2 does not apply"),
-        (["regime=t", "regime.stage1.rl=1e-4"], "unknown key 'regime.stage1.rl' (valid: lr, weight_decay"),
+        (["dataset=nyu", "dataset.layuot=sync"], "unknown key 'dataset.layuot' (valid dataset keys: name, "),
+        (["regime=t", "regime.stage1.rl=1"], "unknown key 'regime.stage1.rl' (valid regime.stage1 keys: lr"),
+        (["regime.epochs=abc"], "regime.epochs: Value 'abc' of type 'str' could not be converted to Integer"),
+        (["hardware.opsett=13"], "unknown key 'hardware.opsett' (valid hardware keys: name, kind"),
+        (["optim.lrr=1"], "unknown key 'optim.lrr': optim has no such key"),
     ],
 )
 def test_bad_overrides_name_the_valid_choices(argv, needle):
-    with pytest.raises(CreamError) as err:
-        check_overrides(argv, CONF_DIR)
-    assert needle in str(err.value)
+    """Hydra refuses them while composing, against the ConfigStore schemas; cream makes it one line."""
+    assert needle in composition_message(argv)
 
 
-def test_good_overrides_pass():
-    check_overrides(["-m", "regime=teacher,r,t,tr,t_tr", "regime.epochs=2", "dataset.height=64", "seed=1"])
-    check_overrides(["regime=t_tr", "regime.stage1.lr=1e-3", "regime.stage2.lr=1e-4"])
+def test_good_overrides_pass(make_cfg):
+    for regime in ("teacher", "r", "t", "tr", "t_tr"):
+        validate(make_cfg([f"regime={regime}", "regime.epochs=2", "dataset.height=64", "seed=1"]))
+    validate(make_cfg(["regime=t_tr", "regime.stage1.lr=1e-3", "regime.stage2.lr=1e-4"]))
 
 
 @pytest.mark.parametrize(
@@ -101,11 +104,10 @@ def test_good_overrides_pass():
         (["regime=t", "regime.tensor_epochs=0"], "regime t needs regime.tensor_epochs > 0"),
         (["regime=t_tr", "regime.tensor_epochs=0"], "regime t_tr needs regime.tensor_epochs > 0"),
         (["regime=t_tr", "regime.epochs=0"], "regime t_tr needs regime.epochs > 0 (its depth stage"),
-        (["regime=r", "+regime.stage2.lr=0.1"], "regime r has one stage: regime.stage2.* applies to t"),
+        (["regime=r", "regime.stage2.lr=0.1"], "regime r has one stage: regime.stage2.* applies to t"),
         (["regime=t", "regime.stage2.lr=-1"], "regime.stage2.lr must be a number > 0, got -1.0"),
         (["regime=r", "regime.tensor_epochs=2"], "only used by t and t_tr"),
         (["dataset.height=100"], "divisible by 8"),
-        (["regime.epochs=zero"], "invalid regime config"),
     ],
 )
 def test_validate_rejects_inconsistent_configs(overrides, needle, make_cfg):
@@ -114,18 +116,22 @@ def test_validate_rejects_inconsistent_configs(overrides, needle, make_cfg):
     assert needle in str(err.value)
 
 
-def test_unknown_key_in_a_dataset_file_is_caught(make_cfg):
-    from omegaconf import open_dict
+def a_dataset_file(folder, edit) -> str:
+    """A user's conf/dataset/mine.yaml (synthetic.yaml, edited) on Hydra's search path: the override."""
+    (folder / "dataset").mkdir(parents=True, exist_ok=True)
+    lines = (CONF_DIR / "dataset" / "synthetic.yaml").read_text().splitlines(keepends=True)
+    (folder / "dataset" / "mine.yaml").write_text("".join(edit(line) for line in lines))
+    return f"hydra.searchpath=[file://{folder}]"
 
-    cfg = make_cfg([])
-    with open_dict(cfg):
-        cfg.dataset.heigth = 3
-    with pytest.raises(CreamError, match="heigth"):
-        validate(cfg)
+
+def test_unknown_key_in_a_dataset_file_is_caught(tmp_path):
+    search = a_dataset_file(tmp_path, lambda line: line.replace("height:", "heigth:"))
+    assert composition_message(["dataset=mine", search]).startswith(
+        "unknown key 'dataset.heigth' in dataset/mine.yaml (valid dataset keys: name, root, height,"
+    )
 
 
 def test_configs_cannot_build_arbitrary_objects(make_cfg):
-    from omegaconf import open_dict
 
     from cream.config import instantiate_group
 
@@ -154,11 +160,11 @@ def test_every_logger_builds_and_logs_offline(logger, make_cfg, tmp_path, monkey
         assert list((tmp_path / "run/wandb").glob("offline-run-*"))
 
 
-def test_the_dataset_file_is_the_one_source_of_its_values(make_cfg):
+def test_the_dataset_file_is_the_one_source_of_its_values(make_cfg, tmp_path):
     """The schema has types only: a key the YAML leaves out is named, never silently defaulted."""
-    cfg = make_cfg([])
-    with open_dict(cfg):
-        del cfg.dataset["hflip"]
+    cfg = make_cfg(
+        ["dataset=mine", a_dataset_file(tmp_path, lambda line: "" if line.startswith("hflip") else line)]
+    )
     with pytest.raises(CreamError, match=r"dataset 'synthetic' config sets no value for dataset\.hflip"):
         validate(cfg)
     assert validate(make_cfg(["dataset=nyu"])).dataset.height == 240  # conf/dataset/nyu.yaml's

@@ -176,10 +176,9 @@ def test_export_cli(tmp_path, data_dir):
 
 
 def test_export_errors_are_one_line(tmp_path, data_dir, capsys):
-    from cream.config import check_overrides
     from cream.errors import exit_on_error
     from cream.tasks.export import export
-    from helpers.config import compose_cfg
+    from helpers.config import compose_cfg, composition_message
 
     cfg = compose_cfg([f"ckpt={tmp_path / 'missing.ckpt'}"], tmp_path, data_dir, name="export")
     with pytest.raises(SystemExit) as stop:
@@ -187,10 +186,8 @@ def test_export_errors_are_one_line(tmp_path, data_dir, capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: checkpoint not found") and "\n" not in err
-    with pytest.raises(CreamError, match="valid hardware keys"):
-        check_overrides(["hardware.opsett=13"])
-    with pytest.raises(CreamError, match="unknown hardware 'tx3'"):
-        check_overrides(["hardware=tx3"])
+    assert "valid hardware keys" in composition_message(["hardware.opsett=13"], name="export")
+    assert composition_message(["hardware=tx3"], name="export").startswith("unknown hardware 'tx3'")
 
 
 def test_train_s_hardware_group_chooses_the_export_callback_s_profile(make_cfg):

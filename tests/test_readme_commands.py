@@ -2,8 +2,8 @@
 
 Each `python <root script>.py ...` line of the README's fenced code blocks and indented command lines is split
 the way bash splits it (quotes removed, `# comments` dropped) and handed to what the script does with its
-arguments before any work: Hydra's argument parser, cream's pre-checks (cream.cli.check_flags,
-cream.config.check_overrides) and Hydra's composition of the script's config, for a multirun every job the
+arguments before any work: Hydra's argument parser, cream's pre-check (cream.cli.check_flags)
+and Hydra's composition of the script's config, for a multirun every job the
 basic sweeper would launch, each composed config checked by cream.config.check_config as cream.cli does.
 Nothing is trained or evaluated: placeholders such as `<run>` or `ckpt=...` become a dummy path, since the
 point is that the command line parses and composes, not that the files exist. One cheap command (report.py on
@@ -22,10 +22,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
+from hydra import compose
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
 from hydra._internal.utils import get_args_parser
-from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.types import RunMode
@@ -33,9 +32,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from cream.__main__ import COMMANDS as CREAM_COMMANDS
 from cream.cli import check_flags
-from cream.config import check_config, check_overrides
+from cream.config import check_config
 from cream.metrics import METRIC_KEYS
-from helpers.config import CONF, ROOT
+from helpers.config import ROOT, hydra_app
 
 README = ROOT / "README.md"
 SCRIPTS = tuple(CREAM_COMMANDS)  # train, eval, ...: the root scripts, `python -m cream <c>`, `cream-<c>`
@@ -148,32 +147,29 @@ def compose_command(command: str) -> list[DictConfig]:
     assert words[0] == "python" and words[1].endswith(".py"), words
     name, argv = config_name(words[1]), words[2:]
     import_script_modules(words[1])
-    check_flags(argv)  # cream.cli.run's pre-checks, in its order
-    check_overrides(argv)
+    check_flags(argv)  # cream.cli.run's pre-check
     args = get_args_parser().parse_args(argv)  # hydra.main's own argument parser
     # Every override parses, and a multirun's sweeps expand to their values (a sweep in a single run is
     # refused by Hydra's composition below, with Hydra's message)
     for override in OverridesParser.create().parse_overrides(args.overrides):
         if args.multirun and override.is_sweep_override():
             assert list(override.sweep_string_iterator()), override.input_line
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        if not args.multirun:
-            cfg = compose(config_name=name, overrides=args.overrides, return_hydra_config=True)
-            check_config(cfg)
-            assert _output_dir(cfg, "hydra.run.dir")
-            return [cfg]
-        hydra = GlobalHydra.instance().hydra
-        master = hydra.compose_config(name, args.overrides, run_mode=RunMode.MULTIRUN)
-        check_config(master)
-        assert _output_dir(master, "hydra.sweep.dir")
-        jobs = []
-        for job in sweep_jobs(master):
-            cfg = hydra.config_loader.load_sweep_config(master_config=master, sweep_overrides=job)
-            check_config(cfg)
-            jobs.append(cfg)
-        assert jobs, "the multirun has no job"
-        return jobs
+    hydra = hydra_app()
+    if not args.multirun:
+        cfg = compose(config_name=name, overrides=args.overrides, return_hydra_config=True)
+        check_config(cfg)
+        assert _output_dir(cfg, "hydra.run.dir")
+        return [cfg]
+    master = hydra.compose_config(name, args.overrides, run_mode=RunMode.MULTIRUN)
+    check_config(master)
+    assert _output_dir(master, "hydra.sweep.dir")
+    jobs = []
+    for job in sweep_jobs(master):
+        cfg = hydra.config_loader.load_sweep_config(master_config=master, sweep_overrides=job)
+        check_config(cfg)
+        jobs.append(cfg)
+    assert jobs, "the multirun has no job"
+    return jobs
 
 
 def test_the_readme_shows_commands_of_every_kind():
@@ -205,6 +201,7 @@ def test_extraction_follows_markdown_and_the_shell():
     assert words == ["python", "eval.py", f"ckpt={DUMMY}", f"x=logs/{DUMMY}/a.ckpt", f"y={DUMMY}"]
 
 
+@pytest.mark.slow  # an exhaustive sweep (about 25 s): the full suite runs it
 @pytest.mark.parametrize("command", [_param(c) for c in COMMANDS])
 def test_readme_command_composes(command):
     try:

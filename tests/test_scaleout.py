@@ -8,21 +8,19 @@ import time
 import lightning as L
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
+from hydra import compose
 from omegaconf import OmegaConf
 
 from cream.data import build_datamodule
 from cream.errors import CreamError, one_line
 from cream.tasks.train import build_module, wait_for_file
-from helpers.config import CONF
+from helpers.config import hydra_app
 from helpers.trainer import quiet_trainer
 
 
 def compose_with_hydra(overrides: list[str]):
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose("train", overrides=overrides, return_hydra_config=True)
+    hydra_app()
+    return compose("train", overrides=overrides, return_hydra_config=True)
 
 
 @pytest.mark.parametrize("launcher", ["basic", "slurm"])

@@ -206,6 +206,7 @@ def test_every_shipped_config_passes_the_check(name, tmp_path, data_dir):
 
 # debug_dataset, regime_schedule and optim_dataset are chosen by interpolation (debug=fast,
 # experiment=ablation_paper, dataset=synthetic): the shipped configs above compose them
+@pytest.mark.slow  # an exhaustive sweep over conf/: the full suite runs it
 @pytest.mark.parametrize(
     "group", [g for g in config_groups() if g not in ("debug_dataset", "regime_schedule", "optim_dataset")]
 )

@@ -1,6 +1,8 @@
 # Bring your own data: RGB and depth files paired by name (or listed), with scale, intrinsics and caps here.
 defaults:
+  - /schema/dataset@_here_: folder # types: cream.data.schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
+  - _self_
 name: folder
 root: ${paths.data_dir}/folder # the dataset folder
 splits: # per split: a sub-folder with rgb/ and depth/ (paired by file name), or a '<rgb> <depth>' list file

@@ -1,6 +1,8 @@
 # KITTI raw as it ships (dates, drives, image_02/03, velodyne_points, per-date calibration) + monodepth2 splits.
 defaults:
+  - /schema/dataset@_here_: kitti # types: cream.data.schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
+  - _self_
 name: kitti
 root: ${paths.data_dir}/kitti # the folder holding the date folders (2011_09_26/, ...)
 splits: # monodepth2-format split files ('<date>/<drive> <frame> <l|r>'), relative to root

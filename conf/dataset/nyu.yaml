@@ -1,6 +1,8 @@
 # NYU Depth v2 as it ships: the labelled .mat (HDF5, read lazily) + splits.mat, or the "sync" PNG lists.
 defaults:
+  - /schema/dataset@_here_: nyu # types: cream.data.schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
+  - _self_
 name: nyu
 root: ${paths.data_dir}/nyu # folder holding the files below
 layout: labelled # labelled: nyu_depth_v2_labeled.mat + splits.mat (795/654); sync: the list files of `lists`

@@ -1,5 +1,8 @@
 # The embedded synthetic RGB-D world: ray-cast rooms with metric depth and camera poses, made on first use.
 # Its training recipe (Adam 1e-3) is conf/optim_dataset/synthetic.yaml; real datasets keep the paper's 1e-4.
+defaults:
+  - /schema/dataset@_here_: synthetic # types: cream.data.schemas
+  - _self_
 name: synthetic
 root: ${paths.data_dir}/synthetic # cache folder; one sub-folder per world spec
 seed: 0 # world seed: rooms, objects, textures, trajectories

@@ -1,6 +1,8 @@
 # TUM RGB-D sequence folders as they ship (rgb/, depth/, rgb.txt, depth.txt, groundtruth.txt).
 defaults:
+  - /schema/dataset@_here_: tum # types: cream.data.schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
+  - _self_
 name: tum
 root: ${paths.data_dir}/tum # the folder holding the sequence folders
 sequences: # which sequence folders form each split

@@ -1,4 +1,7 @@
 # Jetson AGX Orin 64GB (Ampere, 2048 CUDA cores, 2 DLA)
+defaults:
+  - /schema@_here_: hardware # types: cream.export.profiles.HardwareConfig
+  - _self_
 name: agx_orin # profile name: folder of the export and label of the timings
 kind: jetson # jetson (nvpmodel + jetson_clocks in the bundle), gpu (desktop, nvidia-smi only) or cpu (bench.py only)
 description: "Jetson AGX Orin 64GB (Ampere, 2048 CUDA cores, 2 DLA)" # shown in the bundle's run.sh and in the tables

@@ -1,4 +1,7 @@
 # Desktop GTX 1080 Ti (Pascal sm_61: fast int8 dp4a, slow fp16), the paper's GPU
+defaults:
+  - /schema@_here_: hardware # types: cream.export.profiles.HardwareConfig
+  - _self_
 name: gtx1080ti # profile name: folder of the export and label of the timings
 kind: gpu # jetson (nvpmodel + jetson_clocks in the bundle), gpu (desktop, nvidia-smi only) or cpu (bench.py only)
 description: "Desktop GTX 1080 Ti (Pascal sm_61: fast int8 dp4a, slow fp16), the paper's GPU" # shown in the bundle's run.sh and in the tables

@@ -1,4 +1,7 @@
 # Jetson Orin Nano 8GB (Ampere, 1024 CUDA cores, no DLA)
+defaults:
+  - /schema@_here_: hardware # types: cream.export.profiles.HardwareConfig
+  - _self_
 name: orin_nano # profile name: folder of the export and label of the timings
 kind: jetson # jetson (nvpmodel + jetson_clocks in the bundle), gpu (desktop, nvidia-smi only) or cpu (bench.py only)
 description: "Jetson Orin Nano 8GB (Ampere, 1024 CUDA cores, no DLA)" # shown in the bundle's run.sh and in the tables

@@ -1,4 +1,7 @@
 # Jetson TX2 (Pascal, 256 CUDA cores), the paper's embedded board
+defaults:
+  - /schema@_here_: hardware # types: cream.export.profiles.HardwareConfig
+  - _self_
 name: tx2 # profile name: folder of the export and label of the timings
 kind: jetson # jetson (nvpmodel + jetson_clocks in the bundle), gpu (desktop, nvidia-smi only) or cpu (bench.py only)
 description: "Jetson TX2 (Pascal, 256 CUDA cores), the paper's embedded board" # shown in the bundle's run.sh and in the tables

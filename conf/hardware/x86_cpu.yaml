@@ -1,4 +1,7 @@
 # x86 CPU (bench.py backends: PyTorch, ONNX Runtime, OpenVINO)
+defaults:
+  - /schema@_here_: hardware # types: cream.export.profiles.HardwareConfig
+  - _self_
 name: x86_cpu # profile name: folder of the export and label of the timings
 kind: cpu # jetson (nvpmodel + jetson_clocks in the bundle), gpu (desktop, nvidia-smi only) or cpu (bench.py only)
 description: "x86 CPU (bench.py backends: PyTorch, ONNX Runtime, OpenVINO)" # shown in the bundle's run.sh and in the tables

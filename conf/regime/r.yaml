@@ -1,4 +1,7 @@
 # R: MSRA-initialised student trained with the depth loss alone (Eq. 1).
+defaults:
+  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - _self_
 name: r
 epochs: 6
 tensor_epochs: 0

@@ -1,5 +1,8 @@
 # T: stage 1 matches the teacher's penultimate tensor (Eq. 2, solver frozen); stage 2 frees the solver
 # and fine-tunes everything with the depth loss.
+defaults:
+  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - _self_
 name: t
 tensor_epochs: 4 # stage 1, tensor loss
 epochs: 2 # stage 2, depth loss

@@ -1,4 +1,7 @@
 # Train the large teacher with the depth loss; it is published to teacher.checkpoint for the students.
+defaults:
+  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - _self_
 name: teacher
 epochs: 6 # depth-loss epochs
 tensor_epochs: 0

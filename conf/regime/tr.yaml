@@ -1,4 +1,7 @@
 # TR: the teacher's solver is transplanted into the student and frozen; the depth loss trains the rest.
+defaults:
+  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - _self_
 name: tr
 epochs: 6
 tensor_epochs: 0

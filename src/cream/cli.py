@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import re
 import sys
@@ -15,16 +16,15 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from cream.config import CONF_DIR, check_config, check_overrides
+from cream.config import CONF_DIR, check_config
 from cream.errors import CreamError, exit_on_error
 from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
 
 
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:
-    """Pre-check the overrides, then hand over to Hydra (which also handles -m multiruns), checking every
-    config it composes before it builds anything from it."""
+    """Hand over to Hydra (which also handles -m multiruns and composes every sweep job before the first
+    runs), checking every config it composes before it builds anything from it."""
     exit_on_error(check_flags)(sys.argv[1:])
-    exit_on_error(check_overrides)(sys.argv[1:])
     check_compositions()
 
     @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=config_name)
@@ -84,14 +84,49 @@ def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConf
 
 
 def composition_error(err: BaseException) -> str:
-    """One line from Hydra's multi-line message: its unindented lines; a trainer key cream sets itself
-    (`trainer.max_epochs=5`) names the key to use instead."""
+    """One line from Hydra's multi-line composition error: an unknown group option or key lists the valid
+    ones (the keys from the group's ConfigStore schema), a bad value names its key, and a trainer key cream
+    sets itself (`trainer.max_epochs=5`) names the key to use instead."""
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError, OmegaConfBaseException
+
     text = str(err) or type(err).__name__
+    missing = re.search(
+        r"Could not find '(.+)/([^/']+)'\n\nAvailable options in '[^']+':\n((?:\t.*\n)*)", text
+    )
+    if missing:
+        group, option, listed = missing.groups()
+        return f"unknown {group} '{option}' (valid: {', '.join(listed.split())})"
     owned = re.search(r"\+trainer\.(\w+)=(\S*)", text)
     if owned and owned.group(1) in OWNED_TRAINER_KEYS:
         return owned_trainer_key(*owned.groups())
+    cause = next((e for e in _causes(err) if getattr(e, "full_key", None)), None)
+    if isinstance(cause, OmegaConfBaseException):
+        key, schema = cause.full_key, getattr(cause, "object_type", None)
+        if isinstance(cause, ConfigAttributeError | ConfigKeyError):
+            parent = key.rpartition(".")[0] or "config"
+            where = f" in {file.group(1)}.yaml" if (file := re.match(r"In '([^']+)': ", text)) else ""
+            if dataclasses.is_dataclass(schema):
+                valid = ", ".join(f.name for f in dataclasses.fields(schema))
+                return f"unknown key '{key}'{where} (valid {parent} keys: {valid})"
+            return (
+                f"unknown key '{key}'{where}: {parent} has no such key (check the spelling; +{key}= adds one)"
+            )
+        return f"{key}: {_first_line(cause)}"
     lines = [line.strip().rstrip(".") for line in text.splitlines() if line.strip() and not line[0].isspace()]
     return "; ".join([lines[0], *(line[:1].lower() + line[1:] for line in lines[1:])])
+
+
+def _causes(err: BaseException) -> list[BaseException]:
+    chain, seen = [], set()
+    while err is not None and id(err) not in seen:
+        chain.append(err)
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return chain
+
+
+def _first_line(err: BaseException) -> str:
+    return (str(getattr(err, "msg", None) or err).strip().splitlines() or [type(err).__name__])[0]
 
 
 class CheckWritable(Callback):

@@ -1,7 +1,9 @@
-"""Typed schemas for the risky config groups, and a pre-check of command-line overrides.
+"""Typed schemas of the risky config groups, registered in Hydra's ConfigStore, and the checks of values.
 
-A typo in an ablation must fail loudly: `regime=trr`, `regime.epohcs=3` or a dataset file with an unknown
-key stop the run with one line that lists the valid choices, before anything is trained.
+Each file of conf/regime, conf/hardware and conf/dataset names its schema first in its defaults list
+(`/schema@_here_: regime`, `/schema/dataset@_here_: nyu`), so Hydra itself refuses a misspelt key or a
+wrongly typed value while it composes (cream.cli turns that into one line listing the valid keys); the YAML
+files hold the values, the schemas only the types. `validate` then checks what types cannot say.
 """
 
 from __future__ import annotations
@@ -14,15 +16,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
 from cream import CONF_DIR
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
 from cream.regimes.table import REGIMES, regime_spec
-from cream.typed import fields, typed
-from cream.validate import check_dataset_values, check_limit_overrides, check_optim, check_values
+from cream.typed import typed
+from cream.validate import check_dataset_values, check_optim, check_values
 
 _TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
 
@@ -39,12 +42,15 @@ class StageOptim:
 
 @dataclass
 class RegimeConfig:
-    name: str = "r"  # one of REGIMES
-    epochs: int = 8  # epochs with the depth loss (for t and t_tr: the fine-tune stage, N2)
-    tensor_epochs: int = 0  # epochs of tensor loss before the depth stage (t and t_tr only, N1)
-    tensor_loss_weight: float = 1.0  # scale of the tensor loss (Eq. 2)
+    """Types only: conf/regime/<name>.yaml holds the values."""
+
+    name: str = MISSING  # one of REGIMES
+    epochs: int = MISSING  # epochs with the depth loss (for t and t_tr: the fine-tune stage, N2)
+    tensor_epochs: int = MISSING  # epochs of tensor loss before the depth stage (t and t_tr only, N1)
+    tensor_loss_weight: float = MISSING  # scale of the tensor loss (Eq. 2)
     stage1: StageOptim = dataclasses.field(default_factory=StageOptim)  # the first stage's optimiser
-    stage2: StageOptim | None = None  # the second stage's (t and t_tr only)
+    # the second stage's (t and t_tr only; a one-stage regime refuses values here); None in older runs
+    stage2: StageOptim | None = dataclasses.field(default_factory=StageOptim)
 
 
 def stage_optims(regime: DictConfig) -> list[dict[str, Any]]:
@@ -54,9 +60,19 @@ def stage_optims(regime: DictConfig) -> list[dict[str, Any]]:
     return [{k: v for k, v in (to_dict(n) or {}).items() if v is not None} for n in nodes]
 
 
-# Typed groups: `group.key=value` on the command line must name a field of the group's schema.
-# (The dataset's schema depends on the chosen dataset: DATASET_SCHEMAS.)
-KEY_SCHEMAS: dict[str, type] = {"regime": RegimeConfig, "hardware": HardwareConfig}
+SCHEMA_GROUP = "schema"  # ConfigStore group of the schemas (not an option a command line picks)
+
+
+def register_schemas() -> None:
+    """schema/regime, schema/hardware and schema/dataset/<name> in Hydra's ConfigStore."""
+    store = ConfigStore.instance()
+    store.store(group=SCHEMA_GROUP, name="regime", node=RegimeConfig)
+    store.store(group=SCHEMA_GROUP, name="hardware", node=HardwareConfig)
+    for name, schema in DATASET_SCHEMAS.items():
+        store.store(group=f"{SCHEMA_GROUP}/dataset", name=name, node=schema)
+
+
+register_schemas()
 
 
 def sweep_key() -> str:
@@ -87,58 +103,12 @@ def group_options(group: str, conf_dir: Path = CONF_DIR) -> list[str]:
     return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
 
 
-def check_overrides(argv: list[str], conf_dir: Path = CONF_DIR) -> None:
-    """Reject unknown group options and misspelt keys of typed groups before Hydra composes anything."""
-    chosen: dict[str, str] = {}
-    groups = config_groups(conf_dir)
-    for arg in argv:
-        if arg.startswith("-") or "=" not in arg:
-            continue
-        key, value = arg.split("=", 1)
-        key = key.lstrip("+~")
-        if key in groups:
-            if any(c in value for c in "()[]{}*"):  # a sweep function: let Hydra expand it
-                continue
-            valid = group_options(key, conf_dir)
-            for option in value.split(","):
-                if option not in valid and option != "null":
-                    raise CreamError(f"unknown {key} '{option}' (valid: {', '.join(valid)})")
-            chosen[key] = value.split(",")[0]
-    for arg in argv:
-        if arg.startswith("-") or "=" not in arg or arg.startswith("+"):
-            continue
-        key = arg.split("=", 1)[0].lstrip("~")
-        group, _, sub = key.partition(".")
-        if group == "regime" and sub.startswith("stage"):
-            _check_stage_key(sub, chosen.get("regime", "r"))
-            continue
-        if not sub or "." in sub:
-            continue
-        schema = KEY_SCHEMAS.get(group)
-        if group == "dataset":
-            schema = DATASET_SCHEMAS.get(chosen.get("dataset", "synthetic"))
-        if schema is not None and sub not in fields(schema):
-            raise CreamError(f"unknown key '{key}' (valid {group} keys: {', '.join(fields(schema))})")
-    check_limit_overrides(argv)
-
-
-def _check_stage_key(sub: str, regimes: str) -> None:
-    """`regime.stage1.lr=...`: a stage the chosen regime has, and a key of StageOptim."""
-    stage, _, field = sub.partition(".")
-    for name in regimes.split(","):
-        n = len(REGIMES[name].stages) if name in REGIMES else 0
-        if stage not in [f"stage{i + 1}" for i in range(n)] and name in REGIMES:
-            raise CreamError(
-                f"regime {name} has {n} stage(s): regime.{stage} does not apply "
-                f"(stage2 is the depth stage of {_TWO_STAGES})"
-            )
-    if field not in fields(StageOptim):
-        raise CreamError(f"unknown key 'regime.{sub}' (valid: {', '.join(fields(StageOptim))})")
-
-
 def validate(cfg: DictConfig) -> DictConfig:
     """Check the regime and dataset nodes against their schemas; returns cfg with typed nodes merged in."""
     regime = typed(cfg.regime, RegimeConfig, "regime")
+    missing = ", ".join(f"regime.{k}" for k in _missing(regime))
+    if missing:
+        raise CreamError(f"regime config sets no value for {missing}: each conf/regime/*.yaml sets every key")
     if regime.name not in REGIMES:
         raise CreamError(f"unknown regime.name '{regime.name}' (valid: {', '.join(sorted(REGIMES))})")
     spec = REGIMES[regime.name]

@@ -202,31 +202,6 @@ def check_trainer(cfg: DictConfig) -> None:
             log.warning("trainer.devices=%d starts %d CPU processes on %d cores", want, want, cores)
 
 
-# ----- before Hydra composes -------------------------------------------------------------------------------
-def check_limit_overrides(argv: list[str]) -> None:
-    """`dataset.limit={trian: 24}`, `dataset.limit.trian=24`: one line, not Hydra's 'not in struct' error."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    args = [a for a in argv if not a.startswith("-") and a.lstrip("+~").startswith("dataset.limit")]
-    if not args:
-        return
-    try:
-        overrides = OverridesParser.create().parse_overrides(args)
-    except Exception:  # a syntax error: Hydra reports it
-        return
-    for ov in overrides:
-        key = ov.key_or_group
-        if ov.is_delete() or ov.is_sweep_override():
-            continue
-        if key == "dataset.limit":
-            value = ov.value()
-            if isinstance(value, Mapping):
-                check_limit(value)
-        elif key.startswith("dataset.limit."):
-            split = key.removeprefix("dataset.limit.")
-            check_limit({split: ov.value()})
-
-
 # ----- output folders --------------------------------------------------------------------------------------
 def check_writable(folder: str | Path, key: str) -> Path:
     """Make `folder` and write a scratch file there, before any work; one line naming `key` otherwise."""

@@ -12,16 +12,44 @@ ROOT = Path(__file__).resolve().parents[2]
 CONF = ROOT / "conf"
 
 
+_APP: list = []  # the Hydra instance hydra_app() initialised
+
+
+def hydra_app():
+    """Hydra initialised on conf/ once per test process (again only if a test replaced it): composing
+    hundreds of configs without re-initialising each time."""
+    global_hydra = GlobalHydra.instance()
+    if not (_APP and global_hydra.is_initialized() and global_hydra.hydra is _APP[0]):
+        global_hydra.clear()
+        initialize_config_dir(config_dir=str(CONF), version_base="1.3")
+        _APP[:] = [global_hydra.hydra]
+    return global_hydra.hydra
+
+
 def compose_cfg(
     overrides: list[str], root: Path, data_dir: Path, name: str = "train", hydra: bool = False
 ) -> DictConfig:
     """The config `python train.py <overrides>` would run, with every path inside `root` (hydra=True: with
     the `hydra` node, as Hydra composes it before building its callbacks, logging and launcher)."""
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose(config_name=name, overrides=overrides, return_hydra_config=hydra)
+    hydra_app()
+    cfg = compose(config_name=name, overrides=overrides, return_hydra_config=hydra)
     with open_dict(cfg):
         cfg.paths.root_dir = str(root)
         cfg.paths.data_dir = str(data_dir)
         cfg.paths.output_dir = str(root / "run")
     return cfg
+
+
+def composition_message(overrides: list[str], name: str = "train") -> str:
+    """The one line a command prints when Hydra refuses to compose these overrides (cream.cli's message)."""
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from cream.cli import composition_error
+
+    hydra_app()
+    try:
+        compose(config_name=name, overrides=overrides)
+    except (HydraException, OmegaConfBaseException) as err:
+        return composition_error(err)
+    raise AssertionError(f"{overrides} composed")

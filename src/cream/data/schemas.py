@@ -1,8 +1,8 @@
 """Typed schemas of the dataset configs: a misspelt or unknown dataset key fails loudly.
 
 Types only: the values live in conf/dataset/<name>.yaml, the one source of defaults (MISSING here; a
-dataset file that leaves a key out stops with one line naming it). `limit` keeps its all-splits default so
-that `dataset.limit={train: 24}` merges into it.
+dataset file that leaves a key out stops with one line naming it). Registered in Hydra's ConfigStore as
+schema/dataset/<name> (cream.config), which each dataset file names first in its defaults list.
 """
 
 from __future__ import annotations
@@ -12,9 +12,13 @@ from dataclasses import dataclass, field
 from omegaconf import MISSING
 
 
-def no_limit() -> dict[str, int | None]:
-    """`limit` with every split named, so `dataset.limit={train: 24}` merges into it (null: no cap)."""
-    return {"train": None, "val": None, "test": None}
+@dataclass
+class SplitLimit:
+    """Frames per split (debug runs); null: every frame. `dataset.limit={train: 24}` merges into it."""
+
+    train: int | None = None
+    val: int | None = None
+    test: int | None = None
 
 
 @dataclass
@@ -44,7 +48,7 @@ class SyntheticDatasetConfig(DatasetConfig):
     rgb_noise: float = MISSING  # std of gaussian RGB noise, [0, 1] units
     depth_noise: float = MISSING  # relative std of depth noise
     fps: float = MISSING  # trajectory frame rate: frames far apart give varied training views
-    limit: dict[str, int | None] = field(default_factory=no_limit)  # frames per split (debug); null: all
+    limit: SplitLimit | None = field(default_factory=SplitLimit)  # frames per split (debug); null: all
 
 
 @dataclass
@@ -66,7 +70,7 @@ class RealDatasetConfig(DatasetConfig):
 
     augment: AugmentConfig = MISSING
     skip_corrupt: bool = MISSING  # true: skip (and count) missing/corrupt training samples instead of failing
-    limit: dict[str, int | None] = field(default_factory=no_limit)  # frames per split (debug); null: all
+    limit: SplitLimit | None = field(default_factory=SplitLimit)  # frames per split (debug); null: all
     intrinsics: list[float] | None = (
         MISSING  # fx, fy, cx, cy at the native resolution; null: the dataset's own
     )

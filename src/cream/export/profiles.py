@@ -129,5 +129,6 @@ def load_profile(node: Any) -> HardwareConfig:
             valid = ", ".join(sorted(p.stem for p in path.parent.glob("*.yaml")))
             raise CreamError(f"unknown hardware profile '{node}' (valid: {valid})")
         node = OmegaConf.load(path)
+        node.pop("defaults", None)  # the file's defaults list names its schema: HardwareConfig itself
     node = OmegaConf.create(node) if isinstance(node, dict) else node
     return OmegaConf.to_object(typed(node, HardwareConfig, "hardware"))
