@@ -15,6 +15,7 @@ device: auto # auto: cuda if available, else cpu; or cpu, cuda, cuda:1
 precision: auto # auto: bf16 body + fp32 solver where the CPU/GPU has bf16 (metrics within 1e-3 of fp32), else fp32
 backend: torch # torch: the module (device, precision); or a bench.py backend (ort_fp32, openvino_int8, ...): the exported network there, at batch 1
 channels_last: true # NHWC memory layout: faster convolutions on CPU (oneDNN) and GPU tensor cores
+median_scaling: false # true: each prediction scaled by median(gt)/median(pred) first (monodepth2's protocol for relative-depth models), stated in the protocol
 flip_tta: false # flip test-time augmentation: average the prediction with the un-mirrored one of the mirror
 metrics_averaging: null # image (per image, then mean) or pixel (pooled); null: the checkpoint's own setting
 save_predictions: false # also write predictions.npz (pred (N,H,W) metres at network resolution, index (N,))

@@ -218,6 +218,9 @@ def test_report_rows_follow_the_table_order_and_labels(tmp_path):
     ordered = order_and_label(runs)
     assert [r.regime for r in ordered] == list(REGIMES)
     assert [r.name for r in ordered] == [s.label for s in REGIMES.values()]
-    assert regime_spec("t_tr").label == "T+TR" and list(REGIMES)[:2] == ["teacher", BASELINE]
-    with pytest.raises(CreamError, match=r"unknown regime 'trr' \(valid: r, t, t_tr, teacher, tr\)"):
+    students = [s.name for s in REGIMES.values() if not s.is_teacher]
+    assert regime_spec("t_tr").label == "T+TR" and list(REGIMES)[0] == "teacher" and students[0] == BASELINE
+    with pytest.raises(
+        CreamError, match=r"unknown regime 'trr' \(valid: r, t, t_tr, teacher, teacher_head, tr\)"
+    ):
         regime_spec("trr")

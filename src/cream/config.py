@@ -89,8 +89,20 @@ def sweep_key() -> str:
     return Path(str(HydraConfig.get().sweep.dir)).name
 
 
+def path_key(*parts: Any) -> str:
+    """`${cream_key:${.path}}`: a file-name-safe key of a teacher's source (its folder name and a short hash
+    of the whole path), so heads fitted on different pretrained models never share a file."""
+    import hashlib
+    import re
+
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(str(parts[0])).name)[:40] if parts else "none"
+    return f"{name}-{hashlib.sha1(repr(parts).encode()).hexdigest()[:8]}"
+
+
 if not OmegaConf.has_resolver("cream_sweep"):
     OmegaConf.register_new_resolver("cream_sweep", sweep_key)
+if not OmegaConf.has_resolver("cream_key"):
+    OmegaConf.register_new_resolver("cream_key", path_key)
 
 
 def config_groups(conf_dir: Path = CONF_DIR) -> list[str]:
@@ -106,7 +118,7 @@ def group_options(group: str, conf_dir: Path = CONF_DIR) -> list[str]:
 def validate(cfg: DictConfig) -> DictConfig:
     """Check the regime and dataset nodes against their schemas; returns cfg with typed nodes merged in."""
     regime = typed(cfg.regime, RegimeConfig, "regime")
-    missing = ", ".join(f"regime.{k}" for k in _missing(regime))
+    missing = ", ".join(f"regime.{k}" for k in missing_keys(regime))
     if missing:
         raise CreamError(f"regime config sets no value for {missing}: each conf/regime/*.yaml sets every key")
     if regime.name not in REGIMES:
@@ -160,7 +172,7 @@ def validate_dataset(cfg: DictConfig) -> DictConfig:
     OmegaConf.set_struct(cfg, False)
     cfg.dataset = dataset
     OmegaConf.set_struct(cfg, True)
-    missing = ", ".join(f"dataset.{k}" for k in _missing(cfg.dataset))
+    missing = ", ".join(f"dataset.{k}" for k in missing_keys(cfg.dataset))
     if missing:  # the schema has types only: conf/dataset/<name>.yaml is the one source of values
         raise CreamError(
             f"dataset '{dataset.name}' config sets no value for {missing}: "
@@ -169,7 +181,7 @@ def validate_dataset(cfg: DictConfig) -> DictConfig:
     return cfg.dataset
 
 
-def _missing(node: DictConfig, prefix: str = "") -> list[str]:
+def missing_keys(node: DictConfig, prefix: str = "") -> list[str]:
     """Keys left at MISSING (???), without resolving any interpolation."""
     out = []
     for key in node:
@@ -177,7 +189,7 @@ def _missing(node: DictConfig, prefix: str = "") -> list[str]:
         if OmegaConf.is_missing(node, key):
             out.append(f"{prefix}{key}")
         elif isinstance(child, DictConfig) and not OmegaConf.is_interpolation(node, key):
-            out += _missing(child, f"{prefix}{key}.")
+            out += missing_keys(child, f"{prefix}{key}.")
     return out
 
 

@@ -140,4 +140,5 @@ def protocol_line(proto: dict[str, Any]) -> str:
         f"{proto.get('max_depth')} m; crop {crop_s}; "
         f"ground truth {proto.get('gt_source') or 'dataset default'}; "
         f"{proto.get('averaging')} averaging; flip TTA {'on' if proto.get('flip_tta') else 'off'}"
+        f"{'; median scaling per image' if proto.get('median_scaling') else ''}"
     )

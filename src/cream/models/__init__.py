@@ -1,19 +1,27 @@
-"""Depth networks: the Table I student, the ResNet teacher, and a builder from a plain config dict."""
+"""Depth networks: the Table I student, the ResNet teacher, pretrained teachers under a fitted CReaM head
+(`hf`, `module`), and a builder from a plain config dict."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from cream.models.blocks import DepthNet, NetworkError, Normalize
+from cream.models.pretrained import PretrainedTeacher, hf_teacher, module_teacher
 from cream.models.student import Student
 from cream.models.teacher import EncoderLoadReport, Teacher
 
-ARCHS: dict[str, type[DepthNet]] = {"student": Student, "teacher": Teacher}
+ARCHS: dict[str, Callable[..., DepthNet]] = {
+    "student": Student,
+    "teacher": Teacher,
+    "hf": hf_teacher,  # a transformers depth-estimation folder under a fitted head
+    "module": module_teacher,  # any PyTorch module under a fitted head
+}
+PRETRAINED_ARCHS = ("hf", "module")  # teachers whose head regime=teacher_head fits
 
 
 def build_network(cfg: Mapping[str, Any]) -> DepthNet:
-    """Build a network from {"arch": "student" | "teacher", **constructor kwargs}."""
+    """Build a network from {"arch": "student" | "teacher" | "hf" | "module", **constructor kwargs}."""
     kwargs = dict(cfg)
     arch = kwargs.pop("arch", None)
     if arch not in ARCHS:
@@ -30,6 +38,8 @@ __all__ = [
     "EncoderLoadReport",
     "NetworkError",
     "Normalize",
+    "PRETRAINED_ARCHS",
+    "PretrainedTeacher",
     "Student",
     "Teacher",
     "build_network",

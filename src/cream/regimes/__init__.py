@@ -16,6 +16,12 @@ class TeacherRegime(DepthModule):
     regime = "teacher"
 
 
+class TeacherHeadRegime(DepthModule):
+    """teacher_head: the CReaM head of a pretrained teacher fitted with the depth loss (the source frozen)."""
+
+    regime = "teacher_head"
+
+
 class RandomRegime(DepthModule):
     """R: MSRA-initialised student, depth loss (Eq. 1)."""
 
@@ -41,7 +47,15 @@ class TensorTransplantRegime(DepthModule):
 
 
 REGIME_MODULES: dict[str, type[DepthModule]] = {
-    m.regime: m for m in (TeacherRegime, RandomRegime, TensorRegime, TransplantRegime, TensorTransplantRegime)
+    m.regime: m
+    for m in (
+        TeacherRegime,
+        TeacherHeadRegime,
+        RandomRegime,
+        TensorRegime,
+        TransplantRegime,
+        TensorTransplantRegime,
+    )
 }
 
 __all__ = [

@@ -61,6 +61,7 @@ class DepthModule(L.LightningModule):
         if teacher is not None:
             set_trainable(teacher.eval(), False)
         self.__dict__["teacher"] = teacher  # bypass nn.Module registration on purpose
+        self.teacher_tensors = None  # teacher.cache=true: a TeacherTensors giving the targets by frame index
         self.val_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.val_history: list[dict[str, float]] = []
@@ -162,9 +163,12 @@ class DepthModule(L.LightningModule):
 
     def _tensor_loss(self, batch: dict) -> torch.Tensor:
         image = self._image(batch)
-        with torch.no_grad():
-            target = self.teacher.features(image).float()
         feats = self.net.features(image).float()
+        if self.teacher_tensors is not None:
+            target = self.teacher_tensors(batch, feats.device)
+        else:
+            with torch.no_grad():
+                target = self.teacher.features(image).float()
         if feats.shape != target.shape:
             raise CreamError(
                 f"student penultimate tensor {tuple(feats.shape)} and teacher's {tuple(target.shape)} "

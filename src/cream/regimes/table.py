@@ -46,6 +46,8 @@ REGIMES: dict[str, RegimeSpec] = {
     s.name: s
     for s in (
         RegimeSpec("teacher", "Teacher (baseline)", "teacher", ("depth",)),
+        # a pretrained teacher (teacher=hf|module): only its CReaM head trains, on the frozen network
+        RegimeSpec("teacher_head", "Teacher (pretrained, fitted head)", "teacher", ("depth",)),
         RegimeSpec("r", "R", "model", ("depth",)),
         RegimeSpec("t", "T", "model", ("tensor", "depth")),
         RegimeSpec("t_tr", "T+TR", "model", ("tensor", "depth"), transplant=True),

@@ -238,7 +238,8 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
             torch.device("cpu"),
         )
     dm, loader = split_loader(dataset, cfg.split, cfg.batch_size)
-    metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging).to(device)
+    median_scaling = bool(cfg.get("median_scaling", False))
+    metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging, median_scaling=median_scaling).to(device)
     log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, cfg.split, precision)
     scored = score(predict, loader, metrics, keep=bool(cfg.save_predictions))
     result: dict[str, Any] = {
@@ -254,6 +255,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
             images=scored["images"],
             averaging=averaging,
             flip_tta=bool(cfg.flip_tta),
+            median_scaling=median_scaling,
         ).to_json(),
         "checkpoint": {"path": str(run.path), "sha256": file_hash(run.path), "arch": run.arch},
         "precision": precision,

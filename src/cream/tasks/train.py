@@ -14,23 +14,25 @@ from omegaconf import DictConfig, open_dict
 from torch import nn
 
 from cream.callbacks import AtomicCheckpointIO
-from cream.config import instantiate_group, stage_optims, to_dict, validate
+from cream.config import instantiate_group, missing_keys, stage_optims, to_dict, validate
 from cream.config import sweep_key as cream_sweep
 from cream.data import build_datamodule
+from cream.data.datamodule import collate
 from cream.errors import CreamError
 from cream.evaluation import constant_baseline, median_depth, metrics_table
 from cream.io import atomic_write_bytes, atomic_write_json, safe_load
 from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
-from cream.models import build_network
+from cream.models import PRETRAINED_ARCHS, build_network
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import check_state_dict
 from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
+from cream.transfer.teacher_cache import check_cacheable, teacher_tensors
 from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
 from cream.validate import check_trainer
 
 log = logging.getLogger(__name__)
-NON_ARCH_KEYS = ("name", "checkpoint", "wait_min")
+NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache")
 
 
 def arch_of(node: DictConfig) -> dict[str, Any]:
@@ -39,19 +41,76 @@ def arch_of(node: DictConfig) -> dict[str, Any]:
 
 
 def teacher_for(cfg: DictConfig) -> nn.Module | None:
+    """The frozen teacher a regime reads; a pretrained teacher's head is fitted first where it is missing."""
     if not REGIMES[cfg.regime.name].needs_teacher:
         return None
     extra = "".join(
         f" {k}={cfg[k]}" for k, default in (("experiment_name", "default"), ("seed", 42)) if cfg[k] != default
     )
-    hint = make_hint(cfg.dataset.name, cfg.teacher.name, extra)
-    wait_for_file(Path(cfg.teacher.checkpoint), float(cfg.teacher.get("wait_min", 0)))
-    return load_teacher(cfg.teacher.checkpoint, hint=hint, expect=teacher_expect(cfg))
+    pretrained = cfg.teacher.arch in PRETRAINED_ARCHS
+    if pretrained:
+        key = "path" if cfg.teacher.arch == "hf" else "target"
+        extra += f" teacher.{key}={cfg.teacher[key]}"
+    regime = "teacher_head" if pretrained else "teacher"
+    hint = make_hint(cfg.dataset.name, cfg.teacher.name, extra, regime)
+    path = Path(cfg.teacher.checkpoint)
+    wait_for_file(path, float(cfg.teacher.get("wait_min", 0)))
+    if not path.exists() and pretrained:
+        fit_head(cfg)
+    return load_teacher(path, hint=hint, expect=teacher_expect(cfg))
+
+
+def check_teacher_choice(cfg: DictConfig) -> None:
+    """The teacher group's required keys are set; regime=teacher trains cream's own teacher, teacher_head
+    a pretrained one's head."""
+    unset = missing_keys(cfg.teacher, "teacher.")
+    if unset:
+        raise CreamError(
+            f"teacher={cfg.teacher.name} needs {', '.join(f'{k}=<...>' for k in unset)} "
+            f"(conf/teacher/{cfg.teacher.name}.yaml leaves {'it' if len(unset) == 1 else 'them'} unset)"
+        )
+    pretrained = cfg.teacher.arch in PRETRAINED_ARCHS
+    if cfg.regime.name == "teacher" and pretrained:
+        raise CreamError(
+            f"teacher={cfg.teacher.name} is pretrained: fit its head with regime=teacher_head "
+            "(regime=teacher trains cream's own teacher, teacher=small or resnet50)"
+        )
+    if cfg.regime.name == "teacher_head" and not pretrained:
+        raise CreamError(
+            "regime=teacher_head fits the head of a pretrained teacher: add teacher=hf teacher.path=<folder> "
+            "or teacher=module teacher.target=<class> (regime=teacher trains cream's own teacher)"
+        )
+
+
+def fit_head(cfg: DictConfig) -> None:
+    """regime=teacher_head for teacher.head_epochs in <run>/teacher_head, before the student that needs it."""
+    head = cfg.copy()
+    with open_dict(head):
+        head.regime = {
+            "name": "teacher_head",
+            "epochs": int(cfg.teacher.head_epochs),
+            "tensor_epochs": 0,
+            "tensor_loss_weight": 1.0,
+            "stage1": {},
+        }
+        head.paths.output_dir = str(Path(cfg.paths.output_dir) / "teacher_head")
+        head.resume = None
+    log.info(
+        "no fitted head at %s: fitting it first (%d epochs)", cfg.teacher.checkpoint, cfg.teacher.head_epochs
+    )
+    train(head)
 
 
 def teacher_expect(cfg: DictConfig) -> dict[str, Any]:
-    """What a teacher file records about its training data, and must share with its students."""
-    return {"dataset": cfg.dataset.name, "height": int(cfg.dataset.height), "width": int(cfg.dataset.width)}
+    """What a teacher file records about its training data (and a fitted head about its pretrained source),
+    and must share with its students."""
+    out = {"dataset": cfg.dataset.name, "height": int(cfg.dataset.height), "width": int(cfg.dataset.width)}
+    t = cfg.teacher
+    if t.arch == "hf":
+        out["source"] = str(Path(str(t.path)).expanduser().resolve())
+    elif t.arch == "module":
+        out["source"] = str(Path(str(t.weights)).resolve()) if t.get("weights") else str(t.target)
+    return out
 
 
 def teacher_record(cfg: DictConfig) -> dict[str, str]:
@@ -185,6 +244,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     cfg = validate(cfg)
     check_trainer(cfg)  # a GPU trainer on a machine without one: one line before anything is built
     out = Path(cfg.paths.output_dir)
+    check_teacher_choice(cfg)
+    if cfg.teacher.get("cache") and REGIMES[cfg.regime.name].tensor_stage:
+        check_cacheable(to_dict(cfg.dataset))  # before a head is fitted or a teacher loaded
     teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
     if cfg.trainer.get("accelerator") == "cpu":
         warn_if_shared_cpu()
@@ -202,6 +264,16 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
     selection = checkpoint_selection(cfg, dm.val_split)
     module = build_module(cfg, dm.metric_kwargs, teacher, selection)
+    if teacher is not None and cfg.teacher.get("cache") and REGIMES[cfg.regime.name].tensor_stage:
+        module.teacher_tensors = teacher_tensors(
+            teacher,
+            cfg.teacher.checkpoint,
+            to_dict(cfg.dataset),
+            dm.datasets["train"],
+            Path(cfg.paths.teacher_dir) / "cache",
+            int(cfg.dataset.eval_batch_size),
+            collate,
+        )
     if cfg.solver_bias_init == "median" and not REGIMES[cfg.regime.name].transplant:
         init_solver_bias(module.net, prior)
     resume_from, previous = resolve_resume(cfg, out)
@@ -265,6 +337,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             }
     if REGIMES[cfg.regime.name].is_teacher and trainer.is_global_zero:
         info = {**teacher_expect(cfg), "run": str(out), "val_delta1": _best_score(trainer), "seed": cfg.seed}
+        info.update(getattr(module.net, "record", {}))  # a pretrained teacher: its source and hash
         path = save_teacher(cfg.teacher.checkpoint, module.net, arch_of(cfg.teacher), info)
         result["published_teacher"] = str(path)
         log.info("published teacher weights to %s", path)

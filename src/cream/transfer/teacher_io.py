@@ -21,8 +21,8 @@ def save_teacher(path: str | Path, net: nn.Module, arch: dict[str, Any], info: d
     return atomic_torch_save({"format": FORMAT, "arch": arch, "state_dict": state, "info": info}, path)
 
 
-def make_hint(dataset: str, teacher_name: str, extra: str = "") -> str:
-    return f"train it with: python train.py regime=teacher dataset={dataset} teacher={teacher_name}{extra}"
+def make_hint(dataset: str, teacher_name: str, extra: str = "", regime: str = "teacher") -> str:
+    return f"train it with: python train.py regime={regime} dataset={dataset} teacher={teacher_name}{extra}"
 
 
 def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None = None) -> nn.Module:
@@ -55,6 +55,13 @@ def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None
         raise CreamError(
             f"teacher file {path} does not match its architecture: missing {missing[:3]}, "
             f"unexpected {unexpected[:3]}"
+        )
+    source = getattr(net, "record", {}).get("source_sha256")
+    if info.get("source_sha256") and source != info["source_sha256"]:
+        raise CreamError(
+            f"teacher file {path} holds a head fitted on {info.get('source')} (sha256 "
+            f"{info['source_sha256']}), but that teacher is now {source}: refit the head "
+            "(python train.py regime=teacher_head ...) or delete the file so a student fits it"
         )
     net.eval()
     set_trainable(net, False)

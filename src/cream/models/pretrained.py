@@ -1,0 +1,311 @@
+"""Any depth network as the teacher: a frozen pretrained source under a fitted CReaM head.
+
+The source is a transformers depth-estimation folder (`teacher=hf`) or any PyTorch module (`teacher=module`).
+It runs frozen, in eval mode, under torch.inference_mode (bf16 where the device has it); a forward hook takes
+its tensor at `features` (as torchdistill does) and stops the forward there. The CReaM head turns that tensor
+into the one T matches and the solver TR transplants: a 1x1 bottleneck to 64 channels, a resize to the
+student's resolution, a 3x3 64 -> 64 refinement and the 3x3 64 -> 1 solver (regime=teacher_head fits it with
+the depth loss). Only the head is a child module: the source never enters a state_dict or a checkpoint; it is
+read again from its folder or file, and its hash is recorded with the head.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import inspect
+import json
+import math
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from cream.models.blocks import (
+    FEATURE_CHANNELS,
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    DepthNet,
+    NetworkError,
+    Normalize,
+    check_input_size,
+    make_solver,
+)
+
+HF_EXTRA = "pip install -e '.[hf]' (transformers)"
+# The tensor the head reads, per transformers model_type: the neck's last fusion (DPT-style) or the decoder's
+# full-resolution output; other architectures name theirs with teacher.features=<module path>.
+HF_FEATURES = {
+    "depth_anything": "neck.fusion_stage.layers.3",
+    "dpt": "neck.fusion_stage.layers.3",
+    "glpn": "decoder.final_upsample",
+}
+
+
+class _Captured(Exception):  # noqa: N818 (control flow, not an error): the hooked tensor, ending the forward
+    def __init__(self, tensor: Any) -> None:
+        self.tensor = tensor
+
+
+def _capture(module: nn.Module, inputs: Any, output: Any) -> None:
+    raise _Captured(output)
+
+
+def teacher_class(target: str) -> type[nn.Module]:
+    """The nn.Module subclass `teacher.target` names (`package.module.Class`), imported like `import`; a
+    function or anything else is refused, so a config or a head file can only construct a network."""
+    module_name, _, attr = str(target).rpartition(".")
+    parts = str(target).split(".")
+    if not module_name or not all(p.isidentifier() and not p.startswith("__") for p in parts):
+        raise NetworkError(f"teacher.target '{target}' is not an import path like mypackage.nets.MyDepthNet")
+    try:
+        obj = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as err:
+        raise NetworkError(
+            f"teacher.target '{target}' does not import ({type(err).__name__}: {err})"
+        ) from None
+    if not (inspect.isclass(obj) and issubclass(obj, nn.Module)):
+        raise NetworkError(
+            f"teacher.target '{target}' is not a torch.nn.Module subclass: cream only builds networks"
+        )
+    return obj
+
+
+def source_hash(path: str | Path) -> str:
+    """sha256 (16 hex digits) of a weights file, or of a folder's weight and config files."""
+    path = Path(path)
+    files = (
+        [path]
+        if path.is_file()
+        else sorted(p for p in path.iterdir() if p.suffix in (".safetensors", ".json", ".bin", ".pt", ".pth"))
+    )
+    h = hashlib.sha256()
+    for file in files:
+        h.update(file.name.encode())
+        with open(file, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()[:16]
+
+
+class PretrainedTeacher(DepthNet):
+    """features(x) = refine(resize(reduce(source tensor))) at x's resolution; forward = solver(features).
+
+    Args:
+        source: the frozen network (not registered: never trained, never saved).
+        run: source, normalised input -> its output (the hook ends it early).
+        features: module path of the tensor the head reads.
+        mean, std: the source's own input normalisation.
+        multiple: the source's input size multiple (patch size or total stride).
+        input_size: [H, W] the source runs at (multiples of `multiple`); None: the input's size rounded up.
+        precision: fp32 or bf16 (autocast) for the source; the head always trains in fp32.
+        record: what the head file records about the source (path, hash).
+    """
+
+    def __init__(
+        self,
+        source: nn.Module,
+        run: Callable[[nn.Module, Tensor], Any],
+        features: str,
+        mean: Sequence[float],
+        std: Sequence[float],
+        multiple: int,
+        input_size: Sequence[int] | None,
+        precision: str,
+        record: dict[str, Any],
+    ) -> None:
+        super().__init__()
+        self.multiple, self.precision, self.record = int(multiple), precision, record
+        self.input_size = tuple(int(v) for v in input_size) if input_size else None
+        if self.input_size and (
+            len(self.input_size) != 2 or any(v % self.multiple or v <= 0 for v in self.input_size)
+        ):
+            fix = [max(self.multiple, math.ceil(v / self.multiple) * self.multiple) for v in self.input_size]
+            raise NetworkError(
+                f"teacher.input_size={list(self.input_size)} is not [H, W] in multiples of the teacher's "
+                f"{self.multiple} (its patch size or stride): use teacher.input_size={fix}"
+            )
+        self.normalize = Normalize(mean, std)
+        source.eval()
+        for p in source.parameters():
+            p.requires_grad_(False)
+        self.__dict__["source"] = source  # outside the module tree on purpose
+        self._run, self.features_path = run, features
+        try:
+            source.get_submodule(features).register_forward_hook(_capture)
+        except AttributeError:
+            raise NetworkError(
+                f"teacher.features '{features}' names no module of the teacher ({type(source).__name__}); "
+                f"name one of its modules, e.g. {_examples(source)}"
+            ) from None
+        probe = torch.rand(1, 3, *(self.input_size or (2 * self.multiple, 2 * self.multiple)))
+        channels = self._source_tensor(probe).shape[1]
+        c = FEATURE_CHANNELS
+        self.reduce = nn.Sequential(
+            nn.Conv2d(channels, c, 1, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True)
+        )
+        self.refine = nn.Sequential(
+            nn.Conv2d(c, c, 3, padding=1, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True)
+        )
+        self.solver = make_solver()
+        self.init_solver()
+
+    def _apply(self, fn: Callable, recurse: bool = True) -> PretrainedTeacher:
+        self.source._apply(fn, recurse)  # .to(device), .to(memory_format=...) move the source too
+        return super()._apply(fn, recurse)
+
+    def train(self, mode: bool = True) -> PretrainedTeacher:
+        super().train(mode)
+        self.source.eval()  # always: its BatchNorm and dropout stay as pretrained
+        return self
+
+    def source_size(self, h: int, w: int) -> tuple[int, int]:
+        m = self.multiple
+        return self.input_size or (math.ceil(h / m) * m, math.ceil(w / m) * m)
+
+    def _source_tensor(self, x: Tensor) -> Tensor:
+        """The hooked tensor for a normalised input at the source's size, float32, outside inference mode."""
+        autocast = torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16")
+        with torch.inference_mode(), autocast:
+            try:
+                self._run(self.source, x)
+                out = None
+            except _Captured as hit:
+                out = hit.tensor
+        if not (torch.is_tensor(out) and out.dim() == 4):
+            what = f"a {tuple(out.shape)} tensor" if torch.is_tensor(out) else f"a {type(out).__name__}"
+            raise NetworkError(
+                f"teacher.features '{self.features_path}' gives {what}, not a (B, C, H, W) tensor: name a "
+                "convolutional layer's module (a feature map)"
+            )
+        return out.float().clone()  # a normal tensor: the head's backward may save it
+
+    def features(self, x: Tensor) -> Tensor:
+        """RGB in [0, 1] (B,3,H,W) -> the head's (B,64,H,W) at the input's resolution."""
+        check_input_size(x)
+        h, w = x.shape[-2:]
+        size = self.source_size(h, w)
+        z = self.normalize(x)
+        if size != (h, w):
+            z = F.interpolate(z, size=size, mode="bilinear", align_corners=False)
+        z = self.reduce(self._source_tensor(z))
+        z = F.interpolate(z, size=(h, w), mode="bilinear", align_corners=False)
+        return self.refine(z)
+
+
+def _examples(model: nn.Module, n: int = 3) -> str:
+    convs = [name for name, m in model.named_modules() if isinstance(m, nn.Conv2d | nn.ConvTranspose2d)]
+    return ", ".join(convs[-n:]) or "a layer from print(model)"
+
+
+# ----- builders (build_network archs "hf" and "module") ----------------------------------------------------
+def _precision(precision: str) -> str:
+    from cream.runtime.predictor import resolve_precision  # at build time: runtime imports cream.models
+
+    return resolve_precision(precision, torch.device("cpu"))
+
+
+def hf_teacher(
+    path: str,
+    features: str | None = None,
+    input_size: Sequence[int] | None = None,
+    precision: str = "auto",
+) -> PretrainedTeacher:
+    """A transformers AutoModelForDepthEstimation folder (save_pretrained), read offline from safetensors."""
+    folder = Path(str(path)).expanduser()
+    if not (folder / "config.json").is_file():
+        raise NetworkError(
+            f"teacher.path {path} is not a local save_pretrained folder (no config.json there); cream never "
+            "downloads: save the model with save_pretrained and pass its folder"
+        )
+    try:
+        import transformers
+        from transformers import AutoConfig, AutoModelForDepthEstimation
+    except ImportError:
+        raise NetworkError(f"teacher=hf needs transformers: {HF_EXTRA}") from None
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    transformers.utils.logging.disable_progress_bar()
+    transformers.utils.logging.set_verbosity_error()
+    try:
+        config = AutoConfig.from_pretrained(folder, local_files_only=True)
+        model = AutoModelForDepthEstimation.from_pretrained(
+            folder, local_files_only=True, use_safetensors=True
+        )
+    except (OSError, ValueError, KeyError) as err:
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        raise NetworkError(
+            f"teacher.path {path} is not a transformers depth-estimation model with safetensors weights "
+            f"({first[:160]})"
+        ) from None
+    kind = getattr(config, "model_type", "?")
+    features = features or HF_FEATURES.get(kind)
+    if features is None:
+        raise NetworkError(
+            f"teacher.features=null: cream knows no default layer for model_type '{kind}'; name the tensor "
+            f"the head should read with teacher.features=<module path> (e.g. {_examples(model)})"
+        )
+    mean, std = IMAGENET_MEAN, IMAGENET_STD
+    pre = folder / "preprocessor_config.json"
+    if pre.is_file():
+        spec = json.loads(pre.read_text())
+        mean, std = spec.get("image_mean", mean), spec.get("image_std", std)
+    record = {"source": str(folder.resolve()), "source_sha256": source_hash(folder), "model_type": kind}
+    return PretrainedTeacher(
+        model,
+        lambda m, x: m(pixel_values=x),
+        features,
+        mean,
+        std,
+        _hf_multiple(config),
+        input_size,
+        _precision(precision),
+        record,
+    )
+
+
+def _hf_multiple(config: Any) -> int:
+    """The input size multiple: the ViT patch size, or the product of a hierarchical encoder's strides."""
+    backbone = getattr(config, "backbone_config", None)
+    for node in (backbone, config):
+        patch = getattr(node, "patch_size", None)
+        if isinstance(patch, int) and patch > 0:
+            return patch
+    strides = getattr(config, "strides", None)
+    return math.prod(int(s) for s in strides) if strides else 32
+
+
+def module_teacher(
+    target: str,
+    features: str,
+    kwargs: dict[str, Any] | None = None,
+    weights: str | None = None,
+    mean: Sequence[float] = IMAGENET_MEAN,
+    std: Sequence[float] = IMAGENET_STD,
+    input_multiple: int = 32,
+    input_size: Sequence[int] | None = None,
+    precision: str = "auto",
+) -> PretrainedTeacher:
+    """Any PyTorch module: teacher.target builds it with teacher.kwargs, teacher.weights (a state_dict file,
+    loaded weights-only) fills it, teacher.features names the layer whose output the head reads."""
+    from cream.io import safe_load
+
+    if not features:
+        raise NetworkError("teacher=module needs teacher.features=<module path> (the layer the head reads)")
+    net = teacher_class(target)(**dict(kwargs or {}))
+    record: dict[str, Any] = {"source": str(target), "source_sha256": None}
+    if weights:
+        state = safe_load(weights, what="teacher.weights")
+        state = state.get("state_dict", state) if isinstance(state, dict) else state
+        try:
+            net.load_state_dict(state)
+        except (RuntimeError, TypeError, AttributeError) as err:
+            first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+            raise NetworkError(f"teacher.weights {weights} does not fit {target}: {first[:200]}") from None
+        record = {"source": str(Path(weights).resolve()), "source_sha256": source_hash(weights)}
+    return PretrainedTeacher(
+        net, lambda m, x: m(x), features, mean, std, input_multiple, input_size, _precision(precision), record
+    )

@@ -1,0 +1,115 @@
+"""teacher.cache=true: the teacher's 64-channel tensors of the training split, computed once and kept on disk.
+
+A large pretrained teacher then runs once per training frame instead of once per tensor-loss step of every
+student of a sweep. The file is keyed by the teacher file's hash, the training inputs and the resolution, is
+float16 (halving the size; the tensor loss is computed in float32), written atomically and memory-mapped.
+Only exact where a frame's training input is the same every epoch: the synthetic world (its flips are fixed
+per frame) or a real dataset with `dataset.augment=none`; otherwise the run stops with one line.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import DataLoader, Dataset
+
+from cream.errors import CreamError
+
+log = logging.getLogger(__name__)
+# dataset keys that do not change a training input (where and how fast it is read)
+NOT_INPUT_KEYS = ("root", "batch_size", "eval_batch_size", "num_workers", "skip_corrupt", "limit")
+
+
+def check_cacheable(dataset_cfg: dict[str, Any]) -> None:
+    """A frame's training input must be the same every epoch, or a cached tensor would be of another image."""
+    augment = dataset_cfg.get("augment")
+    if augment is not None and augment.get("enabled", True):
+        raise CreamError(
+            "teacher.cache=true needs the same training input every epoch, but dataset "
+            f"'{dataset_cfg['name']}' augments it at random: add dataset/augment=none, or teacher.cache=false"
+        )
+
+
+def cache_file(folder: str | Path, teacher_sha256: str, dataset_cfg: dict[str, Any], frames: int) -> Path:
+    inputs = {k: v for k, v in dataset_cfg.items() if k not in NOT_INPUT_KEYS}
+    key = json.dumps(
+        {"teacher": teacher_sha256, "dataset": inputs, "frames": frames}, sort_keys=True, default=str
+    )
+    return Path(folder) / f"{dataset_cfg['name']}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npy"
+
+
+@torch.no_grad()
+def build_cache(
+    teacher: nn.Module, dataset: Dataset, path: Path, batch_size: int, collate: Any
+) -> np.ndarray:
+    """Every training frame's teacher.features(image) by index, float16, written to `path` atomically."""
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    out = None
+    try:
+        for batch in loader:
+            feats = teacher.features(batch["image"]).float().cpu().numpy().astype(np.float16)
+            if out is None:
+                out = np.lib.format.open_memmap(
+                    tmp, mode="w+", dtype=np.float16, shape=(len(dataset), *feats.shape[1:])
+                )
+            out[np.asarray(batch["index"])] = feats
+        out.flush()
+        del out
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return np.load(path, mmap_mode="r")
+
+
+class TeacherTensors:
+    """The tensor loss's targets for a batch, from the cache by frame index."""
+
+    def __init__(self, array: np.ndarray, path: Path) -> None:
+        self.array, self.path = array, path
+
+    def __call__(self, batch: dict, device: torch.device) -> torch.Tensor:
+        index = batch["index"]
+        index = index.tolist() if torch.is_tensor(index) else list(index)
+        return torch.from_numpy(np.stack([self.array[i] for i in index])).to(device).float()
+
+
+def teacher_tensors(
+    teacher: nn.Module,
+    teacher_file: str | Path,
+    dataset_cfg: dict[str, Any],
+    dataset: Dataset,
+    folder: str | Path,
+    batch_size: int,
+    collate: Any,
+) -> TeacherTensors:
+    """The cache of this teacher on this training split: read if it exists, else computed and written."""
+    from cream.transfer.teacher_io import file_hash
+
+    check_cacheable(dataset_cfg)
+    path = cache_file(folder, file_hash(teacher_file, digits=64), dataset_cfg, len(dataset))
+    if path.is_file():
+        array = np.load(path, mmap_mode="r")
+        log.info("teacher tensors from the cache %s (%s)", path, _size(path))
+    else:
+        log.info("computing the teacher tensors of %d training frames into %s", len(dataset), path)
+        array = build_cache(teacher.eval(), dataset, path, batch_size, collate)
+        log.info("teacher cache written: %s (%s)", path, _size(path))
+    if len(array) != len(dataset):
+        raise CreamError(
+            f"teacher cache {path} holds {len(array)} frames, the split {len(dataset)}: delete it"
+        )
+    return TeacherTensors(array, path)
+
+
+def _size(path: Path) -> str:
+    return f"{path.stat().st_size / 2**20:.1f} MiB"

@@ -1,0 +1,338 @@
+"""Any depth network as the teacher (issue 15): transformers folders and any module under a fitted head.
+
+Tiny randomly initialised Depth Anything (DINOv2 backbone, patch 14) and GLPN (hierarchical, stride 32) models
+are saved with save_pretrained into a temporary folder: no weights are downloaded, nothing leaves the machine.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import open_dict
+
+from cream.data import build_datamodule
+from cream.data.datamodule import collate
+from cream.errors import CreamError
+from cream.models import build_network
+from cream.models.pretrained import HF_EXTRA, PretrainedTeacher, hf_teacher, module_teacher
+from cream.transfer.teacher_cache import build_cache, check_cacheable
+from cream.transfer.teacher_io import load_teacher, save_teacher
+from helpers.config import compose_cfg
+
+transformers = pytest.importorskip("transformers")
+
+TINY_NET = '''
+import torch
+from torch import nn
+
+
+class TinyDepth(nn.Module):
+    """A user's own depth network: any module, any call signature of one tensor."""
+
+    def __init__(self, width: int = 8):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(3, width, 3, stride=2, padding=1), nn.ReLU(), nn.Conv2d(width, width, 3, padding=1)
+        )
+        self.out = nn.Conv2d(width, 1, 1)
+
+    def forward(self, x):
+        return self.out(self.body(x))
+'''
+
+
+def save_tiny_models(folder: Path) -> dict[str, Path]:
+    from transformers import (
+        DepthAnythingConfig,
+        DepthAnythingForDepthEstimation,
+        Dinov2Config,
+        GLPNConfig,
+        GLPNForDepthEstimation,
+    )
+
+    torch.manual_seed(0)
+    backbone = Dinov2Config(
+        hidden_size=32,
+        num_hidden_layers=4,
+        num_attention_heads=2,
+        intermediate_size=64,
+        patch_size=14,
+        image_size=56,
+        out_features=["stage1", "stage2", "stage3", "stage4"],
+        reshape_hidden_states=False,
+    )
+    da = DepthAnythingConfig(
+        backbone_config=backbone,
+        reassemble_hidden_size=32,
+        neck_hidden_sizes=[8, 16, 32, 32],
+        fusion_hidden_size=16,
+        head_hidden_size=8,
+    )
+    glpn = GLPNConfig(
+        num_encoder_blocks=4,
+        depths=[1, 1, 1, 1],
+        sr_ratios=[8, 4, 2, 1],
+        hidden_sizes=[8, 16, 24, 32],
+        num_attention_heads=[1, 1, 1, 1],
+        decoder_hidden_size=16,
+        mlp_ratios=[2, 2, 2, 2],
+    )
+    DepthAnythingForDepthEstimation(da).save_pretrained(folder / "da")
+    GLPNForDepthEstimation(glpn).save_pretrained(folder / "glpn")
+    return {"da": folder / "da", "glpn": folder / "glpn"}
+
+
+@pytest.fixture(scope="module")
+def hf(tmp_path_factory) -> dict[str, Path]:
+    return save_tiny_models(tmp_path_factory.mktemp("hf_models"))
+
+
+@pytest.fixture
+def tiny_module(tmp_path, monkeypatch) -> str:
+    (tmp_path / "user_nets.py").write_text(TINY_NET)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop("user_nets", None)
+    return "user_nets.TinyDepth"
+
+
+# ----- the teacher under its head ---------------------------------------------------------------------
+@pytest.mark.parametrize(("name", "multiple", "size"), [("da", 14, (56, 70)), ("glpn", 32, (64, 64))])
+def test_a_transformers_teacher_gives_the_64_channel_tensor_at_the_student_s_size(hf, name, multiple, size):
+    teacher = build_network({"arch": "hf", "path": str(hf[name])})
+    assert isinstance(teacher, PretrainedTeacher) and teacher.multiple == multiple
+    assert teacher.source_size(48, 64) == size  # rounded up to its patch size / stride
+    x = torch.rand(2, 3, 48, 64)
+    feats = teacher.features(x)
+    assert feats.shape == (2, 64, 48, 64) and teacher(x).shape == (2, 1, 48, 64)
+    assert not any(k.startswith("source") for k in teacher.state_dict())  # never in a checkpoint
+    assert all(not p.requires_grad for p in teacher.source.parameters())
+    teacher.train()
+    assert not teacher.source.training  # the source stays in eval mode
+    teacher(x).mean().backward()  # only the head learns
+    assert teacher.solver.weight.grad is not None and teacher.reduce[0].weight.grad is not None
+    assert all(p.grad is None for p in teacher.source.parameters())
+    assert teacher.record["source_sha256"] and teacher.record["model_type"] in ("depth_anything", "glpn")
+
+
+def test_input_size_must_be_a_multiple_of_the_patch(hf):
+    with pytest.raises(
+        CreamError, match=r"not \[H, W\] in multiples of the teacher's 14.*teacher.input_size=\[56, 70\]"
+    ):
+        hf_teacher(str(hf["da"]), input_size=[48, 64])
+    assert hf_teacher(str(hf["da"]), input_size=[56, 70]).source_size(48, 64) == (56, 70)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"path": "depth-anything/Depth-Anything-V2-Small-hf"}, "is not a local save_pretrained folder"),
+        ({"features": "neck.nothing"}, "teacher.features 'neck.nothing' names no module of the teacher"),
+        (
+            {"features": "backbone"},
+            "teacher.features 'backbone' gives a BackboneOutput, not a (B, C, H, W) tensor",
+        ),
+    ],
+)
+def test_bad_transformers_teachers_are_one_line(hf, kwargs, needle):
+    with pytest.raises(CreamError) as err:
+        hf_teacher(**{"path": str(hf["da"]), **kwargs})
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_folder_that_is_not_a_depth_model_is_one_line(tmp_path):
+    transformers.BertConfig(hidden_size=8, num_hidden_layers=1, num_attention_heads=1).save_pretrained(
+        tmp_path
+    )
+    with pytest.raises(CreamError, match="is not a transformers depth-estimation model"):
+        hf_teacher(str(tmp_path))
+
+
+def test_without_transformers_one_line_says_what_to_install(hf, monkeypatch):
+    monkeypatch.setitem(sys.modules, "transformers", None)
+    with pytest.raises(CreamError, match=re.escape(f"teacher=hf needs transformers: {HF_EXTRA}")):
+        hf_teacher(str(hf["da"]))
+
+
+def test_any_module_is_a_teacher(tiny_module, tmp_path):
+    from user_nets import TinyDepth
+
+    weights = tmp_path / "tiny.pt"
+    torch.save(TinyDepth().state_dict(), weights)
+    teacher = module_teacher(tiny_module, "body.2", weights=str(weights), input_multiple=2)
+    assert teacher.features(torch.rand(1, 3, 48, 64)).shape == (1, 64, 48, 64)
+    assert teacher.record["source"] == str(weights.resolve())
+    with pytest.raises(CreamError, match="teacher.weights .* does not fit user_nets.TinyDepth"):
+        module_teacher(tiny_module, "body.2", kwargs={"width": 4}, weights=str(weights))
+    with pytest.raises(CreamError, match="gives a tuple|names no module"):
+        module_teacher(tiny_module, "body.9")
+
+
+@pytest.mark.parametrize(
+    ("target", "needle"),
+    [
+        ("os.system", "is not a torch.nn.Module subclass"),
+        ("subprocess.Popen", "is not a torch.nn.Module subclass"),
+        ("no_such_pkg.Net", "does not import"),
+        ("os.__class__", "is not an import path"),
+    ],
+)
+def test_teacher_target_builds_only_networks(target, needle):
+    with pytest.raises(CreamError, match=needle):
+        module_teacher(target, "body")
+
+
+def test_a_crafted_head_file_cannot_name_a_function(tmp_path):
+    path = save_teacher(
+        tmp_path / "evil.pt",
+        torch.nn.Conv2d(1, 1, 1),
+        {"arch": "module", "target": "os.system", "features": "x"},
+        {},
+    )
+    with pytest.raises(CreamError, match="is not a torch.nn.Module subclass"):
+        load_teacher(path)
+
+
+# ----- the cache ----------------------------------------------------------------------------------------
+def test_the_cache_holds_the_teacher_s_tensors(hf, tmp_path, data_dir):
+    cfg = compose_cfg(["debug=fast"], tmp_path, data_dir)
+    dm = build_datamodule(cfg.dataset)
+    dm.prepare_data()
+    dm.setup("fit")
+    teacher = hf_teacher(str(hf["glpn"]), precision="fp32").eval()
+    data = dm.datasets["train"]
+    cached = build_cache(teacher, data, tmp_path / "cache.npy", 5, collate)
+    assert cached.shape == (len(data), 64, 48, 64) and cached.dtype == np.float16
+    batch = collate([data[i] for i in (3, 0, 7)])
+    with torch.no_grad():
+        direct = teacher.features(batch["image"]).numpy()
+    got = np.stack([cached[i] for i in batch["index"].tolist()]).astype(np.float32)
+    assert np.allclose(got, direct, rtol=2e-3, atol=2e-3)  # float16 storage
+    assert not list(tmp_path.glob(".cache.npy*"))  # written atomically
+
+
+def test_the_cache_refuses_random_augmentation():
+    check_cacheable({"name": "synthetic"})
+    check_cacheable({"name": "nyu", "augment": {"enabled": False}})
+    with pytest.raises(CreamError, match="dataset 'nyu' augments it at random: add dataset/augment=none"):
+        check_cacheable({"name": "nyu", "augment": {"enabled": True}})
+
+
+# ----- every regime ---------------------------------------------------------------------------------------
+def fit(overrides: list[str], root: Path, data_dir: Path, out: str) -> dict:
+    from cream.tasks.train import train
+
+    cfg = compose_cfg(["debug=fast", *overrides], root, data_dir)
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(root / out)
+    train(cfg)
+    return json.loads((root / out / "metrics.json").read_text())
+
+
+def student_solver(run: Path) -> dict[str, torch.Tensor]:
+    state = torch.load(next((run / "checkpoints").glob("best-*.ckpt")), weights_only=True)["state_dict"]
+    return {k.removeprefix("net.solver."): v for k, v in state.items() if k.startswith("net.solver.")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["da", "glpn"])
+def test_head_fitting_then_t_tr_and_t_tr_with_a_transformers_teacher(name, hf, tmp_path, data_dir):
+    teacher = ["teacher=hf", f"teacher.path={hf[name]}"]
+    head = fit(["regime=teacher_head", *teacher], tmp_path, data_dir, "head")
+    head_file = Path(head["published_teacher"])
+    info = torch.load(head_file, weights_only=True)["info"]
+    assert info["source"] == str(hf[name].resolve()) and info["source_sha256"]
+    solver = torch.load(head_file, weights_only=True)["state_dict"]
+    for regime in ("t", "tr", "t_tr"):
+        result = fit([f"regime={regime}", *teacher], tmp_path, data_dir, regime)
+        assert result["teacher"]["path"] == str(head_file) and np.isfinite(result["test"]["abs_rel"])
+        if regime in ("tr", "t_tr"):  # the transplanted solver is the fitted head's, frozen
+            got = student_solver(tmp_path / regime)
+            assert all(torch.equal(got[k], solver[f"solver.{k}"]) for k in ("weight", "bias"))
+
+
+@pytest.mark.slow
+def test_a_student_fits_the_missing_head_first_and_uses_the_cache(tiny_module, tmp_path, data_dir):
+    teacher = [
+        "teacher=module",
+        f"teacher.target={tiny_module}",
+        "teacher.features=body.2",
+        "teacher.input_multiple=2",
+        "teacher.head_epochs=1",
+        "teacher.cache=true",
+    ]
+    result = fit(["regime=t_tr", *teacher], tmp_path, data_dir, "t_tr")
+    assert (tmp_path / "t_tr" / "teacher_head" / "metrics.json").is_file()  # fitted before the student
+    assert Path(result["teacher"]["path"]).is_file()
+    assert len(list((tmp_path / "logs" / "teachers" / "cache").glob("synthetic-*.npy"))) == 1
+    fit(["regime=t", *teacher], tmp_path, data_dir, "t")  # the same head and cache, read again
+    assert len(list((tmp_path / "logs" / "teachers" / "cache").glob("synthetic-*.npy"))) == 1
+
+
+@pytest.mark.slow
+def test_a_head_of_another_teacher_is_refused(hf, tmp_path, data_dir):
+    head = fit(["regime=teacher_head", "teacher=hf", f"teacher.path={hf['da']}"], tmp_path, data_dir, "head")
+    with pytest.raises(CreamError, match="was trained with source=.*da, but this student uses source=.*glpn"):
+        fit(
+            [
+                "regime=tr",
+                "teacher=hf",
+                f"teacher.path={hf['glpn']}",
+                f"teacher.checkpoint={head['published_teacher']}",
+            ],
+            tmp_path,
+            data_dir,
+            "tr",
+        )
+
+
+@pytest.mark.slow
+def test_eval_scores_the_pretrained_teacher_and_its_students_diagnostics(hf, tmp_path, data_dir):
+    from cream.tasks.evaluate import evaluate
+
+    teacher = ["teacher=hf", f"teacher.path={hf['da']}"]
+    fit(["regime=teacher_head", *teacher], tmp_path, data_dir, "head")
+    fit(["regime=t", *teacher], tmp_path, data_dir, "t")
+    for run, extra in (("head", ["median_scaling=true"]), ("t", ["diagnostics.teacher=auto"])):
+        overrides = [f"ckpt={next((tmp_path / run / 'checkpoints').glob('best-*.ckpt'))}", *extra]
+        cfg = compose_cfg(overrides, tmp_path, data_dir, name="eval")
+        with open_dict(cfg):
+            cfg.paths.output_dir = str(tmp_path / f"eval_{run}")
+        result = evaluate(cfg, overrides=overrides)
+        assert np.isfinite(result["abs_rel"])
+    assert (
+        json.loads((tmp_path / "eval_head" / "metrics.json").read_text())["protocol"]["median_scaling"]
+        is True
+    )
+    assert "median scaling per image" in (tmp_path / "eval_head" / "metrics.md").read_text()
+    assert (tmp_path / "eval_t" / "diagnostics.json").is_file()
+
+
+def test_regime_and_teacher_must_agree(make_cfg, hf):
+    from cream.tasks.train import check_teacher_choice
+
+    with pytest.raises(CreamError, match="is pretrained: fit its head with regime=teacher_head"):
+        check_teacher_choice(make_cfg(["regime=teacher", "teacher=hf", f"teacher.path={hf['da']}"]))
+    with pytest.raises(CreamError, match="regime=teacher_head fits the head of a pretrained teacher"):
+        check_teacher_choice(make_cfg(["regime=teacher_head"]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["teacher.path=/models/nope"], "teacher.path /models/nope is not a local save_pretrained folder"),
+        ([], "teacher=hf needs teacher.path=<...>"),
+    ],
+)
+def test_a_bad_teacher_folder_is_one_line_and_exit_2(args, needle, tmp_path, data_dir):
+    from helpers.cli import run_cli
+
+    proc = run_cli(["train.py", "regime=tr", "teacher=hf", "debug=fast", *args], tmp_path, data_dir)
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines()[-1].startswith(f"error: {needle}")
+    assert "Traceback" not in proc.stderr
