@@ -10,6 +10,7 @@ import pytest
 import torch
 from onnx import TensorProto, helper
 
+from cream import CONF_DIR
 from cream.config import instantiate_group
 from cream.errors import CreamError
 from cream.export.cpu_graph import cpu_graph
@@ -200,3 +201,16 @@ def test_train_s_hardware_group_chooses_the_export_callback_s_profile(make_cfg):
         ).profile.name
         == "tx2"
     )
+
+
+def test_a_hardware_profile_sets_every_key():
+    """HardwareConfig has types only: conf/hardware/<name>.yaml is the one source of the values."""
+    from omegaconf import OmegaConf
+
+    from cream.export.profiles import load_profile
+
+    node = OmegaConf.load(CONF_DIR / "hardware" / "tx2.yaml")
+    node.pop("defaults")
+    del node["workspace_mib"]
+    with pytest.raises(CreamError, match="hardware profile 'tx2' sets no value for hardware.workspace_mib"):
+        load_profile(node)

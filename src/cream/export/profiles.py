@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
-from omegaconf import OmegaConf
+from omegaconf import MISSING, OmegaConf
+from omegaconf.errors import MissingMandatoryValue
 
 from cream import CONF_DIR
 from cream.errors import CreamError
@@ -21,22 +22,24 @@ PAPER_RESOLUTIONS = [[480, 640], [240, 320], [192, 640], [96, 320]]  # Table V, 
 
 @dataclass
 class HardwareConfig:
-    name: str = "x86_cpu"
-    kind: str = "cpu"  # one of KINDS
-    description: str = ""
-    jetpack: str | None = None  # JetPack release the profile assumes (Jetsons)
-    l4t: str | None = None  # L4T release of that JetPack
-    tensorrt: str | None = None  # TensorRT version the ONNX must be readable by (None: no TensorRT)
-    opset: int = 17  # ONNX opset of the export
-    graph: str = "tensorrt"  # one of GRAPHS: the form of the network the ONNX files hold
-    precisions: list[str] = field(default_factory=lambda: ["fp32"])
-    dla_cores: int = 0  # DLA engines on the module (0: none)
-    nvpmodel_mode: int | None = None  # `nvpmodel -m` id to time in (read ids off /etc/nvpmodel.conf)
-    nvpmodel_name: str | None = None  # the mode's name in /etc/nvpmodel.conf, checked by the bundle
-    resolutions: list[list[int]] = field(default_factory=lambda: [list(r) for r in PAPER_RESOLUTIONS])
-    warmup_ms: int = 2000  # trtexec --warmUp
-    timed_runs: int = 50  # trtexec --iterations / bench.py timed runs (the paper: 50)
-    workspace_mib: int = 1024  # trtexec --memPoolSize=workspace:<MiB>
+    """Types only: conf/hardware/<name>.yaml holds every value (a profile of your own copies one)."""
+
+    name: str = MISSING
+    kind: str = MISSING  # one of KINDS
+    description: str = MISSING
+    jetpack: str | None = MISSING  # JetPack release the profile assumes (Jetsons)
+    l4t: str | None = MISSING  # L4T release of that JetPack
+    tensorrt: str | None = MISSING  # TensorRT version the ONNX must be readable by (None: no TensorRT)
+    opset: int = MISSING  # ONNX opset of the export
+    graph: str = MISSING  # one of GRAPHS: the form of the network the ONNX files hold
+    precisions: list[str] = MISSING
+    dla_cores: int = MISSING  # DLA engines on the module (0: none)
+    nvpmodel_mode: int | None = MISSING  # `nvpmodel -m` id to time in (read ids off /etc/nvpmodel.conf)
+    nvpmodel_name: str | None = MISSING  # the mode's name in /etc/nvpmodel.conf, checked by the bundle
+    resolutions: list[list[int]] = MISSING  # [H, W] pairs; Table V's are PAPER_RESOLUTIONS
+    warmup_ms: int = MISSING  # trtexec --warmUp
+    timed_runs: int = MISSING  # trtexec --iterations / bench.py timed runs (the paper: 50)
+    workspace_mib: int = MISSING  # trtexec --memPoolSize=workspace:<MiB>
 
 
 # Highest opset each TensorRT major.minor's ONNX parser reads (onnx-tensorrt operator matrix).
@@ -131,4 +134,10 @@ def load_profile(node: Any) -> HardwareConfig:
         node = OmegaConf.load(path)
         node.pop("defaults", None)  # the file's defaults list names its schema: HardwareConfig itself
     node = OmegaConf.create(node) if isinstance(node, dict) else node
-    return OmegaConf.to_object(typed(node, HardwareConfig, "hardware"))
+    try:
+        return OmegaConf.to_object(typed(node, HardwareConfig, "hardware"))
+    except MissingMandatoryValue as err:
+        raise CreamError(
+            f"hardware profile '{node.get('name')}' sets no value for hardware.{err.key}: a conf/hardware "
+            "file sets every key (copy a shipped one)"
+        ) from None

@@ -118,12 +118,12 @@ class Downsample(nn.Module):
         return F.relu(self.bn(torch.cat([self.conv(x), self.pool(x)], dim=1)))
 
 
-def _asym_pair(channels: int, k: int, bias_second: bool) -> tuple[nn.Conv2d, nn.Conv2d]:
-    """A kx1 then 1xk factorised conv; the second has no bias when BN follows it."""
+def _asym_pair(cin: int, mid: int, cout: int, k: int, bias_second: bool) -> tuple[nn.Conv2d, nn.Conv2d]:
+    """A kx1 (cin -> mid) then 1xk (mid -> cout) factorised conv; no bias on the second when BN follows."""
     if k % 2 == 0 or k < 1:
         raise NetworkError(f"non-bottleneck kernel sizes must be odd and positive, got {k}")
-    vertical = nn.Conv2d(channels, channels, (k, 1), padding=(k // 2, 0), bias=True)
-    horizontal = nn.Conv2d(channels, channels, (1, k), padding=(0, k // 2), bias=bias_second)
+    vertical = nn.Conv2d(cin, mid, (k, 1), padding=(k // 2, 0), bias=True)
+    horizontal = nn.Conv2d(mid, cout, (1, k), padding=(0, k // 2), bias=bias_second)
     return vertical, horizontal
 
 
@@ -133,16 +133,23 @@ class NonBottleneck(nn.Module):
     kernels=(3, 3) is the "Non-btl 1D (3x3)" block. Table I's "Non-btl ND (3xN)" is read as kernels=(3, N):
     the first pair stays 3x1/1x3 and the second pair grows to Nx1/1xN. This mirrors ERFNet, whose second
     pair is the one that is dilated; TensorRT lacked dilation, so a longer kernel widens the receptive field.
+    `mid` is the width of its three inner tensors (None: `channels`, Table I); the residual keeps `channels`,
+    so a pruned block (mid < channels) still adds onto its input.
     """
 
-    def __init__(self, channels: int, kernels: tuple[int, int] = (3, 3), dropout: float = 0.0) -> None:
+    def __init__(
+        self, channels: int, kernels: tuple[int, int] = (3, 3), dropout: float = 0.0, mid: int | None = None
+    ) -> None:
         super().__init__()
         if not 0.0 <= dropout < 1.0:
             raise NetworkError(f"dropout must be in [0, 1), got {dropout}")
-        self.kernels = tuple(kernels)
-        self.conv1_v, self.conv1_h = _asym_pair(channels, kernels[0], bias_second=False)
-        self.bn1 = nn.BatchNorm2d(channels)
-        self.conv2_v, self.conv2_h = _asym_pair(channels, kernels[1], bias_second=False)
+        mid = channels if mid is None else int(mid)
+        if not 1 <= mid <= channels:
+            raise NetworkError(f"a non-bottleneck block's inner width must be in [1, {channels}], got {mid}")
+        self.kernels, self.channels, self.mid = tuple(kernels), channels, mid
+        self.conv1_v, self.conv1_h = _asym_pair(channels, mid, mid, kernels[0], bias_second=False)
+        self.bn1 = nn.BatchNorm2d(mid)
+        self.conv2_v, self.conv2_h = _asym_pair(mid, mid, channels, kernels[1], bias_second=False)
         self.bn2 = nn.BatchNorm2d(channels)
         self.dropout = nn.Dropout2d(dropout) if dropout > 0 else nn.Identity()
 

@@ -28,6 +28,9 @@ class Student(DepthNet):
         mean, std: input normalisation applied inside the network (input is RGB in [0, 1]).
         dropout: Dropout2d probability inside every non-bottleneck block (0 disables it).
         nd_kernels: N of the three 128-channel "Non-btl ND (3xN)" blocks; Table I uses (5, 5, 7).
+        widths: inner widths of the 9 non-bottleneck blocks in order (4 at 64 and 3 at 128 channels in the
+            encoder, 2 at 64 in the decoder); None: Table I's (the block's own channels). A pruned student
+            (cream.models.pruning) keeps every block's residual width, so the solver still reads 64 channels.
     """
 
     def __init__(
@@ -36,25 +39,34 @@ class Student(DepthNet):
         std: Sequence[float] = IMAGENET_STD,
         dropout: float = 0.0,
         nd_kernels: Sequence[int] = (5, 5, 7),
+        widths: Sequence[int] | None = None,
     ) -> None:
         super().__init__()
         nd_kernels = tuple(int(k) for k in nd_kernels)
         if len(nd_kernels) != 3:
             raise NetworkError(f"nd_kernels needs 3 kernel sizes (Table I: 5, 5, 7), got {list(nd_kernels)}")
         c = FEATURE_CHANNELS
+        full = [c] * 4 + [128] * 3 + [c] * 2
+        widths = full if widths is None else [int(w) for w in widths]
+        if len(widths) != len(full) or not all(1 <= w <= f for w, f in zip(widths, full, strict=True)):
+            raise NetworkError(
+                f"widths needs 9 inner widths, each in [1, the block's channels {full}], got {list(widths)}"
+            )
+        self.widths = widths
+        nb = iter(widths)
         self.normalize = Normalize(mean, std)
         self.encoder = nn.Sequential(
             Downsample(3, 16),
             Downsample(16, c),
-            *[NonBottleneck(c, (3, 3), dropout) for _ in range(4)],
+            *[NonBottleneck(c, (3, 3), dropout, next(nb)) for _ in range(4)],
             Downsample(c, 128),
-            *[NonBottleneck(128, (3, k), dropout) for k in nd_kernels],
+            *[NonBottleneck(128, (3, k), dropout, next(nb)) for k in nd_kernels],
         )
         self.decoder = nn.Sequential(
             Upsample(128, c),
-            NonBottleneck(c, (3, 3), dropout),
+            NonBottleneck(c, (3, 3), dropout, next(nb)),
             Upsample(c, c),
-            NonBottleneck(c, (3, 3), dropout),
+            NonBottleneck(c, (3, 3), dropout, next(nb)),
             Upsample(c, c),
         )
         self.solver = make_solver()

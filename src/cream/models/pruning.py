@@ -1,0 +1,77 @@
+"""Channel pruning of the Table I student: remove inner channels of one non-bottleneck block.
+
+A non-bottleneck block's three inner tensors (after its k1x1 conv, after 1xk1 + BN, after k2x1) have the
+block's `mid` width; its input, output and residual keep the block's channels, so the decoder's last tensor,
+the solver's input, stays 64 channels and T and TR still apply to a pruned student. Each inner tensor keeps
+its most important channels by its own measure (the L1 norm of the filters that produce it; for the BN'd
+tensor the |gamma| of its BatchNorm, as network slimming does), and the kept channels' weights are copied, so
+a pruned student starts from what the unpruned one learnt. A NetAdapt-style search builds on `prune_block`.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import Tensor, nn
+
+from cream.models.blocks import NetworkError, NonBottleneck
+from cream.models.student import Student
+
+
+def blocks(net: Student) -> list[NonBottleneck]:
+    """The 9 non-bottleneck blocks in the order of `Student.widths`."""
+    return [m for m in [*net.encoder, *net.decoder] if isinstance(m, NonBottleneck)]
+
+
+def _keep(score: Tensor, n: int) -> Tensor:
+    """Indices of the n highest scores, in their original order."""
+    return torch.sort(torch.topk(score, n).indices).values
+
+
+def _out(conv: nn.Conv2d, idx: Tensor) -> None:
+    conv.weight = nn.Parameter(conv.weight.data[idx].clone())
+    if conv.bias is not None:
+        conv.bias = nn.Parameter(conv.bias.data[idx].clone())
+    conv.out_channels = len(idx)
+
+
+def _in(conv: nn.Conv2d, idx: Tensor) -> None:
+    conv.weight = nn.Parameter(conv.weight.data[:, idx].clone())
+    conv.in_channels = len(idx)
+
+
+def _bn(bn: nn.BatchNorm2d, idx: Tensor) -> None:
+    bn.weight = nn.Parameter(bn.weight.data[idx].clone())
+    bn.bias = nn.Parameter(bn.bias.data[idx].clone())
+    bn.running_mean = bn.running_mean[idx].clone()
+    bn.running_var = bn.running_var[idx].clone()
+    bn.num_features = len(idx)
+
+
+@torch.no_grad()
+def prune_block(net: Student, index: int, remove: int) -> tuple[Student, dict[str, list[int]]]:
+    """A copy of `net` with `remove` inner channels less in block `index`; returns it and the kept channels
+    of each inner tensor (`a`: after conv1_v, `b`: after conv1_h + bn1, `c`: after conv2_v)."""
+    if not 0 <= index < len(net.widths):
+        raise NetworkError(f"block index must be in [0, {len(net.widths) - 1}], got {index}")
+    keep = net.widths[index] - int(remove)
+    if remove < 1 or keep < 1:
+        raise NetworkError(
+            f"block {index} has {net.widths[index]} inner channels: cannot remove {remove} (at least 1 stays)"
+        )
+    out = copy.deepcopy(net)
+    block = blocks(out)[index]
+    a = _keep(block.conv1_v.weight.abs().sum(dim=(1, 2, 3)), keep)
+    _out(block.conv1_v, a)
+    _in(block.conv1_h, a)
+    b = _keep(block.bn1.weight.abs(), keep)
+    _out(block.conv1_h, b)
+    _bn(block.bn1, b)
+    _in(block.conv2_v, b)
+    c = _keep(block.conv2_v.weight.abs().sum(dim=(1, 2, 3)), keep)
+    _out(block.conv2_v, c)
+    _in(block.conv2_h, c)
+    block.mid = keep
+    out.widths = [*net.widths[:index], keep, *net.widths[index + 1 :]]
+    return out, {"a": a.tolist(), "b": b.tolist(), "c": c.tolist()}
