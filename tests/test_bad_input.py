@@ -15,10 +15,10 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from cream.config import group_options, validate, validate_dataset
+from cream.config import validate, validate_dataset
 from cream.errors import CreamError, exit_on_error
 from helpers.cli import run_cli
-from helpers.config import compose_cfg, composition_message
+from helpers.config import compose_cfg, composition_message, group_options
 
 
 def one_error_line(proc) -> str:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 from omegaconf import open_dict
 
-from cream.config import CONF_DIR, group_options, validate
+from cream import CONF_DIR
+from cream.config import validate
 from cream.errors import CreamError
-from helpers.config import compose_cfg, composition_message
+from helpers.config import compose_cfg, composition_message, group_options
 
 GROUPS = [
     "dataset",

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from cream.config import group_options
 from cream.export.jetson import PARSER_NAME, TEMPLATE, render_template, write_bundle
 from cream.export.profiles import load_profile
 from cream.export.trtexec_log import main, parse_dir, parse_log
+from helpers.config import group_options
 
 SUMMARY = """\
 &&&& RUNNING TensorRT.trtexec [TensorRT v8201] # /usr/src/tensorrt/bin/trtexec --loadEngine=e.engine

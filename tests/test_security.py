@@ -16,10 +16,11 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from cream.config import CONF_DIR, check_config, config_groups, group_options, instantiate_group
+from cream import CONF_DIR
+from cream.config import check_config, instantiate_group
 from cream.errors import CreamError, exit_on_error
 from helpers.cli import run_cli
-from helpers.config import compose_cfg
+from helpers.config import compose_cfg, config_groups, group_options
 
 ROOT_CONFIGS = sorted(p.stem for p in CONF_DIR.glob("*.yaml"))  # one per root script
 

@@ -16,8 +16,9 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from cream.config import CONF_DIR, check_config
-from cream.errors import CreamError, exit_on_error
+from cream import CONF_DIR
+from cream.config import check_config
+from cream.errors import CreamError, cause_of, exit_on_error, one_line
 from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
 
 
@@ -99,8 +100,8 @@ def composition_error(err: BaseException) -> str:
     owned = re.search(r"\+trainer\.(\w+)=(\S*)", text)
     if owned and owned.group(1) in OWNED_TRAINER_KEYS:
         return owned_trainer_key(*owned.groups())
-    cause = next((e for e in _causes(err) if getattr(e, "full_key", None)), None)
-    if isinstance(cause, OmegaConfBaseException):
+    cause = cause_of(err, OmegaConfBaseException)
+    if cause is not None and getattr(cause, "full_key", None):
         key, schema = cause.full_key, getattr(cause, "object_type", None)
         if isinstance(cause, ConfigAttributeError | ConfigKeyError):
             parent = key.rpartition(".")[0] or "config"
@@ -111,22 +112,9 @@ def composition_error(err: BaseException) -> str:
             return (
                 f"unknown key '{key}'{where}: {parent} has no such key (check the spelling; +{key}= adds one)"
             )
-        return f"{key}: {_first_line(cause)}"
+        return f"{key}: {one_line(cause)}"
     lines = [line.strip().rstrip(".") for line in text.splitlines() if line.strip() and not line[0].isspace()]
     return "; ".join([lines[0], *(line[:1].lower() + line[1:] for line in lines[1:])])
-
-
-def _causes(err: BaseException) -> list[BaseException]:
-    chain, seen = [], set()
-    while err is not None and id(err) not in seen:
-        chain.append(err)
-        seen.add(id(err))
-        err = err.__cause__ or err.__context__
-    return chain
-
-
-def _first_line(err: BaseException) -> str:
-    return (str(getattr(err, "msg", None) or err).strip().splitlines() or [type(err).__name__])[0]
 
 
 class CheckWritable(Callback):

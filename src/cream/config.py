@@ -19,7 +19,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
-from cream import CONF_DIR
+from cream import CONF_DIR  # noqa: F401  (cream.config.CONF_DIR, as importers and the wheel test use it)
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
@@ -103,16 +103,6 @@ if not OmegaConf.has_resolver("cream_sweep"):
     OmegaConf.register_new_resolver("cream_sweep", sweep_key)
 if not OmegaConf.has_resolver("cream_key"):
     OmegaConf.register_new_resolver("cream_key", path_key)
-
-
-def config_groups(conf_dir: Path = CONF_DIR) -> list[str]:
-    """Every config group: each folder of conf/ holding option files (hydra/ is Hydra's own)."""
-    dirs = (p for p in conf_dir.iterdir() if p.is_dir() and p.name != "hydra")
-    return sorted(p.name for p in dirs if any(p.glob("*.yaml")))
-
-
-def group_options(group: str, conf_dir: Path = CONF_DIR) -> list[str]:
-    return sorted(p.stem for p in (conf_dir / group).glob("*.yaml"))
 
 
 def validate(cfg: DictConfig) -> DictConfig:

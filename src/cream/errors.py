@@ -28,9 +28,9 @@ def exit_on_error(fn: F) -> F:
         except Exception as err:  # a library re-raised ours inside its own exception
             if type(err).__name__ == "ProcessRaisedException" and "CreamError: " in str(err):
                 _die(err)
-            cause = _cause(err, CreamError)
+            cause = cause_of(err, CreamError)
             if cause is None:
-                failed = _cause(err, OSError)
+                failed = cause_of(err, OSError)
                 if failed is None or failed.errno not in WRITE_ERRNOS:
                     raise
                 cause = CreamError(os_error_line(failed))
@@ -74,7 +74,7 @@ def os_error_line(err: OSError) -> str:
     return f"{verb}{path}: {os_error_text(err)}; {os_error_fix(err)} ({where})"
 
 
-def _cause(err: BaseException, kind: type) -> BaseException | None:
+def cause_of(err: BaseException, kind: type) -> BaseException | None:
     """err or the first exception of that kind in its cause/context chain."""
     cause: BaseException | None = err
     while cause is not None and not isinstance(cause, kind):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -9,6 +10,8 @@ import pickle
 import re
 import stat
 import tempfile
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -51,8 +54,9 @@ def temp_beside(path: Path) -> tuple[int, str]:
     return fd, tmp
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write to a temporary file in the same folder, fsync, then rename over the target.
+@contextmanager
+def atomic_file(path: str | Path) -> Iterator[str]:
+    """A temporary file beside `path` to write by name; on success it is fsynced and renamed over `path`.
 
     A failed write (full disk, read-only folder) leaves no partial file and is one CreamError naming the path.
     """
@@ -60,20 +64,46 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = temp_beside(path)
+        os.close(fd)
     except OSError as err:
         raise cannot_write(path, err) from err
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
         if isinstance(err, OSError):
             raise cannot_write(path, err) from err
         raise
-    return path
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """`data` written through atomic_file: the whole file or none of it."""
+    with atomic_file(path) as tmp:
+        Path(tmp).write_bytes(data)
+    return Path(path)
+
+
+def file_hash(path: str | Path, digits: int = 16) -> str:
+    """sha256 of a file (the first `digits` hex digits)."""
+    return hash_files([path], digits, names=False)
+
+
+def hash_files(paths: Iterable[str | Path], digits: int = 16, names: bool = True) -> str:
+    """sha256 over several files' bytes, read in 1 MiB chunks (names=True: each file's name too)."""
+    h = hashlib.sha256()
+    for path in paths:
+        if names:
+            h.update(Path(path).name.encode())
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()[:digits]
 
 
 def atomic_write_json(path: str | Path, obj: Any) -> Path:

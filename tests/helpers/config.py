@@ -28,6 +28,16 @@ def hydra_app():
     return global_hydra.hydra
 
 
+def config_groups() -> list[str]:
+    """Every config group: each folder of conf/ holding option files (hydra/ is Hydra's own)."""
+    dirs = (p for p in CONF.iterdir() if p.is_dir() and p.name != "hydra")
+    return sorted(p.name for p in dirs if any(p.glob("*.yaml")))
+
+
+def group_options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
 def compose_cfg(
     overrides: list[str], root: Path, data_dir: Path, name: str = "train", hydra: bool = False
 ) -> DictConfig:

@@ -30,7 +30,7 @@ class ExportInfo:
     regime: str = "untrained"
     dataset: str | None = None
     checkpoint: str | None = None
-    checkpoint_sha256: str | None = None  # first 16 hex digits (cream.transfer.teacher_io.file_hash)
+    checkpoint_sha256: str | None = None  # first 16 hex digits (cream.io.file_hash)
     min_depth: float | None = None  # the caps the network was trained and evaluated with, metres
     max_depth: float | None = None
     hardware: str | None = None

@@ -16,11 +16,10 @@ from cream.export.jetson import write_bundle
 from cream.export.onnx_checks import check_trt_ops, ort_parity
 from cream.export.onnx_export import ExportInfo, export_student, onnx_file, resolution_label
 from cream.export.profiles import HardwareConfig, check_profile, check_resolutions
-from cream.io import atomic_write_bytes, atomic_write_json
+from cream.io import atomic_write_bytes, atomic_write_json, file_hash
 from cream.models import Student
 from cream.regimes.table import is_teacher
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
-from cream.transfer.teacher_io import file_hash
 
 log = logging.getLogger(__name__)
 

@@ -146,7 +146,7 @@ class NonBottleneck(nn.Module):
         mid = channels if mid is None else int(mid)
         if not 1 <= mid <= channels:
             raise NetworkError(f"a non-bottleneck block's inner width must be in [1, {channels}], got {mid}")
-        self.kernels, self.channels, self.mid = tuple(kernels), channels, mid
+        self.kernels, self.mid = tuple(kernels), mid
         self.conv1_v, self.conv1_h = _asym_pair(channels, mid, mid, kernels[0], bias_second=False)
         self.bn1 = nn.BatchNorm2d(mid)
         self.conv2_v, self.conv2_h = _asym_pair(mid, mid, channels, kernels[1], bias_second=False)

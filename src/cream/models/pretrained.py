@@ -11,13 +11,12 @@ read again from its folder or file, and its hash is recorded with the head.
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import inspect
 import json
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +24,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from cream.errors import one_line
+from cream.io import hash_files, safe_load
 from cream.models.blocks import (
     FEATURE_CHANNELS,
     IMAGENET_MEAN,
@@ -78,18 +79,19 @@ def teacher_class(target: str) -> type[nn.Module]:
 def source_hash(path: str | Path) -> str:
     """sha256 (16 hex digits) of a weights file, or of a folder's weight and config files."""
     path = Path(path)
-    files = (
-        [path]
-        if path.is_file()
-        else sorted(p for p in path.iterdir() if p.suffix in (".safetensors", ".json", ".bin", ".pt", ".pth"))
-    )
-    h = hashlib.sha256()
-    for file in files:
-        h.update(file.name.encode())
-        with open(file, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                h.update(chunk)
-    return h.hexdigest()[:16]
+    weights = (".safetensors", ".json", ".bin", ".pt", ".pth")
+    return hash_files([path] if path.is_file() else sorted(p for p in path.iterdir() if p.suffix in weights))
+
+
+def source_of(teacher: Mapping[str, Any]) -> str | None:
+    """The pretrained source a teacher config (or arch) names, as its head file records it: the resolved
+    folder (hf), the resolved weights file or else the class (module); None for cream's own teachers."""
+    if teacher.get("arch") == "hf":
+        return str(Path(str(teacher["path"])).expanduser().resolve())
+    if teacher.get("arch") != "module":
+        return None
+    weights = teacher.get("weights")
+    return str(Path(str(weights)).resolve()) if weights else str(teacher["target"])
 
 
 class PretrainedTeacher(DepthNet):
@@ -236,10 +238,9 @@ def hf_teacher(
             folder, local_files_only=True, use_safetensors=True
         )
     except (OSError, ValueError, KeyError) as err:
-        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
         raise NetworkError(
             f"teacher.path {path} is not a transformers depth-estimation model with safetensors weights "
-            f"({first[:160]})"
+            f"({one_line(err)[:160]})"
         ) from None
     kind = getattr(config, "model_type", "?")
     features = features or HF_FEATURES.get(kind)
@@ -253,7 +254,8 @@ def hf_teacher(
     if pre.is_file():
         spec = json.loads(pre.read_text())
         mean, std = spec.get("image_mean", mean), spec.get("image_std", std)
-    record = {"source": str(folder.resolve()), "source_sha256": source_hash(folder), "model_type": kind}
+    record = {"source": source_of({"arch": "hf", "path": path}), "source_sha256": source_hash(folder)}
+    record["model_type"] = kind
     return PretrainedTeacher(
         model,
         lambda m, x: m(pixel_values=x),
@@ -291,21 +293,20 @@ def module_teacher(
 ) -> PretrainedTeacher:
     """Any PyTorch module: teacher.target builds it with teacher.kwargs, teacher.weights (a state_dict file,
     loaded weights-only) fills it, teacher.features names the layer whose output the head reads."""
-    from cream.io import safe_load
-
     if not features:
         raise NetworkError("teacher=module needs teacher.features=<module path> (the layer the head reads)")
     net = teacher_class(target)(**dict(kwargs or {}))
-    record: dict[str, Any] = {"source": str(target), "source_sha256": None}
     if weights:
         state = safe_load(weights, what="teacher.weights")
         state = state.get("state_dict", state) if isinstance(state, dict) else state
         try:
             net.load_state_dict(state)
         except (RuntimeError, TypeError, AttributeError) as err:
-            first = (str(err).strip().splitlines() or [type(err).__name__])[0]
-            raise NetworkError(f"teacher.weights {weights} does not fit {target}: {first[:200]}") from None
-        record = {"source": str(Path(weights).resolve()), "source_sha256": source_hash(weights)}
+            raise NetworkError(
+                f"teacher.weights {weights} does not fit {target}: {one_line(err)[:200]}"
+            ) from None
+    source = source_of({"arch": "module", "target": target, "weights": weights})
+    record = {"source": source, "source_sha256": source_hash(weights) if weights else None}
     return PretrainedTeacher(
         net, lambda m, x: m(x), features, mean, std, input_multiple, input_size, _precision(precision), record
     )

@@ -29,7 +29,7 @@ from cream.data.datamodule import SPLITS
 from cream.errors import CreamError
 from cream.evaluation import split_by_gt
 from cream.figures.eval_panels import diagnose, qualitative
-from cream.io import atomic_write_bytes, atomic_write_json, safe_load
+from cream.io import atomic_write_bytes, atomic_write_json, file_hash, safe_load
 from cream.metrics import DepthMetrics, format_metrics
 from cream.regimes.table import REGIMES, label
 from cream.reporting.rows import Run
@@ -37,7 +37,7 @@ from cream.reporting.tables import markdown_table, wandb_log
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 from cream.runtime.predictor import Predictor, predictor_for, resolve_device, resolve_precision
 from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
-from cream.transfer.teacher_io import file_hash, load_teacher
+from cream.transfer.teacher_io import load_teacher
 from cream.validate import check_values
 
 log = logging.getLogger(__name__)

@@ -20,15 +20,16 @@ from cream.data import build_datamodule
 from cream.data.datamodule import collate
 from cream.errors import CreamError
 from cream.evaluation import constant_baseline, median_depth, metrics_table
-from cream.io import atomic_write_bytes, atomic_write_json, safe_load
+from cream.io import atomic_write_bytes, atomic_write_json, file_hash, safe_load
 from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
 from cream.models import PRETRAINED_ARCHS, build_network
+from cream.models.pretrained import source_of
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import check_state_dict
 from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
 from cream.transfer.teacher_cache import check_cacheable, teacher_tensors
-from cream.transfer.teacher_io import file_hash, load_teacher, make_hint, save_teacher
+from cream.transfer.teacher_io import load_teacher, make_hint, save_teacher
 from cream.validate import check_trainer
 
 log = logging.getLogger(__name__)
@@ -105,12 +106,8 @@ def teacher_expect(cfg: DictConfig) -> dict[str, Any]:
     """What a teacher file records about its training data (and a fitted head about its pretrained source),
     and must share with its students."""
     out = {"dataset": cfg.dataset.name, "height": int(cfg.dataset.height), "width": int(cfg.dataset.width)}
-    t = cfg.teacher
-    if t.arch == "hf":
-        out["source"] = str(Path(str(t.path)).expanduser().resolve())
-    elif t.arch == "module":
-        out["source"] = str(Path(str(t.weights)).resolve()) if t.get("weights") else str(t.target)
-    return out
+    source = source_of(cfg.teacher)
+    return {**out, "source": source} if source else out
 
 
 def teacher_record(cfg: DictConfig) -> dict[str, str]:
@@ -245,7 +242,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     check_trainer(cfg)  # a GPU trainer on a machine without one: one line before anything is built
     out = Path(cfg.paths.output_dir)
     check_teacher_choice(cfg)
-    if cfg.teacher.get("cache") and REGIMES[cfg.regime.name].tensor_stage:
+    cached = bool(cfg.teacher.get("cache")) and REGIMES[cfg.regime.name].tensor_stage
+    if cached:
         check_cacheable(to_dict(cfg.dataset))  # before a head is fitted or a teacher loaded
     teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
     if cfg.trainer.get("accelerator") == "cpu":
@@ -264,7 +262,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
     selection = checkpoint_selection(cfg, dm.val_split)
     module = build_module(cfg, dm.metric_kwargs, teacher, selection)
-    if teacher is not None and cfg.teacher.get("cache") and REGIMES[cfg.regime.name].tensor_stage:
+    if cached:  # a tensor stage always has a teacher
         module.teacher_tensors = teacher_tensors(
             teacher,
             cfg.teacher.checkpoint,

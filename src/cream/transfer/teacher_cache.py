@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
 from cream.errors import CreamError
+from cream.io import atomic_file, file_hash
 
 log = logging.getLogger(__name__)
 # dataset keys that do not change a training input (where and how fast it is read)
@@ -52,10 +52,8 @@ def build_cache(
 ) -> np.ndarray:
     """Every training frame's teacher.features(image) by index, float16, written to `path` atomically."""
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    out = None
-    try:
+    with atomic_file(path) as tmp:
+        out = None
         for batch in loader:
             feats = teacher.features(batch["image"]).float().cpu().numpy().astype(np.float16)
             if out is None:
@@ -65,9 +63,6 @@ def build_cache(
             out[np.asarray(batch["index"])] = feats
         out.flush()
         del out
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return np.load(path, mmap_mode="r")
 
 
@@ -92,10 +87,8 @@ def teacher_tensors(
     batch_size: int,
     collate: Any,
 ) -> TeacherTensors:
-    """The cache of this teacher on this training split: read if it exists, else computed and written."""
-    from cream.transfer.teacher_io import file_hash
-
-    check_cacheable(dataset_cfg)
+    """The cache of this teacher on this training split: read if it exists, else computed and written (the
+    caller has run check_cacheable, before any teacher work)."""
     path = cache_file(folder, file_hash(teacher_file, digits=64), dataset_cfg, len(dataset))
     if path.is_file():
         array = np.load(path, mmap_mode="r")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -66,11 +65,3 @@ def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None
     net.eval()
     set_trainable(net, False)
     return net
-
-
-def file_hash(path: str | Path, digits: int = 16) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:digits]
