@@ -14,6 +14,9 @@ dynamo: false # false: legacy TorchScript exporter (any opset, no onnxscript); t
 parity_tol: 1.0e-4 # max |ONNX Runtime - PyTorch| in metres, fp32; null skips the parity run
 calib_images: 64 # training images in the int8 calibration batch (profiles with int8; 0 = none)
 bundle: true # write the trtexec timing bundle (run.sh, parse_trtexec.py) for jetson and gpu profiles
+latency_table: false # also blocks/*.onnx and run_blocks.sh in the bundle: on the device it times every block
+  # shape prune.py may ask for and writes latency_table_<W>x<H>.csv (python prune.py latency_table=<file>)
+latency_granularity: 8 # channel steps of the block files (prune.granularity of the search that reads them)
 out_dir: null # null = this run's folder below logs/export/runs/
 
 hydra:

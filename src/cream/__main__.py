@@ -19,6 +19,7 @@ COMMANDS = {
     "bench": ("cream.tasks.bench", "bench", "bench"),
     "check_data": ("cream.tasks.check_data", "check_data", "check_data"),
     "predict": ("cream.tasks.predict", "predict", "predict"),
+    "prune": ("cream.tasks.prune", "prune", "prune"),
     "slam": ("cream.tasks.slam", "slam", "slam"),
     "ate": ("cream.tasks.slam", "score", "ate"),
 }

@@ -50,9 +50,11 @@ def resolution_label(height: int, width: int) -> str:
     return f"{width}x{height}"
 
 
-def to_onnx_bytes(net: nn.Module, height: int, width: int, opset: int, dynamo: bool = False) -> bytes:
-    """torch.onnx.export of `net` (already in eval mode) at a static 1x3xHxW input."""
-    x = torch.rand(1, 3, height, width)
+def to_onnx_bytes(
+    net: nn.Module, height: int, width: int, opset: int, dynamo: bool = False, channels: int = 3
+) -> bytes:
+    """torch.onnx.export of `net` (already in eval mode) at a static 1 x channels x H x W input."""
+    x = torch.rand(1, channels, height, width)
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # tracer warnings about the input-size checks (static shapes here)

@@ -21,6 +21,14 @@ def time_runs(run: Callable[[np.ndarray], np.ndarray], x: np.ndarray, warmup: in
     return times
 
 
+def time_backend(backend, x: np.ndarray, warmup: int, runs: int) -> list[float]:
+    """Milliseconds per frame of a cream.export.backends.Backend: its own timer (pipelined backends) or
+    call-by-call time_runs; what bench.py reports and prune.py searches with."""
+    if backend.timer is not None:
+        return backend.timer(x, warmup, runs)
+    return time_runs(backend.run, x, warmup, runs)
+
+
 def fps_stats(ms: list[float]) -> dict[str, float]:
     """Table V's figures: mean fps = 1000 / mean ms; min fps from the slowest run, max from the fastest."""
     mean = float(np.mean(ms))

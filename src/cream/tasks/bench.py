@@ -19,7 +19,7 @@ from cream.export.backends import BACKENDS, GRAPH, Backend
 from cream.export.onnx_export import resolution_label
 from cream.export.pipeline import resolve_student
 from cream.export.profiles import check_resolutions, load_profile
-from cream.export.timing import fps_stats, matmul_roofline, time_runs
+from cream.export.timing import fps_stats, matmul_roofline, time_backend
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_macs
@@ -103,8 +103,7 @@ class Bench:
                     "note": be.note,
                 }
                 if be.run is not None:
-                    timer = be.timer or (lambda x, warmup, runs, run=be.run: time_runs(run, x, warmup, runs))
-                    ms = timer(x, int(self.cfg.warmup), int(self.cfg.runs))
+                    ms = time_backend(be, x, int(self.cfg.warmup), int(self.cfg.runs))
                     fps = fps_stats(ms)
                     gflops = 2 * gmacs / (fps["mean_ms"] / 1000.0)
                     peak = roofline.get(be.precision, {}).get("gflops")

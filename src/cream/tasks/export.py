@@ -35,6 +35,7 @@ def export(cfg: DictConfig) -> dict[str, Any]:
         dataset_cfg=dataset,
         calib_images=int(cfg.calib_images),
         bundle=bool(cfg.bundle),
+        block_granularity=int(cfg.latency_granularity) if cfg.latency_table else None,
     )
     lines = [f"exported {info.regime} student ({info.checkpoint or 'untrained'}) for {profile.name}:"]
     for m in summary["models"]:
@@ -46,6 +47,8 @@ def export(cfg: DictConfig) -> dict[str, Any]:
         )
     if "bundle" in summary:
         lines.append(f"timing bundle: copy {summary['out_dir']} to the device and run: bash run.sh")
+    if "block_bundle" in summary:
+        lines.append("  then bash run_blocks.sh: latency_table_<W>x<H>.csv for prune.py latency_table=<file>")
     lines.append(f"folder: {summary['out_dir']} (export.json, *.json sidecars)")
     print("\n".join(lines), flush=True)
     return summary
