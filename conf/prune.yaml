@@ -27,7 +27,6 @@ prune:
   lr: 1.0e-4 # Adam learning rate of every fine-tune
   val_images: 32 # validation frames scoring each proposal (null: all); each step is scored on all of them
   max_steps: 40 # stop (and say so) after this many steps
-  stack: 4 # blocks chained in each timed table entry (spreads a call's fixed overhead)
   seed: 0
 
 hydra:

@@ -216,7 +216,6 @@ def test_a_local_search_times_the_blocks_and_the_network_on_the_backend(runs, da
         "backend=torch_fp32",
         "target_fps=1000000",
         "prune.max_steps=1",
-        "prune.stack=1",
         "runs=3",
         "warmup=1",
         "prune.granularity=32",
@@ -225,7 +224,7 @@ def test_a_local_search_times_the_blocks_and_the_network_on_the_backend(runs, da
         prune(cfg)
     out = tmp_path / "prune_run"
     table = read_table(str(out / "latency_table.csv"))
-    assert table.backend == "torch_fp32" and table.resolution == (H, W)
+    assert table.backend == "torch_fp32 (in-network)" and table.resolution == (H, W)
     report = json.loads((out / "pareto.json").read_text())
     assert [p["measured"] is not None for p in report["points"]] == [True, True]
     assert report["final"]["measured"]["mean"] > 0

@@ -1,29 +1,28 @@
-"""Timing the student's non-bottleneck blocks one shape at a time: the latency tables prune.py searches with.
+"""The latency tables prune.py searches with: what each non-bottleneck block shape costs at each inner width.
 
-A block's cost depends on its channels, kernels, input size and inner width only, so blocks of the same shape
-(the encoder's four 64-channel blocks and the decoder's first share one) share table entries. Locally each
-entry is a chain of `stack` identical blocks exported to ONNX, built on the backend and timed as bench.py
-times the network (batch 1; ms per block = ms / stack, so a call's fixed overhead is spread); for a device
-cream cannot reach, write_block_files puts one ONNX per entry in the export bundle for trtexec.
+A block's cost depends on its channels, kernels, input size and inner width, so blocks of one shape (the
+encoder's four 64-channel blocks and the decoder's first) share entries. On a local backend the entries are
+timed in the network (measure_in_network: the whole network with one block pruned, as bench.py times it):
+blocks timed alone on OpenVINO int8 were dominated by each call's overhead and by kernel-shape effects
+(a 64-channel 160x120 block alone took 5.0 ms, the whole network 6.2 ms), so their sum predicted nothing.
+For a device cream cannot reach, write_block_files puts one ONNX per entry (one block) in the export bundle,
+which trtexec times on the device (run_blocks.sh; GPU compute time of a lone block).
 """
 
 from __future__ import annotations
 
 import logging
-import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import torch
 from torch import nn
 
-from cream.export.backends import make_backend
 from cream.export.latency_table import LatencyTable, parse_shape, shape_key
 from cream.export.onnx_export import to_onnx_bytes
-from cream.export.timing import time_backend
 from cream.io import atomic_write_bytes
 from cream.models.blocks import NonBottleneck, init_weights
-from cream.models.pruning import blocks
+from cream.models.pruning import blocks, prune_block
 from cream.models.student import Student
 
 log = logging.getLogger(__name__)
@@ -71,41 +70,30 @@ def _onnx(chain: nn.Module, channels: int, h: int, w: int, opset: int) -> bytes:
     return to_onnx_bytes(chain, h, w, opset, channels=channels)
 
 
-def time_block(backend: str, shape: str, mid: int, stack: int, threads: int, warmup: int, runs: int) -> float:
-    """Median ms of one block of this shape and inner width on the backend (a chain of `stack`, divided)."""
-    channels, kernels, h, w = parse_shape(shape)
-    chain = block_stack(channels, kernels, mid, stack)
-    x = np.random.default_rng(0).standard_normal((1, channels, h, w)).astype(np.float32)
-    calib = np.maximum(np.random.default_rng(1).standard_normal((8, channels, h, w)), 0).astype(np.float32)
-    with tempfile.TemporaryDirectory(prefix="cream_block_") as tmp:
-        path = Path(tmp) / "block.onnx"
-        path.write_bytes(_onnx(chain, channels, h, w, 17))
-        be = make_backend(backend, chain, path, threads, calib)
-        if be.run is None:
-            raise RuntimeError(be.note)
-        return float(np.median(time_backend(be, x, warmup, runs))) / stack
-
-
-def measure_table(
+def measure_in_network(
     net: Student,
-    backend: str,
-    height: int,
-    width: int,
-    network_ms: float,
+    shapes: list[str],
     granularity: int,
-    stack: int = 4,
-    threads: int = 0,
-    warmup: int = 10,
-    runs: int = 50,
+    measure: Callable[[Student], float],
+    resolution: tuple[int, int],
+    backend: str,
     device: str = "",
 ) -> LatencyTable:
-    """Time every entry a search from `net` at height x width may need, on `backend`."""
-    shapes = block_shapes(net, height, width)
-    table = LatencyTable((height, width), network_ms, device=device, backend=backend, stack=stack)
-    todo = needed(net, shapes, granularity)
-    log.info("timing %d block entries on %s", sum(len(v) for v in todo.values()), backend)
-    for shape, mids in todo.items():
-        table.blocks[shape] = {m: time_block(backend, shape, m, stack, threads, warmup, runs) for m in mids}
+    """The table of `net` timed in context: the entry (shape, w) is the whole network's ms with the first
+    block of that shape pruned to w (every other block as it is); the current widths' entries are `net`'s own
+    ms, so a prediction adds up the measured savings. `measure(net)` times one network on the backend."""
+    base = measure(net)
+    table = LatencyTable(resolution, base, device=device, backend=f"{backend} (in-network)", stack=1)
+    first = {}
+    for i, shape in enumerate(shapes):
+        first.setdefault(shape, i)
+    todo = sum(len(candidate_widths(net.widths[i], granularity)) - 1 for i in first.values())
+    log.info("timing %d pruned networks on %s for the latency table", todo, backend)
+    for shape, i in first.items():
+        mid = net.widths[i]
+        table.blocks[shape] = {mid: base}
+        for w in candidate_widths(mid, granularity)[1:]:
+            table.blocks[shape][w] = measure(prune_block(net, i, mid - w)[0])
     return table
 
 

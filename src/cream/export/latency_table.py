@@ -12,13 +12,14 @@ Format (CSV after `# key: value` header lines):
     # resolution: 320x240          (network input, W x H)
     # device: ...                  (free text)
     # backend: openvino_int8_stream
-    # stack: 4                     (blocks chained in each timed file; ms is per block)
+    # stack: 1                     (blocks chained in each timed file; ms is per block)
     kind,shape,mid,ms
-    network,student,0,4.2130       (the unpruned network as a whole)
+    network,student,0,4.2130       (the network as a whole, at the widths the search starts from)
     block,c64_k3x3_80x60,64,0.2104 (block shape c<channels>_k<k1>x<k2>_<W>x<H> of its input, inner width)
 
-A network's latency is predicted as network_ms + the sum over its blocks of ms(shape, width) - ms(shape,
-the block's full width).
+A block row's ms is the block timed alone (trtexec on the device) or, for a table prune.py times locally,
+the whole network with that block pruned to that width: either way a network's latency is predicted as
+network_ms + the sum over its blocks of ms(shape, width) - ms(shape, starting width).
 """
 
 from __future__ import annotations
@@ -77,9 +78,9 @@ class LatencyTable:
                 f"channels (it has {where}): time that shape, or match prune.granularity to the table"
             ) from None
 
-    def predict(self, shapes: list[str], full: list[int], widths: list[int]) -> float:
-        """Predicted ms of the network whose blocks (shapes, full widths) have these inner widths."""
-        delta = sum(self.ms(s, w) - self.ms(s, f) for s, f, w in zip(shapes, full, widths, strict=True))
+    def predict(self, shapes: list[str], ref: list[int], widths: list[int]) -> float:
+        """Predicted ms of the network (its block shapes; network_ms at widths `ref`) at these widths."""
+        delta = sum(self.ms(s, w) - self.ms(s, r) for s, r, w in zip(shapes, ref, widths, strict=True))
         return self.network_ms + delta
 
     def to_text(self) -> str:

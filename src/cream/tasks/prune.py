@@ -31,7 +31,7 @@ from cream.data import build_datamodule
 from cream.data.datamodule import collate
 from cream.errors import CreamError
 from cream.export.backends import BACKENDS
-from cream.export.block_timing import block_shapes, measure_table
+from cream.export.block_timing import block_shapes, measure_in_network
 from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import resolution_label
 from cream.export.timing import fps_stats, time_backend
@@ -39,7 +39,7 @@ from cream.figures.pareto import plot_pareto
 from cream.io import atomic_file, atomic_write_bytes, atomic_write_json
 from cream.losses import TensorLoss, build_depth_loss
 from cream.metrics import DepthMetrics
-from cream.models.pruning import blocks, prune_block
+from cream.models.pruning import prune_block
 from cream.models.student import Student
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 from cream.runtime.predictor import DepthPredictor
@@ -163,7 +163,7 @@ class Search:
             return fps_stats(time_backend(be, x, int(self.cfg.warmup), int(self.cfg.runs)))
 
 
-def load_table(cfg: DictConfig, search: Search, net: Student, base_ms: float | None) -> LatencyTable:
+def load_table(cfg: DictConfig, search: Search, net: Student) -> LatencyTable:
     """latency_table=<file>, checked against the resolution; else every needed entry timed on the backend."""
     if cfg.latency_table is not None:
         try:
@@ -177,19 +177,10 @@ def load_table(cfg: DictConfig, search: Search, net: Student, base_ms: float | N
                 f"[{search.h},{search.w}]: pass resolution=[{th},{tw}] or time the blocks at this size"
             )
         return table
-    table = measure_table(
-        net,
-        cfg.backend,
-        search.h,
-        search.w,
-        base_ms,
-        int(cfg.prune.granularity),
-        int(cfg.prune.stack),
-        int(cfg.threads),
-        int(cfg.warmup),
-        int(cfg.runs),
-        device=_cpu_name(),
-    )
+    table = measure_in_network(
+        net, block_shapes(net, search.h, search.w), int(cfg.prune.granularity),
+        lambda n: search.measure(n)["mean_ms"], (search.h, search.w), cfg.backend, _cpu_name(),
+    )  # fmt: skip
     write_table(str(search.out / "latency_table.csv"), table)
     return table
 
@@ -318,14 +309,14 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
     net, g = run.net.eval(), int(cfg.prune.granularity)
     local = cfg.latency_table is None
     measured = search.measure(net) if local else None
-    table = load_table(cfg, search, net, measured["mean_ms"] if local else None)
+    table = load_table(cfg, search, net)
     shapes = block_shapes(net, search.h, search.w)
-    full = [b.bn2.num_features for b in blocks(net)]
+    start = list(net.widths)  # predictions add the table's differences to the starting network's time
 
     def ms_of(m: dict | None, widths: list[int]) -> float:
-        return m["mean_ms"] if m is not None else table.predict(shapes, full, widths)
+        return m["mean_ms"] if m is not None else table.predict(shapes, start, widths)
 
-    first = _point(0, net, measured, table.predict(shapes, full, net.widths), search.scores(net), {})
+    first = _point(0, net, measured, table.predict(shapes, start, net.widths), search.scores(net), {})
     first["test"] = search.scores(net, split="test")
     points = [first]
     report: dict[str, Any] = {
@@ -365,7 +356,7 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
             step,
             net,
             measured,
-            table.predict(shapes, full, net.widths),
+            table.predict(shapes, start, net.widths),
             search.scores(net),
             {"choice": choice, "proposals": options},
         )
@@ -390,7 +381,7 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
         len(points),
         net,
         measured,
-        table.predict(shapes, full, net.widths),
+        table.predict(shapes, start, net.widths),
         search.scores(net),
         {"final_steps": int(cfg.prune.final_steps)},
     )
