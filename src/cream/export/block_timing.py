@@ -12,6 +12,7 @@ which trtexec times on the device (run_blocks.sh; GPU compute time of a lone blo
 from __future__ import annotations
 
 import logging
+import statistics
 from collections.abc import Callable
 from pathlib import Path
 
@@ -74,27 +75,40 @@ def measure_in_network(
     net: Student,
     shapes: list[str],
     granularity: int,
-    measure: Callable[[Student], float],
+    timer: Callable[[Student], Callable[[], float]],
+    repeats: int,
     resolution: tuple[int, int],
     backend: str,
     device: str = "",
 ) -> LatencyTable:
     """The table of `net` timed in context: the entry (shape, w) is the whole network's ms with the first
-    block of that shape pruned to w (every other block as it is); the current widths' entries are `net`'s own
-    ms, so a prediction adds up the measured savings. `measure(net)` times one network on the backend."""
-    base = measure(net)
-    table = LatencyTable(resolution, base, device=device, backend=f"{backend} (in-network)", stack=1)
-    first = {}
+    block of that shape pruned to w (every other block as it is), as `net`'s ms plus the median of `repeats`
+    paired differences (candidate, then `net` again), so a slow drift of the machine cancels; the current
+    widths' entries are `net`'s own ms. timer(net) builds a network on the backend and returns its timing."""
+    time_base = timer(net)
+    base_runs = [time_base()]
+    first: dict[str, int] = {}
     for i, shape in enumerate(shapes):
         first.setdefault(shape, i)
-    todo = sum(len(candidate_widths(net.widths[i], granularity)) - 1 for i in first.values())
-    log.info("timing %d pruned networks on %s for the latency table", todo, backend)
-    for shape, i in first.items():
-        mid = net.widths[i]
-        table.blocks[shape] = {mid: base}
-        for w in candidate_widths(mid, granularity)[1:]:
-            table.blocks[shape][w] = measure(prune_block(net, i, mid - w)[0])
-    return table
+    entries = {s: candidate_widths(net.widths[i], granularity)[1:] for s, i in first.items()}
+    log.info(
+        "timing %d pruned networks on %s for the latency table", sum(map(len, entries.values())), backend
+    )
+    deltas: dict[str, dict[int, float]] = {}
+    for shape, widths in entries.items():
+        i, mid = first[shape], net.widths[first[shape]]
+        deltas[shape] = {mid: 0.0}
+        for w in widths:
+            time_candidate = timer(prune_block(net, i, mid - w)[0])
+            pairs = []
+            for _ in range(repeats):
+                pairs.append(time_candidate())
+                base_runs.append(time_base())
+                pairs[-1] -= base_runs[-1]
+            deltas[shape][w] = float(statistics.median(pairs))
+    base = float(statistics.median(base_runs))
+    blocks_ms = {s: {w: base + d for w, d in ds.items()} for s, ds in deltas.items()}
+    return LatencyTable(resolution, base, blocks_ms, device, f"{backend} (in-network)", 1)
 
 
 def write_block_files(

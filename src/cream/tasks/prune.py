@@ -17,6 +17,7 @@ import logging
 import math
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -138,29 +139,29 @@ class Search:
         return net.eval()
 
     # ----- latency ----------------------------------------------------------------------------------
-    def measure(self, net: Student) -> dict[str, float]:
-        """The whole network timed on the backend at batch 1 (bench.py's timing): fps_stats."""
+    def timer(self, net: Student) -> Callable[[], float]:
+        """The whole network built on the backend once; each call times it at batch 1 as bench.py does
+        (warmup, then runs frames) and returns the mean ms per frame."""
         d = self.dataset
-        with tempfile.TemporaryDirectory(prefix="cream_prune_") as tmp:
+        with tempfile.TemporaryDirectory(prefix="cream_prune_") as tmp:  # ONNX read at build time only
             predictor = DepthPredictor(
-                copy.deepcopy(net).eval(),
-                None,
-                None,
-                float(d["min_depth"]),
-                float(d["max_depth"]),
-                "pruning candidate",
-                self.cfg.backend,
-                work_dir=Path(tmp),
-                dataset=d,
-                calib_images=int(self.cfg.calib_images),
-                threads=int(self.cfg.threads),
+                copy.deepcopy(net).eval(), None, None, float(d["min_depth"]), float(d["max_depth"]),
+                "pruning candidate", self.cfg.backend, work_dir=Path(tmp), dataset=d,
+                calib_images=int(self.cfg.calib_images), threads=int(self.cfg.threads),
                 calib_cache=self.calib,
-            )
+            )  # fmt: skip
             be = predictor.backend_for(self.h, self.w)
-            if be.run is None:
-                raise CreamError(f"backend={self.cfg.backend}: {be.note.removeprefix('skipped: ')}")
-            x = np.random.default_rng(0).random((1, 3, self.h, self.w), dtype=np.float32)
-            return fps_stats(time_backend(be, x, int(self.cfg.warmup), int(self.cfg.runs)))
+        if be.run is None:
+            raise CreamError(f"backend={self.cfg.backend}: {be.note.removeprefix('skipped: ')}")
+        x = np.random.default_rng(0).random((1, 3, self.h, self.w), dtype=np.float32)
+        return lambda: fps_stats(time_backend(be, x, int(self.cfg.warmup), int(self.cfg.runs)))["mean_ms"]
+
+    def measure(self, net: Student) -> dict[str, Any]:
+        """prune.repeats timings of the network: fps of their median, with the spread (min, max)."""
+        time_once = self.timer(net)
+        ms = sorted(time_once() for _ in range(int(self.cfg.prune.repeats)))
+        mid = float(np.median(ms))
+        return {"mean": 1000.0 / mid, "min": 1000.0 / ms[-1], "max": 1000.0 / ms[0], "mean_ms": mid, "ms": ms}
 
 
 def load_table(cfg: DictConfig, search: Search, net: Student) -> LatencyTable:
@@ -179,7 +180,7 @@ def load_table(cfg: DictConfig, search: Search, net: Student) -> LatencyTable:
         return table
     table = measure_in_network(
         net, block_shapes(net, search.h, search.w), int(cfg.prune.granularity),
-        lambda n: search.measure(n)["mean_ms"], (search.h, search.w), cfg.backend, _cpu_name(),
+        search.timer, int(cfg.prune.repeats), (search.h, search.w), cfg.backend, _cpu_name(),
     )  # fmt: skip
     write_table(str(search.out / "latency_table.csv"), table)
     return table
