@@ -23,11 +23,11 @@ from torch.utils.data import DataLoader, Subset
 
 from cream.data.datamodule import collate
 from cream.data.synthetic import SyntheticDepthDataset, WorldSpec, load_split
+from cream.evaluation import score
 from cream.metrics import METRIC_KEYS, DepthMetrics
 from cream.models import Student
 from cream.runtime.checkpoint import load_trained
 from cream.runtime.predictor import Predictor
-from cream.tasks.evaluate import score
 
 CAPS = {"min_depth": 1e-3, "max_depth": 10.0, "crop": (45, 471, 41, 601), "crop_fractional": False}  # NYU
 

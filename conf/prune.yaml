@@ -20,13 +20,13 @@ calib_images: 16 # training images calibrating the int8 backends (speed only: ac
 prune:
   loss: depth # fine-tune loss: depth (the checkpoint's depth loss) or tensor (against the checkpoint's teacher)
   granularity: 8 # channels: widths stay multiples of this (vector-friendly), down to this minimum
-  step_fraction: 0.05 # latency each step removes, as a fraction of the unpruned network's
-  proposal_steps: 20 # fine-tune steps of every block's proposal before it is scored
-  finetune_steps: 100 # fine-tune steps of the chosen network after each step
+  step_fraction: 0.08 # latency each step removes, as a fraction of the unpruned network's
+  proposal_steps: 10 # fine-tune steps of every block's proposal before it is scored
+  finetune_steps: 50 # fine-tune steps of the chosen network after each step
   final_steps: 300 # fine-tune steps of the last network (NetAdapt's long-term fine-tune)
   lr: 1.0e-4 # Adam learning rate of every fine-tune
-  val_images: 32 # validation frames scoring each proposal (null: all); each step is scored on all of them
-  max_steps: 40 # stop (and say so) after this many steps
+  val_images: 16 # validation frames scoring each proposal (null: all); each step is scored on all of them
+  max_steps: 20 # stop (and say so) after this many steps
   repeats: 3 # timings per network (the median counts); table entries: paired with the starting network's
   seed: 0
 

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
@@ -60,3 +63,26 @@ def metrics_table(rows: dict[str, dict[str, float]]) -> str:
         cells = [f"{100 * m[k]:.1f}%" if k.startswith("delta") else f"{m[k]:.3f}" for k in METRIC_KEYS]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return head + "\n".join(lines) + "\n"
+
+
+def score(
+    predict: Callable[[torch.Tensor], torch.Tensor], loader, metrics: DepthMetrics, keep: bool = False
+) -> dict[str, Any]:
+    """Stream a loader through the network and the metrics; optionally keep the raw predictions."""
+    preds, indices, n = [], [], 0
+    started = time.perf_counter()
+    with torch.inference_mode():
+        for batch in loader:
+            pred = predict(batch["image"])
+            for p, g, v in split_by_gt(pred, batch):
+                metrics.update(p, g.to(p.device), v.to(p.device))
+            if keep:
+                preds.append(pred[:, 0].cpu().numpy())
+                index = batch.get("index")
+                indices.extend(index.tolist() if torch.is_tensor(index) else range(n, n + len(pred)))
+            n += len(pred)
+    seconds = time.perf_counter() - started
+    out = {"metrics": {k: float(v) for k, v in metrics.compute().items()}, "images": n, "seconds": seconds}
+    if keep:
+        out["pred"], out["index"] = np.concatenate(preds), np.asarray(indices)
+    return out

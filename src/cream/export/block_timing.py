@@ -107,8 +107,28 @@ def measure_in_network(
                 pairs[-1] -= base_runs[-1]
             deltas[shape][w] = float(statistics.median(pairs))
     base = float(statistics.median(base_runs))
-    blocks_ms = {s: {w: base + d for w, d in ds.items()} for s, ds in deltas.items()}
-    return LatencyTable(resolution, base, blocks_ms, device, f"{backend} (in-network)", 1)
+    fitted = {s: fit_deltas(s, ds, net.widths[first[s]]) for s, ds in deltas.items()}
+    blocks_ms = {s: {w: base + d for w, d in ds.items()} for s, ds in fitted.items()}
+    table = LatencyTable(resolution, base, blocks_ms, device, f"{backend} (in-network, fitted)", 1)
+    table.raw = {s: {w: base + d for w, d in ds.items()} for s, ds in deltas.items()}
+    table.noise_ms = float(statistics.pstdev(base_runs))
+    return table
+
+
+def block_macs(shape: str, mid: int) -> int:
+    """Multiply-adds of one block of this shape at inner width `mid` (its four 1-D convolutions)."""
+    c, (k1, k2), h, w = parse_shape(shape)
+    return h * w * (k1 * c * mid + k1 * mid * mid + k2 * mid * mid + k2 * mid * c)
+
+
+def fit_deltas(shape: str, deltas: dict[int, float], mid: int) -> dict[int, float]:
+    """The measured savings of one shape as a line in the block's multiply-adds through its current width
+    (least squares, slope >= 0): one block's saving is often below the timing noise, while its trend over
+    8-16 widths is not (all blocks at half width measured 28% faster on OpenVINO int8 here)."""
+    dm = {w: block_macs(shape, w) - block_macs(shape, mid) for w in deltas}
+    den = sum(m * m for m in dm.values())
+    slope = max(0.0, sum(deltas[w] * m for w, m in dm.items()) / den) if den else 0.0
+    return {w: slope * m for w, m in dm.items()}
 
 
 def write_block_files(

@@ -66,6 +66,8 @@ class LatencyTable:
     backend: str = ""
     stack: int = 1
     source: str = ""  # the file it was read from
+    raw: dict[str, dict[int, float]] = field(default_factory=dict)  # measured entries a fit replaced
+    noise_ms: float | None = None  # spread (std) of the repeated timings of the whole network
 
     def ms(self, shape: str, mid: int) -> float:
         try:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import platform
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -76,3 +79,24 @@ def matmul_roofline(size: int = 2048, repeats: int = 5, device: str = "cpu") -> 
     except RuntimeError as err:  # no int8 matmul kernel here: compare against bf16 instead
         out["int8"] = {**out["bf16"], "how": out["bf16"]["how"] + f" (no int8 matmul: {str(err)[:60]})"}
     return out
+
+
+def machine() -> dict[str, Any]:
+    """This machine as Table V reports it: CPU model, cores, vector/matrix ISA, GPU, torch threads."""
+    cpu = platform.processor() or platform.machine()
+    if os.path.exists("/proc/cpuinfo"):
+        names = [ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")]
+        cpu = names[0] if names else cpu
+        flags = next((ln for ln in open("/proc/cpuinfo") if ln.startswith("flags")), "")
+        isa = [f for f in ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_int8") if f" {f}" in flags]
+    else:
+        isa = []
+    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "isa": isa,
+        "gpu": gpu,
+        "torch_threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+    }

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import logging
-import os
-import platform
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +17,7 @@ from cream.export.backends import BACKENDS, GRAPH, Backend
 from cream.export.onnx_export import resolution_label
 from cream.export.pipeline import resolve_student
 from cream.export.profiles import check_resolutions, load_profile
-from cream.export.timing import fps_stats, matmul_roofline, time_backend
+from cream.export.timing import fps_stats, machine, matmul_roofline, time_backend
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_macs
@@ -27,26 +25,6 @@ from cream.runtime.predictor import DepthPredictor
 from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)
-
-
-def _machine() -> dict[str, Any]:
-    cpu = platform.processor() or platform.machine()
-    if os.path.exists("/proc/cpuinfo"):
-        names = [ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name")]
-        cpu = names[0] if names else cpu
-        flags = next((ln for ln in open("/proc/cpuinfo") if ln.startswith("flags")), "")
-        isa = [f for f in ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_int8") if f" {f}" in flags]
-    else:
-        isa = []
-    gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "isa": isa,
-        "gpu": gpu,
-        "torch_threads": torch.get_num_threads(),
-        "torch": torch.__version__,
-    }
 
 
 class Bench:
@@ -198,7 +176,7 @@ def bench(cfg: DictConfig) -> dict[str, Any]:
     b = Bench(cfg)
     roofline = matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats))
     report: dict[str, Any] = {
-        "machine": _machine(),
+        "machine": machine(),
         "student": f"{b.info.regime} ({b.info.checkpoint or 'untrained'})",
         "runs": int(cfg.runs),
         "warmup": int(cfg.warmup),

@@ -11,7 +11,6 @@ import functools
 import io
 import logging
 import re
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,23 +20,22 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
-from torch import nn
 
 from cream.config import to_dict, validate
 from cream.data import build_datamodule
 from cream.data.datamodule import SPLITS
 from cream.errors import CreamError
-from cream.evaluation import split_by_gt
+from cream.evaluation import score
 from cream.figures.eval_panels import diagnose, qualitative
-from cream.io import atomic_write_bytes, atomic_write_json, file_hash, safe_load
+from cream.io import atomic_write_bytes, atomic_write_json, file_hash
 from cream.metrics import DepthMetrics, format_metrics
-from cream.regimes.table import REGIMES, label
+from cream.regimes.table import label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 from cream.runtime.predictor import Predictor, predictor_for, resolve_device, resolve_precision
 from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
-from cream.transfer.teacher_io import load_teacher
+from cream.transfer.teacher_io import load_any_teacher
 from cream.validate import check_values
 
 log = logging.getLogger(__name__)
@@ -133,24 +131,6 @@ def load_checkpoint(path: str | Path) -> TrainedRun:
     return load_trained(path)
 
 
-def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
-    """A published teacher file or a train.py checkpoint; `auto` = the teacher the student learnt from."""
-    if spec == "auto":
-        spec = (
-            (run.config.get("teacher") or {}).get("checkpoint")
-            if run.regime in REGIMES and REGIMES[run.regime].needs_teacher
-            else None
-        )
-        if not spec:
-            raise CreamError(
-                f"diagnostics.teacher=auto: the {run.regime} checkpoint {run.path} learnt from no teacher; "
-                "pass diagnostics.teacher=<teacher .pt or train.py checkpoint>"
-            )
-    if safe_load(spec, what="teacher checkpoint").get("format") == TEACHER_FORMAT:
-        return load_teacher(spec), str(spec)
-    return load_trained(spec).net, str(spec)
-
-
 def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
     """The DataModule and the loader of one split; only that split is built (a test set may stand alone)."""
     if split not in SPLITS:
@@ -173,27 +153,6 @@ def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
 
 
 # ----- inference -----------------------------------------------------------------------------------------
-def score(predict: Predictor, loader, metrics: DepthMetrics, keep: bool = False) -> dict[str, Any]:
-    """Stream a loader through the network and the metrics; optionally keep the raw predictions."""
-    preds, indices, n = [], [], 0
-    started = time.perf_counter()
-    with torch.inference_mode():
-        for batch in loader:
-            pred = predict(batch["image"])
-            for p, g, v in split_by_gt(pred, batch):
-                metrics.update(p, g.to(p.device), v.to(p.device))
-            if keep:
-                preds.append(pred[:, 0].cpu().numpy())
-                index = batch.get("index")
-                indices.extend(index.tolist() if torch.is_tensor(index) else range(n, n + len(pred)))
-            n += len(pred)
-    seconds = time.perf_counter() - started
-    out = {"metrics": {k: float(v) for k, v in metrics.compute().items()}, "images": n, "seconds": seconds}
-    if keep:
-        out["pred"], out["index"] = np.concatenate(preds), np.asarray(indices)
-    return out
-
-
 # ----- the task ------------------------------------------------------------------------------------------
 
 

@@ -31,20 +31,21 @@ from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.data.datamodule import collate
 from cream.errors import CreamError
+from cream.evaluation import score
 from cream.export.backends import BACKENDS
 from cream.export.block_timing import block_shapes, measure_in_network
 from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import resolution_label
-from cream.export.timing import fps_stats, time_backend
+from cream.export.timing import fps_stats, machine, time_backend
 from cream.figures.pareto import plot_pareto
-from cream.io import atomic_file, atomic_write_bytes, atomic_write_json
+from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
 from cream.losses import TensorLoss, build_depth_loss
 from cream.metrics import DepthMetrics
 from cream.models.pruning import prune_block
 from cream.models.student import Student
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 from cream.runtime.predictor import DepthPredictor
-from cream.tasks.evaluate import load_any_teacher, score
+from cream.transfer.teacher_io import load_any_teacher
 from cream.validate import check_writable
 
 log = logging.getLogger(__name__)
@@ -187,9 +188,7 @@ def load_table(cfg: DictConfig, search: Search, net: Student) -> LatencyTable:
 
 
 def _cpu_name() -> str:
-    from cream.tasks.bench import _machine
-
-    m = _machine()
+    m = machine()
     return f"{m['cpu']} ({m['cores']} cores)"
 
 
@@ -247,8 +246,7 @@ def save_pruned(path: Path, net: Student, run: TrainedRun, record: dict[str, Any
         "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
         "hyper_parameters": {"regime": run.regime, "config": config},
     }
-    with atomic_file(path) as tmp:
-        torch.save(ckpt, tmp)
+    atomic_torch_save(ckpt, path)
 
 
 def to_markdown(report: dict[str, Any]) -> str:
@@ -326,6 +324,7 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
         "latency_source": cfg.backend if local else f"latency table {cfg.latency_table} ({table.backend})",
         "target": {"ms": goal, "fps": 1000.0 / goal},
         "config": to_dict(cfg.prune),
+        "table": {"noise_ms": table.noise_ms, "raw": table.raw, "used": table.blocks} if local else None,
         "points": points,
     }
     if ms_of(measured, net.widths) <= goal:

@@ -9,7 +9,8 @@ from torch import nn
 
 from cream.errors import CreamError
 from cream.io import atomic_torch_save, safe_load
-from cream.runtime.checkpoint import build_checked, check_arch, check_state_dict
+from cream.regimes.table import REGIMES
+from cream.runtime.checkpoint import TrainedRun, build_checked, check_arch, check_state_dict, load_trained
 from cream.transfer.transplant import set_trainable
 
 FORMAT = "cream-teacher-v1"
@@ -65,3 +66,21 @@ def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None
     net.eval()
     set_trainable(net, False)
     return net
+
+
+def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
+    """A published teacher file or a train.py checkpoint; `auto` = the teacher the student learnt from."""
+    if spec == "auto":
+        spec = (
+            (run.config.get("teacher") or {}).get("checkpoint")
+            if run.regime in REGIMES and REGIMES[run.regime].needs_teacher
+            else None
+        )
+        if not spec:
+            raise CreamError(
+                f"diagnostics.teacher=auto: the {run.regime} checkpoint {run.path} learnt from no teacher; "
+                "pass diagnostics.teacher=<teacher .pt or train.py checkpoint>"
+            )
+    if safe_load(spec, what="teacher checkpoint").get("format") == FORMAT:
+        return load_teacher(spec), str(spec)
+    return load_trained(spec).net, str(spec)
