@@ -59,9 +59,14 @@ def pt2e_int8(net: torch.nn.Module, x: torch.Tensor, calib: np.ndarray):
 def inductor_bf16(net: torch.nn.Module, x: torch.Tensor):
     torch._inductor.config.freezing = True
     compiled = torch.compile(net)
-    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):
-        compiled(x)
-    return lambda t: compiled(t).float()
+
+    def run(t: torch.Tensor) -> torch.Tensor:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            return compiled(t).float()
+
+    with torch.no_grad():
+        run(x)
+    return run
 
 
 def tvm_build(net: torch.nn.Module, x: torch.Tensor, trials: int, work: Path):
@@ -71,7 +76,7 @@ def tvm_build(net: torch.nn.Module, x: torch.Tensor, trials: int, work: Path):
 
     with torch.no_grad():
         mod = from_exported_program(torch.export.export(net, (x,)), keep_params_as_input=False)
-    target = tvm.target.Target(f"llvm -mcpu={tvm_cpu()} -num-cores={torch.get_num_threads()}")
+    target = tvm.target.Target({"kind": "llvm", "mcpu": tvm_cpu(), "num-cores": torch.get_num_threads()})
     if trials > 0:
         pipeline = relax.get_pipeline(
             "static_shape_tuning", target=target, work_dir=str(work), total_trials=trials
@@ -124,7 +129,8 @@ def main() -> None:
     dm.setup()
     samples = [dm.datasets["test"][i] for i in range(min(64, len(dm.datasets["test"])))]
     h0, w0 = samples[0]["image"].shape[-2:]
-    folded = cpu_graph(fold_batchnorm(run.net.eval())).eval()
+    plain = fold_batchnorm(run.net.eval()).eval()  # Table I as TensorRT gets it (TVM lacks amax)
+    folded = cpu_graph(plain).eval()
     rows = []
     for size in args.sizes.split(","):
         h, w = (int(v) for v in size.split("x"))
@@ -143,7 +149,7 @@ def main() -> None:
                     make = {
                         "pt2e_x86_int8": lambda xx: pt2e_int8(folded, xx, calib_for(run, xx)),
                         "inductor_bf16": lambda xx: inductor_bf16(folded, xx),
-                        "tvm_llvm": lambda xx: tvm_build(folded, xx, args.tvm_trials, Path("logs/tvm_work")),
+                        "tvm_llvm": lambda xx: tvm_build(plain, xx, args.tvm_trials, Path("logs/tvm_work")),
                     }[lever]
                     be = torch_backend(lever, make(x), "int8")
                     score_be = torch_backend(lever, make(torch.rand(1, 3, h0, w0)), "int8")

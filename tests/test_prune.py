@@ -82,6 +82,25 @@ def test_blocks_of_one_shape_share_entries_and_widths_step_by_the_granularity():
     assert candidate_widths(60, 8)[:2] == [60, 56]  # a width off the grid steps onto it
 
 
+def test_measured_savings_are_fitted_to_a_line_in_the_block_multiply_adds():
+    from cream.export.block_timing import block_macs, fit_deltas
+
+    shape = "c64_k3x3_80x60"
+    noisy = {64: 0.0, 56: 0.05, 48: -0.3, 40: -0.1, 32: -0.5, 8: -0.6}  # timing noise on a real trend
+    fitted = fit_deltas(shape, noisy, 64)
+    assert fitted[64] == 0.0 and all(
+        fitted[a] > fitted[b] for a, b in zip([56, 48, 40, 32], [48, 40, 32, 8], strict=True)
+    )
+    slope = fitted[8] / (block_macs(shape, 8) - block_macs(shape, 64))
+    assert all(
+        fitted[w] == pytest.approx(slope * (block_macs(shape, w) - block_macs(shape, 64))) for w in noisy
+    )
+    slower = fit_deltas(
+        shape, {64: 0.0, 32: 0.2, 8: 0.1}, 64
+    )  # narrower measured slower: no saving, never a cost
+    assert set(slower.values()) == {0.0}
+
+
 @pytest.mark.parametrize(
     "text, needle",
     [

@@ -339,7 +339,11 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
     for step in range(1, int(cfg.prune.max_steps) + 1):
         options = proposals(net, shapes, table, step_ms, g)
         if not options:
-            status = "stopped: every block is at its minimum width"
+            at_min = all(w <= g for w in net.widths)
+            status = "stopped: " + (
+                "every block is at its minimum width" if at_min
+                else "the latency table shows no saving for any block that can still be pruned"
+            )  # fmt: skip
             break
         base = search.scores(net, search.quick_val)["abs_rel"]
         for p in options:
@@ -361,6 +365,7 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
             {"choice": choice, "proposals": options},
         )
         points.append(point)
+        write_outputs(out, report | {"status": f"running: step {step}", "final": point})  # a stop keeps them
         log.info(
             "step %d: block %d %d -> %d, %.1f fps, val delta1 %.4f",
             step,
