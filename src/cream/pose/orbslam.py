@@ -1,9 +1,12 @@
-"""An RGB-D sequence ORB-SLAM2 reads directly: TUM-style folder, associations, settings YAML, command line."""
+"""An RGB-D sequence ORB-SLAM2 and ORB-SLAM3 read directly: TUM-style folder, associations, the settings
+(derived once from the camera, written as orbslam2.yaml and orbslam3.yaml) and ORB-SLAM2's command line."""
 
 from __future__ import annotations
 
+import math
 import shlex
 from collections.abc import Iterable
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
@@ -33,37 +36,83 @@ def encode_depth_png(depth: np.ndarray, factor: float) -> bytes:
     return buf.tobytes()
 
 
-def settings_yaml(
-    K: np.ndarray, width: int, height: int, fps: float, factor: float, bf: float, th_depth: float
-) -> str:
-    """ORB-SLAM2 RGB-D settings in OpenCV FileStorage YAML (the keys its Tracking and Viewer read)."""
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-    return f"""%YAML:1.0
+@dataclass(frozen=True)
+class OrbExtractor:
+    """ORB-SLAM's ORBextractor.* keys. ORB-SLAM's own settings are tuned for 640x480 (1000 features, 8 levels
+    of 1.2, FAST thresholds 20 then 7 where a cell has no corner); `scaled` keeps that at 640x480 and above
+    and relaxes it on smaller frames, which otherwise find too few corners to initialise (at 160x120, about
+    215 with FAST 20, where RGB-D initialisation needs more than 500)."""
+
+    features: int = 1000
+    scale_factor: float = 1.2
+    levels: int = 8
+    ini_fast: int = 20
+    min_fast: int = 7
+
+    @classmethod
+    def scaled(cls, width: int, height: int, **given: float | int | None) -> OrbExtractor:
+        """Parameters for a width x height frame; a value in `given` (not None) wins over the scaled one."""
+        s = math.sqrt(width * height / (640 * 480))  # linear size relative to ORB-SLAM's 640x480
+        factor = float(given.get("scale_factor") or cls.scale_factor)
+        top = 64  # pixels: the shorter side of the pyramid's smallest level at least (640x480's is 134)
+        levels = 1 + math.floor(math.log(max(min(width, height), 1) / top) / math.log(factor))
+        auto = {
+            "features": round(cls.features * max(1.0, s * s)),
+            "scale_factor": factor,
+            "levels": int(np.clip(levels, 1, 8)),
+            "ini_fast": int(np.clip(round(cls.ini_fast * s), 8, cls.ini_fast)),
+            "min_fast": int(np.clip(round(cls.min_fast * s), 3, cls.min_fast)),
+        }
+        return cls(**{k: type(v)(given[k]) if given.get(k) is not None else v for k, v in auto.items()})
+
+
+@dataclass(frozen=True)
+class OrbSettings:
+    """The camera facts ORB-SLAM2 and ORB-SLAM3 read, derived once (write_orbslam_folder) for both files."""
+
+    K: np.ndarray
+    width: int
+    height: int
+    fps: float
+    depth_map_factor: float  # stored depth value / factor = metres
+    bf: float  # baseline (metres) times fx
+    th_depth: float  # close/far threshold in baselines
+    extractor: OrbExtractor
+
+    def yaml(self, version: int = 2) -> str:
+        """OpenCV FileStorage YAML for ORB-SLAM`version` (2 or 3: the same keys, and ORB-SLAM3 also needs
+        Camera.type, without which it stops with 'Not Supported Camera Sensor')."""
+        if version not in (2, 3):
+            raise ValueError(f"ORB-SLAM version {version}: 2 or 3")
+        K, e = self.K, self.extractor
+        camera = 'Camera.type: "PinHole"\n' if version == 3 else ""
+        return f"""%YAML:1.0
 # Written by cream slam.py: predicted depth as the RGB-D sensor (images are already undistorted).
-Camera.fx: {fx:.6f}
-Camera.fy: {fy:.6f}
-Camera.cx: {cx:.6f}
-Camera.cy: {cy:.6f}
+{camera}Camera.fx: {K[0, 0]:.6f}
+Camera.fy: {K[1, 1]:.6f}
+Camera.cx: {K[0, 2]:.6f}
+Camera.cy: {K[1, 2]:.6f}
 Camera.k1: 0.0
 Camera.k2: 0.0
 Camera.p1: 0.0
 Camera.p2: 0.0
-Camera.width: {width}
-Camera.height: {height}
-Camera.fps: {fps:.3f}
+Camera.width: {self.width}
+Camera.height: {self.height}
+Camera.fps: {self.fps:.3f}
 # IR projector baseline times fx (used to turn depth into a virtual right view and for the close/far split)
-Camera.bf: {bf:.6f}
+Camera.bf: {self.bf:.6f}
 # 1: images are RGB
 Camera.RGB: 1
 # Close/far threshold, in baselines: points closer than ThDepth * baseline are 'close'
-ThDepth: {th_depth:.3f}
+ThDepth: {self.th_depth:.3f}
 # Stored value / DepthMapFactor = metres
-DepthMapFactor: {factor:.1f}
-ORBextractor.nFeatures: 1000
-ORBextractor.scaleFactor: 1.2
-ORBextractor.nLevels: 8
-ORBextractor.iniThFAST: 20
-ORBextractor.minThFAST: 7
+DepthMapFactor: {self.depth_map_factor:.1f}
+# Scaled to the frame size (cream.pose.orbslam.OrbExtractor.scaled)
+ORBextractor.nFeatures: {e.features}
+ORBextractor.scaleFactor: {e.scale_factor}
+ORBextractor.nLevels: {e.levels}
+ORBextractor.iniThFAST: {e.ini_fast}
+ORBextractor.minThFAST: {e.min_fast}
 Viewer.KeyFrameSize: 0.05
 Viewer.KeyFrameLineWidth: 1
 Viewer.GraphLineWidth: 0.9
@@ -92,11 +141,16 @@ def write_orbslam_folder(
     fps: float,
     max_depth: float,
     baseline_m: float = 0.0,
+    gt_depths: Iterable[np.ndarray] | None = None,
+    extractor: OrbExtractor | None = None,
 ) -> dict:
-    """Write rgb/, depth/, rgb.txt, depth.txt, associations.txt, orbslam2.yaml and run_orbslam2.sh."""
+    """Write rgb/, depth/, rgb.txt, depth.txt, associations.txt, orbslam2.yaml, orbslam3.yaml and
+    run_orbslam2.sh; with gt_depths also depth_gt/ and associations_gt.txt (the same factor). `extractor`:
+    the ORBextractor values (None: OrbExtractor.scaled to the frame size)."""
     folder = Path(folder)
     factor = depth_factor(max_depth)
     names, size = [], None
+    gt = iter(gt_depths) if gt_depths is not None else None
     for t, (rgb, depth) in zip(timestamps, frames, strict=True):  # (RGB uint8, depth metres) per frame
         name = f"{t:.6f}.png"
         ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
@@ -104,6 +158,8 @@ def write_orbslam_folder(
             raise RuntimeError("PNG encoding failed")
         atomic_write_bytes(folder / "rgb" / name, buf.tobytes())
         atomic_write_bytes(folder / "depth" / name, encode_depth_png(depth, factor))
+        if gt is not None:
+            atomic_write_bytes(folder / "depth_gt" / name, encode_depth_png(next(gt), factor))
         names.append((t, name))
         size = rgb.shape[:2]
     if size is None:
@@ -112,13 +168,24 @@ def write_orbslam_folder(
     for sub in ("rgb", "depth"):
         lines = "".join(f"{t:.6f} {sub}/{n}\n" for t, n in names)
         atomic_write_bytes(folder / f"{sub}.txt", (header + lines).encode())
-    assoc = "".join(f"{t:.6f} rgb/{n} {t:.6f} depth/{n}\n" for t, n in names)
-    atomic_write_bytes(folder / "associations.txt", assoc.encode())
+    for suffix, sub in (("", "depth"), ("_gt", "depth_gt")) if gt is not None else (("", "depth"),):
+        assoc = "".join(f"{t:.6f} rgb/{n} {t:.6f} {sub}/{n}\n" for t, n in names)
+        atomic_write_bytes(folder / f"associations{suffix}.txt", assoc.encode())
     # A virtual 8 cm baseline (a Kinect's) unless the sequence has a real stereo one; ThDepth 40 baselines
     # = 3.2 m, as in ORB-SLAM2's TUM settings.
-    bf = K[0, 0] * (baseline_m or 0.08)
+    settings = OrbSettings(
+        np.asarray(K, np.float64),
+        size[1],
+        size[0],
+        float(fps),
+        factor,
+        float(K[0, 0] * (baseline_m or 0.08)),
+        40.0,
+        extractor or OrbExtractor.scaled(size[1], size[0]),
+    )
     yaml = folder / "orbslam2.yaml"
-    atomic_write_bytes(yaml, settings_yaml(K, size[1], size[0], fps, factor, bf, 40.0).encode())
+    atomic_write_bytes(yaml, settings.yaml(2).encode())
+    atomic_write_bytes(folder / "orbslam3.yaml", settings.yaml(3).encode())
     command = orbslam_command(folder, yaml)
     script = (
         f"#!/bin/sh\n# run from the ORB_SLAM2 checkout; writes CameraTrajectory.txt (TUM format)\n{command}\n"
@@ -128,7 +195,11 @@ def write_orbslam_folder(
     return {
         "folder": str(folder),
         "frames": len(names),
+        "size": [size[0], size[1]],
         "depth_map_factor": factor,
         "yaml": str(yaml),
+        "orbslam3_yaml": str(folder / "orbslam3.yaml"),
+        "associations_gt": str(folder / "associations_gt.txt") if gt is not None else None,
+        "extractor": asdict(settings.extractor),
         "command": command,
     }
