@@ -1,0 +1,351 @@
+"""ORB-SLAM3 (the pyorbslam3 bindings) on a sequence written by write_orbslam_folder, in a child process.
+
+Before ORB-SLAM3 starts, `check_input` refuses, one line each, what would give a run of invalid poses: too few
+frames, a camera its pinhole model cannot take, a feature budget or frame size whose ORB keypoints cannot
+initialise. Each run then goes to cream/pose/orbslam3_worker.py in its own process: a crash in ORB-SLAM3 (C++)
+ends that child only, and its progress file names the frame; the parent turns it into one CreamError naming
+the sequence and the frame. The run's trajectory is ORB-SLAM3's own (all frames of its largest map after
+local and global bundle adjustment, TUM format) and its per-frame tracking states say where it initialised,
+lost track, relocalised or started a new map.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from cream.data.readers import text_lines
+from cream.data.tum import quat_to_matrix
+from cream.errors import CreamError
+from cream.io import atomic_write_bytes
+from cream.pose.orbslam import OrbExtractor
+from cream.pose.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+WORKER = Path(__file__).with_name("orbslam3_worker.py")
+INSTALL = "pip install -e '.[orbslam3]'"
+# ORB-SLAM3's Tracking initialises RGB-D from one frame with more than 500 keypoints, and monocular from two
+# frames with more than 100 each (their matches then need parallax)
+MIN_KEYPOINTS = {"rgbd": 500, "mono": 100}
+SENSOR_NAMES = {"rgbd": "RGB-D", "mono": "monocular"}
+MIN_FRAMES = 3  # one frame initialises RGB-D; the ATE needs three poses
+PROBE_FRAMES = 5  # the first frames whose keypoints the settings check counts
+TRACKED = ("OK", "OK_KLT")
+LOST = ("RECENTLY_LOST", "LOST")
+
+
+def pyorbslam3_version() -> str | None:
+    """The installed pyorbslam3's version, or None where it does not import."""
+    try:
+        import pyorbslam3  # noqa: F401  (loads the C++ library, starts nothing)
+    except ImportError:
+        return None
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("pyorbslam3")
+    except PackageNotFoundError:
+        return "unknown version"
+
+
+# --------------------------------------------------------------------------------------------- the checks
+def check_camera(K: np.ndarray, width: int, height: int, sequence: str) -> None:
+    """ORB-SLAM3's PinHole model: fx, fy > 0, no skew, the principal point inside the frame."""
+    K = np.asarray(K, np.float64)
+    fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
+    problem = None
+    if K.shape != (3, 3) or not np.isfinite(K).all():
+        problem = "its intrinsics are not a finite 3x3 matrix"
+    elif not np.allclose(K[2], [0, 0, 1]) or abs(K[1, 0]) > 1e-9:
+        problem = f"its K is not a pinhole matrix (bottom row {K[2].tolist()}, K[1,0]={K[1, 0]})"
+    elif fx <= 0 or fy <= 0:
+        problem = f"its focal lengths fx={fx}, fy={fy} are not positive"
+    elif abs(skew) > 1e-6 * fx:
+        problem = f"its K has skew {skew:g} (K[0,1]); ORB-SLAM3's PinHole model has none"
+    elif not (0 <= cx < width and 0 <= cy < height):
+        problem = f"its principal point ({cx:g}, {cy:g}) lies outside the {width}x{height} frame"
+    if problem:
+        raise CreamError(
+            f"sequence {sequence}: a camera ORB-SLAM3 cannot take: {problem}; rectify the frames to a "
+            "zero-skew pinhole camera (or fix sequence.intrinsics / calib.txt), or use slam.backend=odometry"
+        )
+
+
+def keypoints(rgb: np.ndarray, e: OrbExtractor) -> int:
+    """ORB keypoints OpenCV finds with ORB-SLAM's extractor settings at its first FAST threshold (ORB-SLAM3
+    falls back to minThFAST only in grid cells with no corner: this is close to, a bit under, its count)."""
+    orb = cv2.ORB_create(
+        nfeatures=e.features,
+        scaleFactor=e.scale_factor,
+        nlevels=e.levels,
+        edgeThreshold=19,
+        fastThreshold=e.ini_fast,
+        patchSize=31,
+    )
+    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    return len(orb.detect(grey, None))
+
+
+def check_input(
+    sequence: str, frames: list[np.ndarray], n_frames: int, K: np.ndarray, e: OrbExtractor, sensors: list[str]
+) -> dict[str, int]:
+    """Refuse, one line each, a run that cannot initialise; `frames`: the first PROBE_FRAMES RGB frames.
+    Returns the keypoint counts of those frames, {'min': .., 'max': ..}."""
+    if n_frames < MIN_FRAMES:
+        raise CreamError(
+            f"sequence {sequence} has {n_frames} frame(s): ORB-SLAM3 needs at least {MIN_FRAMES} (one to "
+            "initialise RGB-D, two for monocular, three poses for the ATE): use a longer sequence "
+            "(sequence.frames / sequence.limit)"
+        )
+    h, w = frames[0].shape[:2]
+    check_camera(K, w, h, sequence)
+    need = max(MIN_KEYPOINTS[s] for s in sensors)
+    which = " and ".join(SENSOR_NAMES[s] for s in sensors if MIN_KEYPOINTS[s] == need)
+    if e.features <= need:
+        raise CreamError(
+            f"slam.orb.features={e.features}: ORB-SLAM3 keeps at most that many keypoints per frame and its "
+            f"{which} initialisation needs more than {need}: set slam.orb.features above {need} (null: "
+            f"scaled to the frame, {OrbExtractor.scaled(w, h).features} at {w}x{h})"
+        )
+    counts = [keypoints(f, e) for f in frames]
+    if max(counts) <= need:
+        raise CreamError(
+            f"sequence {sequence} at {w}x{h}: ORB finds at most {max(counts)} keypoints in its first "
+            f"{len(counts)} frames (nFeatures {e.features}, nLevels {e.levels}, iniThFAST {e.ini_fast}) and "
+            f"ORB-SLAM3's {which} initialisation needs more than {need}: use larger frames (e.g. "
+            "sequence.height=240 sequence.width=320) or lower slam.orb.ini_fast / slam.orb.levels=null"
+        )
+    return {"min": min(counts), "max": max(counts)}
+
+
+# ---------------------------------------------------------------------------------------------- a run
+@dataclass
+class FrameState:
+    frame: int
+    timestamp: float
+    state: str  # pyorbslam3.TrackingState name after the frame
+    tracked_points: int
+    map_changed: bool  # a big map change (loop closure, global BA) since the previous frame
+    ms: float  # time in track_rgbd / track_monocular
+    event: str = ""  # initialised, lost, relocalised, new map, map changed
+
+
+@dataclass
+class Orbslam3Run:
+    trajectory: Trajectory  # every frame of ORB-SLAM3's largest map (camera-to-world)
+    keyframes: Trajectory
+    states: list[FrameState]
+    frames: int  # frames of the sequence
+    lost: list[int] = field(default_factory=list)  # frames without a pose in `trajectory`
+    seconds: float = 0.0  # in ORB-SLAM3's track calls
+
+    @property
+    def fps(self) -> float:
+        return len(self.states) / self.seconds if self.seconds > 0 else float("nan")
+
+    def events(self) -> dict[str, int | None]:
+        count = lambda name: sum(s.event == name for s in self.states)  # noqa: E731
+        first = next((s.frame for s in self.states if s.event == "initialised"), None)
+        return {
+            "initialised_at": first,
+            "lost": count("lost"),
+            "relocalised": count("relocalised"),
+            "new_maps": count("new map"),
+            "map_changes": sum(s.map_changed for s in self.states),
+        }
+
+    def tracking_text(self) -> str:
+        e = self.events()
+        if e["initialised_at"] is None:
+            return "never initialised"
+        return (
+            f"init at {e['initialised_at']}, lost {e['lost']}x, reloc {e['relocalised']}x, "
+            f"new maps {e['new_maps']}, map changes {e['map_changes']}"
+        )
+
+    def summary(self) -> dict:
+        return {
+            "frames": self.frames,
+            "posed": len(self.trajectory),
+            "keyframes": len(self.keyframes),
+            "lost": len(self.lost),
+            "lost_frames": self.lost,
+            "fps": self.fps,
+            "tracking": self.events(),
+        }
+
+
+def annotate(states: list[FrameState]) -> None:
+    """Each frame's event from the sequence of tracking states: the first tracked frame is 'initialised';
+    tracked after lost is 'relocalised'; not initialised again after having been so is ORB-SLAM3 starting a
+    'new map' (the next tracked frame initialises it)."""
+    was, started = "NO_IMAGES_YET", False
+    for s in states:
+        if s.state in TRACKED:
+            s.event = "relocalised" if was in LOST else "" if was in TRACKED else "initialised"
+            started = True
+        elif s.state in LOST:
+            s.event = "lost" if was not in LOST else ""
+        elif started and (was in TRACKED or was in LOST):
+            s.event = "new map"
+        if s.map_changed and not s.event:
+            s.event = "map changed"
+        was = s.state
+
+
+def read_progress(path: Path) -> tuple[list[str], list[FrameState]]:
+    """(phases reached, frame states) of a worker's progress file, as far as it got."""
+    phases, states = [], []
+    if not path.is_file():
+        return phases, states
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        if line.startswith("# phase: "):
+            phases.append(line.removeprefix("# phase: "))
+        elif line and not line.startswith("#"):
+            parts = line.split("\t")
+            if len(parts) == 7:
+                i, t, state, _, n, changed, ms = parts
+                states.append(FrameState(int(i), float(t), state, int(n), changed == "1", float(ms)))
+    return phases, states
+
+
+def read_euroc(path: Path, timestamps: np.ndarray) -> Trajectory:
+    """ORB-SLAM3's EuRoC-format trajectory (nanoseconds), on the sequence's own timestamps (nearest)."""
+    rows = [[float(v) for v in parts] for _, parts in text_lines(path)] if path.is_file() else []
+    rows = [r for r in rows if len(r) == 8]
+    if not rows:
+        return Trajectory(np.zeros(0), np.zeros((0, 4, 4)))
+    values = np.asarray(rows)
+    idx = np.abs(values[:, :1] / 1e9 - np.asarray(timestamps)[None]).argmin(1)
+    poses = np.tile(np.eye(4), (len(values), 1, 1))
+    poses[:, :3, 3] = values[:, 1:4]
+    for n, q in enumerate(values[:, 4:]):
+        poses[n, :3, :3] = quat_to_matrix(q)
+    order = np.argsort(idx, kind="stable")
+    return Trajectory(np.asarray(timestamps, np.float64)[idx[order]], poses[order])
+
+
+def write_states(path: Path, states: list[FrameState]) -> None:
+    head = "# frame\ttimestamp\tstate\ttracked_points\tmap_changed\tms\tevent\n"
+    body = "".join(
+        f"{s.frame}\t{s.timestamp:.6f}\t{s.state}\t{s.tracked_points}\t{int(s.map_changed)}\t{s.ms:.2f}\t"
+        f"{s.event}\n"
+        for s in states
+    )
+    atomic_write_bytes(path, (head + body).encode())
+
+
+def _death(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+def run_orbslam3(
+    key: str,
+    sensor: str,
+    folder: Path,
+    associations: str,
+    vocabulary: Path,
+    out: Path,
+    sequence: str,
+    timestamps: np.ndarray,
+    timeout_s: float | None = None,
+) -> Orbslam3Run:
+    """ORB-SLAM3 `sensor` (rgbd | mono) on folder/associations in a child process. Writes
+    out/tracking_<key>.tsv (per-frame state and event) and, in out/orbslam3/, the job, ORB-SLAM3's own
+    output (<key>.log) and the EuRoC files it saves; a crash, a hang past timeout_s or a failure in the child
+    is one CreamError naming the sequence and the frame."""
+    what = f"ORB-SLAM3 {SENSOR_NAMES[sensor]} ({key})"
+    progress, raw = out / f"tracking_{key}.tsv", out / "orbslam3"
+    job = {
+        "vocabulary": str(vocabulary),
+        "settings": str(folder / "orbslam3.yaml"),
+        "sensor": sensor,
+        "folder": str(folder),
+        "associations": associations,
+        "progress": str(progress),
+        "trajectory": str(raw / f"{key}_frames.euroc.txt"),
+        "keyframes": str(raw / f"{key}_keyframes.euroc.txt"),
+    }
+    job_file = raw / f"{key}.job.json"
+    atomic_write_bytes(job_file, json.dumps(job, indent=2).encode())
+    log_file = raw / f"{key}.log"
+    tic = time.perf_counter()
+    with open(log_file, "wb") as sink:
+        child = subprocess.Popen(
+            [sys.executable, str(WORKER), str(job_file)],
+            stdout=sink,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        try:
+            code = child.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+            code = None
+        except BaseException:  # Ctrl-C: never leave ORB-SLAM3 running
+            child.kill()
+            child.wait()
+            raise
+    phases, states = read_progress(progress)
+    if code != 0 or "done" not in phases:
+        where = _where(phases, states, timestamps)
+        how = (
+            f"did not finish within slam.timeout_s={timeout_s} s"
+            if code is None
+            else f"crashed ({_death(code)})"
+        )
+        last = _last_line(log_file)
+        raise CreamError(
+            f"{what} {how} on sequence {sequence} {where}; its output: {log_file}"
+            + (f" (last line: {last})" if last else "")
+            + "; rerun it, or leave this run out (mono=false / gt_depth=false / slam.backend=odometry)"
+        )
+    annotate(states)
+    write_states(progress, states)
+    trajectory = read_euroc(Path(job["trajectory"]), timestamps)
+    keyframes = read_euroc(Path(job["keyframes"]), timestamps)
+    posed = set(np.round(trajectory.timestamps, 6).tolist())
+    lost = [i for i, t in enumerate(np.round(np.asarray(timestamps, np.float64), 6)) if t not in posed]
+    seconds = sum(s.ms for s in states) / 1e3
+    log.info(
+        "%s: %d of %d frames posed in %.1f s (%.1f s with start-up)",
+        what,
+        len(trajectory),
+        len(timestamps),
+        seconds,
+        time.perf_counter() - tic,
+    )
+    return Orbslam3Run(trajectory, keyframes, states, len(timestamps), lost, seconds)
+
+
+def _where(phases: list[str], states: list[FrameState], timestamps: np.ndarray) -> str:
+    if "tracking" not in phases:
+        return "while loading the vocabulary and settings (before frame 0)"
+    if "saving" in phases:
+        return "while saving its trajectory (after the last frame)"
+    i = len(states)
+    t = f", t={timestamps[i]:.6f}" if i < len(timestamps) else ""
+    return f"at frame {i}{t} (frames 0-{i - 1} tracked)" if i else f"at frame 0{t}"
+
+
+def _last_line(path: Path) -> str:
+    try:
+        lines = [ln.strip() for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return lines[-1][:200] if lines else ""
