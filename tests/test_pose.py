@@ -13,7 +13,7 @@ from cream.pose.orbslam import write_orbslam_folder
 from cream.pose.sources import load_sequence
 from cream.pose.trajectory import matrix_to_quat
 from helpers.cli import run_cli
-from helpers.data import tum_folder_of_scene
+from helpers.data import kitti_odometry_of_scene, tum_folder_of_scene
 
 pytest.importorskip("evo")
 SYN = dict(source="synthetic", seed=0, height=96, width=128, frames=24, fps=30.0, split="test", scene=0)
@@ -266,25 +266,12 @@ def test_kitti_odometry_source(tmp_path):
     s = render_scene(
         WorldSpec(height=48, width=64, frames_per_scene=4, fps=10.0, scenes=(("test", 1),)), "test", 0
     )
-    folder = tmp_path / "sequences" / "05"
-    (folder / "image_2").mkdir(parents=True)
-    (tmp_path / "poses").mkdir()
-    for i in range(4):
-        cv2.imwrite(str(folder / "image_2" / f"{i:06d}.png"), s["rgb"][i][..., ::-1])
-    (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in s["timestamps"]))
-    P0 = np.c_[s["K"], [0.0, 0.0, 0.0]]
+    folder = kitti_odometry_of_scene(tmp_path, s)
+    calib = (folder / "calib.txt").read_text()
     P2 = np.c_[s["K"], [44.0, 0.2, 0.003]]
-    P3 = np.c_[s["K"], [44.0 - 0.54 * s["K"][0, 0], 0.2, 0.003]]
-    calib = "".join(
-        f"{k}: " + " ".join(f"{v:.6e}" for v in P.ravel()) + "\n"
-        for k, P in (("P0", P0), ("P1", P0), ("P2", P2), ("P3", P3))
-    )
-    (folder / "calib.txt").write_text(calib)
-    # The published poses are camera 0's: camera 2's centre is at -K^-1 P2[:, 3] in camera 0's frame.
     offset = np.eye(4)
     offset[:3, 3] = np.linalg.solve(s["K"].astype(np.float64), P2[:, 3])
     cam0 = Trajectory(s["timestamps"], s["poses"] @ offset)
-    write_trajectory(tmp_path / "poses" / "05.txt", cam0, "kitti")
     seq = load_sequence({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})
     assert len(seq) == 4 and np.allclose(seq.K, s["K"], atol=1e-4) and np.isclose(seq.baseline_m, 0.54)
     assert np.allclose(seq.gt.poses, s["poses"], atol=1e-5) and seq.depth is None

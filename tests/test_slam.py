@@ -18,7 +18,8 @@ from helpers.data import tum_folder_of_scene
 pytestmark = pytest.mark.slow  # slam.py / ate.py end to end
 
 pytest.importorskip("evo")
-TINY = ["sequence.height=48", "sequence.width=64", "sequence.frames=12"]
+# 64x48 frames are too small for ORB-SLAM3 to initialise (tests/test_orbslam3.py runs it at 320x240)
+TINY = ["sequence.height=48", "sequence.width=64", "sequence.frames=12", "slam.backend=odometry"]
 
 
 def test_slam_cli_writes_the_sequence_table_and_figures(tmp_path, data_dir):
@@ -35,6 +36,7 @@ def test_slam_cli_writes_the_sequence_table_and_figures(tmp_path, data_dir):
     assert gt_row["alignment"] == "se3" and gt_row["rmse"] < 0.01
     assert table["rows"][2]["alignment"] == "sim3"
     assert "untrained" in (run / "table4.md").read_text()
+    assert "SLAM backend: cream's built-in odometry" in (run / "table4.md").read_text()
     for name in (
         "fig9_trajectories.png",
         "fig10_scale.png",
@@ -60,10 +62,11 @@ def test_slam_on_a_tum_folder_without_groundtruth_depth_run(tmp_path, data_dir):
         f"sequence.intrinsics=[{s['K'][0, 0]},{s['K'][1, 1]},{s['K'][0, 2]},{s['K'][1, 2]}]",
         "gt_depth=false",
         "mono=false",
+        "slam.backend=odometry",
     ]
     cfg = compose_cfg(overrides, tmp_path, data_dir, name="slam")
     report = slam(cfg)
-    assert set(report["odometry"]) == {"predicted"} and report["frames"] == 8
+    assert set(report["runs"]) == {"predicted"} and report["frames"] == 8 and report["backend"] == "odometry"
     assert len(report["table4"]) == 1
 
 

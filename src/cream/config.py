@@ -1,9 +1,10 @@
 """Typed schemas of the risky config groups, registered in Hydra's ConfigStore, and the checks of values.
 
 Each file of conf/regime, conf/hardware and conf/dataset names its schema first in its defaults list
-(`/schema@_here_: regime`, `/schema/dataset@_here_: nyu`), so Hydra itself refuses a misspelt key or a
-wrongly typed value while it composes (cream.cli turns that into one line listing the valid keys); the YAML
-files hold the values, the schemas only the types. `validate` then checks what types cannot say.
+(`/schema@_here_: regime`, `/schema/dataset@_here_: nyu`; conf/slam.yaml its `slam` node's, `/schema@slam`),
+so Hydra itself refuses a misspelt key or a wrongly typed value while it composes (cream.cli turns that into
+one line listing the valid keys); the YAML files hold the values, the schemas only the types. `validate`
+then checks what types cannot say.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from cream import CONF_DIR  # noqa: F401  (cream.config.CONF_DIR, as importers a
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
+from cream.pose.backends import SlamConfig
 from cream.regimes.table import REGIMES, regime_spec
 from cream.typed import typed
 from cream.validate import check_dataset_values, check_optim, check_values
@@ -64,10 +66,11 @@ SCHEMA_GROUP = "schema"  # ConfigStore group of the schemas (not an option a com
 
 
 def register_schemas() -> None:
-    """schema/regime, schema/hardware and schema/dataset/<name> in Hydra's ConfigStore."""
+    """schema/regime, schema/hardware, schema/slam and schema/dataset/<name> in Hydra's ConfigStore."""
     store = ConfigStore.instance()
     store.store(group=SCHEMA_GROUP, name="regime", node=RegimeConfig)
     store.store(group=SCHEMA_GROUP, name="hardware", node=HardwareConfig)
+    store.store(group=SCHEMA_GROUP, name="slam", node=SlamConfig)
     for name, schema in DATASET_SCHEMAS.items():
         store.store(group=f"{SCHEMA_GROUP}/dataset", name=name, node=schema)
 

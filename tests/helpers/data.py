@@ -274,3 +274,35 @@ def datamodule(name: str, root: Path, *overrides: str):
     from cream.data import build_datamodule
 
     return build_datamodule(dataset_cfg(name, root, *overrides))
+
+
+def kitti_odometry_of_scene(root: Path, s: dict, name: str = "05", skew: float = 0.0) -> Path:
+    """A KITTI odometry tree (sequences/<name>/{image_2/, times.txt, calib.txt}, poses/<name>.txt) of a
+    rendered synthetic scene: P2 = K [I | t] 6 cm off camera 0 (whose poses are published), P3 a 0.54 m
+    stereo partner; `skew` goes into P2's K[0, 1]. Returns the sequence folder."""
+    from cream.pose.trajectory import Trajectory, write_trajectory
+
+    folder = root / "sequences" / name
+    (folder / "image_2").mkdir(parents=True)
+    (root / "poses").mkdir(exist_ok=True)
+    for i, rgb in enumerate(s["rgb"]):
+        cv2.imwrite(str(folder / "image_2" / f"{i:06d}.png"), rgb[..., ::-1])
+    (folder / "times.txt").write_text("".join(f"{t:.6e}\n" for t in s["timestamps"]))
+    K = s["K"].astype(np.float64)
+    K2 = K.copy()
+    K2[0, 1] = skew
+    P0 = np.c_[K, [0.0, 0.0, 0.0]]
+    P2 = np.c_[K2, [44.0, 0.2, 0.003]]
+    P3 = np.c_[K, [44.0 - 0.54 * K[0, 0], 0.2, 0.003]]
+    calib = "".join(
+        f"{k}: " + " ".join(f"{v:.6e}" for v in P.ravel()) + "\n"
+        for k, P in (("P0", P0), ("P1", P0), ("P2", P2), ("P3", P3))
+    )
+    (folder / "calib.txt").write_text(calib)
+    # The published poses are camera 0's: camera 2's centre is at -K^-1 P2[:, 3] in camera 0's frame.
+    offset = np.eye(4)
+    offset[:3, 3] = np.linalg.solve(K, P2[:, 3])
+    write_trajectory(
+        root / "poses" / f"{name}.txt", Trajectory(s["timestamps"], s["poses"] @ offset), "kitti"
+    )
+    return folder

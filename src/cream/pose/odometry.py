@@ -30,6 +30,10 @@ class OdometryRun:
     seconds: float = 0.0  # time spent in the odometry itself (not reading or predicting)
 
     @property
+    def frames(self) -> int:  # one pose per frame of the sequence
+        return len(self.trajectory)
+
+    @property
     def fps(self) -> float:
         return (len(self.trajectory) - 1) / self.seconds if self.seconds > 0 else float("nan")
 

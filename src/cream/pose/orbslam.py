@@ -1,5 +1,6 @@
 """An RGB-D sequence ORB-SLAM2 and ORB-SLAM3 read directly: TUM-style folder, associations, the settings
-(derived once from the camera, written as orbslam2.yaml and orbslam3.yaml) and ORB-SLAM2's command line."""
+(derived once from the camera, written as orbslam2.yaml and orbslam3.yaml) and ORB-SLAM2's command line; and
+the checks of a sequence and its settings before ORB-SLAM3 runs on them (check_input)."""
 
 from __future__ import annotations
 
@@ -124,6 +125,84 @@ Viewer.ViewpointY: -0.7
 Viewer.ViewpointZ: -1.8
 Viewer.ViewpointF: 500
 """
+
+
+# ORB-SLAM3's Tracking initialises RGB-D from one frame with more than 500 keypoints, and monocular from two
+# frames with more than 100 each (their matches then need parallax)
+MIN_KEYPOINTS = {"rgbd": 500, "mono": 100}
+SENSOR_NAMES = {"rgbd": "RGB-D", "mono": "monocular"}
+MIN_FRAMES = 3  # one frame initialises RGB-D; the ATE needs three poses
+PROBE_FRAMES = 5  # the first frames whose keypoints the settings check counts
+
+
+# --------------------------------------------------------------------- checks before ORB-SLAM3 starts
+def check_camera(K: np.ndarray, width: int, height: int, sequence: str) -> None:
+    """ORB-SLAM3's PinHole model: fx, fy > 0, no skew, the principal point inside the frame."""
+    K = np.asarray(K, np.float64)
+    fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
+    problem = None
+    if K.shape != (3, 3) or not np.isfinite(K).all():
+        problem = "its intrinsics are not a finite 3x3 matrix"
+    elif not np.allclose(K[2], [0, 0, 1]) or abs(K[1, 0]) > 1e-9:
+        problem = f"its K is not a pinhole matrix (bottom row {K[2].tolist()}, K[1,0]={K[1, 0]})"
+    elif fx <= 0 or fy <= 0:
+        problem = f"its focal lengths fx={fx}, fy={fy} are not positive"
+    elif abs(skew) > 1e-6 * fx:
+        problem = f"its K has skew {skew:g} (K[0,1]); ORB-SLAM3's PinHole model has none"
+    elif not (0 <= cx < width and 0 <= cy < height):
+        problem = f"its principal point ({cx:g}, {cy:g}) lies outside the {width}x{height} frame"
+    if problem:
+        raise CreamError(
+            f"sequence {sequence}: a camera ORB-SLAM3 cannot take: {problem}; rectify the frames to a "
+            "zero-skew pinhole camera (or fix sequence.intrinsics / calib.txt), or use slam.backend=odometry"
+        )
+
+
+def keypoints(rgb: np.ndarray, e: OrbExtractor) -> int:
+    """ORB keypoints OpenCV finds with ORB-SLAM's extractor settings at its first FAST threshold (ORB-SLAM3
+    falls back to minThFAST only in grid cells with no corner: this is close to, a bit under, its count)."""
+    orb = cv2.ORB_create(
+        nfeatures=e.features,
+        scaleFactor=e.scale_factor,
+        nlevels=e.levels,
+        edgeThreshold=19,
+        fastThreshold=e.ini_fast,
+        patchSize=31,
+    )
+    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+    return len(orb.detect(grey, None))
+
+
+def check_input(
+    sequence: str, frames: list[np.ndarray], n_frames: int, K: np.ndarray, e: OrbExtractor, sensors: list[str]
+) -> dict[str, int]:
+    """Refuse, one line each, a run that cannot initialise; `frames`: the first PROBE_FRAMES RGB frames.
+    Returns the keypoint counts of those frames, {'min': .., 'max': ..}."""
+    if n_frames < MIN_FRAMES:
+        raise CreamError(
+            f"sequence {sequence} has {n_frames} frame(s): ORB-SLAM3 needs at least {MIN_FRAMES} (one to "
+            "initialise RGB-D, two for monocular, three poses for the ATE): use a longer sequence "
+            "(sequence.frames / sequence.limit)"
+        )
+    h, w = frames[0].shape[:2]
+    check_camera(K, w, h, sequence)
+    need = max(MIN_KEYPOINTS[s] for s in sensors)
+    which = " and ".join(SENSOR_NAMES[s] for s in sensors if MIN_KEYPOINTS[s] == need)
+    if e.features <= need:
+        raise CreamError(
+            f"slam.orb.features={e.features}: ORB-SLAM3 keeps at most that many keypoints per frame and its "
+            f"{which} initialisation needs more than {need}: set slam.orb.features above {need} (null: "
+            f"scaled to the frame, {OrbExtractor.scaled(w, h).features} at {w}x{h})"
+        )
+    counts = [keypoints(f, e) for f in frames]
+    if max(counts) <= need:
+        raise CreamError(
+            f"sequence {sequence} at {w}x{h}: ORB finds at most {max(counts)} keypoints in its first "
+            f"{len(counts)} frames (nFeatures {e.features}, nLevels {e.levels}, iniThFAST {e.ini_fast}) and "
+            f"ORB-SLAM3's {which} initialisation needs more than {need}: use larger frames (e.g. "
+            "sequence.height=240 sequence.width=320) or lower slam.orb.ini_fast / slam.orb.levels=null"
+        )
+    return {"min": min(counts), "max": max(counts)}
 
 
 def orbslam_command(folder: Path, yaml: Path) -> str:
