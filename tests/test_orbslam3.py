@@ -308,30 +308,40 @@ def test_orbslam3_rgbd_on_ground_truth_depth_tracks(tmp_path, vocabulary):
     assert table[0].startswith("# frame") and table[1].endswith("initialised") and len(table) == 31
 
 
-@pytest.mark.parametrize("how", ["crash", "timeout"])
+@pytest.mark.parametrize("how", ["crash", "timeout", "failure"])
 def test_a_crash_in_the_child_is_one_line_naming_sequence_and_frame(tmp_path, vocabulary, monkeypatch, how):
     needs_orbslam3()
     seq = write_walk(tmp_path / "seq", frames=12)
-    kw = {}
-    if how == "crash":
+    kw = {"associations": "associations.txt"}
+    if how == "failure":  # a Python error in the child (here: no frame list), not a signal
+        kw["associations"] = "missing.txt"
+        match = (
+            r"RGB-D \(predicted\) failed \(exit code 1\) on sequence synthetic_test0 while reading its frame"
+        )
+    elif how == "crash":
         monkeypatch.setenv("CREAM_ORBSLAM3_CRASH_AT", "7")  # the worker kills itself with SIGSEGV there
         match = r"RGB-D \(predicted\) crashed \(killed by SIGSEGV\) on sequence synthetic_test0 at frame 7"
     else:
         kw["timeout_s"] = 0.05
         match = "did not finish within slam.timeout_s=0.05 s on sequence synthetic_test0 while loading"
     with pytest.raises(CreamError, match=match) as err:
-        run_orbslam3(
-            "predicted",
-            "rgbd",
-            tmp_path / "seq",
-            "associations.txt",
-            vocabulary,
-            tmp_path,
-            seq.name,
-            seq.timestamps,
-            **kw,
-        )
+        run_orbslam3("predicted", "rgbd", tmp_path / "seq", **kw, **where(vocabulary, tmp_path, seq))
     assert "\n" not in str(err.value) and "orbslam3/predicted.log" in str(err.value)
+
+
+def where(vocabulary, out, seq) -> dict:
+    return {"vocabulary": vocabulary, "out": out, "sequence": seq.name, "timestamps": seq.timestamps}
+
+
+def test_a_run_that_never_initialises_has_no_poses_and_says_so(tmp_path, vocabulary):
+    needs_orbslam3()
+    seq = write_walk(tmp_path / "seq", frames=4)  # monocular needs parallax: 4 frames at 30 fps give none
+    run = run_orbslam3(
+        "mono", "mono", tmp_path / "seq", "associations.txt", **where(vocabulary, tmp_path, seq)
+    )
+    assert (
+        len(run.trajectory) == 0 and run.lost == [0, 1, 2, 3] and run.tracking_text() == "never initialised"
+    )
 
 
 def orb_cfg(tmp_path, data_dir, extra):

@@ -68,8 +68,9 @@ class Orbslam3Run:
     keyframes: Trajectory
     states: list[FrameState]
     frames: int  # frames of the sequence
-    lost: list[int] = field(default_factory=list)  # frames without a pose in `trajectory`
+    lost: list[int] = field(default_factory=list)  # frames not tracked, or without a pose in `trajectory`
     seconds: float = 0.0  # in ORB-SLAM3's track calls
+    wall_s: float = 0.0  # the child process from start to exit (loading the vocabulary, tracking, saving)
 
     @property
     def fps(self) -> float:
@@ -103,6 +104,7 @@ class Orbslam3Run:
             "lost": len(self.lost),
             "lost_frames": self.lost,
             "fps": self.fps,
+            "wall_s": self.wall_s,
             "tracking": self.events(),
         }
 
@@ -231,6 +233,8 @@ def run_orbslam3(
             f"did not finish within slam.timeout_s={timeout_s} s"
             if code is None
             else f"crashed ({_death(code)})"
+            if code < 0
+            else f"failed ({_death(code)})"
         )
         last = _last_line(log_file)
         raise CreamError(
@@ -242,21 +246,26 @@ def run_orbslam3(
     write_states(progress, states)
     trajectory = read_euroc(Path(job["trajectory"]), timestamps)
     keyframes = read_euroc(Path(job["keyframes"]), timestamps)
+    # lost: no pose in the saved map, or not tracked (ORB-SLAM3 extrapolates a pose while recently lost)
     posed = set(np.round(trajectory.timestamps, 6).tolist())
-    lost = [i for i, t in enumerate(np.round(np.asarray(timestamps, np.float64), 6)) if t not in posed]
-    seconds = sum(s.ms for s in states) / 1e3
+    untracked = {s.frame for s in states if s.state not in TRACKED}
+    stamps = np.round(np.asarray(timestamps, np.float64), 6)
+    lost = [i for i, t in enumerate(stamps) if t not in posed or i in untracked]
+    seconds, wall = sum(s.ms for s in states) / 1e3, time.perf_counter() - tic
     log.info(
         "%s: %d of %d frames posed in %.1f s (%.1f s with start-up)",
         what,
         len(trajectory),
         len(timestamps),
         seconds,
-        time.perf_counter() - tic,
+        wall,
     )
-    return Orbslam3Run(trajectory, keyframes, states, len(timestamps), lost, seconds)
+    return Orbslam3Run(trajectory, keyframes, states, len(timestamps), lost, seconds, wall)
 
 
 def _where(phases: list[str], states: list[FrameState], timestamps: np.ndarray) -> str:
+    if "loading" not in phases:
+        return "while reading its frame list (before frame 0)"
     if "tracking" not in phases:
         return "while loading the vocabulary and settings (before frame 0)"
     if "saving" in phases:

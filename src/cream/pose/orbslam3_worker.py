@@ -35,6 +35,13 @@ def main(job_file: str) -> None:
         progress.flush()
 
     progress.write(f"# cream ORB-SLAM3 worker pid {os.getpid()}: {job['sensor']} on {job['associations']}\n")
+    folder = job["folder"]
+    frames = []
+    with open(os.path.join(folder, job["associations"]), encoding="utf-8") as f:
+        for line in f:
+            parts = line.split()
+            if len(parts) == 4 and not line.startswith("#"):
+                frames.append((float(parts[0]), parts[1], parts[3]))
     phase("loading")
     import cv2
     import numpy as np
@@ -43,15 +50,9 @@ def main(job_file: str) -> None:
     rgbd = job["sensor"] == "rgbd"
     sensor = pyorbslam3.Sensor.RGBD if rgbd else pyorbslam3.Sensor.MONOCULAR
     slam = pyorbslam3.Slam(job["vocabulary"], job["settings"], sensor, use_viewer=False)
-    folder = job["folder"]
-    frames = []
-    with open(os.path.join(folder, job["associations"]), encoding="utf-8") as f:
-        for line in f:
-            parts = line.split()
-            if len(parts) == 4 and not line.startswith("#"):
-                frames.append((float(parts[0]), parts[1], parts[3]))
     phase("tracking")
     progress.write("# " + "\t".join(COLUMNS) + "\n")
+    mapped = False  # tracked at least once: there is a map to save
     for i, (t, rgb_name, depth_name) in enumerate(frames):
         if i == crash_at:
             os.kill(os.getpid(), signal.SIGSEGV)
@@ -69,12 +70,17 @@ def main(job_file: str) -> None:
             result = slam.track_monocular(rgb, t)
         ms = (time.perf_counter() - tic) * 1e3
         changed = int(slam.map_changed())
+        mapped = mapped or result.state.name in ("OK", "OK_KLT")
         row = (i, f"{t:.6f}", result.state.name, int(result.pose_valid), result.num_tracked_points, changed)
         progress.write("\t".join(map(str, row)) + f"\t{ms:.2f}\n")
     phase("saving")
     slam.shutdown()  # stops local mapping and loop closing, so the saved map is final
-    slam.save_trajectory_euroc(job["trajectory"])
-    slam.save_keyframe_trajectory_euroc(job["keyframes"])
+    if mapped:
+        slam.save_trajectory_euroc(job["trajectory"])
+        slam.save_keyframe_trajectory_euroc(job["keyframes"])
+    else:  # never initialised: ORB-SLAM3's savers expect a keyframe
+        for name in ("trajectory", "keyframes"):
+            open(job[name], "w").close()
     phase("done")
     progress.close()
     sys.stdout.flush()

@@ -148,16 +148,20 @@ def score_runs(seq: Sequence, runs: dict[str, Any], cfg: DictConfig, label: str,
     note += " WARNING: untrained network, smoke test only." if label == UNTRAINED else ""
     if vocabulary:
         note += (
-            " Lost frames: frames without a pose in ORB-SLAM3's saved trajectory (before initialisation, "
-            "lost, or in a smaller map); the ATE is over the posed frames."
+            " Lost frames: frames ORB-SLAM3 did not track (before initialisation, or lost: it extrapolates a "
+            "pose for those) or left out of its saved trajectory (a smaller map); the ATE is over the saved "
+            "trajectory's frames."
         )
     table = {"sequence": seq.name, "network": label, "backend": backend.name, "backend_line": backend_line}
     atomic_write_json(out / "table4.json", table | {"vocabulary": vocabulary, "rows": rows})
     atomic_write_bytes(out / "table4.md", table_markdown(seq.name, rows, note.strip()).encode())
     if results:
-        plot_trajectories(results, out / "fig9_trajectories.png", f"{seq.name}: trajectories (top-down)")
+        by = "ORB-SLAM3" if backend.name == "orbslam3" else "built-in odometry"  # the figures say it too
+        plot_trajectories(
+            results, out / "fig9_trajectories.png", f"{seq.name}: trajectories (top-down), {by}"
+        )
         window = int(cfg.scale_window)
-        plot_scale(results, out / "fig10_scale.png", window, f"{seq.name}: scale along the trajectory")
+        plot_scale(results, out / "fig10_scale.png", window, f"{seq.name}: scale along the trajectory, {by}")
     for r in rows:
         log.info("ATE %s: %s m (%s, %d lost)", r["label"], _rmse_text(r), r["alignment"], r["lost"])
     return rows
