@@ -53,6 +53,7 @@ def prune_cfg(runs, data_dir, tmp_path, *extra: str):
         "prune.finetune_steps=2",
         "prune.final_steps=2",
         "prune.val_images=2",
+        "prune.step_fraction=0.05",
         *extra,
     ]
     cfg = compose_cfg(overrides, tmp_path, data_dir, name="prune")
