@@ -19,9 +19,9 @@ import pytest
 from cream.data.synthetic import WorldSpec, render_scene
 from cream.errors import CreamError
 from cream.pose.ate import ate
-from cream.pose.backends import BACKENDS, resolve_backend
 from cream.pose.orbslam import OrbExtractor, check_camera, check_input, write_orbslam_folder
 from cream.pose.orbslam3 import FrameState, annotate, run_orbslam3
+from cream.pose.slam_backends import BACKENDS, resolve_backend
 from cream.pose.sources import load_sequence
 from cream.pose.vocabulary import (
     VocabularyParams,

@@ -24,7 +24,7 @@ from cream import CONF_DIR  # noqa: F401  (cream.config.CONF_DIR, as importers a
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
-from cream.pose.backends import SlamConfig
+from cream.pose.slam_backends import SlamConfig
 from cream.regimes.table import REGIMES, regime_spec
 from cream.typed import typed
 from cream.validate import check_dataset_values, check_optim, check_values

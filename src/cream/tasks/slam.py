@@ -22,8 +22,8 @@ from cream.config import to_dict
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.pose.ate import AteResult, ate, require_evo
-from cream.pose.backends import extractor_of, prepare_orbslam3, resolve_backend
 from cream.pose.orbslam import write_orbslam_folder
+from cream.pose.slam_backends import extractor_of, prepare_orbslam3, resolve_backend
 from cream.pose.sources import Sequence, load_sequence
 from cream.pose.trajectory import read_times, read_trajectory, write_trajectory
 from cream.runtime.predictor import UNTRAINED, load_predictor
