@@ -244,7 +244,7 @@ def test_a_local_search_times_the_blocks_and_the_network_on_the_backend(runs, da
         prune(cfg)
     out = tmp_path / "prune_run"
     table = read_table(str(out / "latency_table.csv"))
-    assert table.backend == "torch_fp32 (in-network)" and table.resolution == (H, W)
+    assert table.backend == "torch_fp32 (in-network, fitted)" and table.resolution == (H, W)
     report = json.loads((out / "pareto.json").read_text())
     assert [p["measured"] is not None for p in report["points"]] == [True, True]
     assert report["final"]["measured"]["mean"] > 0

@@ -15,6 +15,7 @@ import numpy as np
 
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes
+from cream.pose.vocabulary import orb_extractor
 
 UINT16_MAX = 65535
 
@@ -161,14 +162,7 @@ def check_camera(K: np.ndarray, width: int, height: int, sequence: str) -> None:
 def keypoints(rgb: np.ndarray, e: OrbExtractor) -> int:
     """ORB keypoints OpenCV finds with ORB-SLAM's extractor settings at its first FAST threshold (ORB-SLAM3
     falls back to minThFAST only in grid cells with no corner: this is close to, a bit under, its count)."""
-    orb = cv2.ORB_create(
-        nfeatures=e.features,
-        scaleFactor=e.scale_factor,
-        nlevels=e.levels,
-        edgeThreshold=19,
-        fastThreshold=e.ini_fast,
-        patchSize=31,
-    )
+    orb = orb_extractor(e.features, e.scale_factor, e.levels, e.ini_fast)
     grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
     return len(orb.detect(grey, None))
 

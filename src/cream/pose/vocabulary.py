@@ -146,16 +146,21 @@ def check_vocabulary(path: str | Path, key: str = "slam.vocabulary") -> dict[str
 
 
 # ------------------------------------------------------------------------------------------------- building
-def orb_descriptors(image: np.ndarray, params: VocabularyParams) -> np.ndarray:
-    """(M, 32) uint8 ORB descriptors of an RGB uint8 image, extracted as ORB-SLAM does (edge 19, patch 31)."""
-    orb = cv2.ORB_create(
-        nfeatures=params.features,
-        scaleFactor=params.scale_factor,
-        nlevels=params.pyramid,
+def orb_extractor(features: int, scale_factor: float, levels: int, fast: int) -> cv2.ORB:
+    """OpenCV's ORB as ORB-SLAM extracts (edge 19, patch 31), for the vocabulary and the settings check."""
+    return cv2.ORB_create(
+        nfeatures=features,
+        scaleFactor=scale_factor,
+        nlevels=levels,
         edgeThreshold=19,
-        fastThreshold=params.fast,
+        fastThreshold=fast,
         patchSize=31,
     )
+
+
+def orb_descriptors(image: np.ndarray, params: VocabularyParams) -> np.ndarray:
+    """(M, 32) uint8 ORB descriptors of an RGB uint8 image, extracted as ORB-SLAM does (edge 19, patch 31)."""
+    orb = orb_extractor(params.features, params.scale_factor, params.pyramid, params.fast)
     grey = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
     _, desc = orb.detectAndCompute(grey, None)
     return np.zeros((0, DESCRIPTOR_BYTES), np.uint8) if desc is None else desc
