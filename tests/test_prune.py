@@ -133,6 +133,7 @@ def test_proposals_ask_the_step_and_never_prune_a_block_to_zero(tmp_path):
 
 
 # ----- the search ---------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_prune_meets_a_target_and_writes_a_loadable_student(runs, data_dir, tmp_path):
     table = linear_table(tmp_path / "t.csv")
     report = prune(prune_cfg(runs, data_dir, tmp_path, f"latency_table={table}", "target_ms=1.9"))
@@ -219,6 +220,7 @@ def test_tensor_loss_needs_a_teacher_the_checkpoint_learnt_from(runs, data_dir, 
         )
 
 
+@pytest.mark.slow
 def test_the_command_exits_2_with_one_line(runs, data_dir, tmp_path):
     proc = run_cli(
         ["prune.py", f"ckpt={ckpt_of(runs['r'])}", "backend=tensorrt", "target_fps=30"], tmp_path, data_dir
@@ -260,6 +262,7 @@ echo "[12/13/2026-10:48:01] [I] GPU Compute Time: min = $ms ms, max = $ms ms, me
 """
 
 
+@pytest.mark.slow
 def test_the_bundle_times_every_block_and_writes_the_table_prune_reads(runs, data_dir, tmp_path):
     from cream.export.jetson import write_block_bundle
     from cream.export.profiles import load_profile
