@@ -152,7 +152,8 @@ def read_table(path: str) -> LatencyTable:
         if kind == "network":
             network_ms = ms_f
         elif kind == "block":
-            parse_shape(shape) if SHAPE.match(shape) else _bad_shape(where, shape)
+            if not SHAPE.match(shape):
+                raise TableError(f"{where}: block shape {shape!r} is not c<channels>_k<k1>x<k2>_<W>x<H>")
             blocks.setdefault(shape, {})[mid_i] = ms_f
         else:
             raise TableError(f"{where}: kind must be network or block, got {kind!r}")
@@ -171,10 +172,6 @@ def read_table(path: str) -> LatencyTable:
         stack,
         str(path),
     )
-
-
-def _bad_shape(where: str, shape: str) -> None:
-    raise TableError(f"{where}: block shape {shape!r} is not c<channels>_k<k1>x<k2>_<W>x<H>")
 
 
 def write_table(path: str, table: LatencyTable) -> None:

@@ -315,7 +315,11 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
     def ms_of(m: dict | None, widths: list[int]) -> float:
         return m["mean_ms"] if m is not None else table.predict(shapes, start, widths)
 
-    first = _point(0, net, measured, table.predict(shapes, start, net.widths), search.scores(net), {})
+    def point_of(step: int, net: Student, measured: dict | None, extra: dict) -> dict:
+        predicted = table.predict(shapes, start, net.widths)
+        return _point(step, net, measured, predicted, search.scores(net), extra)
+
+    first = point_of(0, net, measured, {})
     first["test"] = search.scores(net, split="test")
     points = [first]
     report: dict[str, Any] = {
@@ -356,14 +360,7 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
         net, _ = prune_block(net, choice["block"], choice["from"] - choice["to"])
         net = search.finetune(net, int(cfg.prune.finetune_steps))
         measured = search.measure(net) if local else None
-        point = _point(
-            step,
-            net,
-            measured,
-            table.predict(shapes, start, net.widths),
-            search.scores(net),
-            {"choice": choice, "proposals": options},
-        )
+        point = point_of(step, net, measured, {"choice": choice, "proposals": options})
         points.append(point)
         write_outputs(out, report | {"status": f"running: step {step}", "final": point})  # a stop keeps them
         log.info(
@@ -382,14 +379,7 @@ def prune(cfg: DictConfig) -> dict[str, Any]:
         status = f"stopped after prune.max_steps={cfg.prune.max_steps} steps"
     net = search.finetune(net, int(cfg.prune.final_steps))
     measured = search.measure(net) if local else None
-    final = _point(
-        len(points),
-        net,
-        measured,
-        table.predict(shapes, start, net.widths),
-        search.scores(net),
-        {"final_steps": int(cfg.prune.final_steps)},
-    )
+    final = point_of(len(points), net, measured, {"final_steps": int(cfg.prune.final_steps)})
     final["test"] = search.scores(net, split="test")
     met = ms_of(measured, net.widths) <= goal
     report |= {
