@@ -322,8 +322,12 @@ def test_a_crash_in_the_child_is_one_line_naming_sequence_and_frame(tmp_path, vo
         monkeypatch.setenv("CREAM_ORBSLAM3_CRASH_AT", "7")  # the worker kills itself with SIGSEGV there
         match = r"RGB-D \(predicted\) crashed \(killed by SIGSEGV\) on sequence synthetic_test0 at frame 7"
     else:
-        kw["timeout_s"] = 0.05
-        match = "did not finish within slam.timeout_s=0.05 s on sequence synthetic_test0 while loading"
+        monkeypatch.setenv("CREAM_ORBSLAM3_HANG_IN", "loading")  # hangs there, however fast it started
+        kw["timeout_s"] = 10.0
+        match = (
+            r"did not finish within slam.timeout_s=10.0 s on sequence synthetic_test0 while loading the "
+            r"vocabulary and settings \(before frame 0\)"
+        )
     with pytest.raises(CreamError, match=match) as err:
         run_orbslam3("predicted", "rgbd", tmp_path / "seq", **kw, **where(vocabulary, tmp_path, seq))
     assert "\n" not in str(err.value) and "orbslam3/predicted.log" in str(err.value)

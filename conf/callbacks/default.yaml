@@ -33,3 +33,7 @@ onnx_export:
   resolutions: [[240, 320]] # [H, W]; one keeps train.py fast; null = the profile's four (python export.py does all)
   parity_tol: 1.0e-4 # ONNX Runtime vs PyTorch max |diff| in metres; null skips the check
   bundle: true # also write the trtexec timing bundle for the profile
+throughput:
+  _target_: cream.callbacks.ThroughputLog # images/s and an ETA in the log where stdout is no terminal (no progress bar)
+  every_s: 30 # seconds between lines
+  first_s: 15 # the first line after this many seconds of training

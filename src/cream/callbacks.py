@@ -1,7 +1,10 @@
-"""Lightning callbacks and plugins of cream: depth panels and atomic checkpoint writing."""
+"""Lightning callbacks and plugins of cream: depth panels, throughput in the log, atomic checkpoints."""
 
 from __future__ import annotations
 
+import logging
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +15,8 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 from cream.figures.colour import depth_panel, encode_png
 from cream.io import atomic_torch_save, atomic_write_bytes, safe_load
 from cream.runtime.checkpoint import check_state_dict
+
+log = logging.getLogger(__name__)
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -61,3 +66,45 @@ class DepthPanels(L.Callback):
         for logger in trainer.loggers:
             if isinstance(logger, WandbLogger):
                 logger.log_image("val/depth_panels", [panel], caption=["RGB | ground truth | prediction (m)"])
+
+
+class ThroughputLog(L.Callback):
+    """Training images/s and an ETA in the log every `every_s` seconds (the first after `first_s`), where
+    stdout is not a terminal and so shows no progress bar (CI, nohup, SLURM); `always`: on a terminal too."""
+
+    def __init__(self, every_s: float = 30.0, first_s: float = 15.0, always: bool = False) -> None:
+        self.every_s, self.first_s, self.always = float(every_s), float(first_s), bool(always)
+        self._t0 = self._last = 0.0
+        self._images = self._steps = 0
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        self._t0 = time.perf_counter()
+        self._last, self._images, self._steps = self._t0 - self.every_s + self.first_s, 0, 0
+        self._busy = 0.0  # seconds spent in training batches (validation and saving excluded)
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        self._start = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        now = time.perf_counter()
+        self._busy += now - self._start
+        self._images += len(batch["image"])
+        self._steps += 1
+        if now - self._last < self.every_s or not trainer.is_global_zero:
+            return
+        if not (self.always or not sys.stdout.isatty()):
+            return
+        self._last = now
+        per_epoch = trainer.num_training_batches
+        total = per_epoch * trainer.max_epochs if trainer.max_epochs and per_epoch != float("inf") else None
+        done = trainer.current_epoch * per_epoch + batch_idx + 1 if total else None
+        wall = now - self._t0
+        eta = ""
+        if total:
+            left = (total - done) * wall / max(self._steps, 1)  # wall per step so far: validation included
+            eta = f", ETA {int(left // 60)}:{int(left % 60):02d} (step {done}/{total})"
+        log.info(
+            "epoch %d/%d: %.1f images/s training (%.1f counting validation and saving)%s",
+            trainer.current_epoch + 1, trainer.max_epochs, self._images / max(self._busy, 1e-9),
+            self._images / max(wall, 1e-9), eta,
+        )  # fmt: skip

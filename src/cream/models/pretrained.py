@@ -36,6 +36,7 @@ from cream.models.blocks import (
     check_input_size,
     make_solver,
 )
+from cream.precision import inference_precision
 
 HF_EXTRA = "pip install -e '.[hf]' (transformers)"
 # The tensor the head reads, per transformers model_type: the neck's last fusion (DPT-style) or the decoder's
@@ -206,9 +207,7 @@ def _examples(model: nn.Module, n: int = 3) -> str:
 
 # ----- builders (build_network archs "hf" and "module") ----------------------------------------------------
 def _precision(precision: str) -> str:
-    from cream.runtime.predictor import resolve_precision  # at build time: runtime imports cream.models
-
-    return resolve_precision(precision, torch.device("cpu"))
+    return inference_precision(precision, torch.device("cpu"), key="teacher.precision")
 
 
 def hf_teacher(

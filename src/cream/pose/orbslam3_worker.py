@@ -9,7 +9,9 @@ and flushed after the frame, between `# phase:` lines), and the frame and keyfra
 format: nanoseconds, from the map with the most keyframes). Depth PNG values go in as they are stored:
 ORB-SLAM3 divides them by the settings' DepthMapFactor itself.
 
-CREAM_ORBSLAM3_CRASH_AT=N (a test hook) makes the process die by SIGSEGV just before frame N.
+Test hooks: CREAM_ORBSLAM3_CRASH_AT=N makes the process die by SIGSEGV just before frame N;
+CREAM_ORBSLAM3_HANG_IN=<phase> makes it hang once it has written that phase (a timeout test that does not
+depend on how fast the child starts).
 """
 
 from __future__ import annotations
@@ -28,11 +30,14 @@ def main(job_file: str) -> None:
     faulthandler.enable()  # a fatal signal prints the Python stack to the log, then ends the process as usual
     job = json.loads(open(job_file, encoding="utf-8").read())
     crash_at = int(os.environ.get("CREAM_ORBSLAM3_CRASH_AT", "-1"))
+    hang_in = os.environ.get("CREAM_ORBSLAM3_HANG_IN")
     progress = open(job["progress"], "w", buffering=1, encoding="utf-8")  # line-buffered: survives a crash
 
     def phase(name: str) -> None:
         progress.write(f"# phase: {name}\n")
         progress.flush()
+        if name == hang_in:
+            time.sleep(3600)
 
     progress.write(f"# cream ORB-SLAM3 worker pid {os.getpid()}: {job['sensor']} on {job['associations']}\n")
     folder = job["folder"]

@@ -17,6 +17,7 @@ from torch import nn
 
 from cream.errors import CreamError
 from cream.models import Student
+from cream.precision import inference_precision
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 
 if TYPE_CHECKING:
@@ -24,7 +25,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 UNTRAINED = "untrained Student (ckpt=null): smoke test only, the depth is meaningless"
-PRECISIONS = ("auto", "bf16", "fp32")
 
 
 @dataclass
@@ -161,14 +161,8 @@ def resolve_device(name: str) -> torch.device:
 
 
 def resolve_precision(name: str, device: torch.device) -> str:
-    """auto: bf16 where the hardware has it (AVX512-BF16/AMX CPUs, Ampere+ GPUs), else fp32."""
-    if name not in PRECISIONS:
-        raise CreamError(f"unknown precision '{name}' (valid: {', '.join(PRECISIONS)})")
-    if name != "auto":
-        return name
-    if device.type == "cuda":
-        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
-    return "bf16" if torch.ops.mkldnn._is_mkldnn_bf16_supported() else "fp32"
+    """auto: bf16 where the hardware has it natively, else fp32 (cream.precision, the one rule)."""
+    return inference_precision(name, device)
 
 
 class Predictor:

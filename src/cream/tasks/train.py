@@ -13,6 +13,7 @@ import torch
 from omegaconf import DictConfig, open_dict
 from torch import nn
 
+from cream import cpu
 from cream.callbacks import AtomicCheckpointIO
 from cream.config import instantiate_group, missing_keys, stage_optims, to_dict, validate
 from cream.config import sweep_key as cream_sweep
@@ -25,6 +26,7 @@ from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
 from cream.models import PRETRAINED_ARCHS, build_network
 from cream.models.pretrained import source_of
+from cream.precision import training_precision
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import check_state_dict
 from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
@@ -184,6 +186,17 @@ def warn_if_shared_cpu() -> None:
         )
 
 
+def resolve_trainer_precision(cfg: DictConfig) -> dict[str, str]:
+    """trainer.precision=auto becomes what the hardware runs natively (cream.precision); printed at the start
+    and recorded in metrics.json and run.json."""
+    trainer = cfg.trainer
+    value, why = training_precision(trainer.get("precision", "32-true"), trainer.get("accelerator", "auto"))
+    with open_dict(cfg):
+        trainer.precision = value
+    print(f"precision: {value} ({why})", flush=True)
+    return {"trainer": value, "why": why}
+
+
 def checkpoint_selection(cfg: DictConfig, split: str) -> dict[str, Any]:
     """Which metric on which split chooses best-*.ckpt (stated in metrics.json and the checkpoint)."""
     ckpt = (cfg.get("callbacks") or {}).get("model_checkpoint") or {}
@@ -240,6 +253,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     started, cpu_started = time.time(), time.process_time()
     cfg = validate(cfg)
     check_trainer(cfg)  # a GPU trainer on a machine without one: one line before anything is built
+    precision = resolve_trainer_precision(cfg)
     out = Path(cfg.paths.output_dir)
     check_teacher_choice(cfg)
     cached = bool(cfg.teacher.get("cache")) and REGIMES[cfg.regime.name].tensor_stage
@@ -298,6 +312,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             wandb_id=_wandb_id(loggers),
             resumed_from=str(resume_from) if resume_from else None,
             teacher=teacher_record(cfg) if teacher is not None else None,
+            precision=precision,
         )
     trainer.fit(module, datamodule=dm, ckpt_path=str(resume_from) if resume_from else None)
     best = _load_best(module, trainer)
@@ -307,6 +322,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "seed": int(cfg.seed),
         "experiment": cfg.experiment_name,
         "network": module.net.__class__.__name__,
+        "precision": precision,
+        "machine": cpu.describe(),
         "epochs": module.total_epochs,
         "stages": module.stages(),
         "best_checkpoint": best,
