@@ -9,8 +9,9 @@ defaults:
 task_name: bench # top folder under logs/
 ckpt: latest # a train.py checkpoint; latest = best checkpoint of the newest run in logs/train; null = untrained Student
 # unavailable ones are skipped with a note; openvino_int8_stream: the int8 model as a video pipeline, one stream
-# per core and one frame more in flight than streams (throughput; latency about 3 frame times on 2 cores)
-backends: [torch_fp32, torch_cl_bf16, ort_fp32, openvino_fp32, openvino_bf16, openvino_int8, openvino_int8_stream, cuda_fp16]
+# per core and one frame more in flight than streams (throughput; latency about 3 frame times on 2 cores);
+# openvino_int8_avx2(_stream): the same on the avx2 graph (deconvs as phase convs: all-int8 without AMX)
+backends: [torch_fp32, torch_cl_bf16, ort_fp32, openvino_fp32, openvino_bf16, openvino_int8, openvino_int8_stream, openvino_int8_avx2, openvino_int8_avx2_stream, cuda_fp16]
 resolutions: null # [[H, W], ...] to time; null = hardware.resolutions (Table V's four)
 opset: 17 # opset of the ONNX files ONNX Runtime and OpenVINO read
 warmup: 10 # untimed runs before the timed ones
@@ -20,8 +21,8 @@ threads: 0 # intra-op threads for torch, ONNX Runtime and OpenVINO (openvino_int
 calib_images: 64 # training images for int8 post-training quantization (real images of the dataset, not noise)
 accuracy: true # delta1 and rmse change of every backend against torch_fp32 on the test split
 accuracy_images: null # cap on test images for the accuracy pass; null = all of them
-roofline_size: 2048 # n of the n^3 matmul whose GFLOP/s is the roofline (per precision)
-roofline_repeats: 5 # best of this many matmuls
+roofline_size: 2048 # per precision: n^3 matmuls and a 3x3 256-channel conv at (n/16)^2 (cream.export.timing)
+roofline_repeats: 5 # best of this many runs of each
 wandb: false # also log the table to an offline W&B run in the bench folder
 out_dir: null # null = this run's folder below logs/bench/runs/
 

@@ -9,12 +9,16 @@ import sys
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
+import cream.cpu
 from cream.errors import CreamError
-from cream.export.backends import make_backend
-from cream.export.timing import fps_stats
+from cream.export.backends import BACKENDS, FRAME_BACKENDS, GRAPH, PRECISION, make_backend
+from cream.export.cpu_graph import cpu_graph
+from cream.export.fold import fold_batchnorm
+from cream.export.timing import fps_stats, machine, matmul_roofline
 from cream.models import Student
-from cream.tasks.bench import bench
+from cream.tasks.bench import bench, to_markdown
 from helpers.config import compose_cfg
 
 TINY = [
@@ -105,3 +109,102 @@ def test_openvino_stream_backend_times_a_pipeline(tmp_path):
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert "2 streams, 3 frames in flight" in got["note"] and got["diff"] < 1e-3  # the same quantized model
     assert len(got["ms"]) == 7 and all(m > 0 for m in got["ms"])
+
+
+def _no_bf16(monkeypatch) -> None:
+    monkeypatch.setattr(cream.cpu, "native_bf16", lambda: False)
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_roofline_per_precision_on_the_cpus_own_instructions(monkeypatch, native):
+    monkeypatch.setattr(cream.cpu, "native_bf16", lambda: native)
+    roof = matmul_roofline(64, 1)
+    assert roof["fp32"]["gflops"] > 0 and roof["int8"]["gflops"] > 0
+    assert "u8s8" in roof["int8"]["how"]  # OpenVINO's quantized conv or ONNX Runtime's MatMulInteger
+    if native:  # measured (here maybe emulated in fact: the mock only decides which path runs)
+        assert roof["bf16"]["gflops"] > 0 and "bf16" in roof["bf16"]["how"]
+    else:  # an emulated bf16 figure is no roofline: reported as such, not measured
+        assert roof["bf16"]["gflops"] is None and roof["bf16"]["emulated"]
+
+
+def test_machine_and_table_name_the_isa(monkeypatch):
+    flags = frozenset({"avx2", "fma", "avx512f", "avx512_vnni", "amx_int8", "sse4_2"})
+    monkeypatch.setattr(cream.cpu, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(cream.cpu, "cpu_model", lambda: "Test CPU 9000")
+    _no_bf16(monkeypatch)
+    m = machine()
+    assert m["cpu"] == "Test CPU 9000" and m["isa"] == ["avx2", "fma", "avx512f", "avx512_vnni", "amx_int8"]
+    assert m["native_int8_dot"] and not m["native_bf16"]
+    roof = {
+        "fp32": {"gflops": 100.0, "how": "torch.mm 64^3 fp32"},
+        "int8": {"gflops": 200.0, "how": "ONNX Runtime MatMulInteger 64^3 u8s8"},
+        "bf16": {"gflops": None, "emulated": True, "how": "not measured"},
+    }
+    row = {"resolution": "64x48", "backend": "openvino_int8_avx2", "precision": "int8", "graph": "avx2"}
+    row |= {"note": "", "gflops": 50.0, "roofline_fraction": 0.25, "mpix_per_s": 1.0}
+    row["fps"] = {"mean": 10.0, "min": 9.0, "max": 11.0, "mean_ms": 100.0}
+    skipped = {"resolution": "64x48", "backend": "openvino_bf16", "precision": "bf16", "graph": "cpu"}
+    skipped["note"] = "skipped: this CPU has no bf16 support"
+    report = {"machine": m, "student": "untrained", "runs": 2, "warmup": 1, "roofline": roof}
+    md = to_markdown({**report, "rows": [row, skipped], "accuracy": None})
+    assert "avx2 fma avx512f avx512_vnni amx_int8; native bf16: no" in md and "Test CPU 9000" in md
+    assert "bf16 emulated, not measured" in md and "int8 200 (ONNX Runtime MatMulInteger" in md
+    assert "| 64x48 | openvino_int8_avx2 | 10.0 (9.0, 11.0) | 100.00 | 50 | 25.0 |" in md
+    assert "| 64x48 | openvino_bf16 | skipped: this CPU has no bf16 support |" in md  # one line, no traceback
+
+
+def test_bf16_backends_are_skipped_without_native_bf16(monkeypatch, tmp_path):
+    _no_bf16(monkeypatch)
+    for name in ("torch_cl_bf16", "openvino_bf16"):
+        be = make_backend(name, Student(), tmp_path / "none.onnx")
+        assert be.run is None and be.note.startswith("skipped: ") and "\n" not in be.note
+
+
+def test_avx2_backends_in_the_table(tmp_path):
+    for name in ("openvino_int8_avx2", "openvino_int8_avx2_stream"):
+        assert name in BACKENDS and GRAPH[name] == "avx2" and PRECISION[name] == "int8"
+        assert name in OmegaConf.load("conf/bench.yaml").backends
+        assert make_backend(name, Student(), tmp_path / "none.onnx", calib=None).note.startswith("skipped")
+    assert "openvino_int8_avx2" in FRAME_BACKENDS and "openvino_int8_avx2_stream" not in FRAME_BACKENDS
+
+
+def test_avx2_graph_upsamples_by_phase_convs_exactly():
+    net = Student().eval()
+    gen = torch.Generator().manual_seed(0)
+    for bn in (m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)):  # non-trivial folds
+        bn.running_mean.normal_(generator=gen)
+        bn.running_var.uniform_(0.5, 2.0, generator=gen)
+        bn.weight.data.normal_(generator=gen)
+    x = torch.rand(1, 3, 48, 64, generator=gen)
+    graph = cpu_graph(fold_batchnorm(net), phase_upsample=True)
+    assert not any(isinstance(m, torch.nn.ConvTranspose2d) for m in graph.modules())
+    with torch.no_grad():
+        assert float((graph(x) - net(x)).abs().max()) < 1e-4
+
+
+AVX2_CHECK = """
+import json, sys
+import numpy as np
+from cream.export.backends import make_backend
+from cream.export.onnx_export import ExportInfo, export_student
+from cream.models import Student
+
+net = Student().eval()
+side = export_student(net, 32, 48, sys.argv[1], 17, ExportInfo(regime="untrained"), graph="avx2")
+calib = np.random.default_rng(0).random((2, 3, 32, 48), dtype=np.float32)
+be = make_backend("openvino_int8_avx2", net, sys.argv[1], threads=2, calib=calib)
+out = be.run(calib[:1])
+print(json.dumps({"ops": side["ops"], "shape": list(out.shape), "finite": bool(np.isfinite(out).all())}))
+"""
+
+
+@pytest.mark.slow
+def test_openvino_int8_avx2_backend_runs(tmp_path):
+    pytest.importorskip("openvino")
+    pytest.importorskip("nncf")
+    out = subprocess.run(
+        [sys.executable, "-c", AVX2_CHECK, str(tmp_path / "a.onnx")], capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert "ConvTranspose" not in got["ops"] and got["shape"] == [1, 1, 32, 48] and got["finite"]

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+import cream.cpu
 from cream.data.readers import read_depth
 from cream.errors import CreamError
 from cream.runtime.predictor import load_predictor
@@ -83,12 +84,14 @@ def test_predict_backends_run_the_same_network(tmp_path):
     ort = load_predictor(None, backend="ort_fp32", work_dir=tmp_path)
     assert np.allclose(ort(rgb), torch_depth, atol=1e-4)
     assert (tmp_path / "onnx" / "student_64x48.onnx").is_file()  # cream's one ONNX name (onnx_file)
-    bf16 = load_predictor(None, backend="torch_cl_bf16", work_dir=tmp_path / "bf16")
-    assert np.abs(bf16(rgb) - torch_depth).max() < 0.1 and not (tmp_path / "bf16").exists()  # no ONNX written
     with pytest.raises(CreamError, match="unknown backend 'tensorrt'"):
         load_predictor(None, backend="tensorrt")
     with pytest.raises(CreamError, match="calibrates on the checkpoint's training images"):
         load_predictor(None, backend="openvino_int8", work_dir=tmp_path)(rgb)
+    if not cream.cpu.native_bf16():  # last: the checks above run on every CPU
+        pytest.skip("torch_cl_bf16: this CPU has no native bf16 (AVX512-BF16/AMX); oneDNN would refuse it")
+    bf16 = load_predictor(None, backend="torch_cl_bf16", work_dir=tmp_path / "bf16")
+    assert np.abs(bf16(rgb) - torch_depth).max() < 0.1 and not (tmp_path / "bf16").exists()  # no ONNX written
 
 
 @pytest.mark.skipif(importlib.util.find_spec("openvino") is None, reason="OpenVINO (optional) not installed")

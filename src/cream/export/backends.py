@@ -1,11 +1,14 @@
 """Inference backends for bench.py: each turns a (1,3,H,W) float32 RGB array into (1,1,H,W) metres.
 
 A backend that cannot run here (OpenVINO not installed, no CUDA, no bf16 on this CPU) is returned as
-unavailable with a note, never raised: the table shows it as skipped.
+unavailable with a note, never raised: the table shows it as skipped. openvino_int8_avx2(_stream): the int8
+model of the avx2 graph (cream.export.cpu_graph: deconvs as phase convs, so every layer runs in int8 where
+OpenVINO's deconvolution has no int8 kernel, as on AVX2); it runs on every CPU.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 from collections.abc import Callable
@@ -16,6 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from cream import cpu
 from cream.export.fold import fold_batchnorm
 
 Runner = Callable[[np.ndarray], np.ndarray]
@@ -28,9 +32,11 @@ BACKENDS = (
     "openvino_bf16",
     "openvino_int8",
     "openvino_int8_stream",
+    "openvino_int8_avx2",
+    "openvino_int8_avx2_stream",
     "cuda_fp16",
 )
-FRAME_BACKENDS = tuple(b for b in BACKENDS if b != "openvino_int8_stream")  # one frame at a time (predict.py)
+FRAME_BACKENDS = tuple(b for b in BACKENDS if not b.endswith("_stream"))  # one frame at a time (predict.py)
 PRECISION = {
     "torch_fp32": "fp32",
     "torch_cl_bf16": "bf16",
@@ -39,13 +45,18 @@ PRECISION = {
     "openvino_bf16": "bf16",
     "openvino_int8": "int8",
     "openvino_int8_stream": "int8",
+    "openvino_int8_avx2": "int8",
+    "openvino_int8_avx2_stream": "int8",
     "cuda_fp16": "fp16",
 }
 
 
-# The ONNX graph each backend reads (cream.export.profiles.GRAPHS): OpenVINO runs the CPU rewrite, ONNX
+# The ONNX graph each backend reads (cream.export.profiles.GRAPHS): OpenVINO runs a CPU rewrite, ONNX
 # Runtime the paper's graph as exported for TensorRT.
-GRAPH = {name: "cpu" if name.startswith("openvino") else "tensorrt" for name in BACKENDS}
+GRAPH = {
+    name: "avx2" if "_avx2" in name else "cpu" if name.startswith("openvino") else "tensorrt"
+    for name in BACKENDS
+}
 ONNX_BACKENDS = tuple(b for b in BACKENDS if b.startswith(("ort_", "openvino_")))  # the rest run the module
 
 
@@ -63,7 +74,7 @@ class Unavailable(Exception):
 
 
 def bf16_supported() -> bool:
-    return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    return cpu.native_bf16()
 
 
 def _torch(net: nn.Module, channels_last: bool, bf16: bool) -> Runner:
@@ -170,11 +181,22 @@ def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int,
     return _ov_runner(compiled), timer, streams, in_flight
 
 
+_QUANTIZED: dict[tuple, object] = {}  # (ONNX file, its mtime, calibration digest) -> NNCF's int8 model
+
+
 def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None):
-    """The OpenVINO model of the ONNX file; int8: after NNCF post-training quantization on `calib`."""
+    """The OpenVINO model of the ONNX file; int8: after NNCF post-training quantization on `calib` (once
+    per file and calibration batch: a backend and its _stream variant share it)."""
     ov = _openvino_core()
+    _ov_config(precision)  # bf16 without native bf16: skipped before reading anything
     if precision == "int8" and calib is None:
         raise Unavailable("no calibration images for int8 (calib_images=0)")
+    key = None
+    if precision == "int8":
+        digest = hashlib.sha1(np.ascontiguousarray(calib).tobytes()).hexdigest()
+        key = (str(Path(onnx_path).resolve()), Path(onnx_path).stat().st_mtime_ns, digest)
+        if key in _QUANTIZED:
+            return _QUANTIZED[key]
     model = ov.Core().read_model(str(onnx_path))
     if precision == "int8":
         try:
@@ -183,27 +205,32 @@ def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None):
             raise Unavailable("nncf not installed: pip install -e '.[openvino]'") from None
         data = nncf.Dataset([calib[i : i + 1] for i in range(len(calib))])
         model = nncf.quantize(model, data, subset_size=len(calib), preset=nncf.QuantizationPreset.PERFORMANCE)
+        _QUANTIZED.clear()  # keep one: the next size or network rarely reuses it
+        _QUANTIZED[key] = model
     return model
 
 
-def _stream_backend(onnx_path: Path, threads: int, calib: np.ndarray | None) -> Backend:
+def _stream_backend(name: str, onnx_path: Path, threads: int, calib: np.ndarray | None) -> Backend:
     run, timer, streams, in_flight = _ov_stream(_openvino_model(onnx_path, "int8", calib), "int8", threads)
     note = f"{streams} streams, {in_flight} frames in flight; latency about {in_flight} frame times"
-    return Backend("openvino_int8_stream", "int8", run, note, timer)
+    return Backend(name, "int8", run, note, timer)
 
 
 def make_backend(
     name: str, net: nn.Module, onnx_path: Path, threads: int = 0, calib: np.ndarray | None = None
 ) -> Backend:
     """Build one backend for the static shape of `onnx_path` (the fp32 export of the backend's GRAPH)."""
+    int8 = lambda: _ov_compile(_openvino_model(onnx_path, "int8", calib), "int8", threads)  # noqa: E731
     builders: dict[str, Callable[[], Runner | Backend]] = {
         "torch_fp32": lambda: _torch(net, channels_last=False, bf16=False),
         "torch_cl_bf16": lambda: _torch(net, channels_last=True, bf16=True),
         "ort_fp32": lambda: _ort(onnx_path, threads),
         "openvino_fp32": lambda: _ov_compile(_openvino_model(onnx_path, "fp32", None), "fp32", threads),
         "openvino_bf16": lambda: _ov_compile(_openvino_model(onnx_path, "bf16", None), "bf16", threads),
-        "openvino_int8": lambda: _ov_compile(_openvino_model(onnx_path, "int8", calib), "int8", threads),
-        "openvino_int8_stream": lambda: _stream_backend(onnx_path, threads, calib),
+        "openvino_int8": int8,
+        "openvino_int8_stream": lambda: _stream_backend(name, onnx_path, threads, calib),
+        "openvino_int8_avx2": int8,
+        "openvino_int8_avx2_stream": lambda: _stream_backend(name, onnx_path, threads, calib),
         "cuda_fp16": lambda: _cuda_fp16(net),
     }
     if name not in builders:

@@ -8,6 +8,8 @@ Two layers of Table I cost far more on an AVX-512/AMX CPU than their arithmetic,
 - the solver (3x3, 64 -> 1) has one output channel, which AMX pads to 16; here one 6x6 stride-4 conv gives
   the 16 pixels of every 4x4 output block as 16 channels (each the same 3x3 weights at its offset), then
   pixel_shuffle puts them in place: the same multiply-adds, all 16 output lanes used.
+The avx2 graph also rewrites each Upsample's 4x4 stride-2 deconv as a 2x2 conv to its 4 output phases
+(PhaseUpsample): on AVX2 OpenVINO runs deconvolutions in f32 (40% of an int8 frame there), convs in int8.
 Results match the folded network to float rounding (checked at export, 1e-4 m). TensorRT gets Table I as is.
 """
 
@@ -20,7 +22,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from cream.export.fold import FoldedDownsample
-from cream.models.blocks import DepthNet, NetworkError, Normalize, check_input_size
+from cream.models.blocks import DepthNet, NetworkError, Normalize, Upsample, check_input_size
 
 PHASE = 4  # output block of the phase solver: 4x4 pixels -> 16 channels
 
@@ -87,10 +89,38 @@ class PhaseSolver(nn.Module):
         return F.pixel_shuffle(self.conv(x), PHASE)
 
 
+class PhaseUpsample(nn.Module):
+    """A folded Upsample (ConvTranspose2d 4x4, stride 2, padding 1; ReLU) as a 2x2 conv with padding 1 to
+    4 x Cout phases, ReLU, pixel_shuffle(2) and a 1-pixel crop: the deconv's multiply-adds, in a Conv."""
+
+    def __init__(self, block: Upsample) -> None:
+        super().__init__()
+        deconv = block.deconv
+        if deconv.kernel_size != (4, 4) or deconv.stride != (2, 2) or deconv.padding != (1, 1):
+            raise NetworkError(f"the phase upsample rewrites a 4x4, stride 2, padding 1 deconv, got {deconv}")
+        wt = deconv.weight.detach()  # (Cin, Cout, 4, 4)
+        cin, cout = wt.shape[:2]
+        # Conv window j (padded) covers input rows j-1, j (tap t = 0, 1) and gives output rows 2j-1 (sub-row
+        # s = 0) and 2j (s = 1); deconv tap k = o - 2i + 1 = 2 + s - 2t; pixel_shuffle channel 4co+2sy+sx.
+        weight = torch.zeros(cout, 2, 2, cin, 2, 2)
+        for sy in range(2):
+            for sx in range(2):
+                for ty in range(2):
+                    for tx in range(2):
+                        weight[:, sy, sx, :, ty, tx] = wt[:, :, 2 + sy - 2 * ty, 2 + sx - 2 * tx].T
+        self.conv = nn.Conv2d(cin, 4 * cout, 2, padding=1, bias=True)
+        self.conv.weight.data.copy_(weight.reshape(4 * cout, cin, 2, 2))
+        bias = deconv.bias.detach() if deconv.bias is not None else torch.zeros(cout)
+        self.conv.bias.data.copy_(bias.repeat_interleave(4))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return F.pixel_shuffle(F.relu(self.conv(x)), 2)[..., 1:-1, 1:-1]
+
+
 class CpuStudent(nn.Module):
     """The folded student, both rewrites: RGB in [0, 1] (B,3,H,W) -> metres (B,1,H,W); H, W multiples of 8."""
 
-    def __init__(self, folded: DepthNet) -> None:
+    def __init__(self, folded: DepthNet, phase_upsample: bool = False) -> None:
         super().__init__()
         encoder = list(folded.encoder)
         if not isinstance(encoder[0], FoldedDownsample):
@@ -98,7 +128,9 @@ class CpuStudent(nn.Module):
                 "the CPU graph needs a folded student (fold_batchnorm), its first layer a Downsample"
             )
         self.first = SpaceToDepthDownsample(encoder[0], folded.normalize)
-        self.body = nn.Sequential(*encoder[1:], *folded.decoder)
+        phase = phase_upsample
+        decoder = [PhaseUpsample(b) if phase and isinstance(b, Upsample) else b for b in folded.decoder]
+        self.body = nn.Sequential(*encoder[1:], *decoder)
         self.solver = PhaseSolver(folded.solver)
 
     def forward(self, x: Tensor) -> Tensor:
@@ -107,6 +139,7 @@ class CpuStudent(nn.Module):
 
 
 @torch.no_grad()
-def cpu_graph(folded: DepthNet) -> CpuStudent:
-    """The CPU rewrite of a folded student (fold_batchnorm's output), in eval mode; `folded` is untouched."""
-    return CpuStudent(copy.deepcopy(folded)).eval()
+def cpu_graph(folded: DepthNet, phase_upsample: bool = False) -> CpuStudent:
+    """The CPU rewrite of a folded student (fold_batchnorm's output), in eval mode; `folded` is untouched.
+    phase_upsample: also the deconvs as phase convs (the avx2 graph)."""
+    return CpuStudent(copy.deepcopy(folded), phase_upsample).eval()

@@ -21,6 +21,8 @@ from cream.export.profiles import GRAPHS, check_resolutions
 from cream.io import atomic_write_bytes, atomic_write_json
 
 INPUT_NAME, OUTPUT_NAME = "image", "depth"
+# the hardware profiles' graphs, and avx2: the cpu rewrite, deconvs as phase convs (the *_avx2 backends)
+EXPORT_GRAPHS = (*GRAPHS, "avx2")
 
 
 @dataclass
@@ -128,14 +130,14 @@ def export_student(
 ) -> dict[str, Any]:
     """Write `out_path` (.onnx) and `out_path`.json; returns the sidecar. parity_tol=None skips ORT parity.
 
-    graph: one of GRAPHS; both are the same function (the fold/rewrite difference is recorded)."""
+    graph: one of EXPORT_GRAPHS; all are the same function (the fold/rewrite difference is recorded)."""
     ((height, width),) = check_resolutions([[height, width]])
-    if graph not in GRAPHS:
-        raise CreamError(f"graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
+    if graph not in EXPORT_GRAPHS:
+        raise CreamError(f"graph must be one of {', '.join(EXPORT_GRAPHS)}, got {graph!r}")
     net = net.eval().cpu().float()
     folded = fold_batchnorm(net)
-    if graph == "cpu":
-        folded = cpu_graph(folded)
+    if graph in ("cpu", "avx2"):
+        folded = cpu_graph(folded, phase_upsample=graph == "avx2")
     image = torch.rand(1, 3, height, width, generator=torch.Generator().manual_seed(seed))
     reference = net(image)
     fold_diff = float((folded(image) - reference).abs().max())

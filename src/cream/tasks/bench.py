@@ -130,26 +130,39 @@ class Bench:
         return result
 
 
+def _roofline_line(roofline: dict[str, dict]) -> str:
+    parts = []
+    for k, v in roofline.items():
+        if v.get("emulated"):
+            parts.append(f"{k} emulated, not measured")
+        else:
+            parts.append(f"{k} {'-' if v['gflops'] is None else round(v['gflops'])} ({v['how']})")
+    return "; ".join(parts)
+
+
 def to_markdown(report: dict[str, Any]) -> str:
     m, acc = report["machine"], report.get("accuracy") or {"backends": {}}
-    roof = ", ".join(f"{k} {v['gflops']:.0f}" for k, v in report["roofline"].items())
+    isa = " ".join(m["isa"]) or "no ISA flags read"
+    bf16, gpu = "yes" if m.get("native_bf16") else "no", m["gpu"] or "none"
     lines = [
-        f"# Table V on {m['cpu']} ({m['cores']} cores, {' '.join(m['isa'])}; GPU: {m['gpu'] or 'none'})",
+        f"# Table V on {m['cpu']} ({m['cores']} cores, {isa}; native bf16: {bf16}; GPU: {gpu})",
         "",
-        f"student {report['student']}; batch 1; {report['runs']} timed runs after {report['warmup']} "
-        "warm-up; "
-        f"matmul roofline GFLOP/s: {roof}",
+        f"student {report['student']}; batch 1; {report['runs']} timed runs after {report['warmup']} warm-up",
+        f"roofline GFLOP/s (int8: GOP/s), all cores, per precision: {_roofline_line(report['roofline'])}",
     ]
-    cpu = sorted({r["backend"] for r in report["rows"] if r.get("graph") == "cpu"})
-    if cpu:
-        lines.append(f"{', '.join(cpu)}: the network's CPU rewrite (cream.export.cpu_graph, same function)")
+    for graph in ("cpu", "avx2"):
+        names = sorted({r["backend"] for r in report["rows"] if r.get("graph") == graph})
+        if names:
+            what = "the network's CPU rewrite" + (", deconvs as phase convs" if graph == "avx2" else "")
+            lines.append(f"{', '.join(names)}: {what} (cream.export.cpu_graph, same function)")
     if acc.get("images"):
         lines.append(
             f"accuracy: {acc['images']} {acc['split']} images at {acc['resolution']}, change vs torch_fp32"
         )
     lines += [
         "",
-        "| resolution | backend | fps mean (min, max) | ms mean | GFLOP/s | % roofline | Mpx/s "
+        "| resolution | backend | fps mean (min, max) | ms mean | GFLOP/s | % roofline (own precision) "
+        "| Mpx/s "
         "| delta1 change (pp) | rmse change (m) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
@@ -170,18 +183,30 @@ def to_markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _faster(a: dict[str, dict], b: dict[str, dict]) -> dict[str, dict]:
+    """Per precision, the measurement with the higher rate (either where the other has none)."""
+    return {k: max((a[k], b.get(k, a[k])), key=lambda v: v.get("gflops") or 0.0) for k in a}
+
+
 def bench(cfg: DictConfig) -> dict[str, Any]:
     if int(cfg.threads) > 0:
         torch.set_num_threads(int(cfg.threads))
     b = Bench(cfg)
     roofline = matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats))
+    rows = b.timings(roofline)
+    # measured again after the rows, the faster kept: a burst of load elsewhere skews one measurement less
+    roofline = _faster(roofline, matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats)))
+    for row in rows:
+        peak = roofline.get(row["precision"], {}).get("gflops")
+        if "gflops" in row:
+            row["roofline_fraction"] = row["gflops"] / peak if peak else None
     report: dict[str, Any] = {
         "machine": machine(),
         "student": f"{b.info.regime} ({b.info.checkpoint or 'untrained'})",
         "runs": int(cfg.runs),
         "warmup": int(cfg.warmup),
         "roofline": roofline,
-        "rows": b.timings(roofline),
+        "rows": rows,
         "accuracy": b.accuracy() if cfg.accuracy else None,
     }
     atomic_write_json(b.out / "bench.json", report)
