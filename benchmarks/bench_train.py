@@ -2,6 +2,7 @@
 
     python benchmarks/bench_train.py [--steps 30] [--out logs/bench_train.json]
     python benchmarks/bench_train.py --contention 1 --steps 8   # alone, then beside 1 busy process
+    python benchmarks/bench_train.py --sizes 96x72 160x120 --precisions fp32   # a CPU without native bf16
 
 Both loops use the same network, loss, optimiser, DataLoader, bf16 autocast and channels_last, and time the
 same steps after a warm-up, so the difference is the framework's overhead.
@@ -20,6 +21,7 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from cream import cpu
 from cream.losses import L2Loss
 from cream.models import Student, Teacher
 from cream.regimes import RandomRegime
@@ -117,13 +119,16 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=12)
     ap.add_argument("--out", default="logs/bench_train.json")
     ap.add_argument("--contention", type=int, nargs="*", default=None, help="busy processes beside, e.g. 1")
+    ap.add_argument("--sizes", nargs="*", default=["160x120", "320x240"], help="WxH to time, e.g. 96x72")
+    ap.add_argument("--precisions", nargs="*", default=["fp32", "bf16-mixed"], choices=["fp32", "bf16-mixed"])
     args = ap.parse_args()
     if args.contention is not None:
         return contention(args)
     rows = []
-    for h, w in ((120, 160), (240, 320)):
-        for bf16 in (False, True):
-            steps = args.steps if (bf16 or h == 120) else max(4, args.steps // 5)  # fp32 at 320x240 is slow
+    sizes = [tuple(int(v) for v in size.split("x"))[::-1] for size in args.sizes]
+    for h, w in sizes:
+        for bf16 in (p == "bf16-mixed" for p in args.precisions):
+            steps = args.steps if (bf16 or h <= 120) else max(4, args.steps // 5)  # fp32 at 320x240 is slow
             loader = DataLoader(
                 RandomDepth(args.batch * 8, h, w), batch_size=args.batch, shuffle=True, drop_last=True
             )
@@ -142,7 +147,7 @@ def main() -> None:
     meta = {
         "command": " ".join(sys.argv),
         "machine": platform.platform(),
-        "cpu": platform.processor(),
+        "cpu": cpu.describe(),
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
         "batch": args.batch,

@@ -16,6 +16,7 @@ defaults:
   - hardware: tx2 # the deployment target of the export callback (conf/hardware/)
   - experiment: null
   - optional regime_schedule: ${experiment}_${regime} # per-regime settings of an experiment, e.g. ablation_paper_t
+  - optional experiment_dataset@dataset: ${experiment}_${dataset} # an experiment's own frames, e.g. ablation_synthetic
   - debug: null
   - optional debug_dataset@dataset: ${debug}_${dataset} # e.g. debug=fast shrinks the synthetic world
 

@@ -12,7 +12,12 @@ from omegaconf import DictConfig, open_dict
 
 from helpers.config import compose_cfg
 
-torch.set_num_threads(min(2, os.cpu_count() or 1))
+# Under pytest-xdist (-n N) the workers share the cores: one torch thread pool each, as wide as its share, and
+# the same for the processes the tests start; threads that wait for a busy core slow training several times.
+THREADS = max(1, min(2, os.cpu_count() or 1) // int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+if "PYTEST_XDIST_WORKER" in os.environ:
+    os.environ["OMP_NUM_THREADS"] = str(THREADS)
+torch.set_num_threads(THREADS)
 
 
 @pytest.fixture(scope="session")

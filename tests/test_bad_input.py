@@ -157,6 +157,7 @@ def test_trainer_the_machine_lacks(overrides, cuda, needle, make_cfg, monkeypatc
     assert needle in str(err.value)
 
 
+@pytest.mark.slow  # composes and builds a trainer per option (more than 2 s on a 2-core AVX2 CPU)
 def test_trainers_this_machine_has_pass(make_cfg, monkeypatch):
     from cream.validate import check_trainer
 
@@ -199,9 +200,10 @@ def test_debug_fast_with_the_default_callbacks_builds_a_trainer(make_cfg):
     from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
 
     from cream.config import to_dict
-    from cream.tasks.train import trainer_callbacks
+    from cream.tasks.train import resolve_trainer_precision, trainer_callbacks
 
     cfg = make_cfg(["debug=fast", "callbacks=default"])
+    resolve_trainer_precision(cfg)  # train() turns precision=auto into Lightning's value first
     callbacks = trainer_callbacks(cfg, [])
     names = {type(cb).__name__ for cb in callbacks}
     assert {"ModelCheckpoint", "DepthPanels", "ExportOnTrainEnd"} <= names

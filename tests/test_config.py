@@ -25,6 +25,7 @@ GROUPS = [
 ]
 
 
+@pytest.mark.slow  # sweeps every shipped option or composes many configs
 @pytest.mark.parametrize("group", GROUPS)
 def test_every_option_composes(group, make_cfg):
     options = group_options(group)
@@ -56,6 +57,14 @@ def test_defaults_are_the_main_job(make_cfg):
     assert cfg.trainer.precision == "auto" and cfg.channels_last  # bf16-mixed where native (cream.precision)
     assert cfg.logger.wandb.offline is True
     assert cfg.loss.name == "l2" and cfg.optim.lr == 1e-3 and cfg.optim.lr_gamma == 0.5  # synthetic recipe
+    d = cfg.dataset  # the main job's recipe, sized for 5 minutes on a 2-core AVX2 CPU (issue 28)
+    assert (d.height, d.width, d.batch_size, cfg.regime.epochs, cfg.optim.lr_step_epochs) == (72, 96, 6, 3, 1)
+    for experiment in ("ablation", "ablation_slurm", "ablation_paper"):  # Table II keeps its own recipe
+        ab = make_cfg([f"experiment={experiment}"])
+        assert (ab.dataset.height, ab.dataset.width, ab.dataset.batch_size, ab.optim.lr_step_epochs) == (
+            120, 160, 12, 2,
+        )  # fmt: skip
+    assert make_cfg(["experiment=ablation", "dataset=nyu"]).dataset.height == 240  # only the synthetic world
     paper = make_cfg(["dataset=nyu"])  # what the real datasets use: Adam 1e-4, halved every 2 epochs
     assert paper.optim.lr == 1e-4 and paper.optim.lr_step_epochs == 2 and paper.dataset.batch_size == 12
 
@@ -93,6 +102,7 @@ def test_bad_overrides_name_the_valid_choices(argv, needle):
     assert needle in composition_message(argv)
 
 
+@pytest.mark.slow  # sweeps every shipped option or composes many configs
 def test_good_overrides_pass(make_cfg):
     for regime in ("teacher", "r", "t", "tr", "t_tr"):
         validate(make_cfg([f"regime={regime}", "regime.epochs=2", "dataset.height=64", "seed=1"]))
@@ -144,6 +154,7 @@ def test_configs_cannot_build_arbitrary_objects(make_cfg):
         instantiate_group(cfg, "callbacks")
 
 
+@pytest.mark.slow  # sweeps every shipped option or composes many configs
 @pytest.mark.parametrize("logger", ["csv", "tensorboard", "wandb", "none"])
 def test_every_logger_builds_and_logs_offline(logger, make_cfg, tmp_path, monkeypatch):
     from cream.config import instantiate_group

@@ -116,7 +116,7 @@ def test_dataset_rule_checkpoint_settings_unless_a_group_is_named(runs, data_dir
     assert own.scenes == run.config["dataset"]["scenes"]
     keys = [f"ckpt={run.path}", "dataset=synthetic", "dataset.max_depth=8"]
     group = resolve_dataset(compose_cfg(keys, runs["root"], data_dir, name="eval"), run, keys)
-    assert (group.height, group.width, group.max_depth) == (120, 160, 8.0)  # conf/dataset/synthetic.yaml
+    assert (group.height, group.width, group.max_depth) == (72, 96, 8.0)  # conf/dataset/synthetic.yaml
 
 
 @pytest.mark.slow

@@ -75,12 +75,14 @@ def test_student_size_matches_paper_scale(student: Student) -> None:
     assert 4.8e9 < count_macs(student, 240, 320) < 5.2e9
 
 
+@pytest.mark.slow  # full-size forward passes (more than 2 s on a 2-core AVX2 CPU)
 @pytest.mark.parametrize("h,w", [(480, 640), (192, 640), (96, 320), (240, 320)])
 def test_student_output_shapes(student: Student, h: int, w: int) -> None:
     with torch.no_grad():
         assert student(torch.rand(1, 3, h, w)).shape == (1, 1, h, w)
 
 
+@pytest.mark.slow  # full-size forward passes (more than 2 s on a 2-core AVX2 CPU)
 @pytest.mark.parametrize("h,w", [(240, 320), (120, 160)])
 def test_teacher_shapes(small_teacher: Teacher, h: int, w: int) -> None:
     x = torch.rand(2, 3, h, w)

@@ -293,6 +293,7 @@ def write_walk(folder, frames: int = 30):
     return seq
 
 
+@pytest.mark.slow  # builds a vocabulary and runs ORB-SLAM3 in a child process
 def test_orbslam3_rgbd_on_ground_truth_depth_tracks(tmp_path, vocabulary):
     needs_orbslam3()
     seq = write_walk(tmp_path / "seq")
@@ -308,6 +309,7 @@ def test_orbslam3_rgbd_on_ground_truth_depth_tracks(tmp_path, vocabulary):
     assert table[0].startswith("# frame") and table[1].endswith("initialised") and len(table) == 31
 
 
+@pytest.mark.slow  # builds a vocabulary and runs ORB-SLAM3 in a child process
 @pytest.mark.parametrize("how", ["crash", "timeout", "failure"])
 def test_a_crash_in_the_child_is_one_line_naming_sequence_and_frame(tmp_path, vocabulary, monkeypatch, how):
     needs_orbslam3()
@@ -337,6 +339,7 @@ def where(vocabulary, out, seq) -> dict:
     return {"vocabulary": vocabulary, "out": out, "sequence": seq.name, "timestamps": seq.timestamps}
 
 
+@pytest.mark.slow  # builds a vocabulary and runs ORB-SLAM3 in a child process
 def test_a_run_that_never_initialises_has_no_poses_and_says_so(tmp_path, vocabulary):
     needs_orbslam3()
     seq = write_walk(tmp_path / "seq", frames=4)  # monocular needs parallax: 4 frames at 30 fps give none

@@ -158,6 +158,7 @@ def test_prune_meets_a_target_and_writes_a_loadable_student(runs, data_dir, tmp_
     assert 0 <= json.loads((tmp_path / "eval_run" / "metrics.json").read_text())["delta1"] <= 1
 
 
+@pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
 def test_a_target_already_met_says_so_and_writes_the_unpruned_point(runs, data_dir, tmp_path):
     table = linear_table(tmp_path / "t.csv")
     with pytest.raises(CreamError, match="nothing to prune: the unpruned student already runs at 500.0 fps"):
@@ -166,6 +167,7 @@ def test_a_target_already_met_says_so_and_writes_the_unpruned_point(runs, data_d
     assert len(report["points"]) == 1 and report["points"][0]["widths"] == Student().widths
 
 
+@pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
 def test_an_unreachable_target_stops_at_the_minimum_widths_and_keeps_the_point(runs, data_dir, tmp_path):
     table = linear_table(tmp_path / "t.csv", per_channel=0.001)  # the 9 blocks hold 0.768 of its 2 ms
     cfg = prune_cfg(
@@ -187,6 +189,7 @@ def test_an_unreachable_target_stops_at_the_minimum_widths_and_keeps_the_point(r
     assert run.net.widths == [32] * 9
 
 
+@pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
 def test_a_table_for_another_resolution_is_one_line(runs, data_dir, tmp_path):
     table = linear_table(tmp_path / "t.csv", res=(240, 320))
     with pytest.raises(
@@ -195,6 +198,7 @@ def test_a_table_for_another_resolution_is_one_line(runs, data_dir, tmp_path):
         prune(prune_cfg(runs, data_dir, tmp_path, f"latency_table={table}", "target_fps=1000"))
 
 
+@pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
 @pytest.mark.parametrize(
     "extra, needle",
     [
@@ -210,6 +214,7 @@ def test_bad_settings_are_one_line(runs, data_dir, tmp_path, extra, needle):
     assert needle in str(err.value)
 
 
+@pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
 def test_tensor_loss_needs_a_teacher_the_checkpoint_learnt_from(runs, data_dir, tmp_path):
     table = linear_table(tmp_path / "t.csv")
     with pytest.raises(CreamError, match="learnt from no teacher"):

@@ -205,11 +205,16 @@ def test_every_shipped_config_passes_the_check(name, tmp_path, data_dir):
     check_config(hydra_cfg([], tmp_path, data_dir, name=name))
 
 
-# debug_dataset, regime_schedule and optim_dataset are chosen by interpolation (debug=fast,
-# experiment=ablation_paper, dataset=synthetic): the shipped configs above compose them
+# debug_dataset, regime_schedule, optim_dataset and experiment_dataset are chosen by interpolation
+# (debug=fast, experiment=ablation_paper, dataset=synthetic): the shipped configs above compose them
 @pytest.mark.slow  # an exhaustive sweep over conf/: the full suite runs it
 @pytest.mark.parametrize(
-    "group", [g for g in config_groups() if g not in ("debug_dataset", "regime_schedule", "optim_dataset")]
+    "group",
+    [
+        g
+        for g in config_groups()
+        if g not in ("debug_dataset", "regime_schedule", "optim_dataset", "experiment_dataset")
+    ],
 )
 def test_every_shipped_option_passes_the_check(group, tmp_path, data_dir):
     for option in group_options(group):

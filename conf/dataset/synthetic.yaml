@@ -6,8 +6,8 @@ defaults:
 name: synthetic
 root: ${paths.data_dir}/synthetic # cache folder; one sub-folder per world spec
 seed: 0 # world seed: rooms, objects, textures, trajectories
-height: 120 # training and evaluation resolution (divisible by 8)
-width: 160
+height: 72 # training and evaluation resolution (divisible by 8): the main job's, sized for 5 minutes on
+width: 96 # a 2-core AVX2 CPU; experiment=ablation trains 160x120 (conf/experiment_dataset/)
 hfov_deg: 60.0 # horizontal field of view of the pinhole camera
 frames_per_scene: 12 # frames along each room's camera trajectory
 fps: 2.0 # trajectory frame rate: frames 0.5 s apart give varied views (SLAM sequences use 30)
@@ -22,7 +22,7 @@ min_depth: 0.001 # caps in metres for loss and metrics
 max_depth: 10.0
 crop: null # no evaluation crop: every pixel is rendered
 crop_fractional: false
-batch_size: 12 # the paper's batch size
+batch_size: 6 # the main job's (300 steps an epoch); the paper's 12 in experiment=ablation
 eval_batch_size: 24
 num_workers: 0 # the arrays live in memory; workers only add start-up time here
 hflip: true # random horizontal flip (updates the intrinsics)
