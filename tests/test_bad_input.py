@@ -157,6 +157,17 @@ def test_trainer_the_machine_lacks(overrides, cuda, needle, make_cfg, monkeypatc
     assert needle in str(err.value)
 
 
+def test_a_precision_lightning_does_not_know_stops_train_before_any_work(make_cfg, tmp_path):
+    from cream.tasks.train import train
+
+    cfg = make_cfg(["debug=fast", "trainer.precision=bf17", f"paths.output_dir={tmp_path / 'run'}"])
+    with pytest.raises(
+        CreamError, match=r"^trainer.precision='bf17' is not a precision Lightning knows"
+    ) as err:
+        train(cfg)
+    assert "\n" not in str(err.value) and not (tmp_path / "run" / "checkpoints").exists()
+
+
 @pytest.mark.slow  # composes and builds a trainer per option (more than 2 s on a 2-core AVX2 CPU)
 def test_trainers_this_machine_has_pass(make_cfg, monkeypatch):
     from cream.validate import check_trainer
