@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import io
+import json
 import os
+import re
 import zipfile
 from pathlib import Path
 
@@ -422,3 +425,87 @@ def test_refused_global_is_found_in_every_torch_wording(message):
     from cream.io import refused_global
 
     assert refused_global(message) == "posix.system"
+
+
+# ----- issue 23: model folders with their own code, Hydra's environment keys -------------------------------
+def custom_code_folder(tmp_path: Path, marker: Path, model_type: str = "evil_depth") -> Path:
+    """A save_pretrained-looking folder whose config.json maps the Auto classes to a .py beside it that
+    creates `marker` when imported (what transformers' trust_remote_code would run)."""
+    folder = tmp_path / "custom"
+    folder.mkdir()
+    (folder / "evil.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    auto = {"AutoConfig": "evil.EvilConfig", "AutoModelForDepthEstimation": "evil.EvilModel"}
+    (folder / "config.json").write_text(json.dumps({"model_type": model_type, "auto_map": auto}))
+    return folder
+
+
+@pytest.mark.parametrize("model_type", ["evil_depth", "dpt"])
+def test_a_model_folder_with_its_own_code_is_refused_before_transformers(
+    model_type, tmp_path, marker, monkeypatch
+):
+    from cream.models.pretrained import hf_teacher
+
+    folder = custom_code_folder(tmp_path, marker, model_type)
+    monkeypatch.setattr("sys.stdin", io.StringIO("y\n" * 10))  # a user who answers yes to any prompt
+    with pytest.raises(CreamError, match=r"config.json has an auto_map .* cream never runs code") as err:
+        hf_teacher(str(folder))
+    assert str(folder) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_an_architecture_transformers_does_not_register_is_refused(tmp_path):
+    from cream.models.pretrained import hf_teacher
+
+    (tmp_path / "config.json").write_text(json.dumps({"model_type": "bert"}))
+    with pytest.raises(CreamError, match=r"model_type 'bert' is not a transformers depth-estimation model"):
+        hf_teacher(str(tmp_path))
+    (tmp_path / "config.json").write_text("{not json")
+    with pytest.raises(CreamError, match=r"config.json is not readable JSON"):
+        hf_teacher(str(tmp_path))
+
+
+@pytest.mark.slow  # train.py in a child process
+def test_train_refuses_a_model_folder_with_code_even_answering_yes(tmp_path, data_dir, marker):
+    folder = custom_code_folder(tmp_path, marker)
+    args = ["train.py", "regime=teacher_head", "teacher=hf", f"teacher.path={folder}", "debug=fast"]
+    proc = run_cli(args, tmp_path, data_dir, stdin="y\n")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"error: teacher.path {folder}: config.json has an auto_map"), last
+
+
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("+hydra.job.env_set.PYTHONPATH=/tmp", "hydra.job.env_set.PYTHONPATH is not allowed"),
+        ("+hydra.job.env_set.LD_PRELOAD=/tmp/x.so", "hydra.job.env_set.LD_PRELOAD is not allowed"),
+        ("hydra.searchpath=[pkg://sidefx]", "hydra.searchpath entry 'pkg://sidefx' is not allowed"),
+    ],
+)
+@pytest.mark.parametrize("name", ["train", "slam"])
+def test_hydra_environment_keys_that_run_code_are_refused(override, needle, name, tmp_path, data_dir):
+    with pytest.raises(CreamError, match=re.escape(needle)):
+        check_config(hydra_cfg([override], tmp_path, data_dir, name=name))
+
+
+def test_the_environment_a_run_may_set_passes(tmp_path, data_dir):
+    cfg = hydra_cfg(
+        ["+hydra.job.env_set.OMP_NUM_THREADS=1", "+hydra.job.env_set.WANDB_MODE=offline"], tmp_path, data_dir
+    )
+    check_config(cfg)
+    check_config(hydra_cfg(["hydra.searchpath=[file:///tmp]"], tmp_path, data_dir))
+
+
+@pytest.mark.slow  # train.py in a child process
+def test_train_refuses_ld_preload_in_one_line(tmp_path, data_dir):
+    proc = run_cli(["train.py", "debug=fast", "+hydra.job.env_set.LD_PRELOAD=/tmp/x.so"], tmp_path, data_dir)
+    assert one_line_error(proc).startswith("error: hydra.job.env_set.LD_PRELOAD is not allowed")
+
+
+@pytest.mark.slow  # train.py in a child process
+def test_a_pkg_search_path_is_refused_before_hydra_imports_it(tmp_path, data_dir, marker, monkeypatch):
+    package = tmp_path / "site" / "sidefx"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path / "site"))
+    proc = run_cli(["train.py", "debug=fast", "hydra.searchpath=[pkg://sidefx]"], tmp_path, data_dir)
+    assert one_line_error(proc).startswith("error: hydra.searchpath=[pkg://sidefx] is refused")

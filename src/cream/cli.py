@@ -37,7 +37,8 @@ def run(task: Callable[[DictConfig], object], config_name: str) -> None:
 
 def check_flags(argv: list[str]) -> None:
     """Refuse Hydra's --experimental-rerun (however abbreviated): it unpickles a run folder's config.pickle,
-    which can run any code, and skips every check."""
+    which can run any code, and skips every check; and pkg:// search paths, which Hydra imports while it
+    composes (before check_config could refuse them)."""
     from hydra._internal.utils import get_args_parser
 
     args, _ = get_args_parser().parse_known_args(argv)
@@ -46,6 +47,12 @@ def check_flags(argv: list[str]) -> None:
             f"--experimental-rerun {args.experimental_rerun} is refused: it unpickles a file, which can run "
             "code; rerun with the overrides in <run>/.hydra/overrides.yaml instead"
         )
+    for override in args.overrides or []:  # Hydra imports a pkg:// search path's package as it composes
+        key, _, value = str(override).partition("=")
+        if key.lstrip("+~").startswith("hydra.searchpath") and "pkg://" in value:
+            raise CreamError(
+                f"{override} is refused: a pkg:// search path imports a package; use file://<folder> instead"
+            )
 
 
 def check_compositions() -> None:

@@ -355,6 +355,34 @@ def _refuse_unresolved(path: tuple, raw: Any, err: Exception) -> None:
     raise CreamError(f"{_dotted(path)}: '{raw}' cannot be resolved ({first}), so cream cannot check it")
 
 
+# What a run may set through hydra.job.env_set: thread counts, the CUDA device choice, W&B's mode.
+ENV_SET_ALLOWED = (
+    "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+    "CUDA_VISIBLE_DEVICES", "WANDB_MODE", "WANDB_SILENT",
+)  # fmt: skip
+
+
+def check_hydra_environment(hydra: Any) -> None:
+    """hydra.job.env_set may set only ENV_SET_ALLOWED (PYTHONPATH, LD_PRELOAD and the like run code in every
+    process the run starts); hydra.searchpath may not name pkg:// entries (they import a package)."""
+    env = OmegaConf.select(hydra, "job.env_set", default=None) if isinstance(hydra, DictConfig) else None
+    for key in env or {}:
+        if str(key) not in ENV_SET_ALLOWED:
+            raise CreamError(
+                f"hydra.job.env_set.{key} is not allowed (a run may set only {', '.join(ENV_SET_ALLOWED)}); "
+                "set other variables in the shell that starts cream"
+            )
+    searchpath = (
+        OmegaConf.select(hydra, "searchpath", default=None) if isinstance(hydra, DictConfig) else None
+    )
+    for entry in searchpath or []:
+        if str(entry).startswith("pkg://"):
+            raise CreamError(
+                f"hydra.searchpath entry '{entry}' is not allowed (pkg:// imports a package); "
+                "use file://<folder> for extra configs"
+            )
+
+
 def check_config(cfg: Any, path: tuple = ()) -> None:
     """Refuse everything a composed config would have Hydra or cream build that cream does not expect.
 
@@ -368,6 +396,8 @@ def check_config(cfg: Any, path: tuple = ()) -> None:
     """
     if len(path) > MAX_DEPTH:
         raise CreamError(f"{_dotted(path)}: config nested deeper than {MAX_DEPTH} levels (a cycle?)")
+    if not path and isinstance(cfg, DictConfig) and "hydra" in cfg:
+        check_hydra_environment(cfg.hydra)
     logging_tree = path[:2] in LOGGING_TREES
     built = path[:2] in (("hydra", "callbacks"), ("hydra", "launcher"), ("hydra", "sweeper"))
     built = built or (bool(path) and path[0] in BUILT_GROUPS)

@@ -210,6 +210,30 @@ def _precision(precision: str) -> str:
     return inference_precision(precision, torch.device("cpu"), key="teacher.precision")
 
 
+def _refuse_custom_code(folder: Path, path: str, registered: set[str]) -> None:
+    """A folder whose config.json asks for its own code (auto_map) or names an architecture transformers does
+    not register for depth estimation is refused before transformers reads it: it never offers to run code."""
+    try:
+        spec = json.loads((folder / "config.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise NetworkError(
+            f"teacher.path {path}: config.json is not readable JSON ({one_line(err)[:120]})"
+        ) from None
+    if not isinstance(spec, dict):
+        raise NetworkError(f"teacher.path {path}: config.json holds no JSON object")
+    if "auto_map" in spec:
+        raise NetworkError(
+            f"teacher.path {path}: config.json has an auto_map (the folder's own Python code); cream never "
+            "runs code from a model folder: use a model transformers itself provides"
+        )
+    kind = spec.get("model_type")
+    if kind not in registered:
+        raise NetworkError(
+            f"teacher.path {path}: model_type {kind!r} is not a transformers depth-estimation model "
+            f"(registered: {', '.join(sorted(registered))}); cream never runs code from a model folder"
+        )
+
+
 def hf_teacher(
     path: str,
     features: str | None = None,
@@ -226,15 +250,17 @@ def hf_teacher(
     try:
         import transformers
         from transformers import AutoConfig, AutoModelForDepthEstimation
+        from transformers.models.auto.modeling_auto import MODEL_FOR_DEPTH_ESTIMATION_MAPPING_NAMES
     except ImportError:
         raise NetworkError(f"teacher=hf needs transformers: {HF_EXTRA}") from None
+    _refuse_custom_code(folder, path, set(MODEL_FOR_DEPTH_ESTIMATION_MAPPING_NAMES))
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     transformers.utils.logging.disable_progress_bar()
     transformers.utils.logging.set_verbosity_error()
     try:
-        config = AutoConfig.from_pretrained(folder, local_files_only=True)
+        config = AutoConfig.from_pretrained(folder, local_files_only=True, trust_remote_code=False)
         model = AutoModelForDepthEstimation.from_pretrained(
-            folder, local_files_only=True, use_safetensors=True
+            folder, local_files_only=True, use_safetensors=True, trust_remote_code=False
         )
     except (OSError, ValueError, KeyError) as err:
         raise NetworkError(
