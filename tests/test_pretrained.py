@@ -194,8 +194,12 @@ def test_a_crafted_head_file_cannot_name_a_function(tmp_path):
         {"arch": "module", "target": "os.system", "features": "x"},
         {},
     )
+    with pytest.raises(
+        CreamError, match="holds a head on a pretrained module network, which cream builds only"
+    ):
+        load_teacher(path)  # a file never names what to import: nothing is imported from it
     with pytest.raises(CreamError, match="is not a torch.nn.Module subclass"):
-        load_teacher(path)
+        load_teacher(path, arch={"arch": "module", "target": "os.system", "features": "x"})  # the config's
 
 
 # ----- the cache ----------------------------------------------------------------------------------------

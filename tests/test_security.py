@@ -12,6 +12,7 @@ import io
 import json
 import os
 import re
+import sys
 import zipfile
 from pathlib import Path
 
@@ -509,3 +510,24 @@ def test_a_pkg_search_path_is_refused_before_hydra_imports_it(tmp_path, data_dir
     monkeypatch.setenv("PYTHONPATH", str(tmp_path / "site"))
     proc = run_cli(["train.py", "debug=fast", "hydra.searchpath=[pkg://sidefx]"], tmp_path, data_dir)
     assert one_line_error(proc).startswith("error: hydra.searchpath=[pkg://sidefx] is refused")
+
+
+def test_a_head_file_never_chooses_the_folder_or_module_cream_builds(tmp_path, marker, monkeypatch):
+    from cream.transfer.teacher_io import load_teacher, save_teacher
+
+    sidefx = tmp_path / "site" / "sidefx.py"  # importing it creates the marker
+    sidefx.parent.mkdir()
+    sidefx.write_text(f"open({str(marker)!r}, 'w').close()\nimport torch\nNet = torch.nn.Conv2d\n")
+    monkeypatch.syspath_prepend(str(sidefx.parent))
+    folder = custom_code_folder(tmp_path, marker)
+    conv = torch.nn.Conv2d(1, 1, 1)
+    module_head = save_teacher(tmp_path / "m.pt", conv, {"arch": "module", "target": "sidefx.Net"}, {})
+    hf_head = save_teacher(tmp_path / "h.pt", conv, {"arch": "hf", "path": str(folder)}, {})
+    for head in (module_head, hf_head):  # a file alone: refused, nothing read or imported
+        with pytest.raises(CreamError, match="cream builds only from the teacher a train.py config names"):
+            load_teacher(head)
+    mine = {"arch": "hf", "path": str(tmp_path / "my-model")}  # what the user's teacher= names
+    for head in (module_head, hf_head):  # the file's record must agree with the config's, before anything
+        with pytest.raises(CreamError, match=r"holds a head fitted on .* but teacher= names .*my-model"):
+            load_teacher(head, arch=mine)
+    assert "sidefx" not in sys.modules

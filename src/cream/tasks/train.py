@@ -31,11 +31,10 @@ from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import check_state_dict
 from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
 from cream.transfer.teacher_cache import check_cacheable, teacher_tensors
-from cream.transfer.teacher_io import load_teacher, make_hint, save_teacher
+from cream.transfer.teacher_io import NON_ARCH_KEYS, load_teacher, make_hint, save_teacher
 from cream.validate import check_trainer
 
 log = logging.getLogger(__name__)
-NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache")
 
 
 def arch_of(node: DictConfig) -> dict[str, Any]:
@@ -60,7 +59,7 @@ def teacher_for(cfg: DictConfig) -> nn.Module | None:
     wait_for_file(path, float(cfg.teacher.get("wait_min", 0)))
     if not path.exists() and pretrained:
         fit_head(cfg)
-    return load_teacher(path, hint=hint, expect=teacher_expect(cfg))
+    return load_teacher(path, hint=hint, expect=teacher_expect(cfg), arch=arch_of(cfg.teacher))
 
 
 def check_teacher_choice(cfg: DictConfig) -> None:

@@ -9,9 +9,13 @@ from torch import nn
 
 from cream.errors import CreamError
 from cream.io import atomic_torch_save, safe_load
+from cream.models import PRETRAINED_ARCHS
+from cream.models.pretrained import source_of
 from cream.regimes.table import REGIMES
 from cream.runtime.checkpoint import TrainedRun, build_checked, check_arch, check_state_dict, load_trained
 from cream.transfer.transplant import set_trainable
+
+NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache")  # teacher keys that build nothing
 
 FORMAT = "cream-teacher-v1"
 
@@ -25,8 +29,41 @@ def make_hint(dataset: str, teacher_name: str, extra: str = "", regime: str = "t
     return f"train it with: python train.py regime={regime} dataset={dataset} teacher={teacher_name}{extra}"
 
 
-def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None = None) -> nn.Module:
-    """Rebuild the teacher from its own recorded architecture; eval mode, no gradients.
+def _pretrained_arch(recorded: dict[str, Any], arch: dict[str, Any] | None, path, key: str) -> dict[str, Any]:
+    """The architecture to build for a head file on a pretrained network: the one the user's config names,
+    after the file's record was checked against it. A file never tells cream what folder to read or what
+    module to import (a crafted head file would otherwise choose the code that runs)."""
+    if arch is None:
+        raise CreamError(
+            f"{key}={path} holds a head on a pretrained {recorded['arch']} network, which cream builds only "
+            "from the teacher a train.py config names (teacher=hf teacher.path=... or teacher=module "
+            "teacher.target=...), never from the file's record; use it with train.py"
+        )
+    mine, theirs = (arch.get("arch"), source_of(arch)), (recorded.get("arch"), _source(recorded))
+    if mine != theirs:
+        raise CreamError(
+            f"teacher file {path} holds a head fitted on {theirs[1]} ({theirs[0]}), but teacher= names "
+            f"{mine[1]} ({mine[0]}): fit a head for it (regime=teacher_head) or name that teacher"
+        )
+    return dict(arch)
+
+
+def _source(recorded: dict[str, Any]) -> str | None:
+    try:
+        return source_of(recorded)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def load_teacher(
+    path: str | Path,
+    hint: str = "",
+    expect: dict[str, Any] | None = None,
+    arch: dict[str, Any] | None = None,
+    key: str = "teacher.checkpoint",
+) -> nn.Module:
+    """Rebuild the teacher: cream's own from its recorded architecture, a pretrained one's head on the network
+    `arch` (the user's teacher config) names, once the file's record agrees; eval mode, no gradients.
 
     `expect` ({"dataset", "height", "width"}) is checked against what the file records, where it does.
     """
@@ -42,7 +79,10 @@ def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None
                 "or pass teacher.checkpoint=<a matching teacher file>"
             )
     what = "teacher file"
-    net = build_checked(check_arch(obj["arch"], path, what), path, what)
+    recorded = check_arch(obj["arch"], path, what)
+    if recorded["arch"] in PRETRAINED_ARCHS:
+        recorded = _pretrained_arch(recorded, arch, path, key)
+    net = build_checked(recorded, path, what)
     state = check_state_dict(obj["state_dict"], path, what)
     try:
         missing, unexpected = net.load_state_dict(state, strict=False)
@@ -68,6 +108,15 @@ def load_teacher(path: str | Path, hint: str = "", expect: dict[str, Any] | None
     return net
 
 
+def _named_teacher(run: TrainedRun) -> dict[str, Any] | None:
+    """The pretrained teacher a student's train.py config named (a transformers folder only: a module
+    teacher's class is imported only from a config the user writes, never from a checkpoint)."""
+    teacher = run.config.get("teacher") if isinstance(run.config.get("teacher"), dict) else {}
+    if teacher.get("arch") != "hf":
+        return None
+    return {k: v for k, v in teacher.items() if k not in NON_ARCH_KEYS}
+
+
 def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
     """A published teacher file or a train.py checkpoint; `auto` = the teacher the student learnt from."""
     if spec == "auto":
@@ -82,5 +131,5 @@ def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
                 "pass diagnostics.teacher=<teacher .pt or train.py checkpoint>"
             )
     if safe_load(spec, what="teacher checkpoint").get("format") == FORMAT:
-        return load_teacher(spec), str(spec)
+        return load_teacher(spec, arch=_named_teacher(run), key="diagnostics.teacher"), str(spec)
     return load_trained(spec).net, str(spec)
