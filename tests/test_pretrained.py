@@ -340,3 +340,30 @@ def test_a_bad_teacher_folder_is_one_line_and_exit_2(args, needle, tmp_path, dat
     proc = run_cli(["train.py", "regime=tr", "teacher=hf", "debug=fast", *args], tmp_path, data_dir)
     assert proc.returncode == 2 and proc.stderr.strip().splitlines()[-1].startswith(f"error: {needle}")
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("damage", ["truncated", "zero bytes", "bad header", "corrupt", "wrong shapes"])
+def test_broken_weights_in_a_transformers_folder_are_one_line(hf, tmp_path, damage):
+    import json
+    import shutil
+
+    folder = Path(shutil.copytree(hf["glpn"], tmp_path / "glpn"))
+    weights = folder / "model.safetensors"
+    data = weights.read_bytes()
+    if damage == "truncated":
+        weights.write_bytes(data[: len(data) // 2])
+    elif damage == "zero bytes":
+        weights.write_bytes(b"")
+    elif damage == "bad header":
+        weights.write_bytes((10**9).to_bytes(8, "little") + data[8:])
+    elif damage == "corrupt":
+        weights.write_bytes(data[:8] + b"{not json at all" + data[24:])
+    else:  # a config whose layers are wider than the saved weights
+        spec = json.loads((folder / "config.json").read_text())
+        spec["decoder_hidden_size"] = 24
+        (folder / "config.json").write_text(json.dumps(spec))
+    with pytest.raises(
+        CreamError, match=r"is not a transformers depth-estimation model with safetensors"
+    ) as err:
+        hf_teacher(str(folder))
+    assert "\n" not in str(err.value) and "save_pretrained" in str(err.value)

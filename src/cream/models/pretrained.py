@@ -210,6 +210,14 @@ def _precision(precision: str) -> str:
     return inference_precision(precision, torch.device("cpu"), key="teacher.precision")
 
 
+def _safetensors_error() -> type[Exception]:
+    try:
+        from safetensors import SafetensorError
+    except ImportError:  # safetensors comes with transformers; without it nothing raises this
+        return OSError
+    return SafetensorError
+
+
 def _refuse_custom_code(folder: Path, path: str, registered: set[str]) -> None:
     """A folder whose config.json asks for its own code (auto_map) or names an architecture transformers does
     not register for depth estimation is refused before transformers reads it: it never offers to run code."""
@@ -262,10 +270,10 @@ def hf_teacher(
         model = AutoModelForDepthEstimation.from_pretrained(
             folder, local_files_only=True, use_safetensors=True, trust_remote_code=False
         )
-    except (OSError, ValueError, KeyError) as err:
+    except (OSError, ValueError, KeyError, RuntimeError, _safetensors_error()) as err:  # incl. broken weights
         raise NetworkError(
             f"teacher.path {path} is not a transformers depth-estimation model with safetensors weights "
-            f"({one_line(err)[:160]})"
+            f"({type(err).__name__}: {one_line(err)[:160]}); save it again with save_pretrained"
         ) from None
     kind = getattr(config, "model_type", "?")
     features = features or HF_FEATURES.get(kind)
