@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import pickle
 import re
@@ -106,8 +107,30 @@ def hash_files(paths: Iterable[str | Path], digits: int = 16, names: bool = True
     return h.hexdigest()[:digits]
 
 
+def strict_json(obj: Any) -> Any:
+    """obj with every NaN and infinity (Python or numpy) as null and numpy scalars as Python numbers: JSON has
+    no NaN/Infinity, and strict readers (jq, JavaScript, json.loads with parse_constant) refuse them."""
+    if isinstance(obj, dict):
+        return {k: strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [strict_json(v) for v in obj]
+    kind = getattr(getattr(obj, "dtype", None), "kind", None) if getattr(obj, "ndim", None) == 0 else None
+    if kind in ("i", "u"):
+        return int(obj)
+    if kind == "b":
+        return bool(obj)
+    if isinstance(obj, float) or kind == "f":
+        return float(obj) if math.isfinite(float(obj)) else None
+    return obj
+
+
+def dumps_json(obj: Any, **kwargs: Any) -> str:
+    """Strict JSON text (see strict_json); what every JSON file cream writes goes through."""
+    return json.dumps(strict_json(obj), allow_nan=False, default=str, **kwargs)
+
+
 def atomic_write_json(path: str | Path, obj: Any) -> Path:
-    return atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n").encode())
+    return atomic_write_bytes(path, (dumps_json(obj, indent=2, sort_keys=True) + "\n").encode())
 
 
 def atomic_torch_save(obj: Any, path: str | Path) -> Path:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from cream.io import atomic_file
+from cream.io import atomic_file, dumps_json
 from cream.pose.vocabulary import VERSION, VocabularyParams, build_vocabulary
 
 log = logging.getLogger(__name__)
@@ -111,7 +111,7 @@ def vocabulary_for(
     with atomic_file(path) as tmp:
         Path(tmp).write_text(vocab.text())
     with atomic_file(meta_path) as tmp:  # written last: a vocabulary without it is rebuilt
-        Path(tmp).write_text(json.dumps(meta, indent=2, sort_keys=True, default=str) + "\n")
+        Path(tmp).write_text(dumps_json(meta, indent=2, sort_keys=True) + "\n")
     log.info(
         "ORB vocabulary: %d words from %d images in %.1f s: %s",
         vocab.words,

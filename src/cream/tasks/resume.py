@@ -26,7 +26,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from cream.errors import CreamError
-from cream.io import atomic_write_json
+from cream.io import atomic_write_json, dumps_json
 from cream.regimes.table import REGIMES
 
 log = logging.getLogger(__name__)
@@ -133,7 +133,7 @@ def claim(run_dir: Path, out: Path) -> Path:
     me = {**this_process(), "output_dir": str(out), "claimed": time.time()}
     tmp = run_dir / f".{LOCK_FILE}.{me['pid']}.{time.time_ns()}"
     try:
-        tmp.write_text(json.dumps(me, indent=2, sort_keys=True) + "\n")
+        tmp.write_text(dumps_json(me, indent=2, sort_keys=True) + "\n")
     except OSError as err:
         raise CreamError(
             f"cannot claim run {run_dir} for resume=auto ({err.strerror or err}): make its folder writable, "
