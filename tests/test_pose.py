@@ -295,3 +295,10 @@ def test_kitti_odometry_source(tmp_path):
     (folder / "image_2" / "000002.png").unlink()
     with pytest.raises(CreamError, match="000002.png"):
         load_sequence(odo)
+
+
+@pytest.mark.parametrize(("key", "value"), [("frames", 0), ("frames", 1), ("frames", "many"), ("limit", 0)])
+def test_a_sequence_of_fewer_than_two_frames_is_one_line(key, value):
+    source = {**SYN, key: value} if key == "frames" else {"source": "tum", "root": "/nowhere", "limit": value}
+    with pytest.raises(CreamError, match=rf"sequence.{key} must be an integer >= 2 .*got {value!r}"):
+        load_sequence(source)

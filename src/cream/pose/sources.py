@@ -159,4 +159,11 @@ def load_sequence(cfg: dict) -> Sequence:
     source = cfg.get("source")
     if source not in SOURCES:
         raise CreamError(f"unknown sequence.source '{source}' (valid: {', '.join(SOURCES)})")
+    for key in ("frames", "limit") if source == "synthetic" else ("limit",):
+        value = cfg.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 2):
+            raise CreamError(
+                f"sequence.{key} must be an integer >= 2 (odometry needs two frames), got {value!r} "
+                f"(e.g. sequence.{key}=60)"
+            )
     return {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}[source](cfg)
