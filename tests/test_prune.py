@@ -102,6 +102,9 @@ def test_measured_savings_are_fitted_to_a_line_in_the_block_multiply_adds():
     assert set(slower.values()) == {0.0}
 
 
+TABLE_HEAD = "# cream latency table 1\n# resolution: 64x48\nkind,shape,mid,ms\n"
+
+
 @pytest.mark.parametrize(
     "text, needle",
     [
@@ -111,6 +114,18 @@ def test_measured_savings_are_fitted_to_a_line_in_the_block_multiply_adds():
         ("# cream latency table 1\n# resolution: 64x48\nkind,shape,mid,ms\nnetwork,student,0,-1\n", "line 4"),
         ("# cream latency table 1\n# resolution: 64x48\nkind,shape,mid,ms\nblock,c64,8,1\n", "c<channels>"),
         ("# cream latency table 1\n# resolution: 48\nkind,shape,mid,ms\nnetwork,student,0,1\n", "<W>x<H>"),
+        (
+            "# cream latency table 1\n# resolution: 64x48\nkind,shape,mid,ms\nnetwork,student,0,inf\n",
+            "finite",
+        ),
+        (
+            "# cream latency table 1\n# resolution: 64x48\nkind,shape,mid,ms\nnetwork,student,0,1e308\n",
+            "finite",
+        ),
+        (
+            "# cream latency table 1\n# resolution: 64x48\nkind,shape,mid,ms\nnetwork,student,0,nan\n",
+            "finite",
+        ),
     ],
 )
 def test_a_bad_table_is_one_line_naming_the_file(tmp_path, text, needle):
@@ -318,3 +333,16 @@ def test_the_bundle_times_every_block_and_writes_the_table_prune_reads(runs, dat
         torch.load(tmp_path / "prune_run" / "pruned.ckpt", weights_only=True)["hyper_parameters"]["regime"]
         == "r"
     )
+
+
+@pytest.mark.parametrize(
+    ("key", "value"), [("target_fps", "fast"), ("target_ms", "soon"), ("target_fps", -3)]
+)
+def test_a_target_that_is_no_positive_number_is_one_line(key, value):
+    from omegaconf import OmegaConf
+
+    from cream.tasks.prune import target_ms
+
+    cfg = OmegaConf.create({"target_fps": None, "target_ms": None, key: value})
+    with pytest.raises(CreamError, match=rf"{key} must be a positive number, got .*\(e.g. {key}=30\)"):
+        target_ms(cfg)

@@ -147,8 +147,8 @@ def read_table(path: str) -> LatencyTable:
             raise TableError(
                 f"{where}: mid must be an integer and ms a number, got {mid!r}, {ms!r}"
             ) from None
-        if not ms_f > 0 or ms_f != ms_f:
-            raise TableError(f"{where}: ms must be a positive number, got {ms}")
+        if not 0 < ms_f < 1e9:  # NaN, inf and 1e308 would reach pareto.json as NaN / Infinity
+            raise TableError(f"{where}: ms must be a positive, finite number of milliseconds, got {ms}")
         if kind == "network":
             network_ms = ms_f
         elif kind == "block":

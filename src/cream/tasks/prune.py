@@ -58,11 +58,15 @@ def target_ms(cfg: DictConfig) -> float:
     fps, ms = cfg.target_fps, cfg.target_ms
     if (fps is None) == (ms is None):
         raise CreamError("give exactly one of target_fps=<frames/s> or target_ms=<milliseconds per frame>")
-    value = float(fps if ms is None else ms)
-    if not value > 0 or math.isinf(value):
+    key = "target_fps" if ms is None else "target_ms"
+    try:
+        value = float(fps if ms is None else ms)
+    except (TypeError, ValueError):
         raise CreamError(
-            f"{'target_fps' if ms is None else 'target_ms'} must be a positive number, got {value}"
-        )
+            f"{key} must be a positive number, got {fps if ms is None else ms!r} (e.g. {key}=30)"
+        ) from None
+    if not value > 0 or math.isinf(value):
+        raise CreamError(f"{key} must be a positive number, got {value} (e.g. {key}=30)")
     return 1000.0 / value if ms is None else value
 
 
