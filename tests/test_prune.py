@@ -232,7 +232,9 @@ def test_bad_settings_are_one_line(runs, data_dir, tmp_path, extra, needle):
 @pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
 def test_tensor_loss_needs_a_teacher_the_checkpoint_learnt_from(runs, data_dir, tmp_path):
     table = linear_table(tmp_path / "t.csv")
-    with pytest.raises(CreamError, match="learnt from no teacher"):
+    with pytest.raises(
+        CreamError, match=r"^prune.loss=tensor: the r checkpoint .* learnt from no teacher; prune"
+    ):
         prune(
             prune_cfg(
                 runs, data_dir, tmp_path, f"latency_table={table}", "target_ms=1.9", "prune.loss=tensor"
@@ -346,3 +348,13 @@ def test_a_target_that_is_no_positive_number_is_one_line(key, value):
     cfg = OmegaConf.create({"target_fps": None, "target_ms": None, key: value})
     with pytest.raises(CreamError, match=rf"{key} must be a positive number, got .*\(e.g. {key}=30\)"):
         target_ms(cfg)
+
+
+@pytest.mark.slow  # trains the session's two tiny runs (runs fixture)
+def test_a_table_without_the_network_s_blocks_is_one_line(runs, data_dir, tmp_path):
+    table = LatencyTable((H, W), 2.0, {})  # the network's time, but no block rows
+    table.device, table.backend = "recorded", "test"
+    write_table(str(tmp_path / "empty.csv"), table)
+    with pytest.raises(CreamError, match=r"empty.csv has no entry for block .* time that shape") as err:
+        prune(prune_cfg(runs, data_dir, tmp_path, f"latency_table={tmp_path / 'empty.csv'}", "target_ms=1.9"))
+    assert type(err.value) is CreamError and "\n" not in str(err.value)

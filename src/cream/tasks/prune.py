@@ -109,7 +109,9 @@ class Search:
         self.depth_loss = build_depth_loss(loss.pop("name"), **loss)
         self.teacher = None
         if cfg.prune.loss == "tensor":
-            self.teacher, _ = load_any_teacher("auto", run)
+            self.teacher, _ = load_any_teacher(
+                "auto", run, "prune.loss=tensor", "prune with prune.loss=depth (the default)"
+            )
             self.teacher.eval()
         self.calib: dict = {}  # int8 calibration batches, shared by every network timed
 
@@ -298,6 +300,13 @@ def write_outputs(out: Path, report: dict[str, Any]) -> None:
 
 
 def prune(cfg: DictConfig) -> dict[str, Any]:
+    try:
+        return _prune(cfg)
+    except TableError as err:  # a table without the network's block rows, found mid-search: one line
+        raise CreamError(str(err)) from None
+
+
+def _prune(cfg: DictConfig) -> dict[str, Any]:
     started = time.time()
     if int(cfg.threads) > 0:
         torch.set_num_threads(int(cfg.threads))

@@ -117,8 +117,14 @@ def _named_teacher(run: TrainedRun) -> dict[str, Any] | None:
     return {k: v for k, v in teacher.items() if k not in NON_ARCH_KEYS}
 
 
-def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
-    """A published teacher file or a train.py checkpoint; `auto` = the teacher the student learnt from."""
+def load_any_teacher(
+    spec: str,
+    run: TrainedRun,
+    key: str = "diagnostics.teacher=auto",
+    fix: str = "pass diagnostics.teacher=<teacher .pt or train.py checkpoint>",
+) -> tuple[nn.Module, str]:
+    """A published teacher file or a train.py checkpoint; `auto` = the teacher the student learnt from
+    (`key` and `fix`: the setting that asked for it and what to do when there is none, for the one line)."""
     if spec == "auto":
         spec = (
             (run.config.get("teacher") or {}).get("checkpoint")
@@ -126,10 +132,7 @@ def load_any_teacher(spec: str, run: TrainedRun) -> tuple[nn.Module, str]:
             else None
         )
         if not spec:
-            raise CreamError(
-                f"diagnostics.teacher=auto: the {run.regime} checkpoint {run.path} learnt from no teacher; "
-                "pass diagnostics.teacher=<teacher .pt or train.py checkpoint>"
-            )
+            raise CreamError(f"{key}: the {run.regime} checkpoint {run.path} learnt from no teacher; {fix}")
     if safe_load(spec, what="teacher checkpoint").get("format") == FORMAT:
-        return load_teacher(spec, arch=_named_teacher(run), key="diagnostics.teacher"), str(spec)
+        return load_teacher(spec, arch=_named_teacher(run), key=key.split("=")[0]), str(spec)
     return load_trained(spec).net, str(spec)
