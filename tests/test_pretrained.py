@@ -367,3 +367,53 @@ def test_broken_weights_in_a_transformers_folder_are_one_line(hf, tmp_path, dama
     ) as err:
         hf_teacher(str(folder))
     assert "\n" not in str(err.value) and "save_pretrained" in str(err.value)
+
+
+@pytest.mark.slow  # a transformers teacher computes a cache twice per case
+@pytest.mark.parametrize("damage", ["truncated", "empty", "object array", "another teacher's", "no key file"])
+def test_a_damaged_or_foreign_cache_is_named_and_rebuilt(hf, tmp_path, data_dir, damage, caplog):
+    import logging
+    import shutil
+
+    from cream.transfer.teacher_cache import teacher_tensors
+
+    cfg = compose_cfg(["debug=fast"], tmp_path, data_dir)
+    dm = build_datamodule(cfg.dataset)
+    dm.prepare_data()
+    dm.setup("fit")
+    teacher = hf_teacher(str(hf["glpn"]), precision="fp32").eval()
+    data, dataset_cfg = dm.datasets["train"], dict(cfg.dataset)
+    (tmp_path / "teacher.pt").write_bytes(b"this teacher")
+    (tmp_path / "other.pt").write_bytes(b"another teacher")
+    build = lambda teacher_file: teacher_tensors(  # noqa: E731
+        teacher, tmp_path / teacher_file, dataset_cfg, data, tmp_path / "cache", 5, collate
+    )
+    good = build("teacher.pt")
+    reference, path = np.array(good.array), good.path
+    assert path.with_suffix(".json").is_file()
+    if damage == "truncated":
+        path.write_bytes(path.read_bytes()[:1000])
+    elif damage == "empty":
+        path.write_bytes(b"")
+    elif damage == "object array":
+        np.save(path, np.array([{"x": 1}], dtype=object), allow_pickle=True)
+    elif damage == "another teacher's":
+        other = build("other.pt").path
+        shutil.copy(other, path)
+        shutil.copy(other.with_suffix(".json"), path.with_suffix(".json"))
+    else:
+        path.with_suffix(".json").unlink()
+    with caplog.at_level(logging.WARNING, logger="cream.transfer.teacher_cache"):
+        again = build("teacher.pt")
+    (line,) = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+    assert line.startswith(f"teacher cache {path} is not usable (") and line.endswith("rebuilding it")
+    assert np.array_equal(np.array(again.array), reference)
+
+
+def test_non_finite_values_in_a_cache_name_the_file(tmp_path):
+    from cream.transfer.teacher_cache import TeacherTensors
+
+    array = np.zeros((3, 64, 4, 4), np.float16)
+    array[1, 0, 0, 0] = np.nan
+    with pytest.raises(CreamError, match=rf"teacher cache {tmp_path / 'c.npy'} holds non-finite values"):
+        TeacherTensors(array, tmp_path / "c.npy")({"index": torch.tensor([0, 1])}, torch.device("cpu"))

@@ -20,8 +20,9 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
-from cream.errors import CreamError
-from cream.io import atomic_file, file_hash
+from cream.errors import CreamError, one_line
+from cream.io import atomic_file, atomic_write_json, file_hash
+from cream.models.blocks import FEATURE_CHANNELS
 
 log = logging.getLogger(__name__)
 # dataset keys that do not change a training input (where and how fast it is read)
@@ -38,12 +39,34 @@ def check_cacheable(dataset_cfg: dict[str, Any]) -> None:
         )
 
 
-def cache_file(folder: str | Path, teacher_sha256: str, dataset_cfg: dict[str, Any], frames: int) -> Path:
+def cache_key(teacher_sha256: str, dataset_cfg: dict[str, Any], frames: int) -> str:
+    """What a cache's tensors depend on: the teacher file, the training inputs and the number of frames."""
     inputs = {k: v for k, v in dataset_cfg.items() if k not in NOT_INPUT_KEYS}
-    key = json.dumps(
+    return json.dumps(
         {"teacher": teacher_sha256, "dataset": inputs, "frames": frames}, sort_keys=True, default=str
     )
-    return Path(folder) / f"{dataset_cfg['name']}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npy"
+
+
+def cache_file(folder: str | Path, key: str, dataset_name: str) -> Path:
+    return Path(folder) / f"{dataset_name}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npy"
+
+
+def read_cache(path: Path, key: str, shape: tuple[int, ...]) -> tuple[np.ndarray | None, str]:
+    """(the cache at `path`, "") if it is whole, float16 of `shape` and recorded with `key` (its .json);
+    else (None, why): a damaged file, or one copied from another teacher or split."""
+    try:
+        recorded = json.loads(path.with_suffix(".json").read_text()).get("key")
+    except (OSError, ValueError, AttributeError):
+        return None, "it has no readable key file beside it"
+    if recorded != key:
+        return None, "it was built for another teacher file or training split"
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError) as err:
+        return None, f"it cannot be read ({type(err).__name__}: {one_line(err)[:80]})"
+    if array.dtype != np.float16 or tuple(array.shape) != shape:
+        return None, f"it holds {array.dtype} {tuple(array.shape)}, not float16 {shape}"
+    return array, ""
 
 
 @torch.no_grad()
@@ -66,6 +89,11 @@ def build_cache(
     return np.load(path, mmap_mode="r")
 
 
+def write_key(path: Path, key: str) -> None:
+    """The key file beside a cache, written after the cache itself: a cache without one is never used."""
+    atomic_write_json(path.with_suffix(".json"), {"key": key})
+
+
 class TeacherTensors:
     """The tensor loss's targets for a batch, from the cache by frame index."""
 
@@ -75,7 +103,13 @@ class TeacherTensors:
     def __call__(self, batch: dict, device: torch.device) -> torch.Tensor:
         index = batch["index"]
         index = index.tolist() if torch.is_tensor(index) else list(index)
-        return torch.from_numpy(np.stack([self.array[i] for i in index])).to(device).float()
+        out = torch.from_numpy(np.stack([self.array[i] for i in index])).to(device).float()
+        if not torch.isfinite(out).all():
+            raise CreamError(
+                f"teacher cache {self.path} holds non-finite values for frames {index}: delete it (and its "
+                ".json) and the next run rebuilds it, or check the teacher"
+            )
+        return out
 
 
 def teacher_tensors(
@@ -89,17 +123,25 @@ def teacher_tensors(
 ) -> TeacherTensors:
     """The cache of this teacher on this training split: read if it exists, else computed and written (the
     caller has run check_cacheable, before any teacher work)."""
-    path = cache_file(folder, file_hash(teacher_file, digits=64), dataset_cfg, len(dataset))
+    key = cache_key(file_hash(teacher_file, digits=64), dataset_cfg, len(dataset))
+    path = cache_file(folder, key, dataset_cfg["name"])
+    shape = (len(dataset), FEATURE_CHANNELS, int(dataset_cfg["height"]), int(dataset_cfg["width"]))
+    array = None
     if path.is_file():
-        array = np.load(path, mmap_mode="r")
-        log.info("teacher tensors from the cache %s (%s)", path, _size(path))
-    else:
+        array, why = read_cache(path, key, shape)
+        if array is None:
+            log.warning("teacher cache %s is not usable (%s): rebuilding it", path, why)
+        else:
+            log.info("teacher tensors from the cache %s (%s)", path, _size(path))
+    if array is None:
         log.info("computing the teacher tensors of %d training frames into %s", len(dataset), path)
         array = build_cache(teacher.eval(), dataset, path, batch_size, collate)
+        write_key(path, key)
         log.info("teacher cache written: %s (%s)", path, _size(path))
-    if len(array) != len(dataset):
+    if tuple(array.shape) != shape:
         raise CreamError(
-            f"teacher cache {path} holds {len(array)} frames, the split {len(dataset)}: delete it"
+            f"teacher cache {path}: the teacher gives {tuple(array.shape[1:])} tensors, not {shape[1:]} "
+            "(64 channels at the training size): check the teacher's head"
         )
     return TeacherTensors(array, path)
 
