@@ -127,6 +127,9 @@ def test_vocabulary_cache_is_keyed_by_its_inputs(tmp_path):
     assert json.loads(first.with_suffix(".json").read_text())["params"]["images"] == 2
 
 
+NODE = b"0 0 " + b"7 " * 32 + b"0.5"  # a node line as DBoW2 writes it
+
+
 @pytest.mark.parametrize(
     "content, match",
     [
@@ -137,8 +140,11 @@ def test_vocabulary_cache_is_keyed_by_its_inputs(tmp_path):
         (b"hello world\n", "not a DBoW2 text vocabulary: its first line is 'hello world'"),
         (b"10 6 0 9\n0 0 1 2 0.0\n", "expected 'k L scoring weighting'"),
         (b"10 6 0 0\n0 0 1 2 3 0.5\n", "first node line has 6 fields, expected 35"),
+        (b"10 6 0 0\n" + NODE + b"\n" + NODE + b"\n0 1 garbage\n", "line 4 is not a node line"),
+        (b"10 6 0 0\n" + NODE + b"\n" + NODE.replace(b" 7 ", b" 256 ", 1), "line 3 is not a node line"),
+        (b"10 6 0 0\n" + NODE + b"\n\n" + NODE, "line 3 is not a node line"),
     ],
-    ids=["missing", "empty", "gzip", "binary", "header", "weighting", "node"],
+    ids=["missing", "empty", "gzip", "binary", "header", "weighting", "node", "garbage", "byte", "blank"],
 )
 def test_vocabulary_in_the_wrong_format_is_one_line(tmp_path, content, match):
     path = tmp_path / "ORBvoc.txt"

@@ -14,6 +14,7 @@ direct index, taken L - 4 levels down, always exists), TF-IDF leaf weights log(i
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,7 +96,8 @@ def hamming(a: np.ndarray, b: np.ndarray) -> int:
 # ----------------------------------------------------------------------------------------- checking a file
 def check_vocabulary(path: str | Path, key: str = "slam.vocabulary") -> dict[str, int]:
     """The header of a DBoW2 text vocabulary, after checking what ORB-SLAM's loader would trip on; otherwise
-    one line naming the file and the fix. Reads only the first two lines (the standard file is 145 MB)."""
+    one line naming the file and the fix. The header and first node line are checked first, then every node
+    line's shape (a few seconds for the standard 145 MB file)."""
     path = Path(path)
     fix = f"give {key}=<path to {STANDARD_HINT}>, or {key}=null to build one"
     if not path.is_file():
@@ -142,7 +144,27 @@ def check_vocabulary(path: str | Path, key: str = "slam.vocabulary") -> dict[str
             f"{key}: {path}: its first node line has {len(node)} fields, expected {n_fields} "
             f"('0 isLeaf' + {DESCRIPTOR_BYTES} descriptor bytes 0..255 + weight: ORB descriptors): {fix}"
         )
+    _check_node_lines(path, key, fix)
     return dict(zip(HEADER_RANGES, values, strict=True))
+
+
+# A node line as DBoW2 writes it: parent, isLeaf, 32 descriptor bytes, weight (single spaces).
+NODE_LINE = re.compile(
+    rb"^\d+ [01](?: (?:25[0-5]|2[0-4]\d|1\d\d|\d\d?)){32} [-+]?[0-9.]+(?:[eE][-+]?\d+)?\s*$"
+)
+
+
+def _check_node_lines(path: Path, key: str, fix: str) -> None:
+    """Every node line after the first has DBoW2's shape (ORB-SLAM's loader would read garbage silently or
+    crash on it); a regex per line keeps the standard 1M-line file to a few seconds."""
+    with open(path, "rb") as f:
+        f.readline()
+        for n, line in enumerate(f, start=2):
+            if not NODE_LINE.match(line):  # a blank line too: DBoW2 would read it as a node
+                raise CreamError(
+                    f"{key}: {path}: line {n} is not a node line ('parent isLeaf' + {DESCRIPTOR_BYTES} "
+                    f"descriptor bytes 0..255 + weight), got {line[:40]!r}: {fix}"
+                )
 
 
 # ------------------------------------------------------------------------------------------------- building
