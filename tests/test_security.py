@@ -531,3 +531,20 @@ def test_a_head_file_never_chooses_the_folder_or_module_cream_builds(tmp_path, m
         with pytest.raises(CreamError, match=r"holds a head fitted on .* but teacher= names .*my-model"):
             load_teacher(head, arch=mine)
     assert "sidefx" not in sys.modules
+
+
+@pytest.mark.slow  # train.py in a child process
+def test_a_pkg_search_path_in_a_primary_config_of_the_user_s_is_refused(
+    tmp_path, data_dir, marker, monkeypatch
+):
+    package = tmp_path / "site" / "sidefx"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text(f"open({str(marker)!r}, 'w').close()\\n")
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path / "site"))
+    mine = tmp_path / "myconf"
+    mine.mkdir()
+    (mine / "evil.yaml").write_text("hydra:\n  searchpath: [pkg://sidefx]\n")
+    proc = run_cli(["train.py", "--config-dir", str(mine), "--config-name", "evil"], tmp_path, data_dir)
+    assert one_line_error(proc).startswith(
+        f"error: {mine / 'evil.yaml'}: hydra.searchpath entry 'pkg://sidefx'"
+    )

@@ -47,11 +47,31 @@ def check_flags(argv: list[str]) -> None:
             f"--experimental-rerun {args.experimental_rerun} is refused: it unpickles a file, which can run "
             "code; rerun with the overrides in <run>/.hydra/overrides.yaml instead"
         )
+    for folder in filter(None, (args.config_dir, args.config_path)):  # a primary config of the user's
+        for yaml_file in sorted(Path(folder).glob("*.yaml")) if Path(folder).is_dir() else []:
+            _refuse_pkg_searchpath(yaml_file)
     for override in args.overrides or []:  # Hydra imports a pkg:// search path's package as it composes
         key, _, value = str(override).partition("=")
         if key.lstrip("+~").startswith("hydra.searchpath") and "pkg://" in value:
             raise CreamError(
                 f"{override} is refused: a pkg:// search path imports a package; use file://<folder> instead"
+            )
+
+
+def _refuse_pkg_searchpath(yaml_file: Path) -> None:
+    """A primary config's hydra.searchpath, read as plain YAML before Hydra imports any pkg:// package."""
+    import yaml
+
+    try:
+        spec = yaml.safe_load(yaml_file.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return  # Hydra reports what it cannot read; only its search path matters here
+    paths = ((spec or {}).get("hydra") or {}).get("searchpath") if isinstance(spec, dict) else None
+    for entry in paths if isinstance(paths, list) else []:
+        if str(entry).startswith("pkg://"):
+            raise CreamError(
+                f"{yaml_file}: hydra.searchpath entry '{entry}' is refused: a pkg:// search path imports a "
+                "package; use file://<folder> instead"
             )
 
 
