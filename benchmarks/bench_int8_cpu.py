@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from bench_levers import accuracy  # noqa: I001 (the sibling benchmark's delta1 of a backend)
 from omegaconf import OmegaConf
 
 from cream import cpu
@@ -40,7 +41,6 @@ from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
 from cream.export.pipeline import resolve_student
 from cream.export.timing import fps_stats, time_backend
-from cream.metrics import DepthMetrics
 
 DEFAULT_LEVERS = (
     "torch_fp32,ort_fp32,ov:cpu:sync,ov:cpu:stream,ov:tensorrt:sync,ov:tensorrt:stream,ov:avx2:sync,"
@@ -81,16 +81,10 @@ def ov_int8(onnx: Path, calib: np.ndarray, opts: list[str]) -> Backend:
 
 def ort_int8(onnx: Path, calib: np.ndarray, opts: list[str], work: Path) -> Backend:
     import onnxruntime as ort
-    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
-    class Reader(CalibrationDataReader):
-        def __init__(self) -> None:
-            self._it = iter(calib[i : i + 1] for i in range(len(calib)))
-
-        def get_next(self) -> dict | None:
-            batch = next(self._it, None)
-            return None if batch is None else {"image": batch}
+    from cream.export.calibration import calibration_reader
 
     out, pre = work / f"ort_{'_'.join(opts)}_{onnx.name}", work / f"pre_{onnx.name}"
     if not pre.is_file():  # shape inference first: the quantizer fails on the CPU graphs' Constant biases
@@ -98,7 +92,7 @@ def ort_int8(onnx: Path, calib: np.ndarray, opts: list[str], work: Path) -> Back
     quantize_static(
         str(pre),
         str(out),
-        Reader(),
+        calibration_reader(calib),
         quant_format=QuantFormat.QDQ if "qdq" in opts else QuantFormat.QOperator,
         activation_type=QuantType.QUInt8 if "u8" in opts else QuantType.QInt8,
         weight_type=QuantType.QInt8,
@@ -123,14 +117,6 @@ def build(lever: str, net, info, calib: np.ndarray, h: int, w: int, work: Path) 
     if kind in ("torch_fp32", "ort_fp32"):
         return make_backend(kind, net, onnx)
     return ov_int8(onnx, calib, opts) if kind == "ov" else ort_int8(onnx, calib, opts, work)
-
-
-def delta1(be: Backend, samples: list, dm) -> float:
-    metrics = DepthMetrics(**dm.metric_kwargs)
-    for s in samples:
-        pred = torch.from_numpy(be.run(s["image"][None].numpy().astype(np.float32))).float()
-        metrics.update(pred, s["depth"][None], s["valid"][None])
-    return float(metrics.compute()["delta1"])
 
 
 def main() -> None:
@@ -210,7 +196,7 @@ def score_accuracy(rows: list, levers: list, net, info, dataset: dict, args, wor
     scores = {}
     for lever in levers:
         try:
-            scores[lever] = delta1(build(lever, net, info, calib, h, w, work), samples, dm)
+            scores[lever] = accuracy(build(lever, net, info, calib, h, w, work), samples, dm)
         except Exception as err:
             print(f"accuracy of {lever}: {type(err).__name__}: {err}"[:300], flush=True)
     ref = scores.get("torch_fp32")

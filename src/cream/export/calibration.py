@@ -38,10 +38,9 @@ def calibration_batch(dataset_cfg: Any, n: int, height: int, width: int, split: 
     return images.clamp(0, 1).numpy().astype(np.float32)
 
 
-def quantize_qdq(onnx_path: str | Path, calib: np.ndarray, out_path: str | Path) -> Path:
-    """Static int8 Q/DQ quantization as TensorRT reads it: symmetric int8, per-channel weights, entropy-free
-    min/max calibration on `calib` (N,3,H,W)."""
-    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+def calibration_reader(calib: np.ndarray, input_name: str = "image"):
+    """ONNX Runtime's calibration reader over `calib` (N,3,H,W), one image per batch."""
+    from onnxruntime.quantization import CalibrationDataReader
 
     class Reader(CalibrationDataReader):
         def __init__(self) -> None:
@@ -49,12 +48,20 @@ def quantize_qdq(onnx_path: str | Path, calib: np.ndarray, out_path: str | Path)
 
         def get_next(self) -> dict | None:
             batch = next(self._it, None)
-            return None if batch is None else {"image": batch}
+            return None if batch is None else {input_name: batch}
+
+    return Reader()
+
+
+def quantize_qdq(onnx_path: str | Path, calib: np.ndarray, out_path: str | Path) -> Path:
+    """Static int8 Q/DQ quantization as TensorRT reads it: symmetric int8, per-channel weights, entropy-free
+    min/max calibration on `calib` (N,3,H,W)."""
+    from onnxruntime.quantization import QuantFormat, QuantType, quantize_static
 
     quantize_static(
         str(onnx_path),
         str(out_path),
-        Reader(),
+        calibration_reader(calib),
         quant_format=QuantFormat.QDQ,
         activation_type=QuantType.QInt8,
         weight_type=QuantType.QInt8,
