@@ -97,16 +97,20 @@ print(json.dumps({"note": stream.note, "diff": diff, "ms": stream.timer(calib[:1
 """
 
 
+def run_child(script: str, onnx_path) -> dict:
+    """A check script in a child process (OpenVINO's stream threads, once started, can crash this process's
+    later forks): the JSON of its last stdout line."""
+    out = subprocess.run([sys.executable, "-c", script, str(onnx_path)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.slow
 def test_openvino_stream_backend_times_a_pipeline(tmp_path):
     """In a child process: OpenVINO's stream threads, once started, can crash this process's later forks."""
     pytest.importorskip("openvino")
     pytest.importorskip("nncf")
-    out = subprocess.run(
-        [sys.executable, "-c", STREAM_CHECK, str(tmp_path / "s.onnx")], capture_output=True, text=True
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    got = json.loads(out.stdout.strip().splitlines()[-1])
+    got = run_child(STREAM_CHECK, tmp_path / "s.onnx")
     assert "2 streams, 3 frames in flight" in got["note"] and got["diff"] < 1e-3  # the same quantized model
     assert len(got["ms"]) == 7 and all(m > 0 for m in got["ms"])
 
@@ -202,9 +206,5 @@ print(json.dumps({"ops": side["ops"], "shape": list(out.shape), "finite": bool(n
 def test_openvino_int8_avx2_backend_runs(tmp_path):
     pytest.importorskip("openvino")
     pytest.importorskip("nncf")
-    out = subprocess.run(
-        [sys.executable, "-c", AVX2_CHECK, str(tmp_path / "a.onnx")], capture_output=True, text=True
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    got = json.loads(out.stdout.strip().splitlines()[-1])
+    got = run_child(AVX2_CHECK, tmp_path / "a.onnx")
     assert "ConvTranspose" not in got["ops"] and got["shape"] == [1, 1, 32, 48] and got["finite"]

@@ -74,7 +74,7 @@ class ThroughputLog(L.Callback):
 
     def __init__(self, every_s: float = 30.0, first_s: float = 15.0, always: bool = False) -> None:
         self.every_s, self.first_s, self.always = float(every_s), float(first_s), bool(always)
-        self._t0 = self._last = 0.0
+        self._t0 = self._last = self._start = self._busy = 0.0
         self._images = self._steps = 0
 
     def on_train_start(self, trainer, pl_module) -> None:
@@ -92,7 +92,7 @@ class ThroughputLog(L.Callback):
         self._steps += 1
         if now - self._last < self.every_s or not trainer.is_global_zero:
             return
-        if not (self.always or not sys.stdout.isatty()):
+        if sys.stdout.isatty() and not self.always:  # the progress bar shows it
             return
         self._last = now
         per_epoch = trainer.num_training_batches

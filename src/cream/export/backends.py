@@ -73,12 +73,8 @@ class Unavailable(Exception):
     """This backend cannot run on this machine (the message is the table's note)."""
 
 
-def bf16_supported() -> bool:
-    return cpu.native_bf16()
-
-
 def _torch(net: nn.Module, channels_last: bool, bf16: bool) -> Runner:
-    if bf16 and not bf16_supported():
+    if bf16 and not cpu.native_bf16():
         raise Unavailable("this CPU has no bf16 support in oneDNN")
     fmt = torch.channels_last if channels_last else torch.contiguous_format
     net = fold_batchnorm(net).to(memory_format=fmt)
@@ -122,10 +118,10 @@ def _openvino_core():
 
 
 def _ov_config(precision: str) -> dict:
-    if precision == "bf16" and not bf16_supported():
+    if precision == "bf16" and not cpu.native_bf16():
         raise Unavailable("this CPU has no bf16 support")
     if precision == "int8":  # the precision of the parts that stay in floating point
-        return {"INFERENCE_PRECISION_HINT": "bf16" if bf16_supported() else "f32"}
+        return {"INFERENCE_PRECISION_HINT": "bf16" if cpu.native_bf16() else "f32"}
     return {"INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32"}
 
 
