@@ -15,8 +15,8 @@ defaults:
   - callbacks: default
   - hardware: tx2 # the deployment target of the export callback (conf/hardware/)
   - experiment: null
-  - optional regime_schedule: ${experiment}_${regime} # per-regime settings of an experiment, e.g. ablation_paper_t
   - optional experiment_dataset@dataset: ${experiment}_${dataset} # an experiment's own frames, e.g. ablation_synthetic
+  - optional regime_schedule: ${experiment}_${regime} # per-regime settings of an experiment, e.g. ablation_paper_t (after the experiment's frames: it may change them)
   - debug: null
   - optional debug_dataset@dataset: ${debug}_${dataset} # e.g. debug=fast shrinks the synthetic world
 
@@ -29,3 +29,4 @@ resume: null # null: a fresh run; auto: continue the latest unfinished run of th
 checkpoint_every_n_steps: 50 # last.ckpt is also written on this step interval (mid-epoch fault tolerance)
 test_after_fit: true # score the best checkpoint on the test split at the end
 metrics_averaging: image # image: per image then mean (BTS, monodepth2); pixel: pooled over the test set
+steps_per_epoch: null # optimiser steps per epoch; null: one pass over the frames the stage reads. Fixed, every regime takes the same steps (experiment=few_labels)

@@ -113,23 +113,26 @@ def fake_runs(root: Path, values: dict[str, list[float]], repeat: bool = False) 
 
 def test_report_over_seeds_gives_mean_std_and_paired_differences(tmp_path, data_dir):
     rels = {"teacher": [0.10, 0.12, 0.11], "r": [0.30, 0.20, 0.25], "t": [0.29, 0.21, 0.20]}
-    rels |= {"tr": [0.28, 0.19, 0.24], "t_tr": [0.31, 0.19, 0.26]}
+    rels |= {"tr": [0.25, 0.16, 0.19], "t_tr": [0.31, 0.19, 0.26]}
     result = run_report(tmp_path, data_dir, "rep", f"runs={fake_runs(tmp_path, rels)}")
     lines = result["table"].splitlines()
     assert lines[0] == "| Method | seeds | Rel | RMS | RMSlog | δ | δ² | δ³ |"
     (r_row,) = [row for row in lines if row.startswith("| R | 3 |")]
     assert "0.250 ± 0.050" in r_row  # sample std over the seeds
+    # TR - R: -0.05, -0.04, -0.06: mean -0.05, sd 0.01, t(0.975, 2) = 4.303: -0.05 ± 4.303 * 0.01 / sqrt(3)
     (tr_row,) = [row for row in lines if row.startswith("| TR | 3 |")]
-    assert "**0.237 ± 0.045**" in tr_row  # better than R on every seed
+    assert "**0.200 ± 0.046**" in tr_row  # the interval excludes zero
     (t_row,) = [row for row in lines if row.startswith("| T | 3 |")]
-    assert "**" not in t_row  # better on average, but not on seed 1
+    assert "**" not in t_row  # better on average (2 of 3 seeds), but the interval holds zero
     (t_diff,) = [row for row in lines if row.startswith("| T − R |")]
-    assert "-0.017 ± 0.031 (2/3)" in t_diff
+    assert "-0.017 [-0.093, +0.059] 2/3, p 0.5 (1)" in t_diff
     (tr_diff,) = [row for row in lines if row.startswith("| TR − R |")]
-    assert "-0.013 ± 0.006 (3/3)" in tr_diff
+    # exact Wilcoxon, 3 of 3 negative: 2 / 2**3 = 0.25; Holm over (0.5, 0.25, 0.75): 3 * 0.25 = 0.75
+    assert "**-0.050 [-0.075, -0.025] 3/3, p 0.25 (0.75)**" in tr_diff
     report = json.loads((tmp_path / "rep/report.json").read_text())
     t = next(g for g in report["seeds"] if g["regime"] == "t")
     assert t["seeds"] == [0, 1, 2] and t["paired_vs_r"]["abs_rel"]["better_seeds"] == 2
+    assert t["paired_vs_r"]["abs_rel"]["ci95"] == pytest.approx([-0.0926, 0.0592], abs=1e-4)
     assert t["mean"]["abs_rel"] == pytest.approx(0.7 / 3)
     assert sorted((r["regime"], r["seed"]) for r in report["rows"])[:2] == [("r", 0), ("r", 1)]
     assert "seed" in (tmp_path / "rep/report.csv").read_text().splitlines()[0]

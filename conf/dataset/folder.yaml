@@ -24,5 +24,8 @@ batch_size: 12 # the paper's batch size
 eval_batch_size: 12
 num_workers: 4 # loader processes
 hflip: true # random horizontal flip in training (updates K)
+labelled_fraction: 1.0 # of the training split, the part whose depth trains (its first frames); the rest is unlabelled
+unlabelled: null # extra frames without depth: a folder of images or a video file (T's tensor stage and kd read them)
+unlabelled_step: 1 # keep every n-th unlabelled frame (a long video)
 skip_corrupt: false # true: skip (and count in the log) missing or corrupt training samples instead of failing
 limit: {train: null, val: null, test: null} # frames per split (>= 1; null: all), e.g. 'dataset.limit={train: 24}'

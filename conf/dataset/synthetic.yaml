@@ -26,3 +26,7 @@ batch_size: 6 # the main job's (300 steps an epoch); the paper's 12 in experimen
 eval_batch_size: 24
 num_workers: 0 # the arrays live in memory; workers only add start-up time here
 hflip: true # random horizontal flip (updates the intrinsics)
+labelled_fraction: 1.0 # of the training split, the part whose depth trains (its first scenes); the rest is unlabelled
+unlabelled: null # extra frames without depth: a folder of images or a video file (T's tensor stage and kd read them)
+unlabelled_step: 1 # keep every n-th unlabelled frame (a long video)
+train_split: train # the split training reads: train, or another key of scenes (experiment=few_labels: the teacher's pool)

@@ -50,6 +50,8 @@ class RegimeConfig:
     epochs: int = MISSING  # epochs with the depth loss (for t and t_tr: the fine-tune stage, N2)
     tensor_epochs: int = MISSING  # epochs of tensor loss before the depth stage (t and t_tr only, N1)
     tensor_loss_weight: float = MISSING  # scale of the tensor loss (Eq. 2)
+    distil_weight: float = 1.0  # kd: scale of the loss against the teacher's depth (the depth loss's is 1)
+    distil_align: str = "none"  # kd: none (a metric teacher) or scale_shift (per image, a relative teacher)
     stage1: StageOptim = dataclasses.field(default_factory=StageOptim)  # the first stage's optimiser
     # the second stage's (t and t_tr only; a one-stage regime refuses values here); None in older runs
     stage2: StageOptim | None = dataclasses.field(default_factory=StageOptim)
@@ -131,6 +133,18 @@ def validate(cfg: DictConfig) -> DictConfig:
         raise CreamError(
             f"regime {regime.name} needs regime.epochs > 0 (its depth stage, N2: the solver is "
             "trained or transplanted there)"
+        )
+    if regime.distil_align not in ("none", "scale_shift"):
+        raise CreamError(
+            f"regime.distil_align must be none (a metric teacher) or scale_shift (a relative one), "
+            f"got {regime.distil_align!r}"
+        )
+    if regime.distil_weight < 0:
+        raise CreamError(f"regime.distil_weight must be >= 0, got {regime.distil_weight}")
+    steps = cfg.get("steps_per_epoch")
+    if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
+        raise CreamError(
+            f"steps_per_epoch must be an integer >= 1 or null, got {steps!r} (e.g. steps_per_epoch=50)"
         )
     stage2 = to_dict(regime.stage2) or {}
     if len(spec.stages) < 2 and any(v is not None for v in stage2.values()):

@@ -70,6 +70,20 @@ def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
     if hi is not None and lo is not None and (not _is_number(hi) or hi <= lo):
         raise CreamError(f"{where}.max_depth must be greater than {where}.min_depth ({lo}), got {hi!r}")
     check_limit(dataset.get("limit"), f"{where}.limit")
+    fraction = dataset.get("labelled_fraction")
+    if fraction is not None and (not _is_number(fraction) or not 0 < fraction <= 1):
+        raise CreamError(
+            f"{where}.labelled_fraction must be in (0, 1], got {fraction!r} "
+            f"(e.g. {where}.labelled_fraction=0.1)"
+        )
+    if "unlabelled_step" in dataset:
+        require_int(dataset.unlabelled_step, f"{where}.unlabelled_step", 1, "1")
+    split, scenes = dataset.get("train_split"), dataset.get("scenes")
+    if split is not None and scenes is not None and split not in scenes:
+        raise CreamError(
+            f"{where}.train_split={split} is not a split of {where}.scenes ({', '.join(scenes)}): add "
+            f"{where}.scenes.{split}=<n> or set {where}.train_split=train"
+        )
 
 
 # ----- run settings ----------------------------------------------------------------------------------------

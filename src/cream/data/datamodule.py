@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import lightning as L
 from torch.utils.data import DataLoader, Dataset, default_collate
 
 from cream.data.resumable import ResumableLoader, ResumableSampler
+from cream.data.unlabelled import TrainingFrames, labelled_count, read_unlabelled
 from cream.protocol import Protocol
 
 SPLITS = ("train", "val", "test")
@@ -34,6 +36,11 @@ class DepthDataModule(L.LightningDataModule):
         self.cfg = cfg
         self.seed = 0  # the run's seed: the training order is a function of (seed, epoch)
         self.datasets: dict[str, Dataset] = {}
+        # Set by train.py from the regime table: which frames ("labelled" or "all") epoch e reads, whether
+        # the hidden labels are used (r_all), and a fixed number of steps per epoch (compute matching).
+        self.frames_for: Callable[[int], str] = lambda epoch: "labelled"
+        self.reveal_labels = False
+        self.steps_per_epoch: int | None = None
 
     def make_dataset(self, split: str) -> Dataset:
         raise NotImplementedError
@@ -47,6 +54,31 @@ class DepthDataModule(L.LightningDataModule):
         for split in SPLITS:
             if split not in self.datasets:
                 self.datasets[split] = self.make_dataset(split)
+        train = self.datasets["train"]
+        if self.has_unlabelled and not isinstance(train, TrainingFrames):
+            c = self.cfg
+            extra = None
+            if c.get("unlabelled"):
+                extra = read_unlabelled(c.unlabelled, int(c.height), int(c.width), int(c.unlabelled_step))
+            fraction = float(c.get("labelled_fraction", 1.0))
+            labelled = labelled_count(len(train), fraction, self.label_unit())
+            self.datasets["train"] = TrainingFrames(train, labelled, extra, reveal=self.reveal_labels)
+
+    @property
+    def has_unlabelled(self) -> bool:
+        """Training frames without depth: part of the split unlabelled, or extra frames."""
+        return float(self.cfg.get("labelled_fraction", 1.0)) < 1 or bool(self.cfg.get("unlabelled"))
+
+    def label_unit(self) -> int:
+        """Frames per labelled unit: a split's labelled part is whole units (the synthetic world: scenes)."""
+        return 1
+
+    def frame_counts(self) -> dict[str, int]:
+        """Training frames with and without depth (metrics.json, the report's label-efficiency curve)."""
+        train = self.datasets["train"]
+        if not isinstance(train, TrainingFrames):
+            return {"labelled": len(train), "unlabelled": 0}
+        return {"labelled": train.n_labelled, "unlabelled": len(train) - train.n_labelled}
 
     def source_protocol(self) -> dict[str, Any]:
         """What the dataset adds to the protocol (its ground-truth kind, layout, ...)."""
@@ -78,7 +110,18 @@ class DepthDataModule(L.LightningDataModule):
         kwargs = {"num_workers": workers, "persistent_workers": workers > 0, "collate_fn": collate}
         if not train:
             return DataLoader(self.datasets[split], batch_size=int(self.cfg.eval_batch_size), **kwargs)
-        sampler = ResumableSampler(self.datasets[split], seed=self.seed)
+        data = self.datasets[split]
+        pool = None
+        if isinstance(data, TrainingFrames):
+            pool = lambda: data.pool(self.frames_for(self._progress()[0]))  # noqa: E731
+        steps = self.steps_per_epoch
+        sampler = ResumableSampler(
+            data,
+            seed=self.seed,
+            pool=pool,
+            samples=steps * int(self.cfg.batch_size) if steps else None,
+            epoch=lambda: self._progress()[0],
+        )
         return ResumableLoader(
             self.datasets[split],
             batch_size=int(self.cfg.batch_size),

@@ -9,14 +9,29 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 
+import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 
 class ResumableSampler(DistributedSampler):
-    """Seeded per-epoch shuffle (per rank under DDP) that can start part-way into an epoch."""
+    """Seeded per-epoch shuffle (per rank under DDP) that can start part-way into an epoch.
 
-    def __init__(self, dataset: Dataset, seed: int, shuffle: bool = True) -> None:
+    `pool` gives the indices the current epoch reads (a stage may read only the labelled frames) and
+    `samples` fixes the frames per rank and epoch, drawn through fresh shuffles of the pool (so regimes
+    reading pools of different sizes take the same number of steps); both are a function of (seed, epoch),
+    the epoch being the trainer's (`epoch`), so __len__ and __iter__ always agree.
+    """
+
+    def __init__(
+        self,
+        dataset: Dataset,
+        seed: int,
+        shuffle: bool = True,
+        pool: Callable[[], list[int]] | None = None,
+        samples: int | None = None,
+        epoch: Callable[[], int] | None = None,
+    ) -> None:
         ddp = dist.is_available() and dist.is_initialized()
         super().__init__(
             dataset,
@@ -27,10 +42,36 @@ class ResumableSampler(DistributedSampler):
             drop_last=True,
         )
         self.resume_at: tuple[int, int] | None = None  # (epoch, samples of this rank already trained on)
+        self.pool, self.samples, self._epoch = pool, samples, epoch
+
+    @property
+    def custom(self) -> bool:
+        return self.pool is not None or self.samples is not None
+
+    def __len__(self) -> int:
+        if not self.custom:
+            return super().__len__()
+        return self.samples if self.samples else len(self.pool()) // self.num_replicas
+
+    def current_epoch(self) -> int:
+        return self._epoch() if self.custom and self._epoch is not None else self.epoch
+
+    def _order(self) -> list[int]:
+        if not self.custom:
+            return list(super().__iter__())
+        epoch = self.current_epoch()
+        pool = torch.tensor(self.pool() if self.pool is not None else range(len(self.dataset)))
+        total = len(self) * self.num_replicas
+        g = torch.Generator().manual_seed(self.seed + epoch)
+        parts, n = [], 0
+        while n < total:
+            parts.append(pool[torch.randperm(len(pool), generator=g)] if self.shuffle else pool)
+            n += len(pool)
+        return torch.cat(parts)[:total][self.rank :: self.num_replicas].tolist()
 
     def __iter__(self) -> Iterator[int]:
-        order = list(super().__iter__())
-        if self.resume_at is not None and self.resume_at[0] == self.epoch:
+        order = self._order()
+        if self.resume_at is not None and self.resume_at[0] == self.current_epoch():
             order = order[self.resume_at[1] :]
         self.resume_at = None
         return iter(order)

@@ -37,6 +37,11 @@ class DatasetConfig:
     eval_batch_size: int = MISSING
     num_workers: int = MISSING
     hflip: bool = MISSING  # random horizontal flip in training
+    labelled_fraction: float = (
+        MISSING  # of the training split, the part whose depth is used; the rest unlabelled
+    )
+    unlabelled: str | None = MISSING  # extra frames without depth: a folder of images or a video file
+    unlabelled_step: int = MISSING  # keep every n-th unlabelled frame (a long video)
 
 
 @dataclass
@@ -48,6 +53,7 @@ class SyntheticDatasetConfig(DatasetConfig):
     rgb_noise: float = MISSING  # std of gaussian RGB noise, [0, 1] units
     depth_noise: float = MISSING  # relative std of depth noise
     fps: float = MISSING  # trajectory frame rate: frames far apart give varied training views
+    train_split: str = MISSING  # the split training reads: train, or another key of scenes (e.g. pool)
     limit: SplitLimit | None = field(default_factory=SplitLimit)  # frames per split (debug); null: all
 
 

@@ -28,11 +28,20 @@ class SyntheticDataModule(DepthDataModule):
         if self.datasets:
             return
         spec = world_spec(self.cfg)
-        for split in ("train", "val", "test"):
+        for split in (self.train_split, "val", "test"):
             load_split(self.cfg.root, spec, split)
 
+    @property
+    def train_split(self) -> str:
+        """The scenes training reads: `train`, or another split of `scenes` (a teacher's larger pool)."""
+        return str(self.cfg.get("train_split") or "train")
+
+    def label_unit(self) -> int:
+        return int(self.cfg.frames_per_scene)  # whole scenes are labelled, or not
+
     def make_dataset(self, split: str) -> Dataset:
-        arrays = load_split(self.cfg.root, world_spec(self.cfg), split)
+        source = self.train_split if split == "train" else split
+        arrays = load_split(self.cfg.root, world_spec(self.cfg), source)
         ds = SyntheticDepthDataset(
             arrays,
             min_depth=float(self.cfg.min_depth),

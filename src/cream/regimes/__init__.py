@@ -46,6 +46,18 @@ class TensorTransplantRegime(DepthModule):
     regime = "t_tr"
 
 
+class DistilRegime(DepthModule):
+    """KD: output distillation, the teacher's depth on every frame plus the depth loss on labelled ones."""
+
+    regime = "kd"
+
+
+class AllLabelsRegime(DepthModule):
+    """r_all: R with every training frame labelled, the upper bound of a few-labels experiment."""
+
+    regime = "r_all"
+
+
 REGIME_MODULES: dict[str, type[DepthModule]] = {
     m.regime: m
     for m in (
@@ -55,6 +67,8 @@ REGIME_MODULES: dict[str, type[DepthModule]] = {
         TensorRegime,
         TransplantRegime,
         TensorTransplantRegime,
+        DistilRegime,
+        AllLabelsRegime,
     )
 }
 

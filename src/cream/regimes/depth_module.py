@@ -21,6 +21,22 @@ from cream.transfer.transplant import set_trainable, transplant_solver
 log = logging.getLogger(__name__)
 
 
+def align_scale_shift(target: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+    """Per image, s * target + t with (s, t) the least-squares fit of target to ref over target's finite,
+    positive pixels: a relative-depth teacher's output in the student's current scale (MiDaS-style)."""
+    mask = torch.isfinite(target) & (target > 0)
+    x = torch.where(mask, target, torch.zeros_like(target)).flatten(1)
+    y = torch.where(mask, ref, torch.zeros_like(ref)).flatten(1)
+    m = mask.flatten(1).float()
+    n = m.sum(1).clamp_min(1)
+    mx, my = x.sum(1) / n, y.sum(1) / n
+    var = ((x - mx[:, None]) ** 2 * m).sum(1)
+    s = ((x - mx[:, None]) * (y - my[:, None]) * m).sum(1) / var.clamp_min(1e-12)
+    t = my - s * mx
+    out = s.view(-1, 1, 1, 1) * target + t.view(-1, 1, 1, 1)
+    return torch.where(mask, out, target).detach()
+
+
 class DepthModule(L.LightningModule):
     """Trains `net` through its regime's stages (cream.regimes.table): tensor loss, depth loss, transplant.
 
@@ -40,6 +56,8 @@ class DepthModule(L.LightningModule):
         tensor_epochs: int = 0,
         tensor_loss_weight: float = 1.0,
         teacher: nn.Module | None = None,
+        distil_weight: float = 1.0,
+        distil_align: str = "none",
         stage_optims: list[dict[str, Any]] | None = None,
         channels_last: bool = True,
         averaging: str = "image",
@@ -57,11 +75,13 @@ class DepthModule(L.LightningModule):
         self.stage_optims = [{**self.optim_cfg, **(o or {})} for o in (stage_optims or [])]
         self.epochs, self.tensor_epochs = int(epochs), int(tensor_epochs)
         self.tensor_loss_weight = float(tensor_loss_weight)
+        self.distil_weight, self.distil_align = float(distil_weight), distil_align
         self.channels_last = channels_last
         if teacher is not None:
             set_trainable(teacher.eval(), False)
         self.__dict__["teacher"] = teacher  # bypass nn.Module registration on purpose
         self.teacher_tensors = None  # teacher.cache=true: a TeacherTensors giving the targets by frame index
+        self.teacher_depth = None  # the same for kd's targets, the teacher's depth
         self.val_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.val_history: list[dict[str, float]] = []
@@ -76,8 +96,12 @@ class DepthModule(L.LightningModule):
 
     def stages(self) -> list[tuple[str, int]]:
         """(stage name, epochs) in order, from the regime table."""
-        epochs = {"tensor": self.tensor_epochs, "depth": self.epochs}
+        epochs = {"tensor": self.tensor_epochs, "depth": self.epochs, "distil": self.epochs}
         return [(s, epochs[s]) for s in self.spec.stages]
+
+    def frames_for(self, epoch: int) -> str:
+        """Which training frames epoch `epoch` reads ("labelled" or "all"), from the regime table."""
+        return self.spec.frames(self.stage_at(epoch))
 
     @property
     def total_epochs(self) -> int:
@@ -177,9 +201,33 @@ class DepthModule(L.LightningModule):
             )
         return self.tensor_loss_weight * self.tensor_loss(feats, target)
 
+    def _teacher_depth(self, batch: dict, image: torch.Tensor) -> torch.Tensor:
+        if self.teacher_depth is not None:
+            return self.teacher_depth(batch, image.device)
+        with torch.no_grad():
+            return self.teacher(image).float()
+
+    def _distil_loss(self, batch: dict) -> torch.Tensor:
+        """kd: the depth loss against the teacher's depth on every frame (aligned per image for a relative
+        teacher) plus the depth loss against the ground truth, which only labelled frames have."""
+        image = self._image(batch)
+        pred = self.net(image).float()
+        target = self._teacher_depth(batch, image)
+        if target.shape != pred.shape:
+            target = F.interpolate(target, size=pred.shape[-2:], mode="bilinear", align_corners=False)
+        if self.distil_align == "scale_shift":
+            target = align_scale_shift(target, pred.detach())
+        teacher = self.depth_loss(pred, target, None)
+        truth = self.depth_loss(pred, batch["depth"], batch["valid"])  # zero where no frame has depth
+        n = len(pred)
+        self.log("train/distil_teacher_loss", teacher, on_step=False, on_epoch=True, batch_size=n)
+        self.log("train/distil_truth_loss", truth, on_step=False, on_epoch=True, batch_size=n)
+        return truth + self.distil_weight * teacher
+
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         stage = self.stage
-        loss = self._tensor_loss(batch) if stage == "tensor" else self._depth_loss(batch)
+        step = {"tensor": self._tensor_loss, "depth": self._depth_loss, "distil": self._distil_loss}[stage]
+        loss = step(batch)
         if not torch.isfinite(loss):
             ids = batch.get("index")
             ids = ids.tolist() if torch.is_tensor(ids) else ids

@@ -17,8 +17,11 @@ class RegimeSpec:
     name: str  # the `regime=` option and conf/regime/<name>.yaml
     label: str  # its Table II row label
     network: str  # the config node it trains: "teacher" or "model" (the student)
-    stages: tuple[str, ...]  # in order: "tensor" (Eq. 2, regime.tensor_epochs), "depth" (regime.epochs)
+    # in order: "tensor" (Eq. 2, regime.tensor_epochs), "depth" (regime.epochs), "distil" (output
+    # distillation: the teacher's depth on every frame plus the depth loss on labelled ones, regime.epochs)
+    stages: tuple[str, ...]
     transplant: bool = False  # the teacher's solver is copied in and frozen when the depth stage starts
+    all_labels: bool = False  # the depth stage reads every training frame with its label (the upper bound)
 
     @property
     def tensor_stage(self) -> bool:
@@ -26,8 +29,12 @@ class RegimeSpec:
 
     @property
     def needs_teacher(self) -> bool:
-        """Reads a trained teacher file (the tensor loss's target or the transplanted solver)."""
-        return self.tensor_stage or self.transplant
+        """Reads a trained teacher file (the tensor or distillation target, or the transplanted solver)."""
+        return self.tensor_stage or self.transplant or "distil" in self.stages
+
+    def frames(self, stage: str) -> str:
+        """Which training frames a stage reads: "all" (labelled and unlabelled) or "labelled"."""
+        return "all" if stage in ("tensor", "distil") or self.all_labels else "labelled"
 
     @property
     def is_teacher(self) -> bool:
@@ -52,6 +59,10 @@ REGIMES: dict[str, RegimeSpec] = {
         RegimeSpec("t", "T", "model", ("tensor", "depth")),
         RegimeSpec("t_tr", "T+TR", "model", ("tensor", "depth"), transplant=True),
         RegimeSpec("tr", "TR", "model", ("depth",), transplant=True),
+        # output distillation (Hinton et al. 2015; Hu et al. 2021 for depth): the baseline a reviewer expects
+        RegimeSpec("kd", "KD", "model", ("distil",)),
+        # R with every training frame labelled, dataset.labelled_fraction ignored: a few-labels upper bound
+        RegimeSpec("r_all", "R (all frames labelled)", "model", ("depth",), all_labels=True),
     )
 }
 

@@ -35,6 +35,11 @@ class Run:
     extra: dict[str, Any] = field(default_factory=dict)
     seed: int | None = None  # the training seed (train.py results; eval.py results of its checkpoint)
     experiment: str | None = None
+    labelled: int | None = None  # training frames with depth, and without (train.py results)
+    unlabelled: int | None = None
+    steps: int | None = None  # optimiser steps taken
+    duration_s: float | None = None
+    teacher: str | None = None  # the teacher file a student read
 
     @classmethod
     def from_result(cls, name: str, result: dict[str, Any], path: Path) -> Run:
@@ -56,6 +61,8 @@ class Run:
         if proto.get("crop") is not None:
             proto["crop"] = [float(c) for c in proto["crop"]]
         seed = result.get("seed")
+        frames = result.get("frames") or {}
+        teacher = result.get("teacher") or {}
         return cls(
             name,
             str(result.get("regime", "?")),
@@ -64,7 +71,18 @@ class Run:
             path,
             seed=int(seed) if isinstance(seed, int | float) else None,
             experiment=result.get("experiment"),
+            labelled=_int(frames.get("labelled")),
+            unlabelled=_int(frames.get("unlabelled")),
+            steps=_int(result.get("global_step")),
+            duration_s=result.get("duration_s")
+            if isinstance(result.get("duration_s"), int | float)
+            else None,
+            teacher=teacher.get("path") if isinstance(teacher.get("path"), str) else None,
         )
+
+
+def _int(value: Any) -> int | None:
+    return int(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 def table_lines(head: list[str], rows: list[tuple[str, list[str]]]) -> list[str]:

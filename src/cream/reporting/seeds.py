@@ -1,11 +1,12 @@
-"""Rows over seeds: mean ± std per regime, and each transfer regime's per-seed paired difference against R.
+"""Rows over seeds: mean ± std per regime, and each transfer regime's paired difference against R (its 95 %
+interval, seeds won, Wilcoxon p with Holm's correction: cream.reporting.paired).
 
 Used by report.py when every row records its training seed and some regime has more than one row.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,7 @@ from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.regimes.table import BASELINE, is_teacher, label, row_rank
 from cream.reporting.rows import COLUMNS, Run, protocol_line, table_lines
+from cream.reporting.paired import CONFIDENCE, Paired, holm, paired
 
 
 @dataclass
@@ -26,7 +28,7 @@ class Group:
     runs: list[Run]
     mean: dict[str, float]
     std: dict[str, float]
-    diff: dict[str, tuple[float, float, int]] | None = None  # key -> (mean, std, seeds better than R)
+    diff: dict[str, Paired] | None = None  # metric -> the paired difference against R
     pairs: int = 0  # seeds shared with R
 
     @property
@@ -78,9 +80,17 @@ def group_by_seed(runs: list[Run]) -> list[Group]:
         g.diff, g.pairs = {}, len(pairs)
         for k in METRIC_KEYS:
             d = np.array([a.metrics[k] - b.metrics[k] for a, b in pairs])
-            better = int(np.sum(d > 0 if k.startswith("delta") else d < 0))
-            g.diff[k] = (float(d.mean()), float(d.std(ddof=1)) if len(d) > 1 else 0.0, better)
+            g.diff[k] = paired(d, higher_is_better=k.startswith("delta"))
+    compared = [g for g in groups if g.diff]
+    for k in METRIC_KEYS:  # Holm across the regimes compared with R, per metric
+        for g, p in zip(compared, holm([g.diff[k].p for g in compared]), strict=True):
+            g.diff[k] = replace(g.diff[k], p_holm=p)
     return groups
+
+
+def wins(diff: Paired, key: str) -> bool:
+    """The paired interval excludes zero on the better side."""
+    return diff.excludes_zero and ((diff.lo > 0) == key.startswith("delta"))
 
 
 def _pm(key: str, mean: float, std: float, signed: bool = False) -> str:
@@ -90,33 +100,46 @@ def _pm(key: str, mean: float, std: float, signed: bool = False) -> str:
 
 
 def seed_table(groups: list[Group], proto: dict[str, Any]) -> str:
-    """Table II over seeds: mean ± std per regime; bold where the regime beats R on every paired seed;
-    then each transfer regime's per-seed paired difference against R."""
+    """Table II over seeds: mean ± std per regime, bold where the paired 95 % interval against R excludes zero
+    in the regime's favour (a dagger where it does against it); then each regime's paired difference."""
     head = ["Method", "seeds", *(name for _, name in COLUMNS)]
     rows = []
     for g in groups:
         cells = [g.name, str(len(g.runs))]
         for key, _ in COLUMNS:
             text = _pm(key, g.mean[key], g.std[key])
-            wins = g.diff is not None and g.pairs == len(g.runs) and g.diff[key][2] == g.pairs
-            cells.append(f"**{text}**" if wins else text)
+            d = g.diff[key] if g.diff else None
+            if d is not None and d.excludes_zero:
+                text = f"**{text}**" if wins(d, key) else f"{text} †"
+            cells.append(text)
         rows.append((g.regime, cells))
     lines = table_lines(head, rows)
     table = "\n".join(lines) + "\n"
     diffs = [g for g in groups if g.diff]
     if diffs:
-        table += "\nPaired difference against R (regime − R on the same seed; mean ± std over seeds; "
-        table += "better on k of n seeds):\n\n"
+        pct = f"{100 * CONFIDENCE:.0f} %"
+        table += f"\nPaired difference against R (regime − R on the same seed): mean [{pct} t interval], "
+        table += "seeds better / pairs, Wilcoxon signed-rank p (Holm-adjusted across the regimes):\n\n"
         table += "| Method | " + " | ".join(name for _, name in COLUMNS) + " |\n"
         table += "|" + "---|" * (len(COLUMNS) + 1) + "\n"
         for g in diffs:
-            cells = [f"{_pm(k, *g.diff[k][:2], signed=True)} ({g.diff[k][2]}/{g.pairs})" for k, _ in COLUMNS]
+            cells = [_diff_cell(k, g.diff[k]) for k, _ in COLUMNS]
             table += f"| {g.name} − R | " + " | ".join(cells) + " |\n"
     seeds = sorted({s for g in groups for s in g.seeds})
     table += f"\nProtocol: {protocol_line(proto)}. Seeds: {', '.join(map(str, seeds))}; std is the sample "
-    table += "standard deviation over seeds. Bold: better than R on every seed.\n"
+    table += (
+        "standard deviation over seeds. Bold: the paired interval against R excludes zero in the regime's "
+    )
+    table += "favour; †: against it. With n seeds the exact two-sided Wilcoxon p is at least 2/2^n.\n"
     table += "Rel, RMS (m), RMSlog: lower is better; δ^k: % of pixels with max(d/d*, d*/d) < 1.25^k.\n"
     return table
+
+
+def _diff_cell(key: str, d: Paired) -> str:
+    scale, fmt = (100, "+.1f") if key.startswith("delta") else (1, "+.3f")
+    cell = f"{scale * d.mean:{fmt}} [{scale * d.lo:{fmt}}, {scale * d.hi:{fmt}}] {d.better}/{d.n}"
+    cell += f", p {d.p:.3g} ({d.p_holm:.3g})"
+    return f"**{cell}**" if wins(d, key) else cell
 
 
 def aggregate_json(g: Group) -> dict[str, Any]:
@@ -124,6 +147,15 @@ def aggregate_json(g: Group) -> dict[str, Any]:
     out["mean"], out["std"] = g.mean, g.std
     if g.diff:
         out["paired_vs_r"] = {
-            k: {"mean": m, "std": sd, "better_seeds": b, "pairs": g.pairs} for k, (m, sd, b) in g.diff.items()
+            k: {
+                "mean": d.mean,
+                "std": d.std,
+                "ci95": [d.lo, d.hi],
+                "better_seeds": d.better,
+                "pairs": d.n,
+                "wilcoxon_p": d.p,
+                "wilcoxon_p_holm": d.p_holm,
+            }
+            for k, d in g.diff.items()
         }
     return out

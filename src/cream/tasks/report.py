@@ -2,13 +2,15 @@
 
 `python report.py runs=<multirun folder>` (or `runs=[<run or eval folder>, ...]`) reads each folder's
 metrics.json (written by train.py or eval.py), checks that every row was scored under one protocol, and
-writes report.md, report.csv and report.png (a bar chart per metric) into its output folder.
+writes report.md, report.csv and report.png (a bar chart per metric) into its output folder. Runs at several
+numbers of labelled frames (experiment=few_labels) also give the label-efficiency curve, curve.png.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -16,8 +18,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from cream.errors import CreamError
 from cream.figures.colour import encode_png
-from cream.io import atomic_write_bytes, atomic_write_json
-from cream.regimes.table import REGIMES, label, row_rank
+from cream.io import atomic_write_bytes, atomic_write_json, safe_load
+from cream.regimes.table import REGIMES, is_teacher, label, row_rank
+from cream.reporting.curve import curve_table, labelled_counts, points, sentences, write_curve
 from cream.reporting.rows import PROTOCOL_KEYS, Run
 from cream.reporting.seeds import aggregate_json, group_by_seed, seed_table, seeded
 from cream.reporting.tables import bar_chart, csv_table, markdown_table, wandb_log
@@ -61,6 +64,54 @@ def _job_order(folder: Path) -> tuple[int, str]:
     return (int(head), folder.name) if head.isdigit() else (1 << 30, folder.name)
 
 
+def shared_teacher(runs: list[Run]) -> list[Run]:
+    """With no teacher among the rows, the run of the one teacher file every student read (teacher.pool:
+    trained once for every seed), found through the run folder the file records."""
+    files = {r.teacher for r in runs if r.teacher}
+    if any(is_teacher(r.regime) for r in runs) or len(files) != 1:
+        return runs
+    path = Path(files.pop())
+    if not path.is_file():
+        log.warning("the students' teacher file %s is gone: the table has no teacher row", path)
+        return runs
+    folder = Path(str((safe_load(path, what="teacher file").get("info") or {}).get("run", "")))
+    if not (folder / "metrics.json").is_file():
+        log.warning("the run that trained %s (%s) has no metrics.json: no teacher row", path, folder)
+        return runs
+    return [read_run(folder), *runs]
+
+
+def main_rows(runs: list[Run]) -> list[Run]:
+    """At several labelled counts (a label-efficiency sweep), the table holds the most common one's students,
+    with r_all and the teacher; every count goes into the curve."""
+    counts = Counter(r.labelled for r in runs if not is_teacher(r.regime) and r.regime != "r_all")
+    if len(counts) < 2:
+        return runs
+    keep = min(counts, key=lambda n: (-counts[n], n or 0))
+    return [r for r in runs if is_teacher(r.regime) or r.regime == "r_all" or r.labelled == keep]
+
+
+def cost_lines(runs: list[Run]) -> str:
+    """Compute matching of the students and the cost of the teacher, reported apart."""
+    students = [r for r in runs if not is_teacher(r.regime)]
+    steps = Counter(r.steps for r in students if r.steps is not None)
+    lines = []
+    if len(steps) == 1:
+        lines.append(f"Compute-matched: every student took {next(iter(steps))} optimiser steps.")
+    elif steps:
+        per = sorted({(label(r.regime), r.steps) for r in students if r.steps is not None})
+        lines.append("Not compute-matched: " + ", ".join(f"{n} {s} steps" for n, s in per) + ".")
+    timed = [r.duration_s for r in students if r.duration_s is not None]
+    if timed:
+        lines.append(
+            f"Students: {len(timed)} runs, {sum(timed) / 60:.1f} min in all "
+            f"({sum(timed) / len(timed):.0f} s each)."
+        )
+    for t in (r for r in runs if is_teacher(r.regime) and r.duration_s is not None):
+        lines.append(f"Teacher ({t.path.name}): {t.duration_s / 60:.1f} min, {t.steps} steps, trained once.")
+    return ("\n" + " ".join(lines) + "\n") if lines else ""
+
+
 def order_and_label(runs: list[Run]) -> list[Run]:
     """Teacher first, then R, T, T+TR, TR; a regime seen twice is told apart by its folder name."""
     runs = sorted(runs, key=lambda r: row_rank(r.regime))
@@ -85,7 +136,9 @@ def report(cfg: DictConfig) -> dict[str, Any]:
     """Read the rows, check the protocol, write report.md, report.csv, report.png and report.json."""
     out = Path(cfg.paths.output_dir)
     paths = [cfg.runs] if isinstance(cfg.runs, str) else list(cfg.runs or [])
-    runs = order_and_label(find_runs(paths))
+    found = shared_teacher(find_runs(paths))
+    curves = points(found) if len(labelled_counts(found)) > 1 else None
+    runs = order_and_label(main_rows(found))
     conflicts = protocol_conflicts(runs)
     if conflicts and not cfg.allow_mixed:
         key, values = next(iter(conflicts.items()))
@@ -103,6 +156,19 @@ def report(cfg: DictConfig) -> dict[str, Any]:
             "run per regime"
         )
     table = seed_table(groups, runs[0].protocol) if groups else markdown_table(runs, bool(conflicts))
+    table += cost_lines(runs)
+    summary: dict[str, Any] = {}
+    if curves:
+        teacher = next((r.metrics["abs_rel"] for r in runs if is_teacher(r.regime)), None)
+        write_curve(out, curves, teacher)
+        said = sentences(curves)
+        table += "\nLabel efficiency (test abs_rel, mean ± std (seeds), curve.png):\n\n" + curve_table(curves)
+        table += "".join(f"\n- {line}" for line in said) + ("\n" if said else "")
+        summary["curve"] = {
+            f: [{"labelled": p.labelled, "abs_rel": p.values.tolist()} for p in pts]
+            for f, pts in curves.items()
+        }
+        summary["label_efficiency"] = said
     title = f"# {cfg.title}\n\n" if cfg.title else ""
     atomic_write_bytes(out / "report.md", (title + table).encode())
     atomic_write_bytes(out / "report.csv", csv_table(runs).encode())
@@ -123,7 +189,7 @@ def report(cfg: DictConfig) -> dict[str, Any]:
         }
         for r in runs
     ]
-    summary: dict[str, Any] = {"rows": rows, "mixed_protocol": sorted(conflicts)}
+    summary.update({"rows": rows, "mixed_protocol": sorted(conflicts)})
     if groups:
         summary["seeds"] = [aggregate_json(g) for g in groups]
     atomic_write_json(out / "report.json", summary)
@@ -132,5 +198,6 @@ def report(cfg: DictConfig) -> dict[str, Any]:
         if wcfg.get("group") is None:  # the W&B group of the runs' experiment, where they record one
             wcfg = OmegaConf.merge(wcfg, {"group": next((r.experiment for r in runs if r.experiment), None)})
         wandb_log(wcfg, out, cfg.title or "report", "report", groups or runs, {"chart": chart}, {}, table)
-    print(f"\n{title}{table}\nwritten to {out} (report.md, report.csv, report.png)", flush=True)
+    files = "report.md, report.csv, report.png" + (", curve.png" if curves else "")
+    print(f"\n{title}{table}\nwritten to {out} ({files})", flush=True)
     return {"rows": rows, "table": table, "out": str(out)}

@@ -30,6 +30,7 @@ from cream.precision import training_precision
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import check_state_dict
 from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
+from cream.tasks.teacher_pool import ensure_pool_teacher
 from cream.transfer.teacher_cache import check_cacheable, teacher_tensors
 from cream.transfer.teacher_io import NON_ARCH_KEYS, load_teacher, make_hint, save_teacher
 from cream.validate import check_trainer
@@ -42,10 +43,11 @@ def arch_of(node: DictConfig) -> dict[str, Any]:
     return {k: v for k, v in to_dict(node).items() if k not in NON_ARCH_KEYS}
 
 
-def teacher_for(cfg: DictConfig) -> nn.Module | None:
-    """The frozen teacher a regime reads; a pretrained teacher's head is fitted first where it is missing."""
+def teacher_for(cfg: DictConfig) -> tuple[nn.Module | None, float]:
+    """The frozen teacher a regime reads, and the seconds spent training it here (teacher.pool); a
+    pretrained teacher's head is fitted first where it is missing."""
     if not REGIMES[cfg.regime.name].needs_teacher:
-        return None
+        return None, 0.0
     extra = "".join(
         f" {k}={cfg[k]}" for k, default in (("experiment_name", "default"), ("seed", 42)) if cfg[k] != default
     )
@@ -56,10 +58,11 @@ def teacher_for(cfg: DictConfig) -> nn.Module | None:
     regime = "teacher_head" if pretrained else "teacher"
     hint = make_hint(cfg.dataset.name, cfg.teacher.name, extra, regime)
     path = Path(cfg.teacher.checkpoint)
+    trained_s = ensure_pool_teacher(cfg, train) if cfg.teacher.get("pool") and not pretrained else 0.0
     wait_for_file(path, float(cfg.teacher.get("wait_min", 0)))
     if not path.exists() and pretrained:
         fit_head(cfg)
-    return load_teacher(path, hint=hint, expect=teacher_expect(cfg), arch=arch_of(cfg.teacher))
+    return load_teacher(path, hint=hint, expect=teacher_expect(cfg), arch=arch_of(cfg.teacher)), trained_s
 
 
 def check_teacher_choice(cfg: DictConfig) -> None:
@@ -147,6 +150,8 @@ def build_module(
         tensor_epochs=cfg.regime.tensor_epochs,
         tensor_loss_weight=cfg.regime.tensor_loss_weight,
         teacher=teacher,
+        distil_weight=cfg.regime.distil_weight,
+        distil_align=cfg.regime.distil_align,
         stage_optims=stage_optims(cfg.regime),
         channels_last=cfg.channels_last,
         averaging=cfg.metrics_averaging,
@@ -255,15 +260,18 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     precision = resolve_trainer_precision(cfg)
     out = Path(cfg.paths.output_dir)
     check_teacher_choice(cfg)
-    cached = bool(cfg.teacher.get("cache")) and REGIMES[cfg.regime.name].tensor_stage
+    spec = REGIMES[cfg.regime.name]
+    cached = bool(cfg.teacher.get("cache")) and (spec.tensor_stage or "distil" in spec.stages)
     if cached:
         check_cacheable(to_dict(cfg.dataset))  # before a head is fitted or a teacher loaded
-    teacher = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
+    teacher, trained_s = teacher_for(cfg)  # first, so a missing teacher stops the run before any work
     if cfg.trainer.get("accelerator") == "cpu":
         warn_if_shared_cpu()
     L.seed_everything(cfg.seed, workers=True)
     dm = build_datamodule(cfg.dataset)
     dm.seed = int(cfg.seed)
+    dm.reveal_labels = spec.all_labels
+    dm.steps_per_epoch = cfg.get("steps_per_epoch")
     dm.prepare_data()
     dm.setup("fit")
     frames, batch = len(dm.datasets["train"]), int(cfg.dataset.batch_size)
@@ -275,8 +283,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     prior = median_depth(dm.train_dataloader())  # for the solver's bias and the constant baseline
     selection = checkpoint_selection(cfg, dm.val_split)
     module = build_module(cfg, dm.metric_kwargs, teacher, selection)
-    if cached:  # a tensor stage always has a teacher
-        module.teacher_tensors = teacher_tensors(
+    dm.frames_for = module.frames_for  # the median above read the labelled frames, whatever the regime
+    if cached:  # a tensor or distillation stage always has a teacher
+        kind = "features" if spec.tensor_stage else "depth"
+        cache = teacher_tensors(
             teacher,
             cfg.teacher.checkpoint,
             to_dict(cfg.dataset),
@@ -284,7 +294,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             Path(cfg.paths.teacher_dir) / "cache",
             int(cfg.dataset.eval_batch_size),
             collate,
+            kind,
         )
+        setattr(module, "teacher_tensors" if kind == "features" else "teacher_depth", cache)
     if cfg.solver_bias_init == "median" and not REGIMES[cfg.regime.name].transplant:
         init_solver_bias(module.net, prior)
     resume_from, previous = resolve_resume(cfg, out)
@@ -294,8 +306,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         with open_dict(cfg):  # the resumed run continues its W&B run
             cfg.logger.wandb.id, cfg.logger.wandb.resume = previous["wandb_id"], "allow"
     loggers = instantiate_group(cfg, "logger")
+    pools = {module.frames_for(e) for e in range(module.total_epochs)}
+    reload = dm.has_unlabelled and len(pools) > 1 and not dm.steps_per_epoch  # the epoch length changes
     trainer = L.Trainer(
         **to_dict(cfg.trainer),
+        **({"reload_dataloaders_every_n_epochs": 1} if reload else {}),
         max_epochs=module.total_epochs,
         logger=loggers or False,
         callbacks=trainer_callbacks(cfg, loggers),
@@ -327,6 +342,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "stages": module.stages(),
         "best_checkpoint": best,
         "global_step": trainer.global_step,
+        "frames": {**dm.frame_counts(), "steps_per_epoch": dm.steps_per_epoch},
         "resumed_from": {"checkpoint": str(resume_from), "global_step": module.start_step}
         if resume_from
         else None,
@@ -339,6 +355,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     }
     if teacher is not None:
         result["teacher"] = teacher_record(cfg)
+        if trained_s:  # this job trained the pool teacher first (its own run, reported apart)
+            result["teacher"]["trained_here_s"] = trained_s
+    if "distil" in spec.stages:
+        result["distillation"] = {
+            "target": "the teacher's depth on every training frame, plus the depth loss on labelled ones",
+            "align": cfg.regime.distil_align,
+            "weight": cfg.regime.distil_weight,
+        }
     if cfg.test_after_fit:
         tested = trainer.test(module, datamodule=dm, verbose=False)
         result["test"] = {k.removeprefix("test/"): v for k, v in tested[0].items() if k != "test/loss"}
@@ -355,7 +379,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         path = save_teacher(cfg.teacher.checkpoint, module.net, arch_of(cfg.teacher), info)
         result["published_teacher"] = str(path)
         log.info("published teacher weights to %s", path)
-    result["duration_s"] = round(time.time() - started, 1)
+    result["duration_s"] = round(time.time() - started - trained_s, 1)  # the pool teacher's is its own
     result["cpu_s"] = round(time.process_time() - cpu_started, 1)  # all threads of this process
     if trainer.is_global_zero:
         name = f"{cfg.regime.name}-{cfg.dataset.name}-{cfg.experiment_name}-{cream_sweep()}-s{cfg.seed}"

@@ -1,4 +1,5 @@
-"""teacher.cache=true: the teacher's 64-channel tensors of the training split, computed once and kept on disk.
+"""teacher.cache=true: the teacher's 64-channel tensors (T) or its depth (kd) of the training frames, computed
+once and kept on disk.
 
 A large pretrained teacher then runs once per training frame instead of once per tensor-loss step of every
 student of a sweep. The file is keyed by the teacher file's hash, the training inputs and the resolution, is
@@ -26,7 +27,16 @@ from cream.models.blocks import FEATURE_CHANNELS
 
 log = logging.getLogger(__name__)
 # dataset keys that do not change a training input (where and how fast it is read)
-NOT_INPUT_KEYS = ("root", "batch_size", "eval_batch_size", "num_workers", "skip_corrupt", "limit")
+NOT_INPUT_KEYS = (
+    "root",
+    "batch_size",
+    "eval_batch_size",
+    "num_workers",
+    "skip_corrupt",
+    "limit",
+    "labelled_fraction",  # which frames keep their depth, not what the teacher sees
+)
+KINDS = ("features", "depth")  # what is cached: teacher.features(image) for T, teacher(image) for kd
 
 
 def check_cacheable(dataset_cfg: dict[str, Any]) -> None:
@@ -39,12 +49,12 @@ def check_cacheable(dataset_cfg: dict[str, Any]) -> None:
         )
 
 
-def cache_key(teacher_sha256: str, dataset_cfg: dict[str, Any], frames: int) -> str:
-    """What a cache's tensors depend on: the teacher file, the training inputs and the number of frames."""
+def cache_key(teacher_sha256: str, dataset_cfg: dict[str, Any], frames: int, kind: str = "features") -> str:
+    """What a cache's tensors depend on: the teacher file, the training inputs, the number of frames and what
+    is cached (the features key is unchanged from caches written before kd existed)."""
     inputs = {k: v for k, v in dataset_cfg.items() if k not in NOT_INPUT_KEYS}
-    return json.dumps(
-        {"teacher": teacher_sha256, "dataset": inputs, "frames": frames}, sort_keys=True, default=str
-    )
+    key = {"teacher": teacher_sha256, "dataset": inputs, "frames": frames}
+    return json.dumps(key if kind == "features" else {**key, "kind": kind}, sort_keys=True, default=str)
 
 
 def cache_file(folder: str | Path, key: str, dataset_name: str) -> Path:
@@ -71,14 +81,15 @@ def read_cache(path: Path, key: str, shape: tuple[int, ...]) -> tuple[np.ndarray
 
 @torch.no_grad()
 def build_cache(
-    teacher: nn.Module, dataset: Dataset, path: Path, batch_size: int, collate: Any
+    teacher: nn.Module, dataset: Dataset, path: Path, batch_size: int, collate: Any, kind: str = "features"
 ) -> np.ndarray:
-    """Every training frame's teacher.features(image) by index, float16, written to `path` atomically."""
+    """Every training frame's teacher.features(image) (or its depth) by index, float16, written atomically."""
+    run = teacher.features if kind == "features" else teacher
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, collate_fn=collate)
     with atomic_file(path) as tmp:
         out = None
         for batch in loader:
-            feats = teacher.features(batch["image"]).float().cpu().numpy().astype(np.float16)
+            feats = run(batch["image"]).float().cpu().numpy().astype(np.float16)
             if out is None:
                 out = np.lib.format.open_memmap(
                     tmp, mode="w+", dtype=np.float16, shape=(len(dataset), *feats.shape[1:])
@@ -120,12 +131,14 @@ def teacher_tensors(
     folder: str | Path,
     batch_size: int,
     collate: Any,
+    kind: str = "features",
 ) -> TeacherTensors:
-    """The cache of this teacher on this training split: read if it exists, else computed and written (the
+    """The cache of this teacher on these training frames: read if it exists, else computed and written (the
     caller has run check_cacheable, before any teacher work)."""
-    key = cache_key(file_hash(teacher_file, digits=64), dataset_cfg, len(dataset))
+    key = cache_key(file_hash(teacher_file, digits=64), dataset_cfg, len(dataset), kind)
     path = cache_file(folder, key, dataset_cfg["name"])
-    shape = (len(dataset), FEATURE_CHANNELS, int(dataset_cfg["height"]), int(dataset_cfg["width"]))
+    channels = FEATURE_CHANNELS if kind == "features" else 1
+    shape = (len(dataset), channels, int(dataset_cfg["height"]), int(dataset_cfg["width"]))
     array = None
     if path.is_file():
         array, why = read_cache(path, key, shape)
@@ -134,14 +147,14 @@ def teacher_tensors(
         else:
             log.info("teacher tensors from the cache %s (%s)", path, _size(path))
     if array is None:
-        log.info("computing the teacher tensors of %d training frames into %s", len(dataset), path)
-        array = build_cache(teacher.eval(), dataset, path, batch_size, collate)
+        log.info("computing the teacher %s of %d training frames into %s", kind, len(dataset), path)
+        array = build_cache(teacher.eval(), dataset, path, batch_size, collate, kind)
         write_key(path, key)
         log.info("teacher cache written: %s (%s)", path, _size(path))
     if tuple(array.shape) != shape:
         raise CreamError(
             f"teacher cache {path}: the teacher gives {tuple(array.shape[1:])} tensors, not {shape[1:]} "
-            "(64 channels at the training size): check the teacher's head"
+            f"({channels} channel(s) at the training size): check the teacher's head"
         )
     return TeacherTensors(array, path)
 

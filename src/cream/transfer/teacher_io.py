@@ -15,7 +15,8 @@ from cream.regimes.table import REGIMES
 from cream.runtime.checkpoint import TrainedRun, build_checked, check_arch, check_state_dict, load_trained
 from cream.transfer.transplant import set_trainable
 
-NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache")  # teacher keys that build nothing
+# teacher keys that build nothing
+NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache", "pool")
 
 FORMAT = "cream-teacher-v1"
 

@@ -1,0 +1,145 @@
+"""Training frames without depth: the unlabelled part of a training split and frames from a folder or video.
+
+`dataset.labelled_fraction` keeps the depth of the training split's first frames (the synthetic world: its
+first scenes) and hides the rest; `dataset.unlabelled=<folder of images | video file>` adds frames that never
+had depth. `TrainingFrames` serves them all by one index (the teacher cache's key): a frame without depth has
+`labelled` False, zero depth and no valid pixel, so no depth loss can see it; which frames a stage reads is
+the regime table's `frames(stage)`.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from cream.data.readers import read_rgb
+from cream.data.transforms import resize_image
+from cream.errors import CreamError
+
+log = logging.getLogger(__name__)
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".tif", ".tiff", ".webp")
+TRAIN_KEYS = ("image", "depth", "valid", "index", "labelled")  # what a training step reads
+
+
+def labelled_count(frames: int, fraction: float, unit: int = 1) -> int:
+    """Labelled frames of a split of `frames`: the first round(fraction * units) whole units (scenes)."""
+    units = frames // unit
+    return min(frames, max(1, round(fraction * units)) * unit) if fraction < 1 else frames
+
+
+def _fit(rgb: np.ndarray, height: int, width: int, source: str, said: list[bool]) -> np.ndarray:
+    if rgb.shape[:2] != (height, width) and not said:
+        log.info(
+            "unlabelled frames of %s are %dx%d: resized to the training input %dx%d",
+            source,
+            rgb.shape[1],
+            rgb.shape[0],
+            width,
+            height,
+        )
+        said.append(True)
+    return resize_image(rgb, height, width)
+
+
+def _read_folder(folder: Path, height: int, width: int, step: int) -> np.ndarray:
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+    if not files:
+        raise CreamError(
+            f"dataset.unlabelled={folder} holds no images ({', '.join(IMAGE_SUFFIXES)}): point it at a "
+            "folder of frames or a video file"
+        )
+    said: list[bool] = []
+    frames = []
+    for path in files[::step]:
+        try:
+            frames.append(_fit(read_rgb(path), height, width, str(folder), said))
+        except CreamError as err:
+            raise CreamError(f"dataset.unlabelled: {err} (delete or replace that file)") from None
+    return np.stack(frames)
+
+
+def _read_video(path: Path, height: int, width: int, step: int) -> np.ndarray:
+    cap = cv2.VideoCapture(str(path))
+    try:
+        if not cap.isOpened():
+            raise CreamError(
+                f"dataset.unlabelled={path}: OpenCV cannot open this video (not a video, or a container "
+                "its FFmpeg build lacks): convert it (ffmpeg -i <in> -c:v mjpeg out.avi) or extract frames"
+            )
+        fourcc = int(cap.get(cv2.CAP_PROP_FOURCC))
+        said: list[bool] = []
+        frames, n = [], 0
+        while True:
+            ok, bgr = cap.read()
+            if not ok:
+                break
+            if n % step == 0:
+                frames.append(_fit(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), height, width, str(path), said))
+            n += 1
+    finally:
+        cap.release()
+    if not frames:
+        codec = "".join(chr((fourcc >> 8 * i) & 0xFF) for i in range(4)).strip("\0 ") or "unknown"
+        raise CreamError(
+            f"dataset.unlabelled={path}: no frame could be decoded (codec '{codec}': OpenCV lacks a decoder "
+            "for it, or the file is damaged): convert it, e.g. ffmpeg -i <in> -c:v mjpeg out.avi"
+        )
+    return np.stack(frames)
+
+
+def read_unlabelled(path: str | Path, height: int, width: int, step: int = 1) -> np.ndarray:
+    """Every `step`-th frame of a folder of images (in name order) or a video, (N,H,W,3) uint8 RGB."""
+    path = Path(path)
+    if step < 1:
+        raise CreamError(f"dataset.unlabelled_step must be >= 1, got {step}")
+    if not path.exists():
+        raise CreamError(
+            f"dataset.unlabelled={path} does not exist: give a folder of images or a video file (or null)"
+        )
+    frames = (
+        _read_folder(path, height, width, step) if path.is_dir() else _read_video(path, height, width, step)
+    )
+    log.info("unlabelled frames: %d from %s", len(frames), path)
+    return frames
+
+
+class TrainingFrames(Dataset):
+    """The training split (its first `labelled` frames with depth, unless `reveal`), then `extra` frames
+    without depth; every sample carries TRAIN_KEYS, its index in this dataset and whether it is labelled."""
+
+    def __init__(self, split: Dataset, labelled: int, extra: np.ndarray | None, reveal: bool = False) -> None:
+        self.split, self.extra = split, extra
+        self.n_split = len(split)
+        self.n_labelled = self.n_split if reveal else labelled
+
+    def __len__(self) -> int:
+        return self.n_split + (0 if self.extra is None else len(self.extra))
+
+    def pool(self, frames: str) -> list[int]:
+        """The indices a stage reads: "labelled" (frames with depth) or "all"."""
+        return list(range(self.n_labelled if frames == "labelled" else len(self)))
+
+    def __getitem__(self, i: int) -> dict:
+        if i < self.n_split:
+            s = self.split[i]
+            sample = {k: s[k] for k in ("image", "depth", "valid")}
+        else:
+            rgb = self.extra[i - self.n_split]
+            image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float() / 255.0
+            shape = (1, *image.shape[1:])
+            sample = {
+                "image": image,
+                "depth": torch.zeros(shape),
+                "valid": torch.zeros(shape, dtype=torch.bool),
+            }
+        labelled = i < self.n_labelled
+        if not labelled:
+            sample["depth"] = torch.zeros_like(sample["depth"])
+            sample["valid"] = torch.zeros_like(sample["valid"])
+        return {**sample, "index": int(i), "labelled": labelled}
