@@ -192,7 +192,7 @@ def test_every_few_labels_student_takes_the_same_steps(tmp_path, data_dir):
     for regime in sweep.split(","):
         cfg = validate(compose_cfg(["experiment=few_labels", f"regime={regime}"], tmp_path, data_dir))
         totals[regime] = (cfg.regime.epochs + cfg.regime.tensor_epochs) * cfg.steps_per_epoch
-        assert cfg.dataset.batch_size == 12 and cfg.dataset.labelled_fraction == 0.1
+        assert cfg.dataset.batch_size == 12 and cfg.dataset.labelled_fraction == 0.05
     assert set(totals) == {"r", "r_all", "kd", "t", "tr", "t_tr"} and len(set(totals.values())) == 1, totals
 
 
@@ -323,3 +323,41 @@ def test_report_of_a_label_sweep_writes_the_curve_and_the_teacher_row(tmp_path, 
     assert len(table_rows) == 1  # the table holds the 12-label students; 48 goes to the curve only
     summary = json.loads((report / "report.json").read_text())
     assert [p["labelled"] for p in summary["curve"]["r"]] == [12, 48, 120]
+
+
+@pytest.mark.slow
+def test_paired_students_start_from_the_same_weights(tmp_path, data_dir, monkeypatch):
+    """Per seed, every regime's student starts from the same initialisation, whatever frames or teacher it
+    reads (the solver aside: R, T and kd start its bias at the labelled frames' median, TR and T+TR transplant)."""
+    import hashlib
+
+    import lightning as L
+
+    from cream.tasks.teacher_pool import ensure_pool_teacher
+    from cream.tasks.train import train
+
+    def train_pool(cfg):
+        ensure_pool_teacher(cfg, train)
+
+    class Stop(Exception):
+        pass
+
+    seen = {}
+
+    def fit(self, module, *args, **kwargs):
+        state = module.net.state_dict()  # the solver aside: TR and T+TR replace it with the teacher's
+        blob = b"".join(v.numpy().tobytes() for k, v in state.items() if not k.startswith("solver."))
+        seen[module.regime] = hashlib.sha256(blob).hexdigest()
+        raise Stop
+
+    for regime in ("r", "kd", "t_tr"):
+        cfg = compose_cfg([*FEW, f"regime={regime}"], tmp_path, data_dir)
+        with open_dict(cfg):
+            cfg.paths.output_dir = str(tmp_path / regime)
+        if regime == "kd":  # the first that needs it trains the pool teacher, for real
+            train_pool(cfg)
+        monkeypatch.setattr(L.Trainer, "fit", fit)
+        with pytest.raises(Stop):
+            train(cfg)
+        monkeypatch.undo()
+    assert len(seen) == 3 and len(set(seen.values())) == 1, seen

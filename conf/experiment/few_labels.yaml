@@ -1,13 +1,13 @@
 # @package _global_
 # Transfer where it pays (README, "Few labels"): a teacher trained once on a large labelled pool of scenes (the
-# stand-in for a pretrained network) and students on other scenes, of which only 10 % are labelled:
+# stand-in for a pretrained network) and students on other scenes, of which only 5 % are labelled:
 #   python train.py -m experiment=few_labels seed=0,1,2,3,4
 #   python report.py runs=logs/train/multirun/<date>/<time>
 # The first student that needs the teacher trains it (teacher.pool) and every other student and seed reads it.
 # Compute-matched: every student takes 4 epochs x steps_per_epoch steps of dataset.batch_size frames, whatever
 # the frames its stages read (the labelled ones, or all). The world: conf/experiment_dataset/few_labels_synthetic.yaml.
 experiment_name: few_labels
-steps_per_epoch: 50
+steps_per_epoch: 60
 teacher:
   # one teacher for every seed and sweep, keyed by the world and resolution it was trained for
   checkpoint: ${paths.teacher_dir}/${dataset.name}/few_labels/${teacher.name}-pool-w${oc.select:dataset.seed,0}-${dataset.height}x${dataset.width}.pt
