@@ -268,6 +268,13 @@ def test_label_efficiency_reads_off_the_labels_r_needs():
     m, how = labels_needed(base, 0.3)
     assert how == "at" and m == pytest.approx(np.sqrt(10 * 100))  # half-way in log frames
     assert labels_needed(base, 0.1) == (None, "more") and labels_needed(base, 0.5) == (10.0, "fewer")
+    noisy = [
+        Point("r", 10, np.array([0.4])),
+        Point("r", 40, np.array([0.3])),
+        Point("r", 100, np.array([0.35])),
+    ]
+    assert labels_needed(noisy, 0.33) == (pytest.approx(np.exp(np.log(10) + 0.7 * np.log(4))), "at")
+    assert labels_needed(noisy, 0.29) == (None, "more")  # R's worse point at 100 never counts as better
     runs = [_run("r", s, n, rel) for s in (0, 1) for n, rel in ((10, 0.4), (40, 0.3))]
     runs += [_run("r_all", s, 100, 0.2) for s in (0, 1)] + [_run("kd", s, 10, 0.3) for s in (0, 1)]
     curves = points(runs)
@@ -328,7 +335,7 @@ def test_report_of_a_label_sweep_writes_the_curve_and_the_teacher_row(tmp_path, 
 @pytest.mark.slow
 def test_paired_students_start_from_the_same_weights(tmp_path, data_dir, monkeypatch):
     """Per seed, every regime's student starts from the same initialisation, whatever frames or teacher it
-    reads (the solver aside: R, T and kd start its bias at the labelled frames' median, TR and T+TR transplant)."""
+    reads (the solver aside: R, T and kd start its bias at the labelled median, TR and T+TR transplant)."""
     import hashlib
 
     import lightning as L

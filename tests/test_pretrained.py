@@ -252,8 +252,9 @@ def test_head_fitting_then_t_tr_and_t_tr_with_a_transformers_teacher(name, hf, t
     info = torch.load(head_file, weights_only=True)["info"]
     assert info["source"] == str(hf[name].resolve()) and info["source_sha256"]
     solver = torch.load(head_file, weights_only=True)["state_dict"]
-    for regime in ("t", "tr", "t_tr"):
-        result = fit([f"regime={regime}", *teacher], tmp_path, data_dir, regime)
+    for regime in ("t", "tr", "t_tr", "kd"):
+        extra = ["dataset.labelled_fraction=0.5"] if regime == "kd" else []  # kd: half the frames unlabelled
+        result = fit([f"regime={regime}", *teacher, *extra], tmp_path, data_dir, regime)
         assert result["teacher"]["path"] == str(head_file) and np.isfinite(result["test"]["abs_rel"])
         if regime in ("tr", "t_tr"):  # the transplanted solver is the fitted head's, frozen
             got = student_solver(tmp_path / regime)
@@ -276,6 +277,9 @@ def test_a_student_fits_the_missing_head_first_and_uses_the_cache(tiny_module, t
     assert len(list((tmp_path / "logs" / "teachers" / "cache").glob("synthetic-*.npy"))) == 1
     fit(["regime=t", *teacher], tmp_path, data_dir, "t")  # the same head and cache, read again
     assert len(list((tmp_path / "logs" / "teachers" / "cache").glob("synthetic-*.npy"))) == 1
+    kd = fit(["regime=kd", "dataset.labelled_fraction=0.5", *teacher], tmp_path, data_dir, "kd")
+    assert kd["frames"]["unlabelled"] > 0 and kd["teacher"]["path"] == result["teacher"]["path"]
+    assert len(list((tmp_path / "logs" / "teachers" / "cache").glob("synthetic-*.npy"))) == 2  # + its depth
 
 
 @pytest.mark.slow

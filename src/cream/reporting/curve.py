@@ -57,16 +57,17 @@ def points(runs: list[Run], key: str = "abs_rel") -> dict[str, list[Point]]:
 
 
 def labels_needed(baseline: list[Point], error: float) -> tuple[float | None, str]:
-    """Labelled frames the baseline needs for `error` (lower is better), interpolated in log frames; None with
-    "more" when it never gets there, or "fewer" when its first point already does better."""
+    """Labelled frames the baseline needs for `error` (lower is better), interpolated in log frames along its
+    best error so far (R with up to n labels: the envelope never rises, so a noisy point cannot make fewer
+    labels look better); None with "more" when it never gets there, "fewer" when its first point does."""
     xs = [p.labelled for p in baseline]
-    ys = [p.mean for p in baseline]
+    ys = np.minimum.accumulate([p.mean for p in baseline]).tolist()
     if not ys:
         return None, "more"
     if ys[0] <= error:
         return float(xs[0]), "fewer"
     for (x0, y0), (x1, y1) in zip(zip(xs, ys, strict=True), zip(xs[1:], ys[1:], strict=True), strict=False):
-        if y1 <= error <= y0 and y0 != y1:
+        if y1 <= error <= y0 and y0 != y1:  # the envelope falls here
             t = (y0 - error) / (y0 - y1)
             return float(np.exp(np.log(x0) + t * (np.log(x1) - np.log(x0)))), "at"
     return None, "more"
@@ -87,8 +88,8 @@ def sentences(curves: dict[str, list[Point]], key: str = "abs_rel") -> list[str]
             elif how == "fewer":
                 out.append(f"{lead} is no better than R with {m:.0f}, R's fewest")
             else:
-                top = base[-1]
-                out.append(f"{lead} beats R even with {top.labelled} labelled ({key} {top.mean:.3f})")
+                top = min(base, key=lambda q: q.mean)
+                out.append(f"{lead} beats R's best, {top.mean:.3f} with {top.labelled} labelled")
     return out
 
 
