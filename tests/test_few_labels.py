@@ -368,3 +368,35 @@ def test_paired_students_start_from_the_same_weights(tmp_path, data_dir, monkeyp
             train(cfg)
         monkeypatch.undo()
     assert len(seen) == 3 and len(set(seen.values())) == 1, seen
+
+
+def test_a_real_dataset_takes_unlabelled_frames_too(tmp_path):
+    from helpers.data import datamodule, make_folder
+
+    root = make_folder(tmp_path / "folder", per_split=4)
+    frames = tmp_path / "video_frames"
+    frames.mkdir()
+    for i in range(3):
+        write_png(frames / f"{i}.png", np.full((50, 70, 3), 60 * i, np.uint8))
+    dm = datamodule("folder", root, "dataset.labelled_fraction=0.5", f"dataset.unlabelled={frames}")
+    dm.setup()
+    assert dm.frame_counts() == {"labelled": 2, "unlabelled": 2 + 3}
+    train = dm.datasets["train"]
+    sample = train[len(train) - 1]  # one of the folder's frames, at the training size, without depth
+    assert sample["image"].shape[-2:] == (int(dm.cfg.height), int(dm.cfg.width)) and not sample["valid"].any()
+    assert train[0]["labelled"] and train[0]["valid"].any()
+
+
+@pytest.mark.slow
+def test_without_fixed_steps_each_epoch_is_one_pass_over_its_stage_s_frames(tmp_path, data_dir):
+    """steps_per_epoch=null: T's tensor epoch passes once over every frame, its depth epoch over the labelled
+    ones (the loader is rebuilt each epoch, as the length changes)."""
+    from cream.tasks.train import train
+
+    args = [*FEW, "steps_per_epoch=null", "regime=t", "regime.tensor_epochs=1", "regime.epochs=1"]
+    cfg = compose_cfg(args, tmp_path, data_dir)
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(tmp_path / "t")
+    result = train(cfg)
+    assert result["frames"] == {"labelled": 6, "unlabelled": 18, "steps_per_epoch": None}
+    assert result["global_step"] == 24 // 4 + 6 // 4  # batch 4, the last partial batch dropped
