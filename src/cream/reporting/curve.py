@@ -109,7 +109,7 @@ def curve_png(curves: dict[str, list[Point]], key: str = "abs_rel", teacher: flo
     ax.set_xlabel("labelled training frames")
     ax.set_ylabel(f"test {key} (lower is better)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(loc="best", fontsize="small", framealpha=0.8)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
