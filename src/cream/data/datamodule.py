@@ -17,6 +17,11 @@ GT_SOURCE_KEYS = ("gt", "gt_source", "depth_source")  # how a dataset config may
 NATIVE_KEYS = ("depth", "valid")  # evaluation ground truth stays at its native, possibly varying, size
 
 
+def labelled_only(epoch: int) -> str:
+    """Every epoch reads the labelled frames (a regime module's frames_for replaces this)."""
+    return "labelled"
+
+
 def collate(samples: list[dict]) -> dict:
     """default_collate, except that ground truth of different sizes is kept as a list of tensors."""
     ragged = {
@@ -38,7 +43,7 @@ class DepthDataModule(L.LightningDataModule):
         self.datasets: dict[str, Dataset] = {}
         # Set by train.py from the regime table: which frames ("labelled" or "all") epoch e reads, whether
         # the hidden labels are used (r_all), and a fixed number of steps per epoch (compute matching).
-        self.frames_for: Callable[[int], str] = lambda epoch: "labelled"
+        self.frames_for: Callable[[int], str] = labelled_only  # picklable (DDP spawn pickles the module)
         self.reveal_labels = False
         self.steps_per_epoch: int | None = None
 
