@@ -276,7 +276,10 @@ def test_unknown_split_in_limit(arg):
     ("args", "line"),
     [
         (["dataset.limit={trian: 24}"], "unknown key 'dataset.limit.trian' (valid dataset.limit keys: "),
-        (["-m", "regime=r,tx"], "unknown regime 'tx' (valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr"),
+        (
+            ["-m", "regime=r,tx"],
+            "unknown regime 'tx' (valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr",
+        ),
     ],
 )
 def test_composition_errors_exit_with_one_line(args, line, tmp_path, data_dir):
