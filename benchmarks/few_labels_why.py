@@ -26,6 +26,7 @@ from cream.data.datamodule import collate
 from cream.data.unlabelled import labelled_count
 from cream.evaluation import score
 from cream.metrics import DepthMetrics
+from cream.regimes.table import all_labels
 from cream.runtime.checkpoint import load_trained
 
 
@@ -38,7 +39,7 @@ def errors(run: Path) -> dict[str, float]:
     dm.setup()
     split = dm.datasets["train"]
     split = getattr(split, "split", split)  # TrainingFrames hides depth: score the split itself
-    n_lab = m["frames"]["labelled"] if m["regime"] != "r_all" else labelled_part(cfg, len(split))
+    n_lab = labelled_part(cfg, len(split)) if all_labels(m["regime"]) else m["frames"]["labelled"]
     kwargs = dm.protocol().metric_kwargs
     out = {}
     parts = {"labelled": range(n_lab), "hidden": range(n_lab, len(split))}

@@ -141,11 +141,6 @@ def validate(cfg: DictConfig) -> DictConfig:
         )
     if regime.distil_weight < 0:
         raise CreamError(f"regime.distil_weight must be >= 0, got {regime.distil_weight}")
-    steps = cfg.get("steps_per_epoch")
-    if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
-        raise CreamError(
-            f"steps_per_epoch must be an integer >= 1 or null, got {steps!r} (e.g. steps_per_epoch=50)"
-        )
     stage2 = to_dict(regime.stage2) or {}
     if len(spec.stages) < 2 and any(v is not None for v in stage2.values()):
         raise CreamError(

@@ -106,6 +106,8 @@ def check_values(cfg: DictConfig) -> None:
     """Every value check whose key this config has (not the machine-dependent trainer: check_trainer)."""
     if "seed" in cfg and (not _is_int(cfg.seed) or not 0 <= cfg.seed < 2**32):
         raise CreamError(f"seed must be an integer in [0, 2**32), got {cfg.seed!r} (e.g. seed=42)")
+    if cfg.get("steps_per_epoch") is not None:
+        require_int(cfg.steps_per_epoch, "steps_per_epoch", 1, "50")
     if cfg.get("dataset") is not None:
         check_dataset_values(cfg.dataset)
     if cfg.get("optim") is not None:

@@ -24,7 +24,6 @@ from cream.errors import CreamError
 log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".tif", ".tiff", ".webp")
-TRAIN_KEYS = ("image", "depth", "valid", "index", "labelled")  # what a training step reads
 
 
 def labelled_count(frames: int, fraction: float, unit: int = 1) -> int:
@@ -95,9 +94,7 @@ def _read_video(path: Path, height: int, width: int, step: int) -> np.ndarray:
 
 def read_unlabelled(path: str | Path, height: int, width: int, step: int = 1) -> np.ndarray:
     """Every `step`-th frame of a folder of images (in name order) or a video, (N,H,W,3) uint8 RGB."""
-    path = Path(path)
-    if step < 1:
-        raise CreamError(f"dataset.unlabelled_step must be >= 1, got {step}")
+    path = Path(path)  # step: checked with the dataset's values (cream.validate)
     if not path.exists():
         raise CreamError(
             f"dataset.unlabelled={path} does not exist: give a folder of images or a video file (or null)"
@@ -111,7 +108,8 @@ def read_unlabelled(path: str | Path, height: int, width: int, step: int = 1) ->
 
 class TrainingFrames(Dataset):
     """The training split (its first `labelled` frames with depth, unless `reveal`), then `extra` frames
-    without depth; every sample carries TRAIN_KEYS, its index in this dataset and whether it is labelled."""
+    without depth; every sample carries what a training step reads: image, depth, valid, its index in this
+    dataset and whether it is labelled."""
 
     def __init__(self, split: Dataset, labelled: int, extra: np.ndarray | None, reveal: bool = False) -> None:
         self.split, self.extra = split, extra

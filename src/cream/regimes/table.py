@@ -86,3 +86,8 @@ def row_rank(name: str) -> int:
 
 def is_teacher(name: str) -> bool:
     return name in REGIMES and REGIMES[name].is_teacher
+
+
+def all_labels(name: str) -> bool:
+    """R with every frame labelled (r_all): the baseline's upper bound, one line with R in the curve."""
+    return name in REGIMES and REGIMES[name].all_labels

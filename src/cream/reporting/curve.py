@@ -18,10 +18,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cream.io import atomic_write_bytes  # noqa: E402
-from cream.regimes.table import BASELINE, is_teacher, label  # noqa: E402
+from cream.regimes.table import BASELINE, all_labels, is_teacher, label  # noqa: E402
 from cream.reporting.rows import Run  # noqa: E402
-
-FAMILY = {"r_all": BASELINE}  # regimes drawn as one line with another
 
 
 @dataclass
@@ -49,7 +47,8 @@ def points(runs: list[Run], key: str = "abs_rel") -> dict[str, list[Point]]:
     for r in runs:
         if r.labelled is None or is_teacher(r.regime):
             continue
-        by.setdefault((FAMILY.get(r.regime, r.regime), r.labelled), []).append(r.metrics[key])
+        family = BASELINE if all_labels(r.regime) else r.regime  # r_all is R's all-labelled point
+        by.setdefault((family, r.labelled), []).append(r.metrics[key])
     out: dict[str, list[Point]] = {}
     for (family, n), values in sorted(by.items(), key=lambda kv: kv[0][1]):
         out.setdefault(family, []).append(Point(family, n, np.array(values)))

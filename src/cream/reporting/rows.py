@@ -35,8 +35,7 @@ class Run:
     extra: dict[str, Any] = field(default_factory=dict)
     seed: int | None = None  # the training seed (train.py results; eval.py results of its checkpoint)
     experiment: str | None = None
-    labelled: int | None = None  # training frames with depth, and without (train.py results)
-    unlabelled: int | None = None
+    labelled: int | None = None  # training frames with depth (train.py results)
     steps: int | None = None  # optimiser steps taken
     duration_s: float | None = None
     teacher: str | None = None  # the teacher file a student read
@@ -72,7 +71,6 @@ class Run:
             seed=int(seed) if isinstance(seed, int | float) else None,
             experiment=result.get("experiment"),
             labelled=_int(frames.get("labelled")),
-            unlabelled=_int(frames.get("unlabelled")),
             steps=_int(result.get("global_step")),
             duration_s=result.get("duration_s")
             if isinstance(result.get("duration_s"), int | float)
@@ -83,6 +81,11 @@ class Run:
 
 def _int(value: Any) -> int | None:
     return int(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+
+def cell(key: str, value: float) -> str:
+    """One metric as the tables print it: deltas as percentages, errors to 3 decimals."""
+    return f"{100 * value:.1f}%" if key.startswith("delta") else f"{value:.3f}"
 
 
 def table_lines(head: list[str], rows: list[tuple[str, list[str]]]) -> list[str]:
@@ -96,4 +99,4 @@ def table_lines(head: list[str], rows: list[tuple[str, list[str]]]) -> list[str]
     return lines
 
 
-__all__ = ["COLUMNS", "PROTOCOL_KEYS", "Run", "protocol_line", "table_lines"]
+__all__ = ["COLUMNS", "PROTOCOL_KEYS", "Run", "cell", "protocol_line", "table_lines"]

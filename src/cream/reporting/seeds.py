@@ -16,7 +16,7 @@ from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.regimes.table import BASELINE, is_teacher, label, row_rank
 from cream.reporting.paired import CONFIDENCE, Paired, holm, paired
-from cream.reporting.rows import COLUMNS, Run, protocol_line, table_lines
+from cream.reporting.rows import COLUMNS, Run, cell, protocol_line, table_lines
 
 
 @dataclass
@@ -93,11 +93,6 @@ def wins(diff: Paired, key: str) -> bool:
     return diff.excludes_zero and ((diff.lo > 0) == key.startswith("delta"))
 
 
-def _one(key: str, value: float) -> str:
-    """A row of one run (a teacher trained once for every seed): its value, no spread."""
-    return f"{100 * value:.1f}%" if key.startswith("delta") else f"{value:.3f}"
-
-
 def _pm(key: str, mean: float, std: float) -> str:
     if key.startswith("delta"):
         return f"{100 * mean:.1f} ± {100 * std:.1f}%"
@@ -112,7 +107,8 @@ def seed_table(groups: list[Group], proto: dict[str, Any]) -> str:
     for g in groups:
         cells = [g.name, str(len(g.runs))]
         for key, _ in COLUMNS:
-            text = _pm(key, g.mean[key], g.std[key]) if len(g.runs) > 1 else _one(key, g.mean[key])
+            # a row of one run (a teacher trained once for every seed): its value, no spread
+            text = _pm(key, g.mean[key], g.std[key]) if len(g.runs) > 1 else cell(key, g.mean[key])
             d = g.diff[key] if g.diff else None
             if d is not None and d.excludes_zero:
                 text = f"**{text}**" if wins(d, key) else f"{text} †"

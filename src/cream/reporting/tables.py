@@ -14,12 +14,8 @@ from omegaconf import DictConfig
 
 from cream.metrics import METRIC_KEYS
 from cream.regimes.table import is_teacher
-from cream.reporting.rows import COLUMNS, PROTOCOL_KEYS, Run, protocol_line, table_lines
+from cream.reporting.rows import COLUMNS, PROTOCOL_KEYS, Run, cell, protocol_line, table_lines
 from cream.reporting.seeds import Group
-
-
-def _cell(key: str, value: float) -> str:
-    return f"{100 * value:.1f}%" if key.startswith("delta") else f"{value:.3f}"
 
 
 def markdown_table(runs: list[Run], per_row_protocol: bool = False) -> str:
@@ -35,7 +31,7 @@ def markdown_table(runs: list[Run], per_row_protocol: bool = False) -> str:
     for r in runs:
         cells = [r.name]
         for key, _ in COLUMNS:
-            text = _cell(key, r.metrics[key])
+            text = cell(key, r.metrics[key])
             cells.append(f"**{text}**" if best.get(key) == r.metrics[key] else text)
         rows.append((r.regime, cells + ([protocol_line(r.protocol)] if per_row_protocol else [])))
     lines = table_lines(head, rows)

@@ -19,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf
 from cream.errors import CreamError
 from cream.figures.colour import encode_png
 from cream.io import atomic_write_bytes, atomic_write_json, safe_load
-from cream.regimes.table import REGIMES, is_teacher, label, row_rank
+from cream.regimes.table import REGIMES, all_labels, is_teacher, label, row_rank
 from cream.reporting.curve import curve_table, labelled_counts, points, sentences, write_curve
 from cream.reporting.rows import PROTOCOL_KEYS, Run
 from cream.reporting.seeds import aggregate_json, group_by_seed, seed_table, seeded
@@ -84,11 +84,11 @@ def shared_teacher(runs: list[Run]) -> list[Run]:
 def main_rows(runs: list[Run]) -> list[Run]:
     """At several labelled counts (a label-efficiency sweep), the table holds the most common one's students,
     with r_all and the teacher; every count goes into the curve."""
-    counts = Counter(r.labelled for r in runs if not is_teacher(r.regime) and r.regime != "r_all")
+    counts = Counter(r.labelled for r in runs if not is_teacher(r.regime) and not all_labels(r.regime))
     if len(counts) < 2:
         return runs
     keep = min(counts, key=lambda n: (-counts[n], n or 0))
-    return [r for r in runs if is_teacher(r.regime) or r.regime == "r_all" or r.labelled == keep]
+    return [r for r in runs if is_teacher(r.regime) or all_labels(r.regime) or r.labelled == keep]
 
 
 def cost_lines(runs: list[Run]) -> str:

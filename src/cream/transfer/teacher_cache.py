@@ -36,7 +36,6 @@ NOT_INPUT_KEYS = (
     "limit",
     "labelled_fraction",  # which frames keep their depth, not what the teacher sees
 )
-KINDS = ("features", "depth")  # what is cached: teacher.features(image) for T, teacher(image) for kd
 
 
 def check_cacheable(dataset_cfg: dict[str, Any]) -> None:
