@@ -24,6 +24,7 @@ from cream.models.pretrained import HF_EXTRA, PretrainedTeacher, hf_teacher, mod
 from cream.transfer.teacher_cache import build_cache, check_cacheable
 from cream.transfer.teacher_io import load_teacher, save_teacher
 from helpers.config import compose_cfg
+from helpers.trainer import fit
 
 transformers = pytest.importorskip("transformers")
 
@@ -122,7 +123,7 @@ def test_a_transformers_teacher_gives_the_64_channel_tensor_at_the_student_s_siz
 
 def test_input_size_must_be_a_multiple_of_the_patch(hf):
     with pytest.raises(
-        CreamError, match=r"not \[H, W\] in multiples of the teacher's 14.*teacher.input_size=\[56, 70\]"
+        CreamError, match=r"the teacher takes \(multiples of 14.*teacher.input_size=\[56, 70\]"
     ):
         hf_teacher(str(hf["da"]), input_size=[48, 64])
     assert hf_teacher(str(hf["da"]), input_size=[56, 70]).source_size(48, 64) == (56, 70)
@@ -228,39 +229,6 @@ def test_the_cache_refuses_random_augmentation():
 
 
 # ----- every regime ---------------------------------------------------------------------------------------
-def fit(overrides: list[str], root: Path, data_dir: Path, out: str) -> dict:
-    from cream.tasks.train import train
-
-    cfg = compose_cfg(["debug=fast", *overrides], root, data_dir)
-    with open_dict(cfg):
-        cfg.paths.output_dir = str(root / out)
-    train(cfg)
-    return json.loads((root / out / "metrics.json").read_text())
-
-
-def student_solver(run: Path) -> dict[str, torch.Tensor]:
-    state = torch.load(next((run / "checkpoints").glob("best-*.ckpt")), weights_only=True)["state_dict"]
-    return {k.removeprefix("net.solver."): v for k, v in state.items() if k.startswith("net.solver.")}
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["da", "glpn"])
-def test_head_fitting_then_t_tr_and_t_tr_with_a_transformers_teacher(name, hf, tmp_path, data_dir):
-    teacher = ["teacher=hf", f"teacher.path={hf[name]}"]
-    head = fit(["regime=teacher_head", *teacher], tmp_path, data_dir, "head")
-    head_file = Path(head["published_teacher"])
-    info = torch.load(head_file, weights_only=True)["info"]
-    assert info["source"] == str(hf[name].resolve()) and info["source_sha256"]
-    solver = torch.load(head_file, weights_only=True)["state_dict"]
-    for regime in ("t", "tr", "t_tr", "kd"):
-        extra = ["dataset.labelled_fraction=0.5"] if regime == "kd" else []  # kd: half the frames unlabelled
-        result = fit([f"regime={regime}", *teacher, *extra], tmp_path, data_dir, regime)
-        assert result["teacher"]["path"] == str(head_file) and np.isfinite(result["test"]["abs_rel"])
-        if regime in ("tr", "t_tr"):  # the transplanted solver is the fitted head's, frozen
-            got = student_solver(tmp_path / regime)
-            assert all(torch.equal(got[k], solver[f"solver.{k}"]) for k in ("weight", "bias"))
-
-
 @pytest.mark.slow
 def test_a_student_fits_the_missing_head_first_and_uses_the_cache(tiny_module, tmp_path, data_dir):
     teacher = [

@@ -141,4 +141,12 @@ def protocol_line(proto: dict[str, Any]) -> str:
         f"ground truth {proto.get('gt_source') or 'dataset default'}; "
         f"{proto.get('averaging')} averaging; flip TTA {'on' if proto.get('flip_tta') else 'off'}"
         f"{'; median scaling per image' if proto.get('median_scaling') else ''}"
+        f"{_source_phrase(proto.get('pretrained_source'))}"
     )
+
+
+def _source_phrase(facts: dict[str, Any] | None) -> str:
+    if not facts:
+        return ""
+    kind, depth = facts.get("model_type"), facts.get("source_depth")
+    return f"; a pretrained {kind} source ({depth} depth) under a metric head"

@@ -36,16 +36,10 @@ from cream.models.blocks import (
     check_input_size,
     make_solver,
 )
+from cream.models.hf_sources import HF_FEATURES, SourceShape, depth_kind, source_shape
 from cream.precision import inference_precision
 
 HF_EXTRA = "pip install -e '.[hf]' (transformers)"
-# The tensor the head reads, per transformers model_type: the neck's last fusion (DPT-style) or the decoder's
-# full-resolution output; other architectures name theirs with teacher.features=<module path>.
-HF_FEATURES = {
-    "depth_anything": "neck.fusion_stage.layers.3",
-    "dpt": "neck.fusion_stage.layers.3",
-    "glpn": "decoder.final_upsample",
-}
 
 
 class _Captured(Exception):  # noqa: N818 (control flow, not an error): the hooked tensor, ending the forward
@@ -95,6 +89,21 @@ def source_of(teacher: Mapping[str, Any]) -> str | None:
     return str(Path(str(weights)).resolve()) if weights else str(teacher["target"])
 
 
+def source_facts(net: nn.Module | None) -> dict[str, Any] | None:
+    """What a metrics.json states about a pretrained source (None for other networks): which it is, and
+    whether its own output is metric or relative depth; the fitted head predicts metres either way."""
+    record = getattr(net, "record", None)
+    if not record:
+        return None
+    kind = record.get("source_depth", "unknown")
+    return {
+        "source": record.get("source"),
+        "model_type": record.get("model_type"),
+        "source_depth": kind,
+        "head": "metric depth, fitted with the depth loss on labelled frames",
+    }
+
+
 class PretrainedTeacher(DepthNet):
     """features(x) = refine(resize(reduce(source tensor))) at x's resolution; forward = solver(features).
 
@@ -103,8 +112,8 @@ class PretrainedTeacher(DepthNet):
         run: source, normalised input -> its output (the hook ends it early).
         features: module path of the tensor the head reads.
         mean, std: the source's own input normalisation.
-        multiple: the source's input size multiple (patch size or total stride).
-        input_size: [H, W] the source runs at (multiples of `multiple`); None: the input's size rounded up.
+        shape: the inputs the source takes (patch size or total stride, square-only, fixed size).
+        input_size: [H, W] the source runs at (one `shape` accepts); None: `shape.size_for` the input.
         precision: fp32 or bf16 (autocast) for the source; the head always trains in fp32.
         record: what the head file records about the source (path, hash).
     """
@@ -116,21 +125,19 @@ class PretrainedTeacher(DepthNet):
         features: str,
         mean: Sequence[float],
         std: Sequence[float],
-        multiple: int,
+        shape: SourceShape,
         input_size: Sequence[int] | None,
         precision: str,
         record: dict[str, Any],
     ) -> None:
         super().__init__()
-        self.multiple, self.precision, self.record = int(multiple), precision, record
+        self.shape, self.multiple, self.precision, self.record = shape, shape.multiple, precision, record
         self.input_size = tuple(int(v) for v in input_size) if input_size else None
-        if self.input_size and (
-            len(self.input_size) != 2 or any(v % self.multiple or v <= 0 for v in self.input_size)
-        ):
-            fix = [max(self.multiple, math.ceil(v / self.multiple) * self.multiple) for v in self.input_size]
+        if self.input_size and (len(self.input_size) != 2 or not shape.accepts(*self.input_size)):
+            fix = list(shape.size_for(*(max(1, v) for v in (list(self.input_size) * 2)[:2])))
             raise NetworkError(
-                f"teacher.input_size={list(self.input_size)} is not [H, W] in multiples of the teacher's "
-                f"{self.multiple} (its patch size or stride): use teacher.input_size={fix}"
+                f"teacher.input_size={list(self.input_size)} is not an [H, W] the teacher takes "
+                f"({shape.rule()}: its patch size or stride): use teacher.input_size={fix}"
             )
         self.normalize = Normalize(mean, std)
         source.eval()
@@ -145,7 +152,8 @@ class PretrainedTeacher(DepthNet):
                 f"teacher.features '{features}' names no module of the teacher ({type(source).__name__}); "
                 f"name one of its modules, e.g. {_examples(source)}"
             ) from None
-        probe = torch.rand(1, 3, *(self.input_size or (2 * self.multiple, 2 * self.multiple)))
+        m = 2 * self.multiple
+        probe = torch.rand(1, 3, *(self.input_size or shape.size_for(m, m)))
         channels = self._source_tensor(probe).shape[1]
         c = FEATURE_CHANNELS
         self.reduce = nn.Sequential(
@@ -167,18 +175,51 @@ class PretrainedTeacher(DepthNet):
         return self
 
     def source_size(self, h: int, w: int) -> tuple[int, int]:
+        return self.input_size or self.shape.size_for(h, w)
+
+    def _forward_source(self, x: Tensor) -> Any:
+        """The hooked tensor (None if the hook never ran); a failure inside the source is one line naming
+        it, the input size and the nearest size it takes."""
+        try:
+            self._run(self.source, x)
+        except _Captured as hit:
+            return hit.tensor
+        except Exception as err:  # noqa: BLE001 (any failure inside foreign code becomes one line)
+            h, w = x.shape[-2:]
+            near = self._nearest_size(h, w)
+            fix = (
+                f"the nearest it takes is {near[0]}x{near[1]}: teacher.input_size={list(near)}"
+                if near
+                else f"no size near it worked either ({self.shape.rule()} expected); set teacher.input_size"
+            )
+            raise NetworkError(
+                f"teacher {self.record.get('source')} fails on a {h}x{w} input "
+                f"({type(err).__name__}: {one_line(err)[:160]}); {fix}"
+            ) from None
+        return None
+
+    def _nearest_size(self, h: int, w: int, tries: int = 12) -> tuple[int, int] | None:
+        """The accepted size closest in area to (h, w) that the source really runs, found by trying."""
         m = self.multiple
-        return self.input_size or (math.ceil(h / m) * m, math.ceil(w / m) * m)
+        sides = [max(m, (math.ceil(v / m) + k) * m) for v in (h, w) for k in (-1, 0, 1, 2)]
+        sizes = sorted(
+            {(a, b) for a in sides for b in sides} - {(h, w)}, key=lambda s: abs(s[0] * s[1] - h * w)
+        )
+        for size in sizes[:tries]:
+            try:
+                self._run(self.source, torch.rand(1, 3, *size, device=self.solver.weight.device))
+                return size
+            except _Captured:
+                return size
+            except Exception:  # noqa: BLE001, S112 (this size fails too: try the next)
+                continue
+        return None
 
     def _source_tensor(self, x: Tensor) -> Tensor:
         """The hooked tensor for a normalised input at the source's size, float32, outside inference mode."""
         autocast = torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16")
         with torch.inference_mode(), autocast:
-            try:
-                self._run(self.source, x)
-                out = None
-            except _Captured as hit:
-                out = hit.tensor
+            out = self._forward_source(x)
         if not (torch.is_tensor(out) and out.dim() == 4):
             what = f"a {tuple(out.shape)} tensor" if torch.is_tensor(out) else f"a {type(out).__name__}"
             raise NetworkError(
@@ -288,29 +329,18 @@ def hf_teacher(
         spec = json.loads(pre.read_text())
         mean, std = spec.get("image_mean", mean), spec.get("image_std", std)
     record = {"source": source_of({"arch": "hf", "path": path}), "source_sha256": source_hash(folder)}
-    record["model_type"] = kind
+    record["model_type"], record["source_depth"] = kind, depth_kind(config)
     return PretrainedTeacher(
         model,
         lambda m, x: m(pixel_values=x),
         features,
         mean,
         std,
-        _hf_multiple(config),
+        source_shape(config),
         input_size,
         _precision(precision),
         record,
     )
-
-
-def _hf_multiple(config: Any) -> int:
-    """The input size multiple: the ViT patch size, or the product of a hierarchical encoder's strides."""
-    backbone = getattr(config, "backbone_config", None)
-    for node in (backbone, config):
-        patch = getattr(node, "patch_size", None)
-        if isinstance(patch, int) and patch > 0:
-            return patch
-    strides = getattr(config, "strides", None)
-    return math.prod(int(s) for s in strides) if strides else 32
 
 
 def module_teacher(
@@ -341,5 +371,13 @@ def module_teacher(
     source = source_of({"arch": "module", "target": target, "weights": weights})
     record = {"source": source, "source_sha256": source_hash(weights) if weights else None}
     return PretrainedTeacher(
-        net, lambda m, x: m(x), features, mean, std, input_multiple, input_size, _precision(precision), record
+        net,
+        lambda m, x: m(x),
+        features,
+        mean,
+        std,
+        SourceShape(int(input_multiple)),
+        input_size,
+        _precision(precision),
+        record,
     )

@@ -29,6 +29,7 @@ from cream.evaluation import score
 from cream.figures.eval_panels import diagnose, qualitative
 from cream.io import atomic_write_bytes, atomic_write_json, file_hash
 from cream.metrics import DepthMetrics, format_metrics
+from cream.models.pretrained import source_facts
 from cream.regimes.table import label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
@@ -215,7 +216,8 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
             averaging=averaging,
             flip_tta=bool(cfg.flip_tta),
             median_scaling=median_scaling,
-        ).to_json(),
+        ).to_json()
+        | ({"pretrained_source": facts} if (facts := source_facts(run.net)) else {}),
         "checkpoint": {"path": str(run.path), "sha256": file_hash(run.path), "arch": run.arch},
         "precision": precision,
         "backend": backend,

@@ -25,7 +25,7 @@ from cream.io import atomic_write_bytes, atomic_write_json, file_hash, safe_load
 from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
 from cream.models import PRETRAINED_ARCHS, build_network
-from cream.models.pretrained import source_of
+from cream.models.pretrained import source_facts, source_of
 from cream.precision import training_precision
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import check_state_dict
@@ -353,6 +353,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             images=len(dm.datasets["test"]) if cfg.test_after_fit else None,
         ).to_json(),
     }
+    if facts := source_facts(module.net) or source_facts(teacher):
+        result["pretrained_source"] = facts
     if teacher is not None:
         result["teacher"] = teacher_record(cfg)
         if trained_s:  # this job trained the pool teacher first (its own run, reported apart)
