@@ -15,7 +15,7 @@ the mean fps of each pass and their mean, min and max. The levers:
   (QDQ or QOperator format, u8 or s8 activations with s8 weights, per-channel weights, reduce_range i.e.
   7-bit weights that AVX2's vpmaddubsw cannot saturate), all cores or 1 intra-op thread (t1).
 --accuracy-images N > 0 also scores delta1 on N test images at the dataset's resolution, change vs torch_fp32.
-A lever that cannot build here is recorded with its error. Prints and writes the machine (cream.cpu).
+A lever that cannot build here is recorded with its error. Prints and writes the machine (cream.device).
 """
 
 from __future__ import annotations
@@ -33,14 +33,14 @@ import torch
 from bench_levers import accuracy  # noqa: I001 (the sibling benchmark's delta1 of a backend)
 from omegaconf import OmegaConf
 
-from cream import cpu
+from cream import device
 from cream.config import to_dict
 from cream.data import build_datamodule
-from cream.export.backends import Backend, _openvino_core, _ov_compile, _ov_stream, make_backend
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
-from cream.export.pipeline import resolve_student
-from cream.export.timing import fps_stats, time_backend
+from cream.runtime.backends import Backend, _openvino_core, _ov_compile, _ov_stream, make_backend
+from cream.runtime.checkpoint import resolve_student
+from cream.runtime.timing import fps_stats, time_backend
 
 DEFAULT_LEVERS = (
     "torch_fp32,ort_fp32,ov:cpu:sync,ov:cpu:stream,ov:tensorrt:sync,ov:tensorrt:stream,ov:avx2:sync,"
@@ -133,8 +133,8 @@ def main() -> None:
     net, info, dataset = resolve_student(None if args.ckpt == "null" else args.ckpt, "logs")
     dataset = dataset or default_dataset()
     machine = {
-        **cpu.describe(),
-        "native_int8_dot": cpu.native_int8_dot(),
+        **device.describe(),
+        "native_int8_dot": device.native_int8_dot(),
         "torch_threads": torch.get_num_threads(),
     }
     command = "python " + " ".join(shlex.quote(a) for a in sys.argv)

@@ -28,14 +28,14 @@ import torch
 from omegaconf import OmegaConf
 
 from cream.data import build_datamodule
-from cream.export.backends import Backend
 from cream.export.calibration import calibration_batch
 from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
-from cream.export.timing import fps_stats, time_backend
 from cream.metrics import DepthMetrics
+from cream.runtime.backends import Backend
 from cream.runtime.checkpoint import load_trained, resolve_ckpt
 from cream.runtime.predictor import predictor_for
+from cream.runtime.timing import fps_stats, time_backend
 
 
 def pt2e_int8(net: torch.nn.Module, x: torch.Tensor, calib: np.ndarray):

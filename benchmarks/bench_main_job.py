@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from cream import cpu
+from cream import device
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = {
@@ -63,7 +63,7 @@ def main() -> None:
             row = {"variant": name, "threads": threads or os.cpu_count(), **run(base + extra, env)}
             rows.append(row)
             print(json.dumps(row), flush=True)
-    out = {"command": " ".join(sys.argv), "machine": cpu.describe(), "base": base, "rows": rows}
+    out = {"command": " ".join(sys.argv), "machine": device.describe(), "base": base, "rows": rows}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=1))
     print(f"wrote {a.out}")

@@ -6,9 +6,10 @@
 Each architecture transformers registers for depth estimation is built from its configuration class's
 defaults (the published sizes the class documents; random weights: tiny test configurations say nothing about
 speed), saved with save_pretrained and read back as cream reads a teacher (`hf_teacher`), then
-`teacher.features` is timed on a batch at each student size: the source runs at the input cream derives for it
-(shown), the head's 64-channel tensor comes back at the student's size. fp32 always; bf16 only where the CPU
-runs it natively. Per row: the median images/s of `--repeats` timed passes and their min-max, after one warm-up.
+`teacher.features` is timed on a batch at each student size: the source runs at the input cream derives
+for it (shown), the head's 64-channel tensor comes back at the student's size. fp32 always; bf16 where the
+CPU runs it natively. Per row: the median images/s of `--repeats` timed passes and their min-max, after one
+warm-up.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from cream import cpu
+from cream import device
 from cream.io import atomic_write_json
 from cream.models.pretrained import hf_teacher
 
@@ -74,7 +75,7 @@ def main() -> None:
 
     kinds = [k for k in sorted(REGISTRY) if not args.only or k in args.only.split(",")]
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
-    precisions = ["fp32", "bf16"] if cpu.native_bf16() else ["fp32"]
+    precisions = ["fp32", "bf16"] if device.bf16_supported() else ["fp32"]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for kind in kinds:
@@ -89,7 +90,7 @@ def main() -> None:
                 f.unlink()
     result = {
         "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
-        "machine": cpu.describe(),
+        "machine": device.describe(),
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
         "batch": args.batch,

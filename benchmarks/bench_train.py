@@ -21,7 +21,7 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from cream import cpu
+from cream import device
 from cream.losses import L2Loss
 from cream.models import Student, Teacher
 from cream.regimes import RandomRegime
@@ -147,7 +147,7 @@ def main() -> None:
     meta = {
         "command": " ".join(sys.argv),
         "machine": platform.platform(),
-        "cpu": cpu.describe(),
+        "cpu": device.describe(),
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
         "batch": args.batch,

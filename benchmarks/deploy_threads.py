@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from cream.export.backends import GRAPH, make_backend
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
-from cream.export.pipeline import resolve_student
-from cream.export.timing import fps_stats, time_runs
+from cream.runtime.backends import GRAPH, make_backend
+from cream.runtime.checkpoint import resolve_student
+from cream.runtime.timing import fps_stats, time_runs
 
 
 def main() -> None:

@@ -26,7 +26,7 @@ from cream.data.datamodule import collate
 from cream.data.unlabelled import labelled_count
 from cream.evaluation import score
 from cream.metrics import DepthMetrics
-from cream.regimes.table import all_labels
+from cream.regime_table import all_labels
 from cream.runtime.checkpoint import load_trained
 
 

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cream.export.backends import _openvino_model, _ov_config
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
-from cream.export.pipeline import resolve_student
+from cream.runtime.backends import _openvino_model, _ov_config
+from cream.runtime.checkpoint import resolve_student
 
 
 def profile(model, threads: int, x: np.ndarray, runs: int = 50) -> dict[str, tuple[str, float]]:

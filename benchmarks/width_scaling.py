@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cream.export.timing import fps_stats, time_backend
 from cream.models.pruning import prune_block
 from cream.runtime.checkpoint import load_trained
 from cream.runtime.predictor import predictor_for
+from cream.runtime.timing import fps_stats, time_backend
 
 
 def narrowed(net, keep: float):

@@ -21,7 +21,7 @@ threads: 0 # intra-op threads for torch, ONNX Runtime and OpenVINO (openvino_int
 calib_images: 64 # training images for int8 post-training quantization (real images of the dataset, not noise)
 accuracy: true # delta1 and rmse change of every backend against torch_fp32 on the test split
 accuracy_images: null # cap on test images for the accuracy pass; null = all of them
-roofline_size: 2048 # per precision: n^3 matmuls and a 3x3 256-channel conv at (n/16)^2 (cream.export.timing)
+roofline_size: 2048 # per precision: n^3 matmuls and a 3x3 256-channel conv at (n/16)^2 (cream.runtime.timing)
 roofline_repeats: 5 # best of this many runs of each
 wandb: false # also log the table to an offline W&B run in the bench folder
 out_dir: null # null = this run's folder below logs/bench/runs/

@@ -11,13 +11,13 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-import cream.cpu
+import cream.device
 from cream.errors import CreamError
-from cream.export.backends import BACKENDS, FRAME_BACKENDS, GRAPH, PRECISION, make_backend
 from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
-from cream.export.timing import fps_stats, machine, matmul_roofline
 from cream.models import Student
+from cream.runtime.backends import BACKENDS, FRAME_BACKENDS, GRAPH, PRECISION, make_backend
+from cream.runtime.timing import fps_stats, machine, matmul_roofline
 from cream.tasks.bench import bench, to_markdown
 from helpers.config import compose_cfg
 
@@ -83,7 +83,7 @@ def test_fps_stats_and_int8_without_calibration(tmp_path):
 STREAM_CHECK = """
 import json, sys
 import numpy as np
-from cream.export.backends import make_backend
+from cream.runtime.backends import make_backend
 from cream.export.onnx_export import ExportInfo, export_student
 from cream.models import Student
 
@@ -116,12 +116,12 @@ def test_openvino_stream_backend_times_a_pipeline(tmp_path):
 
 
 def _no_bf16(monkeypatch) -> None:
-    monkeypatch.setattr(cream.cpu, "native_bf16", lambda: False)
+    monkeypatch.setattr(cream.device, "bf16_supported", lambda: False)
 
 
 @pytest.mark.parametrize("native", [False, True])
 def test_roofline_per_precision_on_the_cpus_own_instructions(monkeypatch, native):
-    monkeypatch.setattr(cream.cpu, "native_bf16", lambda: native)
+    monkeypatch.setattr(cream.device, "bf16_supported", lambda: native)
     roof = matmul_roofline(64, 1)
     assert roof["fp32"]["gflops"] > 0 and roof["int8"]["gflops"] > 0
     assert "u8s8" in roof["int8"]["how"]  # OpenVINO's quantized conv or ONNX Runtime's MatMulInteger
@@ -133,8 +133,8 @@ def test_roofline_per_precision_on_the_cpus_own_instructions(monkeypatch, native
 
 def test_machine_and_table_name_the_isa(monkeypatch):
     flags = frozenset({"avx2", "fma", "avx512f", "avx512_vnni", "amx_int8", "sse4_2"})
-    monkeypatch.setattr(cream.cpu, "cpu_flags", lambda: flags)
-    monkeypatch.setattr(cream.cpu, "cpu_model", lambda: "Test CPU 9000")
+    monkeypatch.setattr(cream.device, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(cream.device, "cpu_model", lambda: "Test CPU 9000")
     _no_bf16(monkeypatch)
     m = machine()
     assert m["cpu"] == "Test CPU 9000" and m["isa"] == ["avx2", "fma", "avx512f", "avx512_vnni", "amx_int8"]
@@ -189,7 +189,7 @@ def test_avx2_graph_upsamples_by_phase_convs_exactly():
 AVX2_CHECK = """
 import json, sys
 import numpy as np
-from cream.export.backends import make_backend
+from cream.runtime.backends import make_backend
 from cream.export.onnx_export import ExportInfo, export_student
 from cream.models import Student
 

@@ -54,7 +54,7 @@ def test_a_dataset_recipe_goes_over_the_optim_group_and_the_command_line_wins(ma
 def test_defaults_are_the_main_job(make_cfg):
     cfg = validate(make_cfg([]))
     assert cfg.regime.name == "r" and cfg.dataset.name == "synthetic" and cfg.model.arch == "student"
-    assert cfg.trainer.precision == "auto" and cfg.channels_last  # bf16-mixed where native (cream.precision)
+    assert cfg.trainer.precision == "auto" and cfg.channels_last  # bf16-mixed where native (cream.device)
     assert cfg.logger.wandb.offline is True
     assert cfg.loss.name == "l2" and cfg.optim.lr == 1e-3 and cfg.optim.lr_gamma == 0.5  # synthetic recipe
     d = cfg.dataset  # the main job's recipe, sized for 5 minutes on a 2-core AVX2 CPU (issue 28)

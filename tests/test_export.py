@@ -11,16 +11,16 @@ import torch
 from onnx import TensorProto, helper
 
 from cream import CONF_DIR
+from cream.callbacks import ExportOnTrainEnd
 from cream.config import instantiate_group
 from cream.errors import CreamError
 from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
-from cream.export.on_train_end import ExportOnTrainEnd
 from cream.export.onnx_checks import check_trt_ops
 from cream.export.onnx_export import ExportInfo, export_student
-from cream.export.pipeline import resolve_student
 from cream.export.profiles import check_profile, load_profile
 from cream.models import Student
+from cream.runtime.checkpoint import resolve_student
 
 H, W = 48, 64
 

@@ -65,3 +65,110 @@ def test_no_two_modules_share_a_name_and_every_package_says_what_it_holds():
     assert [n for n, c in names.items() if c > 1] == []
     for init in SRC.rglob("__init__.py"):
         assert ast.get_docstring(ast.parse(init.read_text())), f"{init.relative_to(SRC)} has no docstring"
+
+
+# ----- the floors: each imports only its own floor and those below it -------------------------------------
+FLOORS = (
+    # ground: pure data and device facts
+    {"cream", "cream.errors", "cream.typed", "cream.io", "cream.device", "cream.colour", "cream.protocol",
+     "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation"},
+    {"cream.data", "cream.models"},  # datasets; networks
+    {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
+    {"cream.runtime"},  # reads, writes, runs and times trained networks
+    {"cream.transfer"},  # teacher files, the cache, transplanting
+    {"cream.regimes", "cream.figures", "cream.reporting"},  # the LightningModule; figures; reports
+    {"cream.callbacks", "cream.lineage", "cream.validate"},
+    {"cream.config"},
+    {"cream.cli"},
+    {"cream.tasks"},  # glue: one module per command
+    {"cream.__main__"},
+)  # fmt: skip
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(SRC.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def unit(module: str) -> str:
+    """The floor unit of a module: a subpackage (cream.data) or a top-level module (cream.io)."""
+    return ".".join(module.split(".")[:2])
+
+
+def floor(module: str) -> int:
+    return next(i for i, units in enumerate(FLOORS) if unit(module) in units)
+
+
+def imports_by_place(path: Path) -> tuple[set[str], set[str]]:
+    """(modules of cream imported at module level, those imported inside a function)."""
+    top, inner = set(), set()
+
+    def visit(node: ast.AST, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            nested = in_function or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef)
+            names: list[str] = []
+            if (
+                isinstance(child, ast.ImportFrom)
+                and child.level == 0
+                and (child.module or "").startswith("cream")
+            ):
+                names = [f"{child.module}.{a.name}" for a in child.names] + [child.module]
+            elif isinstance(child, ast.Import):
+                names = [a.name for a in child.names if a.name.startswith("cream")]
+            (inner if nested else top).update(n for n in names if n in MODULES)
+            visit(child, nested)
+
+    visit(ast.parse(path.read_text(), str(path)), False)
+    name = module_name(path)
+    return top - {name}, inner - {name}
+
+
+MODULES = {module_name(p): p for p in SRC.rglob("*.py")}
+
+
+def top_level_graph() -> dict[str, set[str]]:
+    """Module -> the modules its import runs (a submodule's import runs its packages' __init__ too)."""
+    graph = {}
+    for name, path in MODULES.items():
+        targets = imports_by_place(path)[0]
+        for t in list(targets):
+            parts = t.split(".")
+            targets |= {".".join(parts[:k]) for k in range(2, len(parts)) if ".".join(parts[:k]) in MODULES}
+        graph[name] = {t for t in targets if not name.startswith(t + ".") and t != name}
+    return graph
+
+
+def reaches(graph: dict[str, set[str]], start: str, goal: str) -> bool:
+    seen, todo = set(), [start]
+    while todo:
+        node = todo.pop()
+        if node == goal:
+            return True
+        if node not in seen:
+            seen.add(node)
+            todo.extend(graph.get(node, ()))
+    return False
+
+
+def test_every_module_has_a_floor_and_imports_none_above_its_own():
+    unplaced = sorted(m for m in MODULES if not any(unit(m) in units for units in FLOORS))
+    assert not unplaced, f"give these a floor in FLOORS: {unplaced}"
+    upward = {}
+    for name, path in MODULES.items():
+        top, inner = imports_by_place(path)
+        bad = sorted(t for t in top | inner if floor(t) > floor(name))
+        if bad:
+            upward[name] = bad
+    assert not upward, f"imports from a lower floor to a higher one: {upward}"
+
+
+def test_no_import_circle_and_no_import_inside_a_function_to_dodge_one():
+    graph = top_level_graph()
+    circles = sorted(m for m in graph if any(reaches(graph, t, m) for t in graph[m]))
+    assert not circles, f"modules on an import circle: {circles}"
+    dodges = {}
+    for name, path in MODULES.items():
+        bad = sorted(t for t in imports_by_place(path)[1] if reaches(graph, t, name))
+        if bad:
+            dodges[name] = bad
+    assert not dodges, f"imports inside functions that would close a circle at module level: {dodges}"

@@ -10,7 +10,7 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from cream import cpu, precision
+from cream import device
 from cream.errors import CreamError
 from cream.tasks.train import resolve_trainer_precision
 
@@ -20,20 +20,20 @@ ZEN3_FLAGS = frozenset("fpu sse4_2 avx avx2 fma f16c bmi2".split())
 
 @pytest.fixture(params=[True, False], ids=["native_bf16", "no_bf16"])
 def native(request, monkeypatch):
-    monkeypatch.setattr(cpu, "native_bf16", lambda: request.param)
-    monkeypatch.setattr(cpu, "cpu_flags", lambda: AMX_FLAGS if request.param else ZEN3_FLAGS)
+    monkeypatch.setattr(device, "bf16_supported", lambda: request.param)
+    monkeypatch.setattr(device, "cpu_flags", lambda: AMX_FLAGS if request.param else ZEN3_FLAGS)
     return request.param
 
 
 def test_auto_training_precision_is_bf16_only_where_native(native):
-    value, why = precision.training_precision("auto", "cpu")
+    value, why = device.training_precision("auto", "cpu")
     assert value == ("bf16-mixed" if native else "32-true")
     assert ("has native bf16" if native else "has no native bf16") in why
 
 
 def test_explicit_bf16_without_native_bf16_runs_after_one_warning(native, caplog):
-    with caplog.at_level(logging.WARNING, logger="cream.precision"):
-        value, _ = precision.training_precision("bf16-mixed", "cpu")
+    with caplog.at_level(logging.WARNING, logger="cream.device"):
+        value, _ = device.training_precision("bf16-mixed", "cpu")
     assert value == "bf16-mixed"  # it still runs as asked
     warnings = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
     if native:
@@ -45,35 +45,35 @@ def test_explicit_bf16_without_native_bf16_runs_after_one_warning(native, caplog
 
 
 def test_explicit_fp32_is_kept_and_unknown_values_are_one_line(native):
-    assert precision.training_precision("32-true", "cpu")[0] == "32-true"
-    assert precision.training_precision(32, "cpu")[0] == "32"  # Lightning's int alias, as a string
+    assert device.training_precision("32-true", "cpu")[0] == "32-true"
+    assert device.training_precision(32, "cpu")[0] == "32"  # Lightning's int alias, as a string
     with pytest.raises(CreamError, match=r"trainer.precision='bf17' is not a precision Lightning") as err:
-        precision.training_precision("bf17", "cpu")
+        device.training_precision("bf17", "cpu")
     assert "32-true" in str(err.value) and "\n" not in str(err.value)
 
 
 def test_inference_precision_follows_the_cpu(native, caplog):
     cpu_device = torch.device("cpu")
-    assert precision.inference_precision("auto", cpu_device) == ("bf16" if native else "fp32")
-    assert precision.inference_precision("fp32", cpu_device) == "fp32"
-    with caplog.at_level(logging.WARNING, logger="cream.precision"):
-        assert precision.inference_precision("bf16", cpu_device) == "bf16"  # emulated, but as asked
+    assert device.inference_precision("auto", cpu_device) == ("bf16" if native else "fp32")
+    assert device.inference_precision("fp32", cpu_device) == "fp32"
+    with caplog.at_level(logging.WARNING, logger="cream.device"):
+        assert device.inference_precision("bf16", cpu_device) == "bf16"  # emulated, but as asked
     assert any("emulates" in r.getMessage() for r in caplog.records) != native
     with pytest.raises(CreamError, match=r"unknown precision 'int4' \(valid: auto, bf16, fp32\)"):
-        precision.inference_precision("int4", cpu_device)
+        device.inference_precision("int4", cpu_device)
 
 
 def test_isa_detection(native):
-    flags = cpu.isa()
+    flags = device.isa()
     assert ("amx_int8" in flags and "avx512_bf16" in flags) == native and "avx2" in flags
-    assert cpu.native_int8_dot() == native  # AVX2 alone has no int8 dot-product instruction
-    assert cpu.describe()["native_bf16"] == native
+    assert device.native_int8_dot() == native  # AVX2 alone has no int8 dot-product instruction
+    assert device.describe()["native_bf16"] == native
 
 
 def test_the_real_cpu_is_described():
-    info = cpu.describe()
+    info = device.describe()
     assert info["cpu"] and info["cores"] >= 1 and info["native_bf16"] in (True, False)
-    assert set(info["isa"]) <= set(cpu.ISA_FLAGS)
+    assert set(info["isa"]) <= set(device.ISA_FLAGS)
 
 
 def test_train_resolves_auto_and_says_so(make_cfg, native, capsys):

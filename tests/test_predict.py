@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-import cream.cpu
+import cream.device
 from cream.data.readers import read_depth
 from cream.errors import CreamError
 from cream.runtime.predictor import load_predictor
@@ -88,7 +88,7 @@ def test_predict_backends_run_the_same_network(tmp_path):
         load_predictor(None, backend="tensorrt")
     with pytest.raises(CreamError, match="calibrates on the checkpoint's training images"):
         load_predictor(None, backend="openvino_int8", work_dir=tmp_path)(rgb)
-    if not cream.cpu.native_bf16():  # last: the checks above run on every CPU
+    if not cream.device.bf16_supported():  # last: the checks above run on every CPU
         pytest.skip("torch_cl_bf16: this CPU has no native bf16 (AVX512-BF16/AMX); oneDNN would refuse it")
     bf16 = load_predictor(None, backend="torch_cl_bf16", work_dir=tmp_path / "bf16")
     assert np.abs(bf16(rgb) - torch_depth).max() < 0.1 and not (tmp_path / "bf16").exists()  # no ONNX written

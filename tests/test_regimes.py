@@ -10,8 +10,8 @@ from cream.config import validate
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.models import Student, Teacher
+from cream.regime_table import BASELINE
 from cream.regimes import REGIME_MODULES, REGIMES, regime_spec
-from cream.regimes.table import BASELINE
 from cream.reporting.rows import Run
 from cream.tasks.report import order_and_label
 from cream.tasks.train import build_module

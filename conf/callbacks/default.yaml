@@ -28,7 +28,7 @@ depth_panels:
   num_images: 4 # validation images shown as RGB | ground truth | prediction
   every_n_epochs: 1
 onnx_export:
-  _target_: cream.export.on_train_end.ExportOnTrainEnd # students only (skips regime=teacher), best checkpoint, into <run>/export/<hardware>/
+  _target_: cream.callbacks.ExportOnTrainEnd # students only (skips regime=teacher), best checkpoint, into <run>/export/<hardware>/
   hardware: ${hardware} # train.py's hardware group (hardware=xavier_nx): opset, TensorRT op check, timing bundle
   resolutions: [[240, 320]] # [H, W]; one keeps train.py fast; null = the profile's four (python export.py does all)
   parity_tol: 1.0e-4 # ONNX Runtime vs PyTorch max |diff| in metres; null skips the check

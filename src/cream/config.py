@@ -25,7 +25,7 @@ from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
 from cream.pose.slam_backends import SlamConfig
-from cream.regimes.table import REGIMES, regime_spec
+from cream.regime_table import REGIMES, regime_spec
 from cream.typed import typed
 from cream.validate import check_dataset_values, check_optim, check_values
 

@@ -14,7 +14,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from cream.regimes.table import is_teacher
+from cream.regime_table import is_teacher
 
 log = logging.getLogger(__name__)
 

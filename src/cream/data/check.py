@@ -8,10 +8,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from cream.colour import colorize
 from cream.data.real import SHOW, Inventory, Source
 from cream.data.transforms import Frame
 from cream.errors import CreamError
-from cream.figures.colour import colorize
 
 PREVIEW_HEIGHT = 120  # rows of the preview grid, in pixels
 

@@ -10,39 +10,15 @@ import numpy as np
 import onnx
 from torch import nn
 
-from cream.errors import CreamError
 from cream.export.block_timing import write_block_files
 from cream.export.calibration import calibration_batch, quantize_qdq
 from cream.export.jetson import write_block_bundle, write_bundle
 from cream.export.onnx_checks import check_trt_ops, ort_parity
 from cream.export.onnx_export import ExportInfo, export_student, onnx_file, resolution_label
 from cream.export.profiles import HardwareConfig, check_profile, check_resolutions
-from cream.io import atomic_write_bytes, atomic_write_json, file_hash
-from cream.models import Student
-from cream.regimes.table import is_teacher
-from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
+from cream.io import atomic_write_bytes, atomic_write_json
 
 log = logging.getLogger(__name__)
-
-
-def resolve_student(ckpt: str | None, log_dir: str | Path) -> tuple[nn.Module, ExportInfo, dict | None]:
-    """(net, info, run dataset config or None) for ckpt = PATH | 'latest' | None (an untrained Student)."""
-    path = resolve_ckpt(ckpt, log_dir)
-    if path is None:
-        return Student().eval(), ExportInfo(regime="untrained"), None
-    run: TrainedRun = load_trained(path)
-    if is_teacher(run.regime) or run.arch.get("arch") != "student":
-        raise CreamError(f"{path} holds a {run.arch.get('arch')} ({run.regime} regime); export a student")
-    data = run.config.get("dataset") or {}
-    info = ExportInfo(
-        regime=run.regime,
-        dataset=data.get("name"),
-        checkpoint=str(path),
-        checkpoint_sha256=file_hash(path),
-        min_depth=data.get("min_depth"),
-        max_depth=data.get("max_depth"),
-    )
-    return run.net, info, data or None
 
 
 def export_all(

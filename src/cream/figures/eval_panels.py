@@ -18,9 +18,9 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
+from cream.colour import colorize, encode_png, image_to_uint8, to_numpy
 from cream.data.datamodule import collate
 from cream.errors import CreamError
-from cream.figures.colour import colorize, encode_png, image_to_uint8, to_numpy
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import compute_depth_metrics
 from cream.protocol import scored_mask

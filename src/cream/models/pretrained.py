@@ -24,6 +24,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from cream.device import inference_precision
 from cream.errors import one_line
 from cream.io import hash_files, safe_load
 from cream.models.blocks import (
@@ -37,7 +38,6 @@ from cream.models.blocks import (
     make_solver,
 )
 from cream.models.hf_sources import HF_FEATURES, SourceShape, depth_kind, source_shape
-from cream.precision import inference_precision
 
 HF_EXTRA = "pip install -e '.[hf]' (transformers)"
 

@@ -1,13 +1,13 @@
 """One LightningModule per training regime of the paper, over the shared DepthModule.
 
 What a regime is (its stages, whether it transplants, which network it trains) is its row of the regime table
-(`cream.regimes.table`); DepthModule reads it, so each module here only names its row.
+(`cream.regime_table`); DepthModule reads it, so each module here only names its row.
 """
 
 from __future__ import annotations
 
+from cream.regime_table import REGIMES, RegimeSpec, regime_spec
 from cream.regimes.depth_module import DepthModule
-from cream.regimes.table import REGIMES, RegimeSpec, regime_spec
 
 
 class TeacherRegime(DepthModule):

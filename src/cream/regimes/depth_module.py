@@ -15,7 +15,7 @@ from cream.evaluation import split_by_gt
 from cream.losses import TensorLoss
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_parameters
-from cream.regimes.table import REGIMES, RegimeSpec
+from cream.regime_table import REGIMES, RegimeSpec
 from cream.transfer.transplant import set_trainable, transplant_solver
 
 log = logging.getLogger(__name__)
@@ -38,7 +38,7 @@ def align_scale_shift(target: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
 
 
 class DepthModule(L.LightningModule):
-    """Trains `net` through its regime's stages (cream.regimes.table): tensor loss, depth loss, transplant.
+    """Trains `net` through its regime's stages (cream.regime_table): tensor loss, depth loss, transplant.
 
     The teacher, where a regime has one, is held outside the module's registered children: it is never
     trained, never in `state_dict()` (so never inside a student checkpoint) and always in eval mode.

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cream.io import atomic_write_bytes  # noqa: E402
-from cream.regimes.table import BASELINE, all_labels, is_teacher, label  # noqa: E402
+from cream.regime_table import BASELINE, all_labels, is_teacher, label  # noqa: E402
 from cream.reporting.rows import Run  # noqa: E402
 
 

@@ -10,7 +10,7 @@ from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.protocol import COMPARED as PROTOCOL_KEYS
 from cream.protocol import protocol_line
-from cream.regimes.table import is_teacher
+from cream.regime_table import is_teacher
 
 # The paper's columns: errors (lower is better), then inlier fractions printed as percentages.
 COLUMNS = (

@@ -14,7 +14,7 @@ import numpy as np
 
 from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
-from cream.regimes.table import BASELINE, is_teacher, label, row_rank
+from cream.regime_table import BASELINE, is_teacher, label, row_rank
 from cream.reporting.paired import CONFIDENCE, Paired, holm, paired
 from cream.reporting.rows import COLUMNS, Run, cell, protocol_line, table_lines
 

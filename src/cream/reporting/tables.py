@@ -13,7 +13,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from cream.metrics import METRIC_KEYS
-from cream.regimes.table import is_teacher
+from cream.regime_table import is_teacher
 from cream.reporting.rows import COLUMNS, PROTOCOL_KEYS, Run, cell, protocol_line, table_lines
 from cream.reporting.seeds import Group
 

@@ -18,9 +18,11 @@ import torch
 from torch import nn
 
 from cream.errors import CreamError
-from cream.io import safe_load
+from cream.export.onnx_export import ExportInfo
+from cream.io import file_hash, safe_load
 from cream.metrics import AVERAGING
-from cream.models import build_network
+from cream.models import Student, build_network
+from cream.regime_table import is_teacher
 
 NOT_CREAM = "was not written by cream's train.py"
 
@@ -143,3 +145,23 @@ def resolve_ckpt(ckpt: str | Path | None, log_dir: str | Path, untrained: bool =
             )
         return None
     return find_latest_checkpoint(log_dir) if str(ckpt) == "latest" else Path(ckpt)
+
+
+def resolve_student(ckpt: str | None, log_dir: str | Path) -> tuple[nn.Module, ExportInfo, dict | None]:
+    """(net, info, run dataset config or None) for ckpt = PATH | 'latest' | None (an untrained Student)."""
+    path = resolve_ckpt(ckpt, log_dir)
+    if path is None:
+        return Student().eval(), ExportInfo(regime="untrained"), None
+    run: TrainedRun = load_trained(path)
+    if is_teacher(run.regime) or run.arch.get("arch") != "student":
+        raise CreamError(f"{path} holds a {run.arch.get('arch')} ({run.regime} regime); export a student")
+    data = run.config.get("dataset") or {}
+    info = ExportInfo(
+        regime=run.regime,
+        dataset=data.get("name"),
+        checkpoint=str(path),
+        checkpoint_sha256=file_hash(path),
+        min_depth=data.get("min_depth"),
+        max_depth=data.get("max_depth"),
+    )
+    return run.net, info, data or None

@@ -8,7 +8,7 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
@@ -16,12 +16,10 @@ import torch
 from torch import nn
 
 from cream.errors import CreamError
+from cream.export.onnx_export import ExportInfo, export_student, onnx_file
 from cream.models import Student
-from cream.precision import inference_precision
+from cream.runtime.backends import FRAME_BACKENDS, GRAPH, ONNX_BACKENDS, PRECISION, Backend, make_backend
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
-
-if TYPE_CHECKING:
-    from cream.export.backends import Backend
 
 log = logging.getLogger(__name__)
 UNTRAINED = "untrained Student (ckpt=null): smoke test only, the depth is meaningless"
@@ -87,9 +85,7 @@ class DepthPredictor:
         return self._runners[(h, w)]
 
     def _build(self, h: int, w: int) -> Backend:
-        from cream.export.backends import GRAPH, ONNX_BACKENDS, PRECISION, make_backend
-        from cream.export.calibration import calibration_batch
-        from cream.export.onnx_export import ExportInfo, export_student, onnx_file
+        from cream.export.calibration import calibration_batch  # Lightning's data stack: int8 only
 
         calib = None
         if PRECISION[self.backend] == "int8" and self.calib_images > 0:
@@ -123,7 +119,6 @@ def load_predictor(
     """From a train.py checkpoint (PATH or latest: its dataset's resolution and caps), or (None) an untrained
     Student for smoke tests (run at the frame's own size, so tests on tiny frames stay fast). backend: one of
     FRAME_BACKENDS."""
-    from cream.export.backends import FRAME_BACKENDS
 
     if backend not in FRAME_BACKENDS:
         raise CreamError(f"unknown backend '{backend}' (valid: {', '.join(FRAME_BACKENDS)})")
@@ -152,17 +147,6 @@ def predictor_for(
     if not at_own_size:
         size = (None, None, *size[2:])
     return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d))
-
-
-def resolve_device(name: str) -> torch.device:
-    return torch.device(
-        "cuda" if name == "auto" and torch.cuda.is_available() else "cpu" if name == "auto" else name
-    )
-
-
-def resolve_precision(name: str, device: torch.device) -> str:
-    """auto: bf16 where the hardware has it natively, else fp32 (cream.precision, the one rule)."""
-    return inference_precision(name, device)
 
 
 class Predictor:

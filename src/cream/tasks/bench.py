@@ -13,15 +13,15 @@ from omegaconf import DictConfig, OmegaConf
 from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.errors import CreamError
-from cream.export.backends import BACKENDS, GRAPH, Backend
 from cream.export.onnx_export import resolution_label
-from cream.export.pipeline import resolve_student
 from cream.export.profiles import check_resolutions, load_profile
-from cream.export.timing import fps_stats, machine, matmul_roofline, time_backend
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models.stats import count_macs
+from cream.runtime.backends import BACKENDS, GRAPH, Backend
+from cream.runtime.checkpoint import resolve_student
 from cream.runtime.predictor import DepthPredictor
+from cream.runtime.timing import fps_stats, machine, matmul_roofline, time_backend
 from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)

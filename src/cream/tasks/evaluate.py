@@ -24,17 +24,19 @@ from omegaconf import DictConfig, OmegaConf
 from cream.config import to_dict, validate
 from cream.data import build_datamodule
 from cream.data.datamodule import SPLITS
+from cream.device import resolve_device, resolve_precision
 from cream.errors import CreamError
 from cream.evaluation import score
 from cream.figures.eval_panels import diagnose, qualitative
 from cream.io import atomic_write_bytes, atomic_write_json, file_hash
 from cream.metrics import DepthMetrics, format_metrics
 from cream.models.pretrained import source_facts
-from cream.regimes.table import label
+from cream.regime_table import label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
+from cream.runtime.backends import FRAME_BACKENDS
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
-from cream.runtime.predictor import Predictor, predictor_for, resolve_device, resolve_precision
+from cream.runtime.predictor import Predictor, predictor_for
 from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
 from cream.transfer.teacher_io import load_any_teacher
 from cream.validate import check_values
@@ -159,7 +161,6 @@ def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
 
 def backend_predict(cfg: DictConfig, run: TrainedRun, backend: str, out: Path, teacher: Any) -> Callable:
     """backend=<a bench.py backend>: the checkpoint exported and run there (its accuracy, not PyTorch's)."""
-    from cream.export.backends import FRAME_BACKENDS
 
     if backend not in FRAME_BACKENDS:
         raise CreamError(f"unknown backend '{backend}' (valid: torch, {', '.join(FRAME_BACKENDS)})")

@@ -8,8 +8,9 @@ from typing import Any
 from omegaconf import DictConfig
 
 from cream.config import to_dict
-from cream.export.pipeline import export_all, resolve_student
+from cream.export.pipeline import export_all
 from cream.export.profiles import load_profile
+from cream.runtime.checkpoint import resolve_student
 from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)

@@ -19,9 +19,9 @@ import numpy as np
 from omegaconf import DictConfig
 from rich.progress import track
 
+from cream.colour import colorize, encode_png
 from cream.data.readers import IMAGE_EXTS, read_rgb
 from cream.errors import CreamError
-from cream.figures.colour import colorize, encode_png
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.pose.orbslam import depth_factor, encode_depth_png
 from cream.runtime.predictor import UNTRAINED, DepthPredictor, load_predictor

@@ -32,19 +32,19 @@ from cream.data import build_datamodule
 from cream.data.datamodule import collate
 from cream.errors import CreamError
 from cream.evaluation import score
-from cream.export.backends import BACKENDS
 from cream.export.block_timing import block_shapes, measure_in_network
 from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import resolution_label
-from cream.export.timing import fps_stats, machine, time_backend
 from cream.figures.pareto import plot_pareto
 from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
 from cream.losses import TensorLoss, build_depth_loss
 from cream.metrics import DepthMetrics
 from cream.models.pruning import prune_block
 from cream.models.student import Student
+from cream.runtime.backends import BACKENDS
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 from cream.runtime.predictor import DepthPredictor
+from cream.runtime.timing import fps_stats, machine, time_backend
 from cream.transfer.teacher_io import load_any_teacher
 from cream.validate import check_writable
 

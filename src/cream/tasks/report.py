@@ -16,10 +16,10 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from cream.colour import encode_png
 from cream.errors import CreamError
-from cream.figures.colour import encode_png
 from cream.io import atomic_write_bytes, atomic_write_json, safe_load
-from cream.regimes.table import REGIMES, all_labels, is_teacher, label, row_rank
+from cream.regime_table import REGIMES, all_labels, is_teacher, label, row_rank
 from cream.reporting.curve import curve_table, labelled_counts, points, sentences, write_curve
 from cream.reporting.rows import PROTOCOL_KEYS, Run
 from cream.reporting.seeds import aggregate_json, group_by_seed, seed_table, seeded

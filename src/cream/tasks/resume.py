@@ -26,8 +26,8 @@ from typing import Any
 from omegaconf import DictConfig
 
 from cream.errors import CreamError
-from cream.io import atomic_write_json, dumps_json
-from cream.regimes.table import REGIMES
+from cream.io import atomic_write_json, dumps_json, safe_load
+from cream.regime_table import REGIMES
 
 log = logging.getLogger(__name__)
 RUN_FILE = "run.json"
@@ -261,7 +261,6 @@ def _shape_difference(recorded: dict[str, Any], expected: dict[str, Any]) -> str
 
 def check_resume_fits(path: Path, module: Any, auto: bool = False) -> None:
     """Before trainer.fit: the checkpoint must be of this regime and network (read weights-only)."""
-    from cream.io import safe_load
 
     expected_arch = (module.hparams.get("config") or {}).get("arch")
     wanted = f"regime {module.regime}, network {describe_network(expected_arch)}"

@@ -13,12 +13,13 @@ import torch
 from omegaconf import DictConfig, open_dict
 from torch import nn
 
-from cream import cpu
+from cream import device
 from cream.callbacks import AtomicCheckpointIO
 from cream.config import instantiate_group, missing_keys, stage_optims, to_dict, validate
 from cream.config import sweep_key as cream_sweep
 from cream.data import build_datamodule
 from cream.data.datamodule import collate
+from cream.device import training_precision
 from cream.errors import CreamError
 from cream.evaluation import constant_baseline, median_depth, metrics_table
 from cream.io import atomic_write_bytes, atomic_write_json, file_hash, safe_load
@@ -26,7 +27,6 @@ from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
 from cream.models import PRETRAINED_ARCHS, build_network
 from cream.models.pretrained import source_facts, source_of
-from cream.precision import training_precision
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import check_state_dict
 from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
@@ -191,7 +191,7 @@ def warn_if_shared_cpu() -> None:
 
 
 def resolve_trainer_precision(cfg: DictConfig) -> dict[str, str]:
-    """trainer.precision=auto becomes what the hardware runs natively (cream.precision); printed at the start
+    """trainer.precision=auto becomes what the hardware runs natively (cream.device); printed at the start
     and recorded in metrics.json and run.json."""
     trainer = cfg.trainer
     value, why = training_precision(trainer.get("precision", "32-true"), trainer.get("accelerator", "auto"))
@@ -337,7 +337,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         "experiment": cfg.experiment_name,
         "network": module.net.__class__.__name__,
         "precision": precision,
-        "machine": cpu.describe(),
+        "machine": device.describe(),
         "epochs": module.total_epochs,
         "stages": module.stages(),
         "best_checkpoint": best,

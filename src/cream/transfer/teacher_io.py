@@ -11,7 +11,7 @@ from cream.errors import CreamError
 from cream.io import atomic_torch_save, safe_load
 from cream.models import PRETRAINED_ARCHS
 from cream.models.pretrained import source_of
-from cream.regimes.table import REGIMES
+from cream.regime_table import REGIMES
 from cream.runtime.checkpoint import TrainedRun, build_checked, check_arch, check_state_dict, load_trained
 from cream.transfer.transplant import set_trainable
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from cream import cpu
+from cream import device
 
 
 def time_runs(run: Callable[[np.ndarray], np.ndarray], x: np.ndarray, warmup: int, runs: int) -> list[float]:
@@ -26,7 +26,7 @@ def time_runs(run: Callable[[np.ndarray], np.ndarray], x: np.ndarray, warmup: in
 
 
 def time_backend(backend, x: np.ndarray, warmup: int, runs: int) -> list[float]:
-    """Milliseconds per frame of a cream.export.backends.Backend: its own timer (pipelined backends) or
+    """Milliseconds per frame of a cream.runtime.backends.Backend: its own timer (pipelined backends) or
     call-by-call time_runs; what bench.py reports and prune.py searches with."""
     if backend.timer is not None:
         return backend.timer(x, warmup, runs)
@@ -126,13 +126,13 @@ def _best_of(paths: dict[str, Callable[[], tuple[Callable[[], object], float]]],
 
 
 @torch.inference_mode()
-def matmul_roofline(size: int = 2048, repeats: int = 5, device: str = "cpu") -> dict[str, dict]:
+def matmul_roofline(size: int = 2048, repeats: int = 5, on: str = "cpu") -> dict[str, dict]:
     """Peak GFLOP/s (int8: GOP/s) per precision, best of `repeats`, each by kernels on this CPU's own
     instructions and all its cores: fp32 torch.mm (size^3) and an OpenVINO 3x3 conv; int8 that conv
     quantized (oneDNN u8s8) and ONNX Runtime's MatMulInteger (size^3); bf16 torch.mm and the conv in bf16
-    only where cream.cpu.native_bf16(), otherwise `emulated` and not measured (an emulated figure is no
+    only where cream.device.bf16_supported(), otherwise `emulated` and not measured (an emulated figure is no
     roofline). On CUDA: torch.mm per dtype and torch._int_mm."""
-    if device == "cuda":
+    if on == "cuda":
         return _cuda_roofline(size, repeats)
     threads = torch.get_num_threads()
     torch.set_num_threads(os.cpu_count() or threads)  # the roofline of the machine, not of cfg.threads
@@ -159,7 +159,7 @@ def matmul_roofline(size: int = 2048, repeats: int = 5, device: str = "cpu") -> 
                 repeats,
             ),
         }
-        if cpu.native_bf16():
+        if device.bf16_supported():
             out["bf16"] = _best_of(
                 {
                     f"torch.mm {size}^3 bf16": lambda: torch_mm(torch.bfloat16),
@@ -192,12 +192,12 @@ def _cuda_roofline(size: int, repeats: int) -> dict[str, dict]:
 
 
 def machine() -> dict[str, Any]:
-    """This machine as Table V reports it: cream.cpu.describe() (CPU model, cores, ISA flags, native bf16 and
-    int8 dot products), GPU, torch threads."""
+    """This machine as Table V reports it: cream.device.describe() (CPU model, cores, ISA flags, native
+    bf16 and int8 dot products), GPU, torch threads."""
     gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
     return {
-        **cpu.describe(),
-        "native_int8_dot": cpu.native_int8_dot(),
+        **device.describe(),
+        "native_int8_dot": device.native_int8_dot(),
         "gpu": gpu,
         "torch_threads": torch.get_num_threads(),
         "torch": torch.__version__,

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from cream import cpu
+from cream import device
 from cream.export.fold import fold_batchnorm
 
 Runner = Callable[[np.ndarray], np.ndarray]
@@ -74,7 +74,7 @@ class Unavailable(Exception):
 
 
 def _torch(net: nn.Module, channels_last: bool, bf16: bool) -> Runner:
-    if bf16 and not cpu.native_bf16():
+    if bf16 and not device.bf16_supported():
         raise Unavailable("this CPU has no bf16 support in oneDNN")
     fmt = torch.channels_last if channels_last else torch.contiguous_format
     net = fold_batchnorm(net).to(memory_format=fmt)
@@ -118,10 +118,10 @@ def _openvino_core():
 
 
 def _ov_config(precision: str) -> dict:
-    if precision == "bf16" and not cpu.native_bf16():
+    if precision == "bf16" and not device.bf16_supported():
         raise Unavailable("this CPU has no bf16 support")
     if precision == "int8":  # the precision of the parts that stay in floating point
-        return {"INFERENCE_PRECISION_HINT": "bf16" if cpu.native_bf16() else "f32"}
+        return {"INFERENCE_PRECISION_HINT": "bf16" if device.bf16_supported() else "f32"}
     return {"INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32"}
 
 
