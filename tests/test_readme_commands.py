@@ -1,13 +1,17 @@
-"""Every command README.md shows runs as written when pasted into a shell.
+"""Every command README.md and the docs/ pages show runs as written when pasted into a shell, and every link
+of those pages leads to a file of the repository.
 
-Each `python <root script>.py ...` line of the README's fenced code blocks and indented command lines is split
-the way bash splits it (quotes removed, `# comments` dropped) and handed to what the script does with its
-arguments before any work: Hydra's argument parser, cream's pre-check (cream.cli.check_flags)
-and Hydra's composition of the script's config, for a multirun every job the
-basic sweeper would launch, each composed config checked by cream.config.check_config as cream.cli does.
+The pages are README.md (the front door), docs/*.md and CHANGELOG.md. Each `python <root script>.py ...` line
+of their fenced code blocks and indented command lines (each command once) is split the way bash splits it
+(quotes removed, `# comments` dropped) and handed to what the script does with its arguments before any work:
+Hydra's argument parser, cream's pre-check (cream.cli.check_flags) and Hydra's composition of the script's
+config, for a multirun every job the basic sweeper would launch, each composed config checked by
+cream.config.check_config as cream.cli does.
 Nothing is trained or evaluated: placeholders such as `<run>` or `ckpt=...` become a dummy path, since the
 point is that the command line parses and composes, not that the files exist. One cheap command (report.py on
-two fake metrics.json files) really runs, pasted through bash.
+two fake metrics.json files) really runs, pasted through bash. A link (outside code) may not leave the
+repository: no URL, no path above the checkout; a relative one names a file that exists, and its `#anchor` a
+heading of that page.
 """
 
 from __future__ import annotations
@@ -37,6 +41,10 @@ from cream.metrics import METRIC_KEYS
 from helpers.config import ROOT, hydra_app
 
 README = ROOT / "README.md"
+DOCS = ROOT / "docs"
+CHANGELOG = ROOT / "CHANGELOG.md"
+PAGES = (README, *sorted(DOCS.glob("*.md")), CHANGELOG)  # the front door, the docs pages, the rename log
+README_LINES = 300  # the front door's length (issue 25): the reference lives in docs/
 SCRIPTS = tuple(CREAM_COMMANDS)  # train, eval, ...: the root scripts, `python -m cream <c>`, `cream-<c>`
 COMMAND = re.compile(
     rf"(?:python (?:{'|'.join(SCRIPTS)})\.py|python -m cream (?:{'|'.join(SCRIPTS)})"
@@ -74,6 +82,49 @@ def readme_commands(text: str) -> list[str]:
     return commands
 
 
+FENCE = re.compile(r"^ *```.*?^ *```[^\n]*$", re.M | re.S)
+CODE_SPAN = re.compile(r"`[^`]*`")
+LINK = re.compile(r"!?\[[^\]]*\]\(([^()\s]*)\)|^ {0,3}\[[^\]]+\]:\s*(\S+)", re.M)  # inline, reference
+URL = re.compile(r"\b[a-z][a-z0-9+.-]*://|\bmailto:|\bwww\.", re.I)  # GitHub links these even bare
+
+
+def prose(text: str) -> str:
+    """The page without its fenced blocks and code spans: where a link can be."""
+    return CODE_SPAN.sub("", FENCE.sub("", text))
+
+
+def links(text: str) -> list[str]:
+    """The targets of the markdown links and images of a page, outside code."""
+    return [inline or reference for inline, reference in LINK.findall(prose(text))]
+
+
+def anchors(text: str) -> set[str]:
+    """The `#anchor` of every heading of a page, as GitHub makes them: lower case, punctuation dropped,
+    spaces to hyphens, a repeated one numbered."""
+    seen: dict[str, int] = {}
+    for heading in re.findall(r"^#{1,6} +(.+?) *#*$", FENCE.sub("", text), re.M):
+        slug = re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-")
+        seen[slug] = seen.get(slug, -1) + 1
+        if seen[slug]:
+            seen[f"{slug}-{seen[slug]}"] = 0
+    return set(seen)
+
+
+def link_problem(page: Path, target: str, root: Path = ROOT) -> str | None:
+    """Why a link of the page does not lead to a file of the repository at root (None: it does)."""
+    if URL.match(target):
+        return "points outside the repository"
+    path, _, anchor = target.partition("#")
+    file, root = (page.parent / path).resolve() if path else page.resolve(), root.resolve()
+    if not file.is_relative_to(root):
+        return "points above the repository"
+    if not file.is_file():
+        return f"no such file {file.relative_to(root)}"
+    if anchor and file.suffix == ".md" and anchor not in anchors(file.read_text()):
+        return f"no heading #{anchor} in {file.relative_to(root)}"
+    return None
+
+
 def substitute_placeholders(command: str) -> str:
     """`<anything>` and a `...` value become a dummy path; a bare `...` (more arguments) is dropped."""
     command = re.sub(r"<[^<>]*>", DUMMY, command)
@@ -109,7 +160,21 @@ def as_root_script(words: list[str]) -> list[str]:
     return words
 
 
-COMMANDS = readme_commands(README.read_text())
+def page_name(page: Path) -> str:
+    return page.relative_to(ROOT).as_posix()
+
+
+def page_commands(pages) -> dict[str, str]:
+    """Each command of the pages once (lines that differ only in a comment are one) and its first page."""
+    first: dict[tuple[str, ...], tuple[str, str]] = {}
+    for page in pages:
+        for command in readme_commands(page.read_text()):
+            first.setdefault(tuple(shell_words(command)), (command, page_name(page)))
+    return dict(first.values())
+
+
+PAGE_OF = page_commands(PAGES)
+COMMANDS = list(PAGE_OF)
 
 
 def _param(command: str):
@@ -173,7 +238,7 @@ def compose_command(command: str) -> list[DictConfig]:
 
 
 def test_the_readme_shows_commands_of_every_kind():
-    """The extraction finds the README's commands: fenced, continued over lines, indented, multirun."""
+    """The extraction finds the pages' commands: fenced, continued over lines, indented, multirun."""
     scripts = {as_root_script(shell_words(c))[1] for c in COMMANDS}
     assert scripts == {f"{s}.py" for s in SCRIPTS}, scripts
     assert any(c.startswith("python -m cream ") for c in COMMANDS)
@@ -201,13 +266,61 @@ def test_extraction_follows_markdown_and_the_shell():
     assert words == ["python", "eval.py", f"ckpt={DUMMY}", f"x=logs/{DUMMY}/a.ckpt", f"y={DUMMY}"]
 
 
+def test_the_pages_are_the_readme_its_docs_and_the_changelog():
+    """Every docs page is read for commands and links, and the front door links each of them."""
+    assert README in PAGES and CHANGELOG in PAGES and len(PAGES) > 3
+    assert set(PAGES[1:-1]) == set(DOCS.glob("*.md"))
+    linked = {(README.parent / t.partition("#")[0]).resolve() for t in links(README.read_text())}
+    unlinked = [page_name(p) for p in PAGES[1:] if p.resolve() not in linked]
+    assert not unlinked, f"README.md does not link {unlinked}"
+
+
+def test_the_readme_is_a_front_door():
+    """At most README_LINES lines; its set-up is followed by the main job, `python train.py`."""
+    text = README.read_text()
+    assert len(text.splitlines()) <= README_LINES, len(text.splitlines())
+    after_set_up = text.split("\n## Set up\n", 1)[1].split("\n## ", 1)[1]
+    assert shell_words(readme_commands(after_set_up)[0]) == ["python", "train.py"]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=page_name)
+def test_every_link_leads_to_a_file_of_the_repository(page):
+    text = page.read_text()
+    problems = [f"{t}: {why}" for t in links(text) if (why := link_problem(page, t))]
+    assert not problems, f"{page_name(page)}: " + "; ".join(problems)
+    bare = URL.findall(prose(text))
+    assert not bare, f"{page_name(page)}: a URL outside code {bare}"
+
+
+def test_links_follow_markdown_and_github_anchors(tmp_path):
+    page = tmp_path / "docs" / "a.md"
+    page.parent.mkdir()
+    page.write_text("# A page\n\n## Compare runs: `report.py` (Tables II / III)\n\n## Notes\n\n## Notes\n")
+    (tmp_path / "b.md").write_text("# B\n")
+    text = (
+        "[a](a.md#notes-1) and ![img](x.png), `[not](a link)`, `[code](span.md)`\n"
+        "```\n[inside](fence.md)\n```\n[web](https://example.org)\n[ref]: ../b.md\n"
+    )
+    assert links(text) == ["a.md#notes-1", "x.png", "https://example.org", "../b.md"]
+    assert anchors(page.read_text()) == {"a-page", "compare-runs-reportpy-tables-ii--iii", "notes", "notes-1"}
+    for fine in ("#compare-runs-reportpy-tables-ii--iii", "a.md#notes-1", "../b.md", "../b.md#b"):
+        assert link_problem(page, fine, tmp_path) is None, fine
+    assert link_problem(page, "a.md#nowhere", tmp_path) == "no heading #nowhere in docs/a.md"
+    assert link_problem(page, "x.png", tmp_path) == "no such file docs/x.png"
+    assert link_problem(page, "https://example.org", tmp_path) == "points outside the repository"
+    assert link_problem(page, "../../b.md", tmp_path) == "points above the repository"
+    assert URL.findall(prose("`pip install x --index-url https://x.org/whl`")) == []
+    assert URL.findall(prose("see https://x.org or www.x.org")) == ["https://", "www."]
+
+
 @pytest.mark.slow  # an exhaustive sweep (about 25 s): the full suite runs it
 @pytest.mark.parametrize("command", [_param(c) for c in COMMANDS])
 def test_readme_command_composes(command):
     try:
         configs = compose_command(command)
     except BaseException as err:  # noqa: B036  (argparse exits; a Hydra or cream error names the problem)
-        pytest.fail(f"README command does not run as written:\n  {command}\n{type(err).__name__}: {err}")
+        page = PAGE_OF[command]
+        pytest.fail(f"{page} command does not run as written:\n  {command}\n{type(err).__name__}: {err}")
     assert configs
 
 
@@ -219,14 +332,14 @@ def _report_line() -> str:
 
 def test_the_report_title_with_a_comma_reaches_hydra_whole():
     """`title="Table II, synthetic"` unquoted by bash is `title=Table II, synthetic`, which Hydra reads as a
-    sweep; the README's line keeps the double quotes for Hydra."""
+    sweep; the page's line keeps the double quotes for Hydra."""
     (cfg,) = compose_command(_report_line())
     assert cfg.title == TITLE
 
 
 @pytest.mark.slow
 def test_the_report_command_runs_pasted_into_bash(tmp_path):
-    """The README's report line, pasted into bash, on a multirun folder of two fake train.py results."""
+    """The pages' report line, pasted into bash, on a multirun folder of two fake train.py results."""
     sweep = tmp_path / "logs" / "train" / "multiruns" / "2026-01-01_00-00-00"
     protocol = {"dataset": "synthetic", "split": "test", "min_depth": 0.001, "max_depth": 10.0}
     for job, regime in (("0_teacher_seed0", "teacher"), ("1_r_seed0", "r")):
