@@ -76,7 +76,7 @@ def test_resume_of_another_regime_of_the_same_network(make_cfg, tmp_path):
 
 
 def test_resume_of_a_fitting_checkpoint_passes(make_cfg, tmp_path):
-    from cream.tasks.resume import check_resume_fits
+    from cream.runtime.checkpoint import check_resume_fits
     from cream.tasks.train import build_module
 
     ckpt = fake_checkpoint(make_cfg, tmp_path / "r_last.ckpt", [])

@@ -17,8 +17,8 @@ from cream.figures.eval_panels import Pearson, band_height, tensor_maps
 from cream.metrics import METRIC_KEYS
 from cream.runtime.checkpoint import load_trained
 from cream.runtime.predictor import Predictor
+from cream.runtime.teachers import load_any_teacher
 from cream.tasks.evaluate import eval_label, evaluate, resolve_dataset
-from cream.transfer.teacher_io import load_any_teacher
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 from helpers.metrics import reference_metrics

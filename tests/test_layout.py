@@ -50,7 +50,7 @@ def test_no_subpackage_imports_the_config_layer():
 
 
 def test_no_task_imports_another_task():
-    tasks = {module for module, _, _ in COMMANDS.values()}  # a command's task (tasks/resume.py is a helper)
+    tasks = {module for module, _, _ in COMMANDS.values()}  # a command's task
     offenders = {}
     for task in sorted(tasks):
         path = SRC / (task.removeprefix("cream.").replace(".", "/") + ".py")
@@ -77,7 +77,7 @@ FLOORS = (
     {"cream.runtime"},  # reads, writes, runs and times trained networks
     {"cream.transfer"},  # teacher files, the cache, transplanting
     {"cream.regimes", "cream.figures", "cream.reporting"},  # the LightningModule; figures; reports
-    {"cream.callbacks", "cream.lineage", "cream.validate"},
+    {"cream.callbacks", "cream.lineage", "cream.validate", "cream.runs"},  # run records, resume claims
     {"cream.config"},
     {"cream.cli"},
     {"cream.tasks"},  # glue: one module per command
@@ -172,3 +172,33 @@ def test_no_import_circle_and_no_import_inside_a_function_to_dodge_one():
         if bad:
             dodges[name] = bad
     assert not dodges, f"imports inside functions that would close a circle at module level: {dodges}"
+
+
+# Where files are deserialised: cream's own formats in runtime/ alone; the builders of cream's teacher and of
+# a module teacher read a pretrained source's foreign weights (a torchvision ResNet, a user's state_dict).
+FOREIGN_WEIGHTS = {"cream.models.teacher", "cream.models.pretrained"}
+
+
+def calls(path: Path, names: set[str]) -> set[str]:
+    """The names among `names` that a file calls (`f(...)` or `mod.f(...)`)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Call):
+            fn = node.func
+            name = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", None)
+            owner = getattr(fn.value, "id", None) if isinstance(fn, ast.Attribute) else None
+            if name in names and owner != "yaml":
+                found.add(name)
+    return found
+
+
+def test_only_io_and_the_runtime_deserialise_files():
+    readers = {name for name, path in MODULES.items() if calls(path, {"safe_load"})}
+    torch_load = {
+        name
+        for name, path in MODULES.items()
+        if "torch.load(" in path.read_text().replace("cream.io.torch.load", "")
+    }
+    assert torch_load <= {"cream.io", "cream.runtime.checkpoint"}, torch_load
+    outside = sorted(r for r in readers if r != "cream.io" and unit(r) != "cream.runtime")
+    assert set(outside) <= FOREIGN_WEIGHTS, f"read cream's files through cream.runtime: {outside}"

@@ -21,8 +21,8 @@ from cream.data.datamodule import collate
 from cream.errors import CreamError
 from cream.models import build_network
 from cream.models.pretrained import HF_EXTRA, PretrainedTeacher, hf_teacher, module_teacher
+from cream.runtime.teachers import load_teacher, save_teacher
 from cream.transfer.teacher_cache import build_cache, check_cacheable
-from cream.transfer.teacher_io import load_teacher, save_teacher
 from helpers.config import compose_cfg
 from helpers.trainer import fit
 

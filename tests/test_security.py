@@ -394,7 +394,7 @@ def test_folder_name_from_a_checkpoint_cannot_leave_the_log_folder(tmp_path):
 
 
 def test_crafted_teacher_file_is_one_line(tmp_path):
-    from cream.transfer.teacher_io import FORMAT, load_teacher
+    from cream.runtime.teachers import FORMAT, load_teacher
 
     path = tmp_path / "teacher.pt"
     torch.save({"format": FORMAT, "arch": "teacher", "state_dict": {}, "info": {}}, path)
@@ -513,7 +513,7 @@ def test_a_pkg_search_path_is_refused_before_hydra_imports_it(tmp_path, data_dir
 
 
 def test_a_head_file_never_chooses_the_folder_or_module_cream_builds(tmp_path, marker, monkeypatch):
-    from cream.transfer.teacher_io import load_teacher, save_teacher
+    from cream.runtime.teachers import load_teacher, save_teacher
 
     sidefx = tmp_path / "site" / "sidefx.py"  # importing it creates the marker
     sidefx.parent.mkdir()

@@ -82,7 +82,7 @@ def test_student_without_teacher_stops_at_once_with_the_fix(tmp_path, data_dir):
 @pytest.mark.slow
 def test_teacher_of_another_dataset_or_size_is_one_line(tmp_path, data_dir):
     from cream.models import Teacher
-    from cream.transfer.teacher_io import save_teacher
+    from cream.runtime.teachers import save_teacher
 
     arch = {"arch": "teacher", "layers": [1, 1, 1, 1], "width": 8}
     for info, needle in (
@@ -209,3 +209,19 @@ def test_legacy_torch_save_format_loads(tmp_path):
     path = tmp_path / "legacy.pt"
     torch.save({"state_dict": {"w": torch.ones(2)}}, path, _use_new_zipfile_serialization=False)
     assert torch.equal(safe_load(path)["state_dict"]["w"], torch.ones(2))
+
+
+def test_a_failing_run_still_finishes_the_w_and_b_run_it_opened(monkeypatch):
+    import cream.tasks.train as task
+
+    finished = []
+
+    def fail(cfg, opened):
+        opened.append("a W&B logger")
+        raise RuntimeError("killed mid-fit")
+
+    monkeypatch.setattr(task, "_train", fail)
+    monkeypatch.setattr(task, "_finish_wandb", lambda loggers: finished.append(list(loggers)))
+    with pytest.raises(RuntimeError, match="killed mid-fit"):
+        task.train(None)
+    assert finished == [["a W&B logger"]]

@@ -1,5 +1,5 @@
-"""Lightning callbacks and plugins of cream: depth panels, throughput in the log, atomic checkpoints, the
-student's export at the end of training."""
+"""Lightning callbacks of cream: depth panels, throughput in the log, the student's export at the end of
+training (the atomic checkpoint plugin is cream.runtime.checkpoint_io's)."""
 
 from __future__ import annotations
 
@@ -11,35 +11,16 @@ from typing import Any
 
 import lightning as L
 from lightning.pytorch.loggers import WandbLogger
-from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from cream.colour import depth_panel, encode_png
 from cream.export.onnx_export import ExportInfo
 from cream.export.pipeline import export_all
 from cream.export.profiles import check_profile, check_resolutions, load_profile
-from cream.io import atomic_torch_save, atomic_write_bytes, safe_load
+from cream.io import atomic_write_bytes
 from cream.regime_table import is_teacher
-from cream.runtime.checkpoint import check_state_dict, resolve_student
+from cream.runtime.checkpoint import resolve_student
 
 log = logging.getLogger(__name__)
-
-
-class AtomicCheckpointIO(TorchCheckpointIO):
-    """Checkpoints go to a temporary file and are renamed into place, so a kill never leaves half a file;
-    loading is weights-only, so a checkpoint can never run code."""
-
-    def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options: Any | None = None) -> None:
-        atomic_torch_save(checkpoint, path)
-
-    def load_checkpoint(
-        self, path, map_location: Any | None = None, weights_only: bool | None = None
-    ) -> dict:
-        checkpoint = safe_load(path, what="checkpoint")
-        if "state_dict" in checkpoint:  # Lightning loads it into the module
-            check_state_dict(checkpoint["state_dict"], path)
-        else:  # ddp_spawn hands the weights back to the main process as a bare state_dict
-            check_state_dict(checkpoint, path, key="its weights")
-        return checkpoint
 
 
 class DepthPanels(L.Callback):

@@ -171,3 +171,10 @@ class Upsample(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         return F.relu(self.bn(self.deconv(x)))
+
+
+def set_trainable(module: nn.Module, trainable: bool) -> None:
+    for p in module.parameters():
+        p.requires_grad_(trainable)
+        if not trainable:
+            p.grad = None  # a frozen layer must not be stepped with a stale gradient

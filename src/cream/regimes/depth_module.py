@@ -14,9 +14,10 @@ from cream.errors import CreamError
 from cream.evaluation import split_by_gt
 from cream.losses import TensorLoss
 from cream.metrics import DepthMetrics
+from cream.models.blocks import set_trainable
 from cream.models.stats import count_parameters
 from cream.regime_table import REGIMES, RegimeSpec
-from cream.transfer.transplant import set_trainable, transplant_solver
+from cream.transfer.transplant import transplant_solver
 
 log = logging.getLogger(__name__)
 

@@ -10,6 +10,8 @@ Nothing read from a checkpoint or teacher file is ever instantiated: the network
 
 from __future__ import annotations
 
+import functools
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,12 +21,13 @@ from torch import nn
 
 from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo
-from cream.io import file_hash, safe_load
+from cream.io import atomic_torch_save, file_hash, safe_load
 from cream.metrics import AVERAGING
 from cream.models import Student, build_network
 from cream.regime_table import is_teacher
 
 NOT_CREAM = "was not written by cream's train.py"
+NET_PREFIX = "net."  # the network's weights inside a train.py checkpoint (DepthModule.net)
 
 
 @dataclass
@@ -115,7 +118,7 @@ def load_trained(path: str | Path) -> TrainedRun:
     path = Path(path)
     ckpt = safe_load(path, what="checkpoint", hint="pass ckpt=<run>/checkpoints/best-*.ckpt or last.ckpt")
     regime, arch, config, state_dict = read_header(ckpt, path)
-    state = {k.removeprefix("net."): v for k, v in state_dict.items() if k.startswith("net.")}
+    state = {k.removeprefix(NET_PREFIX): v for k, v in state_dict.items() if k.startswith(NET_PREFIX)}
     net = build_checked(arch, path)
     try:
         net.load_state_dict(state)
@@ -165,3 +168,91 @@ def resolve_student(ckpt: str | None, log_dir: str | Path) -> tuple[nn.Module, E
         max_depth=data.get("max_depth"),
     )
     return run.net, info, data or None
+
+
+@functools.lru_cache(maxsize=8)
+def peek(path: str) -> dict[str, str | None]:
+    """A file's format, regime and dataset name without reading its weights (mmap), each None where the file
+    lacks it or cannot be read (the command that loads it reports the real problem in one line)."""
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    except Exception:  # a folder name, a text file: no error here
+        return {"format": None, "regime": None, "dataset": None}
+    hp = _dict(_dict(obj).get("hyper_parameters"))
+    return {
+        "format": folder_name(_dict(obj).get("format")),
+        "regime": folder_name(hp.get("regime")),
+        "dataset": folder_name(_dict(_dict(hp.get("config")).get("dataset")).get("name")),
+    }
+
+
+def folder_name(value: Any) -> str | None:
+    """A recorded name safe for a folder name, else None."""
+    return re.sub(r"[^\w.+-]", "_", value)[:64] if isinstance(value, str) and value else None
+
+
+def load_weights(module: nn.Module, path: str | Path) -> None:
+    """A train.py checkpoint's weights into its own LightningModule (the best one after fit), checked."""
+    module.load_state_dict(check_state_dict(safe_load(path).get("state_dict"), path))
+
+
+def write_trained(path: str | Path, net: nn.Module, regime: str, config: dict[str, Any]) -> Path:
+    """A train.py-format checkpoint of `net` (its weights under NET_PREFIX and the run config), atomically:
+    every command reads it like one train.py wrote."""
+    ckpt = {
+        "state_dict": {f"{NET_PREFIX}{k}": v for k, v in net.state_dict().items()},
+        "hyper_parameters": {"regime": regime, "config": config},
+    }
+    return atomic_torch_save(ckpt, path)
+
+
+def describe_network(arch: Any) -> str:
+    """`teacher(layers=[1, 1, 1, 1], width=16)` from a recorded arch dict."""
+    if not isinstance(arch, dict) or "arch" not in arch:
+        return "an unrecorded network"
+    args = ", ".join(f"{k}={v}" for k, v in arch.items() if k != "arch" and v is not None)
+    return f"{arch['arch']}({args})"
+
+
+def _shape_difference(recorded: dict[str, Any], expected: dict[str, Any]) -> str | None:
+    """The first weight whose name or shape differs, in words; None if every net.* weight fits."""
+    ours = {k: tuple(v.shape) for k, v in expected.items() if k.startswith(NET_PREFIX)}
+    theirs = {k: tuple(getattr(v, "shape", ())) for k, v in recorded.items() if k.startswith(NET_PREFIX)}
+    for key, shape in ours.items():
+        if key not in theirs:
+            return f"it lacks {key}"
+        if theirs[key] != shape:
+            size = lambda s: "x".join(map(str, s)) or "scalar"  # noqa: E731
+            return f"{key} is {size(theirs[key])} there, {size(shape)} here"
+    extra = sorted(set(theirs) - set(ours))
+    return f"it has {extra[0]}, which this network lacks" if extra else None
+
+
+def check_resume_fits(path: Path, module: Any, auto: bool = False) -> None:
+    """Before trainer.fit: the checkpoint must be of this regime and network (read weights-only)."""
+
+    expected_arch = (module.hparams.get("config") or {}).get("arch")
+    wanted = f"regime {module.regime}, network {describe_network(expected_arch)}"
+    fix = (
+        "set resume=null to start afresh"
+        if auto
+        else "use resume=auto, or a checkpoint of this regime and network"
+    )
+    ckpt = safe_load(path, what="resume checkpoint", hint=fix)
+    hp = ckpt.get("hyper_parameters") or {}
+    state = ckpt.get("state_dict")
+    if not isinstance(state, dict):
+        raise CreamError(f"resume checkpoint {path} holds no state_dict (not written by train.py); {fix}")
+    recorded_regime = hp.get("regime") or (ckpt.get("cream") or {}).get("regime") or "unknown"
+    recorded_arch = (hp.get("config") or {}).get("arch")
+    problem = _shape_difference(state, module.state_dict())
+    if recorded_regime not in ("unknown", module.regime):
+        problem = problem or "another regime"
+    elif problem is None and isinstance(recorded_arch, dict) and isinstance(expected_arch, dict):
+        if recorded_arch.get("arch") != expected_arch.get("arch"):
+            problem = "another network"
+    if problem is not None:
+        recorded = f"regime {recorded_regime}, network {describe_network(recorded_arch)}"
+        raise CreamError(
+            f"resume checkpoint {path} holds {recorded}; this run trains {wanted} ({problem}); {fix}"
+        )

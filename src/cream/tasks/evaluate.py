@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import io
 import logging
-import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -35,40 +34,18 @@ from cream.regime_table import label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
 from cream.runtime.backends import FRAME_BACKENDS
-from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
+from cream.runtime.checkpoint import TrainedRun, folder_name, load_trained, peek, resolve_ckpt
 from cream.runtime.predictor import Predictor, predictor_for
-from cream.transfer.teacher_io import FORMAT as TEACHER_FORMAT
-from cream.transfer.teacher_io import load_any_teacher
+from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
+from cream.runtime.teachers import load_any_teacher
 from cream.validate import check_values
 
 log = logging.getLogger(__name__)
 
 
 # ----- before the task: the output folder's name and whether it can be written ----------------------------
-def _name(value: Any) -> str | None:
-    """A name read from a file, safe inside a folder name (no '/', no spaces); None if it is not a string."""
-    return re.sub(r"[^\w.+-]", "_", value)[:64] if isinstance(value, str) and value else None
-
-
 def _dict(value: Any) -> dict:
     return value if isinstance(value, dict) else {}
-
-
-@functools.lru_cache(maxsize=8)
-def _header(path: str) -> dict[str, str | None]:
-    """The checkpoint's format, regime and dataset name (mmap: the weights are not read), each None where the
-    file lacks it or cannot be read: the task reports the real problem in one line (load_trained)."""
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
-    except Exception:  # a folder name needs no error
-        return {"format": None, "regime": None, "dataset": None}
-    hp = _dict(_dict(obj).get("hyper_parameters"))
-    dataset = _dict(_dict(hp.get("config")).get("dataset"))
-    return {
-        "format": _name(_dict(obj).get("format")),
-        "regime": _name(hp.get("regime")),
-        "dataset": _name(dataset.get("name")),
-    }
 
 
 def eval_label(ckpt: Any, overrides: Any, log_dir: Any = None) -> str:
@@ -78,9 +55,9 @@ def eval_label(ckpt: Any, overrides: Any, log_dir: Any = None) -> str:
             ckpt = resolve_ckpt(ckpt, str(log_dir))
         except CreamError:  # the task says so in one line
             pass
-    head = _header(str(ckpt))
+    head = peek(str(ckpt))
     group, _ = dataset_overrides([str(o) for o in (overrides or [])])
-    return f"{head['regime'] or 'unknown'}_{_name(group) or head['dataset'] or 'unknown'}"
+    return f"{head['regime'] or 'unknown'}_{folder_name(group) or head['dataset'] or 'unknown'}"
 
 
 OmegaConf.register_new_resolver("cream_eval_label", eval_label, replace=True)
@@ -126,7 +103,7 @@ def _task_overrides(overrides: list[str] | None) -> list[str]:
 # ----- loading -------------------------------------------------------------------------------------------
 def load_checkpoint(path: str | Path) -> TrainedRun:
     """load_trained, with the fix named when a published teacher file is passed instead."""
-    if _header(str(path)).get("format") == TEACHER_FORMAT:
+    if peek(str(path)).get("format") == TEACHER_FORMAT:
         raise CreamError(
             f"ckpt {path} is a published teacher file ({TEACHER_FORMAT}), not a train.py checkpoint: pass "
             "the teacher run's checkpoints/best-*.ckpt, or use the file as diagnostics.teacher"

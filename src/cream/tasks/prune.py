@@ -36,16 +36,16 @@ from cream.export.block_timing import block_shapes, measure_in_network
 from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import resolution_label
 from cream.figures.pareto import plot_pareto
-from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
+from cream.io import atomic_write_bytes, atomic_write_json
 from cream.losses import TensorLoss, build_depth_loss
 from cream.metrics import DepthMetrics
 from cream.models.pruning import prune_block
 from cream.models.student import Student
 from cream.runtime.backends import BACKENDS
-from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
+from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt, write_trained
 from cream.runtime.predictor import DepthPredictor
+from cream.runtime.teachers import load_any_teacher
 from cream.runtime.timing import fps_stats, machine, time_backend
-from cream.transfer.teacher_io import load_any_teacher
 from cream.validate import check_writable
 
 log = logging.getLogger(__name__)
@@ -248,11 +248,7 @@ def save_pruned(path: Path, net: Student, run: TrainedRun, record: dict[str, Any
     if isinstance(config.get("model"), dict):
         config["model"]["widths"] = list(net.widths)
     config["pruning"] = record
-    ckpt = {
-        "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()},
-        "hyper_parameters": {"regime": run.regime, "config": config},
-    }
-    atomic_torch_save(ckpt, path)
+    write_trained(path, net, run.regime, config)
 
 
 def to_markdown(report: dict[str, Any]) -> str:

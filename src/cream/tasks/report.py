@@ -18,12 +18,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from cream.colour import encode_png
 from cream.errors import CreamError
-from cream.io import atomic_write_bytes, atomic_write_json, safe_load
+from cream.io import atomic_write_bytes, atomic_write_json
 from cream.regime_table import REGIMES, all_labels, is_teacher, label, row_rank
 from cream.reporting.curve import curve_table, labelled_counts, points, sentences, write_curve
 from cream.reporting.rows import PROTOCOL_KEYS, Run
 from cream.reporting.seeds import aggregate_json, group_by_seed, seed_table, seeded
 from cream.reporting.tables import bar_chart, csv_table, markdown_table, wandb_log
+from cream.runtime.teachers import teacher_info
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,7 @@ def shared_teacher(runs: list[Run]) -> list[Run]:
     if not path.is_file():
         log.warning("the students' teacher file %s is gone: the table has no teacher row", path)
         return runs
-    folder = Path(str((safe_load(path, what="teacher file").get("info") or {}).get("run", "")))
+    folder = Path(str(teacher_info(path).get("run", "")))
     if not (folder / "metrics.json").is_file():
         log.warning("the run that trained %s (%s) has no metrics.json: no teacher row", path, folder)
         return runs

@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from cream.errors import CreamError
 from cream.io import dumps_json
-from cream.tasks.resume import alive, this_process
+from cream.runs import alive, this_process
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,6 @@ from omegaconf import DictConfig, open_dict
 from torch import nn
 
 from cream import device
-from cream.callbacks import AtomicCheckpointIO
 from cream.config import instantiate_group, missing_keys, stage_optims, to_dict, validate
 from cream.config import sweep_key as cream_sweep
 from cream.data import build_datamodule
@@ -22,17 +21,18 @@ from cream.data.datamodule import collate
 from cream.device import training_precision
 from cream.errors import CreamError
 from cream.evaluation import constant_baseline, median_depth, metrics_table
-from cream.io import atomic_write_bytes, atomic_write_json, file_hash, safe_load
+from cream.io import atomic_write_bytes, atomic_write_json, file_hash
 from cream.lineage import log_lineage
 from cream.losses import build_depth_loss
 from cream.models import PRETRAINED_ARCHS, build_network
 from cream.models.pretrained import source_facts, source_of
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
-from cream.runtime.checkpoint import check_state_dict
-from cream.tasks.resume import check_resume_fits, resolve_resume, run_key, write_record
+from cream.runs import resolve_resume, run_key, write_record
+from cream.runtime.checkpoint import check_resume_fits, load_weights
+from cream.runtime.checkpoint_io import AtomicCheckpointIO
+from cream.runtime.teachers import NON_ARCH_KEYS, load_teacher, make_hint, save_teacher
 from cream.tasks.teacher_pool import ensure_pool_teacher
 from cream.transfer.teacher_cache import check_cacheable, teacher_tensors
-from cream.transfer.teacher_io import NON_ARCH_KEYS, load_teacher, make_hint, save_teacher
 from cream.validate import check_trainer
 
 log = logging.getLogger(__name__)
@@ -248,12 +248,21 @@ def trainer_callbacks(cfg: DictConfig, loggers: list) -> list:
 def _load_best(module: DepthModule, trainer: L.Trainer) -> str | None:
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
     if best:
-        module.load_state_dict(check_state_dict(safe_load(best).get("state_dict"), best))
+        load_weights(module, best)
     return best
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
-    """Train one regime on one dataset; returns (and writes to metrics.json) what the run measured."""
+    """Train one regime on one dataset; returns (and writes to metrics.json) what the run measured. A W&B run
+    it opened is finished whether training ends or fails (as lightning-hydra-template's task_wrapper does)."""
+    opened: list = []
+    try:
+        return _train(cfg, opened)
+    finally:
+        _finish_wandb(opened)
+
+
+def _train(cfg: DictConfig, opened: list) -> dict[str, Any]:
     started, cpu_started = time.time(), time.process_time()
     cfg = validate(cfg)
     check_trainer(cfg)  # a GPU trainer on a machine without one: one line before anything is built
@@ -306,6 +315,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         with open_dict(cfg):  # the resumed run continues its W&B run
             cfg.logger.wandb.id, cfg.logger.wandb.resume = previous["wandb_id"], "allow"
     loggers = instantiate_group(cfg, "logger")
+    opened.extend(loggers)
     pools = {module.frames_for(e) for e in range(module.total_epochs)}
     reload = dm.has_unlabelled and len(pools) > 1 and not dm.steps_per_epoch  # the epoch length changes
     trainer = L.Trainer(
@@ -394,7 +404,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 rows["constant depth"] = result["constant_baseline"]["test"]
             atomic_write_bytes(out / "metrics.md", metrics_table(rows).encode())
         print_summary(result, out)
-    _finish_wandb(loggers)
     return result
 
 

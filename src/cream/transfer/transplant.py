@@ -8,15 +8,9 @@ import torch
 from torch import nn
 
 from cream.errors import CreamError
+from cream.models.blocks import set_trainable
 
 log = logging.getLogger(__name__)
-
-
-def set_trainable(module: nn.Module, trainable: bool) -> None:
-    for p in module.parameters():
-        p.requires_grad_(trainable)
-        if not trainable:
-            p.grad = None  # a frozen layer must not be stepped with a stale gradient
 
 
 @torch.no_grad()

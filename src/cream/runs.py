@@ -26,7 +26,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from cream.errors import CreamError
-from cream.io import atomic_write_json, dumps_json, safe_load
+from cream.io import atomic_write_json, dumps_json
 from cream.regime_table import REGIMES
 
 log = logging.getLogger(__name__)
@@ -235,55 +235,3 @@ def resolve_resume(cfg: DictConfig, out: Path) -> tuple[Path | None, dict | None
     if not path.is_file():
         raise CreamError(f"resume checkpoint not found: {path} (use resume=auto or a path to a .ckpt file)")
     return path, None
-
-
-def describe_network(arch: Any) -> str:
-    """`teacher(layers=[1, 1, 1, 1], width=16)` from a recorded arch dict."""
-    if not isinstance(arch, dict) or "arch" not in arch:
-        return "an unrecorded network"
-    args = ", ".join(f"{k}={v}" for k, v in arch.items() if k != "arch" and v is not None)
-    return f"{arch['arch']}({args})"
-
-
-def _shape_difference(recorded: dict[str, Any], expected: dict[str, Any]) -> str | None:
-    """The first weight whose name or shape differs, in words; None if every net.* weight fits."""
-    ours = {k: tuple(v.shape) for k, v in expected.items() if k.startswith("net.")}
-    theirs = {k: tuple(getattr(v, "shape", ())) for k, v in recorded.items() if k.startswith("net.")}
-    for key, shape in ours.items():
-        if key not in theirs:
-            return f"it lacks {key}"
-        if theirs[key] != shape:
-            size = lambda s: "x".join(map(str, s)) or "scalar"  # noqa: E731
-            return f"{key} is {size(theirs[key])} there, {size(shape)} here"
-    extra = sorted(set(theirs) - set(ours))
-    return f"it has {extra[0]}, which this network lacks" if extra else None
-
-
-def check_resume_fits(path: Path, module: Any, auto: bool = False) -> None:
-    """Before trainer.fit: the checkpoint must be of this regime and network (read weights-only)."""
-
-    expected_arch = (module.hparams.get("config") or {}).get("arch")
-    wanted = f"regime {module.regime}, network {describe_network(expected_arch)}"
-    fix = (
-        "set resume=null to start afresh"
-        if auto
-        else "use resume=auto, or a checkpoint of this regime and network"
-    )
-    ckpt = safe_load(path, what="resume checkpoint", hint=fix)
-    hp = ckpt.get("hyper_parameters") or {}
-    state = ckpt.get("state_dict")
-    if not isinstance(state, dict):
-        raise CreamError(f"resume checkpoint {path} holds no state_dict (not written by train.py); {fix}")
-    recorded_regime = hp.get("regime") or (ckpt.get("cream") or {}).get("regime") or "unknown"
-    recorded_arch = (hp.get("config") or {}).get("arch")
-    problem = _shape_difference(state, module.state_dict())
-    if recorded_regime not in ("unknown", module.regime):
-        problem = problem or "another regime"
-    elif problem is None and isinstance(recorded_arch, dict) and isinstance(expected_arch, dict):
-        if recorded_arch.get("arch") != expected_arch.get("arch"):
-            problem = "another network"
-    if problem is not None:
-        recorded = f"regime {recorded_regime}, network {describe_network(recorded_arch)}"
-        raise CreamError(
-            f"resume checkpoint {path} holds {recorded}; this run trains {wanted} ({problem}); {fix}"
-        )

@@ -10,10 +10,17 @@ from torch import nn
 from cream.errors import CreamError
 from cream.io import atomic_torch_save, safe_load
 from cream.models import PRETRAINED_ARCHS
+from cream.models.blocks import set_trainable
 from cream.models.pretrained import source_of
 from cream.regime_table import REGIMES
-from cream.runtime.checkpoint import TrainedRun, build_checked, check_arch, check_state_dict, load_trained
-from cream.transfer.transplant import set_trainable
+from cream.runtime.checkpoint import (
+    TrainedRun,
+    build_checked,
+    check_arch,
+    check_state_dict,
+    load_trained,
+    peek,
+)
 
 # teacher keys that build nothing
 NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache", "pool")
@@ -134,6 +141,12 @@ def load_any_teacher(
         )
         if not spec:
             raise CreamError(f"{key}: the {run.regime} checkpoint {run.path} learnt from no teacher; {fix}")
-    if safe_load(spec, what="teacher checkpoint").get("format") == FORMAT:
+    if peek(str(spec))["format"] == FORMAT:  # the header alone: the file is read once, by its loader
         return load_teacher(spec, arch=_named_teacher(run), key=key.split("=")[0]), str(spec)
     return load_trained(spec).net, str(spec)
+
+
+def teacher_info(path: str | Path) -> dict[str, Any]:
+    """What a published teacher file records about its training (run folder, dataset, size, source)."""
+    info = safe_load(path, what="teacher file").get("info")
+    return info if isinstance(info, dict) else {}
