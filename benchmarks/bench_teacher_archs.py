@@ -76,7 +76,14 @@ def main() -> None:
     kinds = [k for k in sorted(REGISTRY) if not args.only or k in args.only.split(",")]
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     precisions = ["fp32", "bf16"] if device.bf16_supported() else ["fp32"]
-    rows = []
+    result = {
+        "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
+        "machine": device.describe(),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "batch": args.batch,
+        "rows": [],
+    }
     with tempfile.TemporaryDirectory() as tmp:
         for kind in kinds:
             folder, params, ref = build(kind, Path(tmp))
@@ -84,19 +91,11 @@ def main() -> None:
                 for precision in precisions:
                     row = {"model_type": kind, "params_m": params, "reference": ref}
                     row.update(time_teacher(folder, precision, h, w, args))
-                    rows.append(row)
+                    result["rows"].append(row)
                     print(json.dumps(row), flush=True)
+                    atomic_write_json(Path(args.out), result)  # after every row: a long run keeps its rows
             for f in folder.iterdir():  # free the disk before the next (the largest are 1.3 GB)
                 f.unlink()
-    result = {
-        "command": " ".join([Path(sys.argv[0]).as_posix(), *sys.argv[1:]]),
-        "machine": device.describe(),
-        "threads": torch.get_num_threads(),
-        "torch": torch.__version__,
-        "batch": args.batch,
-        "rows": rows,
-    }
-    atomic_write_json(Path(args.out), result)
     print(f"wrote {args.out}")
 
 

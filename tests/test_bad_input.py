@@ -40,7 +40,7 @@ def a_file(tmp_path: Path) -> Path:
 # ----- item 3: resume= a checkpoint of another regime or network ------------------------------------------
 def fake_checkpoint(make_cfg, path: Path, overrides: list[str], regime: str | None = None) -> Path:
     """What train.py's last.ckpt holds for these overrides, without training (weights and hparams)."""
-    from cream.tasks.train import build_module
+    from cream.tasks.train_parts import build_module
 
     cfg = validate(make_cfg(["debug=fast", *overrides]))
     module = build_module(cfg, {}, None)
@@ -77,7 +77,7 @@ def test_resume_of_another_regime_of_the_same_network(make_cfg, tmp_path):
 
 def test_resume_of_a_fitting_checkpoint_passes(make_cfg, tmp_path):
     from cream.runtime.checkpoint import check_resume_fits
-    from cream.tasks.train import build_module
+    from cream.tasks.train_parts import build_module
 
     ckpt = fake_checkpoint(make_cfg, tmp_path / "r_last.ckpt", [])
     check_resume_fits(ckpt, build_module(validate(make_cfg(["debug=fast"])), {}, None))
@@ -211,7 +211,7 @@ def test_debug_fast_with_the_default_callbacks_builds_a_trainer(make_cfg):
     from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
 
     from cream.config import to_dict
-    from cream.tasks.train import resolve_trainer_precision, trainer_callbacks
+    from cream.tasks.train_parts import resolve_trainer_precision, trainer_callbacks
 
     cfg = make_cfg(["debug=fast", "callbacks=default"])
     resolve_trainer_precision(cfg)  # train() turns precision=auto into Lightning's value first

@@ -8,7 +8,7 @@ import pytest
 
 from cream.data import build_datamodule
 from cream.metrics import METRIC_KEYS
-from cream.tasks.train import build_module
+from cream.tasks.train_parts import build_module
 from helpers.cli import run_cli
 from helpers.trainer import quiet_trainer
 

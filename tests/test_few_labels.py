@@ -340,7 +340,7 @@ def test_paired_students_start_from_the_same_weights(tmp_path, data_dir, monkeyp
 
     import lightning as L
 
-    from cream.tasks.teacher_pool import ensure_pool_teacher
+    from cream.tasks.teacher_supply import ensure_pool_teacher
     from cream.tasks.train import train
 
     def train_pool(cfg):

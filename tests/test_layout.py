@@ -75,8 +75,9 @@ FLOORS = (
     {"cream.data", "cream.models"},  # datasets; networks
     {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
     {"cream.runtime"},  # reads, writes, runs and times trained networks
-    {"cream.transfer"},  # teacher files, the cache, transplanting
-    {"cream.regimes", "cream.figures", "cream.reporting"},  # the LightningModule; figures; reports
+    {"cream.transfer"},  # the teacher cache, transplanting
+    # the LightningModule; figures; reports; prune.py's search
+    {"cream.regimes", "cream.figures", "cream.reporting", "cream.netadapt"},
     {"cream.callbacks", "cream.lineage", "cream.validate", "cream.runs"},  # run records, resume claims
     {"cream.config"},
     {"cream.cli"},
@@ -202,3 +203,13 @@ def test_only_io_and_the_runtime_deserialise_files():
     assert torch_load <= {"cream.io", "cream.runtime.checkpoint"}, torch_load
     outside = sorted(r for r in readers if r != "cream.io" and unit(r) != "cream.runtime")
     assert set(outside) <= FOREIGN_WEIGHTS, f"read cream's files through cream.runtime: {outside}"
+
+
+TASK_LINES = 250  # a task is glue: what it composes lives in the floors below
+
+
+def test_tasks_are_glue():
+    long = {
+        p.name: n for p in (SRC / "tasks").glob("*.py") if (n := len(p.read_text().splitlines())) > TASK_LINES
+    }
+    assert not long, f"tasks over {TASK_LINES} lines: {long}"

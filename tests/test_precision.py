@@ -12,7 +12,7 @@ from omegaconf import open_dict
 
 from cream import device
 from cream.errors import CreamError
-from cream.tasks.train import resolve_trainer_precision
+from cream.tasks.train_parts import resolve_trainer_precision
 
 AMX_FLAGS = frozenset("fpu avx2 fma avx512f avx512_vnni avx512_bf16 amx_bf16 amx_int8 amx_tile".split())
 ZEN3_FLAGS = frozenset("fpu sse4_2 avx avx2 fma f16c bmi2".split())

@@ -22,9 +22,10 @@ from cream.export.latency_table import LatencyTable, TableError, read_table, wri
 from cream.export.onnx_export import ExportInfo, export_student
 from cream.models.pruning import blocks
 from cream.models.student import Student
+from cream.netadapt.search import proposals
 from cream.runtime.checkpoint import load_trained
 from cream.tasks.evaluate import evaluate
-from cream.tasks.prune import proposals, prune
+from cream.tasks.prune import prune
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 
@@ -343,7 +344,7 @@ def test_the_bundle_times_every_block_and_writes_the_table_prune_reads(runs, dat
 def test_a_target_that_is_no_positive_number_is_one_line(key, value):
     from omegaconf import OmegaConf
 
-    from cream.tasks.prune import target_ms
+    from cream.netadapt.search import target_ms
 
     cfg = OmegaConf.create({"target_fps": None, "target_ms": None, key: value})
     with pytest.raises(CreamError, match=rf"{key} must be a positive number, got .*\(e.g. {key}=30\)"):

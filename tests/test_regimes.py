@@ -14,7 +14,7 @@ from cream.regime_table import BASELINE
 from cream.regimes import REGIME_MODULES, REGIMES, regime_spec
 from cream.reporting.rows import Run
 from cream.tasks.report import order_and_label
-from cream.tasks.train import build_module
+from cream.tasks.train_parts import build_module
 from cream.transfer.transplant import transplant_solver
 from helpers.trainer import quiet_trainer
 
@@ -174,7 +174,7 @@ def test_a_busy_cpu_is_detected_before_training():
     import subprocess
     import sys
 
-    from cream.tasks.train import busy_elsewhere
+    from cream.device import busy_elsewhere
 
     child = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:

@@ -13,7 +13,8 @@ from omegaconf import OmegaConf
 
 from cream.data import build_datamodule
 from cream.errors import CreamError, one_line
-from cream.tasks.train import build_module, wait_for_file
+from cream.tasks.teacher_supply import wait_for_file
+from cream.tasks.train_parts import build_module
 from helpers.config import hydra_app
 from helpers.trainer import quiet_trainer
 

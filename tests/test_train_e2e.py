@@ -221,7 +221,7 @@ def test_a_failing_run_still_finishes_the_w_and_b_run_it_opened(monkeypatch):
         raise RuntimeError("killed mid-fit")
 
     monkeypatch.setattr(task, "_train", fail)
-    monkeypatch.setattr(task, "_finish_wandb", lambda loggers: finished.append(list(loggers)))
+    monkeypatch.setattr(task, "finish_wandb", lambda loggers: finished.append(list(loggers)))
     with pytest.raises(RuntimeError, match="killed mid-fit"):
         task.train(None)
     assert finished == [["a W&B logger"]]

@@ -1,5 +1,5 @@
 # @package _global_
-# Transfer where it pays (README, "Few labels"): a teacher trained once on a large labelled pool of scenes (the
+# Transfer where it pays (docs/training.md, "Few labels"): a teacher trained once on a large labelled pool of scenes (the
 # stand-in for a pretrained network) and students on other scenes, of which only 5 % are labelled:
 #   python train.py -m experiment=few_labels seed=0,1,2,3,4
 #   python report.py runs=logs/train/multirun/<date>/<time>

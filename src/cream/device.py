@@ -15,6 +15,7 @@ import functools
 import logging
 import os
 import platform
+import time
 
 import torch
 
@@ -24,7 +25,7 @@ log = logging.getLogger(__name__)
 
 # The flags a figure names: vector width, int8 dot products, bf16 and the AMX tile units.
 ISA_FLAGS = ("avx2", "fma", "avx512f", "avx512_vnni", "avx_vnni", "avx512_bf16", "amx_bf16", "amx_int8")
-# Training at bf16-mixed without native bf16 ran 8x slower than fp32 on a Zen 3 (README, Measured).
+# Training at bf16-mixed without native bf16 ran 8x slower than fp32 on a Zen 3 (docs/measured.md).
 EMULATED_BF16_SLOWDOWN = "about 8x slower than fp32 (measured: AMD EPYC Zen 3, 0.7 against 5.8 images/s)"
 
 
@@ -142,3 +143,34 @@ def resolve_device(name: str) -> torch.device:
 def resolve_precision(name: str, device: torch.device) -> str:
     """An inference precision (`auto | bf16 | fp32`) for `device`, by inference_precision's rule."""
     return inference_precision(name, device)
+
+
+def busy_elsewhere(seconds: float = 0.3) -> float:
+    """Cores kept busy by other processes over a short window (Linux /proc/stat); 0 where unknown."""
+
+    def jiffies() -> tuple[int, int]:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+        return sum(fields) - fields[3] - fields[4], sum(fields)  # busy (all but idle, iowait), all
+
+    try:
+        (busy0, all0), own0 = jiffies(), time.process_time()
+        time.sleep(seconds)
+        (busy1, all1), own1 = jiffies(), time.process_time()
+    except (OSError, ValueError, IndexError):
+        return 0.0
+    cores = (busy1 - busy0) / max(all1 - all0, 1) * (os.cpu_count() or 1)
+    return max(0.0, cores - (own1 - own0) / seconds)
+
+
+def warn_if_shared_cpu() -> None:
+    """torch's threads wait for one another at every layer: on a CPU another process keeps busy, training runs
+    several times slower than its share of the cores (docs/measured.md), so say so at the start."""
+    others = busy_elsewhere()
+    if others > 0.5:
+        log.warning(
+            "other processes keep %.1f of %d CPU cores busy: training shares them and runs several times "
+            "slower than alone; run one job per machine",
+            others,
+            os.cpu_count() or 1,
+        )

@@ -99,3 +99,19 @@ if __name__ == "__main__":
 
     for run_id, name in link(sys.argv[1:]):
         print(f"{run_id} uses {name}")
+
+
+def wandb_id(loggers: list) -> str | None:
+    from lightning.pytorch.loggers import WandbLogger
+
+    ids = [lg.experiment.id for lg in loggers if isinstance(lg, WandbLogger)]
+    return ids[0] if ids else None
+
+
+def finish_wandb(loggers: list) -> None:
+    from lightning.pytorch.loggers import WandbLogger
+
+    if any(isinstance(lg, WandbLogger) for lg in loggers):
+        import wandb
+
+        wandb.finish()  # a multirun starts a fresh W&B run per job

@@ -19,7 +19,7 @@ from cream.pose.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 # rgbd: photometric + geometric (ICP) terms, the most accurate with good depth; rgb: photometric only, the
-# depth just warps the image, which tolerates a weak network's depth better (README, SLAM); icp: depth only.
+# depth just warps the image, which tolerates a weak network's depth better (docs/slam.md); icp: depth only.
 METHODS = {"rgb": "RGB", "rgbd": "RGB_DEPTH", "icp": "DEPTH"}
 
 

@@ -1,0 +1,216 @@
+"""Where a student's teacher comes from: a published file, a head fitted first on a pretrained source, or
+teacher.pool, a teacher trained once, on its own larger pool of labelled frames, for every student.
+
+teacher.pool is the stand-in for a pretrained network (experiment=few_labels): the first student that needs
+the teacher file and finds none trains it (regime=teacher on the dataset with `teacher.pool.dataset` merged
+in, at `teacher.pool.seed`) into `<teacher file>-run/`, under a lock beside the file; a student that finds
+the lock held waits up to `teacher.wait_min` minutes for the file. Its cost is its own run's (metrics.json
+there), reported apart by report.py.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf, open_dict
+from torch import nn
+
+from cream.config import missing_keys, to_dict
+from cream.errors import CreamError
+from cream.io import dumps_json, file_hash
+from cream.models import PRETRAINED_ARCHS
+from cream.models.pretrained import source_of
+from cream.regime_table import REGIMES
+from cream.runs import alive, this_process
+from cream.runtime.teachers import NON_ARCH_KEYS, load_teacher, make_hint
+
+log = logging.getLogger(__name__)
+
+
+def run_folder(checkpoint: str | Path) -> Path:
+    """Where the pool teacher's own run writes (its metrics.json, checkpoints)."""
+    path = Path(checkpoint)
+    return path.with_name(path.stem + "-run")
+
+
+def pool_config(cfg: DictConfig) -> DictConfig:
+    """The student's config turned into the pool teacher's run."""
+    pool = cfg.teacher.pool
+    overrides = pool.get("dataset") or {}
+    if "train_split" in overrides and cfg.dataset.name != "synthetic":
+        raise CreamError(
+            f"teacher.pool.dataset.train_split names a split of the synthetic world; for dataset="
+            f"{cfg.dataset.name} set teacher.pool.dataset to the teacher's labelled frames (e.g. "
+            "'teacher.pool.dataset={root: <folder>}'), or name a trained teacher: teacher.checkpoint=<file>"
+        )
+    t = copy.deepcopy(cfg)
+    with open_dict(t):
+        t.regime = {
+            "name": "teacher",
+            "epochs": int(pool.epochs),
+            "tensor_epochs": 0,
+            "tensor_loss_weight": 1.0,
+            "stage1": {},
+            "stage2": None,
+        }
+        t.dataset = OmegaConf.merge(cfg.dataset, overrides)
+        t.seed = int(pool.seed)
+        t.steps_per_epoch = pool.get("steps_per_epoch")
+        t.paths.output_dir = str(run_folder(cfg.teacher.checkpoint))
+        t.resume = None
+    return t
+
+
+def _take_lock(lock: Path) -> bool:
+    """Create `lock` naming this process; False if a live process holds it (a dead holder's is taken over)."""
+    for _ in range(3):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                owner = json.loads(lock.read_text())
+            except (OSError, ValueError):
+                owner = {}
+            if owner and alive(owner) is False:
+                log.warning("removing the stale teacher lock %s (process %s is gone)", lock, owner.get("pid"))
+                lock.unlink(missing_ok=True)
+                continue
+            return False
+        with os.fdopen(fd, "w") as f:
+            f.write(dumps_json(this_process()))
+        return True
+    return False
+
+
+def ensure_pool_teacher(cfg: DictConfig, train: Callable[[DictConfig], dict[str, Any]]) -> float:
+    """Train the pool teacher if its file is missing (or wait for the process that trains it); returns the
+    seconds this process spent training it (0 when it was there or another process trained it)."""
+    path = Path(cfg.teacher.checkpoint)
+    if path.exists():
+        return 0.0
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock = path.with_name(path.name + ".training")
+    if not _take_lock(lock):
+        minutes = float(cfg.teacher.get("wait_min", 0))
+        log.info("another process trains the teacher %s (%s): waiting up to %.0f min", path, lock, minutes)
+        deadline = time.time() + 60 * minutes
+        while not path.exists() and time.time() < deadline:
+            time.sleep(5)
+        if not path.exists():
+            raise CreamError(
+                f"the teacher {path} is being trained by another process ({lock}) and did not appear within "
+                f"teacher.wait_min={minutes:g} minutes: raise teacher.wait_min, or delete {lock} if that "
+                "process is gone"
+            )
+        return 0.0
+    started = time.time()
+    try:
+        pool = cfg.teacher.pool
+        log.info(
+            "no teacher at %s: training it once on its pool (%s, %d epochs, seed %d) for every student",
+            path,
+            dict(pool.get("dataset") or {}),
+            int(pool.epochs),
+            int(pool.seed),
+        )
+        train(pool_config(cfg))
+    finally:
+        lock.unlink(missing_ok=True)
+    return round(time.time() - started, 1)
+
+
+def arch_of(node: DictConfig) -> dict[str, Any]:
+    """The constructor arguments of a model or teacher config node (what a teacher file records)."""
+    return {k: v for k, v in to_dict(node).items() if k not in NON_ARCH_KEYS}
+
+
+def teacher_for(cfg: DictConfig, train: Callable[[DictConfig], Any]) -> tuple[nn.Module | None, float]:
+    """The frozen teacher a regime reads, and the seconds spent training it here (teacher.pool); a
+    pretrained teacher's head is fitted first where it is missing (by `train`, train.py's task)."""
+    if not REGIMES[cfg.regime.name].needs_teacher:
+        return None, 0.0
+    extra = "".join(
+        f" {k}={cfg[k]}" for k, default in (("experiment_name", "default"), ("seed", 42)) if cfg[k] != default
+    )
+    pretrained = cfg.teacher.arch in PRETRAINED_ARCHS
+    if pretrained:
+        key = "path" if cfg.teacher.arch == "hf" else "target"
+        extra += f" teacher.{key}={cfg.teacher[key]}"
+    regime = "teacher_head" if pretrained else "teacher"
+    hint = make_hint(cfg.dataset.name, cfg.teacher.name, extra, regime)
+    path = Path(cfg.teacher.checkpoint)
+    trained_s = ensure_pool_teacher(cfg, train) if cfg.teacher.get("pool") and not pretrained else 0.0
+    wait_for_file(path, float(cfg.teacher.get("wait_min", 0)))
+    if not path.exists() and pretrained:
+        fit_head(cfg, train)
+    return load_teacher(path, hint=hint, expect=teacher_expect(cfg), arch=arch_of(cfg.teacher)), trained_s
+
+
+def check_teacher_choice(cfg: DictConfig) -> None:
+    """The teacher group's required keys are set; regime=teacher trains cream's own teacher, teacher_head
+    a pretrained one's head."""
+    unset = missing_keys(cfg.teacher, "teacher.")
+    if unset:
+        raise CreamError(
+            f"teacher={cfg.teacher.name} needs {', '.join(f'{k}=<...>' for k in unset)} "
+            f"(conf/teacher/{cfg.teacher.name}.yaml leaves {'it' if len(unset) == 1 else 'them'} unset)"
+        )
+    pretrained = cfg.teacher.arch in PRETRAINED_ARCHS
+    if cfg.regime.name == "teacher" and pretrained:
+        raise CreamError(
+            f"teacher={cfg.teacher.name} is pretrained: fit its head with regime=teacher_head "
+            "(regime=teacher trains cream's own teacher, teacher=small or resnet50)"
+        )
+    if cfg.regime.name == "teacher_head" and not pretrained:
+        raise CreamError(
+            "regime=teacher_head fits the head of a pretrained teacher: add teacher=hf teacher.path=<folder> "
+            "or teacher=module teacher.target=<class> (regime=teacher trains cream's own teacher)"
+        )
+
+
+def fit_head(cfg: DictConfig, train: Callable[[DictConfig], Any]) -> None:
+    """regime=teacher_head for teacher.head_epochs in <run>/teacher_head, before the student that needs it."""
+    head = cfg.copy()
+    with open_dict(head):
+        head.regime = {
+            "name": "teacher_head",
+            "epochs": int(cfg.teacher.head_epochs),
+            "tensor_epochs": 0,
+            "tensor_loss_weight": 1.0,
+            "stage1": {},
+        }
+        head.paths.output_dir = str(Path(cfg.paths.output_dir) / "teacher_head")
+        head.resume = None
+    log.info(
+        "no fitted head at %s: fitting it first (%d epochs)", cfg.teacher.checkpoint, cfg.teacher.head_epochs
+    )
+    train(head)
+
+
+def teacher_expect(cfg: DictConfig) -> dict[str, Any]:
+    """What a teacher file records about its training data (and a fitted head about its pretrained source),
+    and must share with its students."""
+    out = {"dataset": cfg.dataset.name, "height": int(cfg.dataset.height), "width": int(cfg.dataset.width)}
+    source = source_of(cfg.teacher)
+    return {**out, "source": source} if source else out
+
+
+def teacher_record(cfg: DictConfig) -> dict[str, str]:
+    """The teacher file a student used: path and sha256 (metrics.json, run.json)."""
+    return {"path": str(cfg.teacher.checkpoint), "sha256": file_hash(cfg.teacher.checkpoint, digits=64)}
+
+
+def wait_for_file(path: Path, minutes: float, poll_s: float = 30.0) -> None:
+    """In a sweep where the teacher trains beside its students, wait for its weights to be published."""
+    deadline = time.time() + 60 * minutes
+    if not path.exists() and minutes > 0:
+        log.info("waiting up to %.0f min for the teacher file %s", minutes, path)
+    while not path.exists() and time.time() < deadline:
+        time.sleep(min(poll_s, max(0.0, deadline - time.time())))
