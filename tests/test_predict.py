@@ -8,6 +8,7 @@ import json
 import cv2
 import numpy as np
 import pytest
+import torch
 
 import cream.device
 from cream.data.readers import read_depth
@@ -111,3 +112,27 @@ def test_predict_with_openvino_int8(runs, tmp_path, data_dir):
     assert proc.returncode == 0, proc.stderr[-2000:]
     ref = read_depth(tmp_path / "ref" / "im_depth.png", scale)
     assert int8.shape == ref.shape and np.median(np.abs(int8 - ref) / ref) < 0.05  # int8 near fp32
+
+
+def test_every_pytorch_path_follows_one_bf16_rule_and_one_flip_rule(monkeypatch):
+    """bench's and predict's torch_cl_bf16 backend, eval's Predictor and DepthPredictor.batch give the same
+    depth: the body in bf16, the solver in fp32 (its output is not rounded to bf16), flip TTA as one mean."""
+    from cream.export.fold import fold_batchnorm
+    from cream.models import Student
+    from cream.runtime.backends import make_backend
+    from cream.runtime.predictor import DepthPredictor, Predictor
+
+    monkeypatch.setattr(
+        cream.device, "bf16_supported", lambda: True
+    )  # emulated here if not native: tiny input
+    torch.manual_seed(0)
+    net = Student().eval()
+    x = torch.rand(2, 3, 16, 24)
+    eval_path = Predictor(fold_batchnorm(net), torch.device("cpu"), "bf16", True, flip=False)(x)
+    run = make_backend("torch_cl_bf16", net, None, 0, None).run
+    backend_path = torch.from_numpy(np.concatenate([run(x[i : i + 1].numpy()) for i in range(2)]))
+    assert torch.allclose(eval_path, backend_path, atol=1e-5)
+    assert not torch.equal(backend_path, backend_path.bfloat16().float())  # the solver ran in fp32
+    fp32 = DepthPredictor(net, None, None, 0.0, 10.0, "test", "torch_fp32")
+    flipped = Predictor(net, torch.device("cpu"), "fp32", False, flip=True)(x)
+    assert torch.allclose(fp32.batch(x, flip=True), flipped, atol=1e-5)

@@ -73,6 +73,26 @@ class Unavailable(Exception):
     """This backend cannot run on this machine (the message is the table's note)."""
 
 
+def features_of(net: nn.Module, x: torch.Tensor, bf16: bool) -> torch.Tensor:
+    """The penultimate tensor as float32; under bf16 the body runs in bf16 (autocast on x's device)."""
+    with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
+        return net.features(x).float()
+
+
+def depth_of(net: nn.Module, x: torch.Tensor, bf16: bool) -> torch.Tensor:
+    """Depth in metres, float32: the one bf16 rule of every PyTorch path (eval's, predict's, bench's): only
+    the body runs in bf16; the 64->1 solver runs in fp32 on the fp32-cast features, so the linear depth
+    output keeps its full precision (bf16 would round 5 m to steps of 2 cm)."""
+    return net.solver(features_of(net, x, bf16))
+
+
+def flip_mean(run: Callable[[torch.Tensor], torch.Tensor], image: torch.Tensor) -> torch.Tensor:
+    """Flip TTA, the one rule: the mean of the image's depth and the un-mirrored depth of its mirror, both
+    predicted in one call of `run` on the batch with its mirrors appended."""
+    direct, mirrored = run(torch.cat([image, image.flip(-1)])).chunk(2)
+    return (direct + mirrored.flip(-1)) / 2
+
+
 def _torch(net: nn.Module, channels_last: bool, bf16: bool) -> Runner:
     if bf16 and not device.bf16_supported():
         raise Unavailable("this CPU has no bf16 support in oneDNN")
@@ -81,9 +101,7 @@ def _torch(net: nn.Module, channels_last: bool, bf16: bool) -> Runner:
 
     @torch.inference_mode()
     def run(x: np.ndarray) -> np.ndarray:
-        t = torch.from_numpy(x).contiguous(memory_format=fmt)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            return net(t).float().numpy()
+        return depth_of(net, torch.from_numpy(x).contiguous(memory_format=fmt), bf16).numpy()
 
     return run
 

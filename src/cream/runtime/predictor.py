@@ -18,7 +18,17 @@ from torch import nn
 from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo, export_student, onnx_file
 from cream.models import Student
-from cream.runtime.backends import FRAME_BACKENDS, GRAPH, ONNX_BACKENDS, PRECISION, Backend, make_backend
+from cream.runtime.backends import (
+    FRAME_BACKENDS,
+    GRAPH,
+    ONNX_BACKENDS,
+    PRECISION,
+    Backend,
+    depth_of,
+    features_of,
+    flip_mean,
+    make_backend,
+)
 from cream.runtime.checkpoint import TrainedRun, load_trained, resolve_ckpt
 
 log = logging.getLogger(__name__)
@@ -56,15 +66,14 @@ class DepthPredictor:
 
     def batch(self, image: torch.Tensor, flip: bool = False) -> torch.Tensor:
         """(B,3,h,w) in [0, 1] at the network's resolution -> (B,1,h,w) metres, image by image at batch 1
-        (static shapes); flip: the mean with the un-mirrored prediction of the mirror, as Predictor does."""
+        (static shapes); flip: flip TTA by the one rule (backends.flip_mean)."""
         run = self.runner(*image.shape[-2:])
-        views = [image, image.flip(-1)] if flip else [image]
-        out = []
-        for k, view in enumerate(views):
-            x = view.detach().cpu().float().numpy()
-            pred = torch.from_numpy(np.concatenate([run(x[i : i + 1]) for i in range(len(x))]))
-            out.append(pred.flip(-1) if k else pred)
-        return sum(out) / len(out)
+
+        def images(x: torch.Tensor) -> torch.Tensor:
+            x = x.detach().cpu().float().numpy()
+            return torch.from_numpy(np.concatenate([run(x[i : i + 1]) for i in range(len(x))]))
+
+        return flip_mean(images, image) if flip else images(image)
 
     def runner(self, h: int, w: int) -> Callable[[np.ndarray], np.ndarray]:
         """The backend's run for one input size: (1,3,h,w) float32 in [0, 1] -> (1,1,h,w) metres."""
@@ -152,8 +161,8 @@ def predictor_for(
 class Predictor:
     """A network ready for scoring: device, memory layout, precision and optional flip TTA in one call.
 
-    Under bf16 only the body runs in bf16; the 64->1 solver runs in fp32 on the fp32-cast features, so the
-    linear depth output keeps its full precision (bf16 would round 5 m to steps of 2 cm).
+    bf16 and flip TTA follow the runtime's one rule for each (backends.depth_of, backends.flip_mean), as the
+    torch backends of DepthPredictor do.
     """
 
     def __init__(self, net: nn.Module, device: torch.device, precision: str, channels_last: bool, flip: bool):
@@ -168,15 +177,9 @@ class Predictor:
 
     def features(self, image: torch.Tensor) -> torch.Tensor:
         """The penultimate tensor (B,64,H,W) as float32 (no flip TTA: it is a per-view quantity)."""
-        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"):
-            return self.net.features(self._input(image)).float()
+        return features_of(self.net, self._input(image), self.precision == "bf16")
 
     def __call__(self, image: torch.Tensor) -> torch.Tensor:
-        """Depth (B,1,H,W) float32 metres; with flip TTA the mean of the image's and its mirror's."""
-        if self.flip:
-            image = torch.cat([image, image.flip(-1)])
-        depth = self.net.solver(self.features(image))
-        if self.flip:
-            direct, mirrored = depth.chunk(2)
-            depth = (direct + mirrored.flip(-1)) / 2
-        return depth
+        """Depth (B,1,H,W) float32 metres; with flip TTA by the one rule (backends.flip_mean)."""
+        depth = lambda x: depth_of(self.net, self._input(x), self.precision == "bf16")  # noqa: E731
+        return flip_mean(depth, image) if self.flip else depth(image)
