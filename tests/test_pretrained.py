@@ -24,6 +24,7 @@ from cream.models.pretrained import HF_EXTRA, PretrainedTeacher, hf_teacher, mod
 from cream.runtime.teachers import load_teacher, save_teacher
 from cream.transfer.teacher_cache import build_cache, check_cacheable
 from helpers.config import compose_cfg
+from helpers.hf_tiny import save_tiny
 from helpers.trainer import fit
 
 transformers = pytest.importorskip("transformers")
@@ -48,50 +49,11 @@ class TinyDepth(nn.Module):
 '''
 
 
-def save_tiny_models(folder: Path) -> dict[str, Path]:
-    from transformers import (
-        DepthAnythingConfig,
-        DepthAnythingForDepthEstimation,
-        Dinov2Config,
-        GLPNConfig,
-        GLPNForDepthEstimation,
-    )
-
-    torch.manual_seed(0)
-    backbone = Dinov2Config(
-        hidden_size=32,
-        num_hidden_layers=4,
-        num_attention_heads=2,
-        intermediate_size=64,
-        patch_size=14,
-        image_size=56,
-        out_features=["stage1", "stage2", "stage3", "stage4"],
-        reshape_hidden_states=False,
-    )
-    da = DepthAnythingConfig(
-        backbone_config=backbone,
-        reassemble_hidden_size=32,
-        neck_hidden_sizes=[8, 16, 32, 32],
-        fusion_hidden_size=16,
-        head_hidden_size=8,
-    )
-    glpn = GLPNConfig(
-        num_encoder_blocks=4,
-        depths=[1, 1, 1, 1],
-        sr_ratios=[8, 4, 2, 1],
-        hidden_sizes=[8, 16, 24, 32],
-        num_attention_heads=[1, 1, 1, 1],
-        decoder_hidden_size=16,
-        mlp_ratios=[2, 2, 2, 2],
-    )
-    DepthAnythingForDepthEstimation(da).save_pretrained(folder / "da")
-    GLPNForDepthEstimation(glpn).save_pretrained(folder / "glpn")
-    return {"da": folder / "da", "glpn": folder / "glpn"}
-
-
 @pytest.fixture(scope="module")
 def hf(tmp_path_factory) -> dict[str, Path]:
-    return save_tiny_models(tmp_path_factory.mktemp("hf_models"))
+    folder = tmp_path_factory.mktemp("hf_models")
+    saved = save_tiny(folder, ["depth_anything", "glpn"])
+    return {"da": saved["depth_anything"].rename(folder / "da"), "glpn": saved["glpn"]}
 
 
 @pytest.fixture

@@ -140,11 +140,6 @@ def resolve_device(name: str) -> torch.device:
     )
 
 
-def resolve_precision(name: str, device: torch.device) -> str:
-    """An inference precision (`auto | bf16 | fp32`) for `device`, by inference_precision's rule."""
-    return inference_precision(name, device)
-
-
 def busy_elsewhere(seconds: float = 0.3) -> float:
     """Cores kept busy by other processes over a short window (Linux /proc/stat); 0 where unknown."""
 

@@ -94,13 +94,6 @@ def link(folders: list[str]) -> list[tuple[str, str]]:
     return linked
 
 
-if __name__ == "__main__":
-    import sys
-
-    for run_id, name in link(sys.argv[1:]):
-        print(f"{run_id} uses {name}")
-
-
 def wandb_id(loggers: list) -> str | None:
     from lightning.pytorch.loggers import WandbLogger
 
@@ -115,3 +108,10 @@ def finish_wandb(loggers: list) -> None:
         import wandb
 
         wandb.finish()  # a multirun starts a fresh W&B run per job
+
+
+if __name__ == "__main__":
+    import sys
+
+    for run_id, name in link(sys.argv[1:]):
+        print(f"{run_id} uses {name}")

@@ -131,10 +131,11 @@ class PretrainedTeacher(DepthNet):
         record: dict[str, Any],
     ) -> None:
         super().__init__()
-        self.shape, self.multiple, self.precision, self.record = shape, shape.multiple, precision, record
+        self.shape, self.precision, self.record = shape, precision, record
         self.input_size = tuple(int(v) for v in input_size) if input_size else None
         if self.input_size and (len(self.input_size) != 2 or not shape.accepts(*self.input_size)):
-            fix = list(shape.size_for(*(max(1, v) for v in (list(self.input_size) * 2)[:2])))
+            h, w = (list(self.input_size) * 2)[:2]  # [H] alone: a square
+            fix = list(shape.size_for(max(1, h), max(1, w)))
             raise NetworkError(
                 f"teacher.input_size={list(self.input_size)} is not an [H, W] the teacher takes "
                 f"({shape.rule()}: its patch size or stride): use teacher.input_size={fix}"
@@ -164,6 +165,11 @@ class PretrainedTeacher(DepthNet):
         )
         self.solver = make_solver()
         self.init_solver()
+
+    @property
+    def multiple(self) -> int:
+        """The source's input size multiple (patch size or total stride)."""
+        return self.shape.multiple
 
     def _apply(self, fn: Callable, recurse: bool = True) -> PretrainedTeacher:
         self.source._apply(fn, recurse)  # .to(device), .to(memory_format=...) move the source too
@@ -208,11 +214,11 @@ class PretrainedTeacher(DepthNet):
         for size in sizes[:tries]:
             try:
                 self._run(self.source, torch.rand(1, 3, *size, device=self.solver.weight.device))
-                return size
             except _Captured:
-                return size
+                pass  # the hooked layer ran: the source takes this size
             except Exception:  # noqa: BLE001, S112 (this size fails too: try the next)
                 continue
+            return size
         return None
 
     def _source_tensor(self, x: Tensor) -> Tensor:

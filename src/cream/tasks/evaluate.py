@@ -23,7 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from cream.config import to_dict, validate
 from cream.data import build_datamodule
 from cream.data.datamodule import SPLITS
-from cream.device import resolve_device, resolve_precision
+from cream.device import inference_precision, resolve_device
 from cream.errors import CreamError
 from cream.evaluation import score
 from cream.figures.eval_panels import diagnose, qualitative
@@ -44,10 +44,6 @@ log = logging.getLogger(__name__)
 
 
 # ----- before the task: the output folder's name and whether it can be written ----------------------------
-def _dict(value: Any) -> dict:
-    return value if isinstance(value, dict) else {}
-
-
 def eval_label(ckpt: Any, overrides: Any, log_dir: Any = None) -> str:
     """`<regime>_<dataset>` for the folder name: the checkpoint's regime, the dataset per the rule."""
     if str(ckpt) == "latest" and log_dir is not None:
@@ -165,7 +161,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     teacher = load_any_teacher(str(cfg.diagnostics.teacher), run) if cfg.diagnostics.teacher else None
     averaging = cfg.metrics_averaging or run.config.get("metrics_averaging", "image")
     device = resolve_device(cfg.device)
-    precision = resolve_precision(cfg.precision, device)
+    precision = inference_precision(cfg.precision, device)
     backend = str(cfg.get("backend", "torch"))
     if backend == "torch":
         predict = Predictor(run.net, device, precision, bool(cfg.channels_last), bool(cfg.flip_tta))
