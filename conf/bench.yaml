@@ -8,6 +8,9 @@ defaults:
 
 task_name: bench # top folder under logs/
 ckpt: latest # a train.py checkpoint; latest = best checkpoint of the newest run in logs/train; null = untrained Student
+models: null # peers timed in the same run instead of ckpt alone, e.g. [student,fastdepth,depth_anything_v2_small]
+  # or a checkpoint path among them: a peer name is built from its published configuration with random weights
+  # (speed only; said in the table); bench.md adds each network's fps ratio to Table I's on the same backend
 # unavailable ones are skipped with a note; openvino_int8_stream: the int8 model as a video pipeline, one stream
 # per core and one frame more in flight than streams (throughput; latency about 3 frame times on 2 cores);
 # openvino_int8_avx2(_stream): the same on the avx2 graph (deconvs as phase convs: all-int8 without AMX)

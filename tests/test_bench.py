@@ -17,8 +17,9 @@ from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
 from cream.models import Student
 from cream.runtime.backends import BACKENDS, FRAME_BACKENDS, GRAPH, PRECISION, make_backend
+from cream.runtime.bench_report import to_markdown
 from cream.runtime.timing import fps_stats, machine, matmul_roofline
-from cream.tasks.bench import bench, to_markdown
+from cream.tasks.bench import bench
 from helpers.config import compose_cfg
 
 TINY = [

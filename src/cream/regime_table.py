@@ -32,6 +32,12 @@ class RegimeSpec:
         """Reads a trained teacher file (the tensor or distillation target, or the transplanted solver)."""
         return self.tensor_stage or self.transplant or "distil" in self.stages
 
+    @property
+    def reads_teacher_tensor(self) -> bool:
+        """Matches the teacher's penultimate tensor or reads it through a transplanted solver: a student
+        narrower than 64 channels needs its adapter (model.adapter=auto)."""
+        return self.tensor_stage or self.transplant
+
     def frames(self, stage: str) -> str:
         """Which training frames a stage reads: "all" (labelled and unlabelled) or "labelled"."""
         return "all" if stage in ("tensor", "distil") or self.all_labels else "labelled"

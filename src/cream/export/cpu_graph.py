@@ -23,6 +23,7 @@ from torch import Tensor, nn
 
 from cream.export.fold import FoldedDownsample
 from cream.models.blocks import DepthNet, NetworkError, Normalize, Upsample, check_input_size
+from cream.models.student import Student
 
 PHASE = 4  # output block of the phase solver: 4x4 pixels -> 16 channels
 
@@ -139,7 +140,10 @@ class CpuStudent(nn.Module):
 
 
 @torch.no_grad()
-def cpu_graph(folded: DepthNet, phase_upsample: bool = False) -> CpuStudent:
-    """The CPU rewrite of a folded student (fold_batchnorm's output), in eval mode; `folded` is untouched.
-    phase_upsample: also the deconvs as phase convs (the avx2 graph)."""
+def cpu_graph(folded: DepthNet, phase_upsample: bool = False) -> nn.Module:
+    """The CPU rewrite of a folded Table I student (fold_batchnorm's output), in eval mode; `folded` is
+    untouched. phase_upsample: also the deconvs as phase convs (the avx2 graph). Another student (FastDepth:
+    no 3-channel pooling, no deconv) is its folded graph as is."""
+    if not isinstance(folded, Student):
+        return folded
     return CpuStudent(copy.deepcopy(folded), phase_upsample).eval()

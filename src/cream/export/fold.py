@@ -1,4 +1,5 @@
-"""Fold every BatchNorm of a depth network into the conv or deconv before it, for deployment.
+"""Fold every BatchNorm of a depth network into the conv or deconv before it (and a student's adapter into its
+solver), for deployment.
 
 TensorRT and ONNX Runtime fuse Conv+BN themselves, but the legacy exporter leaves the BNs that follow a
 Concat (Downsample) or a ConvTranspose (Upsample) as BatchNormalization nodes. Folding them here gives one
@@ -15,6 +16,7 @@ from torch import Tensor, nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from cream.models.blocks import Downsample, NonBottleneck, Upsample
+from cream.models.fastdepth import ConvBNReLU
 
 
 class FoldedDownsample(nn.Module):
@@ -53,13 +55,40 @@ def _fold_upsample(block: Upsample) -> None:
     block.bn = nn.Identity()
 
 
+def _fold_adapter(net: nn.Module) -> None:
+    """A student's 1x1 adapter (no bias) into the solver after it: solver(A x) is one conv on x, exactly
+    (zero padding commutes with a bias-free linear map)."""
+    adapter, solver = getattr(net, "adapter", None), getattr(net, "solver", None)
+    if not isinstance(adapter, nn.Conv2d):
+        return
+    if adapter.kernel_size != (1, 1) or adapter.bias is not None or adapter.groups != 1:
+        raise ValueError(f"cannot fold adapter {adapter}: expected a bias-free 1x1 convolution")
+    merged = nn.Conv2d(
+        adapter.in_channels,
+        solver.out_channels,
+        solver.kernel_size,
+        solver.stride,
+        solver.padding,
+        bias=solver.bias is not None,
+    )
+    merged.weight.copy_(torch.einsum("ockl,cn->onkl", solver.weight, adapter.weight[:, :, 0, 0]))
+    if solver.bias is not None:
+        merged.bias.copy_(solver.bias)
+    net.solver, net.adapter = merged, None
+    net.feature_channels = adapter.in_channels
+
+
 @torch.no_grad()
 def fold_batchnorm(net: nn.Module) -> nn.Module:
-    """A folded copy of `net` in eval mode (the original is untouched); raises if a BN is left over."""
+    """A folded copy of `net` in eval mode (the original is untouched), a student's adapter folded into its
+    solver; raises if a BN is left over."""
     net = copy.deepcopy(net).eval()
+    _fold_adapter(net)
     for parent in list(net.modules()):
         for name, child in list(parent.named_children()):
-            if isinstance(child, Downsample):
+            if isinstance(child, ConvBNReLU):
+                child.conv, child.bn = fuse_conv_bn_eval(child.conv, child.bn), nn.Identity()
+            elif isinstance(child, Downsample):
                 setattr(parent, name, FoldedDownsample(child))
             elif isinstance(child, NonBottleneck):
                 _fold_nonbottleneck(child)

@@ -37,6 +37,7 @@ class ExportInfo:
     max_depth: float | None = None
     hardware: str | None = None
     tensorrt: str | None = None
+    check_tensorrt: bool = True  # False: a CPU-only graph (a bench.py peer), not checked for TensorRT's ops
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -111,6 +112,7 @@ def _metadata(
         "checkpoint_sha256": info.checkpoint_sha256,
         "hardware": info.hardware,
         "tensorrt": info.tensorrt,
+        "tensorrt_ops_checked": info.check_tensorrt,
         **info.extra,
     }
 
@@ -144,7 +146,8 @@ def export_student(
     model = onnx.load_from_string(to_onnx_bytes(folded, height, width, opset, dynamo))
     where = Path(out_path).name
     check_no_batchnorm(model, where)
-    check_trt_ops(model, info.tensorrt, where)
+    if info.check_tensorrt:
+        check_trt_ops(model, info.tensorrt, where)
     meta = _metadata(net, height, width, opset, dynamo, info, graph)
     meta["fold_max_abs_diff_m"] = fold_diff
     if parity_tol is not None:

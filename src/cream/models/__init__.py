@@ -1,5 +1,5 @@
-"""Depth networks: the Table I student, the ResNet teacher, pretrained teachers under a fitted CReaM head
-(`hf`, `module`), and a builder from a plain config dict."""
+"""Depth networks: the Table I student, FastDepth (a peer student), the ResNet teacher, pretrained teachers
+under a fitted CReaM head (`hf`, `module`), and a builder from a plain config dict."""
 
 from __future__ import annotations
 
@@ -7,21 +7,24 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from cream.models.blocks import DepthNet, NetworkError, Normalize
+from cream.models.fastdepth import FastDepth
 from cream.models.pretrained import PretrainedTeacher, hf_teacher, module_teacher
 from cream.models.student import Student
 from cream.models.teacher import EncoderLoadReport, Teacher
 
 ARCHS: dict[str, Callable[..., DepthNet]] = {
     "student": Student,
+    "fastdepth": FastDepth,
     "teacher": Teacher,
     "hf": hf_teacher,  # a transformers depth-estimation folder under a fitted head
     "module": module_teacher,  # any PyTorch module under a fitted head
 }
 PRETRAINED_ARCHS = ("hf", "module")  # teachers whose head regime=teacher_head fits
+STUDENT_ARCHS = ("student", "fastdepth")  # real-time networks: distilled, exported, timed
 
 
 def build_network(cfg: Mapping[str, Any]) -> DepthNet:
-    """Build a network from {"arch": "student" | "teacher" | "hf" | "module", **constructor kwargs}."""
+    """Build a network from {"arch": one of ARCHS, **constructor kwargs}."""
     kwargs = dict(cfg)
     arch = kwargs.pop("arch", None)
     if arch not in ARCHS:
@@ -36,10 +39,12 @@ __all__ = [
     "ARCHS",
     "DepthNet",
     "EncoderLoadReport",
+    "FastDepth",
     "NetworkError",
     "Normalize",
     "PRETRAINED_ARCHS",
     "PretrainedTeacher",
+    "STUDENT_ARCHS",
     "Student",
     "Teacher",
     "build_network",

@@ -75,10 +75,12 @@ def make_solver() -> nn.Conv2d:
 class DepthNet(nn.Module):
     """Interface of every depth network: features() -> (B,64,H,W), forward() = solver(features()).
 
-    Subclasses set self.normalize and self.solver and implement _features on the normalised image.
+    Subclasses set self.normalize and self.solver and implement _features on the normalised image; a
+    student narrower than the teacher's 64 channels also sets self.adapter (a 1x1 conv, FitNets' regressor).
     """
 
     feature_channels: int = FEATURE_CHANNELS
+    input_multiple: int = 8  # H and W must be multiples of this
     normalize: Normalize
     solver: nn.Conv2d
 
@@ -86,9 +88,13 @@ class DepthNet(nn.Module):
         raise NotImplementedError
 
     def features(self, x: Tensor) -> Tensor:
-        """RGB in [0, 1] (B,3,H,W) -> penultimate activations (B,64,H,W) at full input resolution."""
-        check_input_size(x)
-        return self._features(self.normalize(x))
+        """RGB in [0, 1] (B,3,H,W) -> penultimate activations (B,C,H,W) at full input resolution: what the
+        tensor loss matches and the solver reads (C = feature_channels; through a student's adapter, if it
+        has one, to the teacher's 64)."""
+        check_input_size(x, self.input_multiple)
+        y = self._features(self.normalize(x))
+        adapter = getattr(self, "adapter", None)  # nn.Module's lookup: a registered child or None
+        return y if adapter is None else adapter(y)
 
     def forward(self, x: Tensor) -> Tensor:
         """RGB in [0, 1] (B,3,H,W) -> depth in metres (B,1,H,W), linear output."""

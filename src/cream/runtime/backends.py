@@ -82,7 +82,11 @@ def features_of(net: nn.Module, x: torch.Tensor, bf16: bool) -> torch.Tensor:
 def depth_of(net: nn.Module, x: torch.Tensor, bf16: bool) -> torch.Tensor:
     """Depth in metres, float32: the one bf16 rule of every PyTorch path (eval's, predict's, bench's): only
     the body runs in bf16; the 64->1 solver runs in fp32 on the fp32-cast features, so the linear depth
-    output keeps its full precision (bf16 would round 5 m to steps of 2 cm)."""
+    output keeps its full precision (bf16 would round 5 m to steps of 2 cm). A network without that split (a
+    peer such as Depth Anything) runs whole under the same autocast."""
+    if not hasattr(net, "solver"):
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=bf16):
+            return net(x).float()
     return net.solver(features_of(net, x, bf16))
 
 

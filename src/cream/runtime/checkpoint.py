@@ -23,7 +23,7 @@ from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo
 from cream.io import atomic_torch_save, file_hash, safe_load
 from cream.metrics import AVERAGING
-from cream.models import Student, build_network
+from cream.models import STUDENT_ARCHS, Student, build_network
 from cream.regime_table import is_teacher
 
 NOT_CREAM = "was not written by cream's train.py"
@@ -156,7 +156,7 @@ def resolve_student(ckpt: str | None, log_dir: str | Path) -> tuple[nn.Module, E
     if path is None:
         return Student().eval(), ExportInfo(regime="untrained"), None
     run: TrainedRun = load_trained(path)
-    if is_teacher(run.regime) or run.arch.get("arch") != "student":
+    if is_teacher(run.regime) or run.arch.get("arch") not in STUDENT_ARCHS:
         raise CreamError(f"{path} holds a {run.arch.get('arch')} ({run.regime} regime); export a student")
     data = run.config.get("dataset") or {}
     info = ExportInfo(

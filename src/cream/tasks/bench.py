@@ -13,12 +13,14 @@ from omegaconf import DictConfig, OmegaConf
 from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.errors import CreamError
-from cream.export.onnx_export import resolution_label
+from cream.export.onnx_export import ExportInfo, resolution_label
 from cream.export.profiles import check_resolutions, load_profile
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
-from cream.models.stats import count_macs
-from cream.runtime.backends import BACKENDS, GRAPH, Backend
+from cream.models.peers import PEERS, build_peer, peer_name
+from cream.models.stats import count_macs, count_parameters
+from cream.runtime.backends import BACKENDS, GRAPH, PRECISION, Backend
+from cream.runtime.bench_report import peer_table, to_markdown
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.predictor import DepthPredictor
 from cream.runtime.timing import fps_stats, machine, matmul_roofline, time_backend
@@ -30,7 +32,8 @@ log = logging.getLogger(__name__)
 class Bench:
     """Everything one `python bench.py` measures, backend by backend and resolution by resolution."""
 
-    def __init__(self, cfg: DictConfig) -> None:
+    def __init__(self, cfg: DictConfig, entry: str | None = None, sub: str | None = None) -> None:
+        """entry: one of `models` (a peer name or a checkpoint; None: `ckpt`); sub: its own work folder."""
         self.cfg = cfg
         for name in cfg.backends:
             if name not in BACKENDS:
@@ -39,7 +42,14 @@ class Bench:
         self.out = check_writable(
             cfg.out_dir or cfg.paths.output_dir, "out_dir" if cfg.out_dir else "paths.log_dir"
         )
-        self.net, self.info, run_ds = resolve_student(cfg.ckpt, cfg.paths.log_dir)
+        work = self.out / sub if sub else self.out
+        self.trained = True  # weights from a checkpoint, or the untrained student bench always scored
+        if entry in PEERS:
+            self.net, self.info, run_ds = build_peer(entry), ExportInfo("random weights", check_tensorrt=False), None
+            self.name, self.trained = entry, False
+        else:
+            self.net, self.info, run_ds = resolve_student(entry or cfg.ckpt, cfg.paths.log_dir)
+            self.name = peer_name(self.net)
         self.dataset = run_ds or to_dict(cfg.dataset)
         d = self.dataset
         one = DepthPredictor(
@@ -49,7 +59,7 @@ class Bench:
             float(d.get("min_depth", 1e-3)),
             float(d.get("max_depth", 10.0)),
             self.info.checkpoint or "untrained",
-            work_dir=self.out,
+            work_dir=work,
             dataset=self.dataset,
             calib_images=int(cfg.calib_images),
             opset=int(cfg.opset),
@@ -58,10 +68,23 @@ class Bench:
         )
         self.predictors = [one.on(name) for name in cfg.backends]  # one int8 calibration batch per size
 
+    @property
+    def label(self) -> str:
+        """The network and where its weights come from, for the table."""
+        return (
+            f"{self.name} ({self.info.regime}{', ' + self.info.checkpoint if self.info.checkpoint else ''})"
+        )
+
     def backends(self, h: int, w: int) -> list[Backend]:
         """Each backend at (h, w), built by the runtime's DepthPredictor: the same objects predict.py and
         slam.py run, timed here and scored by accuracy()."""
-        return [p.backend_for(h, w) for p in self.predictors]
+        return [self._backend(p, h, w) for p in self.predictors]
+
+    def _backend(self, p: DepthPredictor, h: int, w: int) -> Backend:
+        try:
+            return p.backend_for(h, w)
+        except CreamError as err:  # e.g. a peer's graph TensorRT cannot take: a row saying why, not a crash
+            return Backend(p.backend, PRECISION[p.backend], None, f"not built: {err}")
 
     def timings(self, roofline: dict) -> list[dict[str, Any]]:
         rows = []
@@ -73,6 +96,7 @@ class Bench:
             x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
             for be in self.backends(h, w):
                 row: dict[str, Any] = {
+                    "network": self.name,
                     "resolution": resolution_label(h, w),
                     "pixels": h * w,
                     "backend": be.name,
@@ -130,76 +154,57 @@ class Bench:
         return result
 
 
-def _roofline_line(roofline: dict[str, dict]) -> str:
-    parts = []
-    for k, v in roofline.items():
-        if v.get("emulated"):
-            parts.append(f"{k} emulated, not measured")
-        else:
-            parts.append(f"{k} {'-' if v['gflops'] is None else round(v['gflops'])} ({v['how']})")
-    return "; ".join(parts)
-
-
-def to_markdown(report: dict[str, Any]) -> str:
-    m, acc = report["machine"], report.get("accuracy") or {"backends": {}}
-    isa = " ".join(m["isa"]) or "no ISA flags read"
-    bf16, gpu = "yes" if m.get("native_bf16") else "no", m["gpu"] or "none"
-    lines = [
-        f"# Table V on {m['cpu']} ({m['cores']} cores, {isa}; native bf16: {bf16}; GPU: {gpu})",
-        "",
-        f"student {report['student']}; batch 1; {report['runs']} timed runs after {report['warmup']} warm-up",
-        f"roofline GFLOP/s (int8: GOP/s), all cores, per precision: {_roofline_line(report['roofline'])}",
-    ]
-    for graph in ("cpu", "avx2"):
-        names = sorted({r["backend"] for r in report["rows"] if r.get("graph") == graph})
-        if names:
-            what = "the network's CPU rewrite" + (", deconvs as phase convs" if graph == "avx2" else "")
-            lines.append(f"{', '.join(names)}: {what} (cream.export.cpu_graph, same function)")
-    if acc.get("images"):
-        lines.append(
-            f"accuracy: {acc['images']} {acc['split']} images at {acc['resolution']}, change vs torch_fp32"
-        )
-    lines += [
-        "",
-        "| resolution | backend | fps mean (min, max) | ms mean | GFLOP/s | % roofline (own precision) "
-        "| Mpx/s "
-        "| delta1 change (pp) | rmse change (m) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in report["rows"]:
-        a = acc["backends"].get(r["backend"], {})
-        d1 = f"{a['delta1_change_pp']:+.2f}" if "delta1_change_pp" in a else "-"
-        dr = f"{a['rmse_change_m']:+.4f}" if "rmse_change_m" in a else "-"
-        if "fps" not in r:
-            lines.append(f"| {r['resolution']} | {r['backend']} | {r['note']} | | | | | | |")
-            continue
-        f, frac = r["fps"], r["roofline_fraction"]
-        name = f"{r['backend']} ({r['note']})" if r["note"] else r["backend"]
-        lines.append(
-            f"| {r['resolution']} | {name} | {f['mean']:.1f} ({f['min']:.1f}, {f['max']:.1f}) "
-            f"| {f['mean_ms']:.2f} | {r['gflops']:.0f} | {'-' if frac is None else f'{100 * frac:.1f}'} "
-            f"| {r['mpix_per_s']:.1f} | {d1} | {dr} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
 def _faster(a: dict[str, dict], b: dict[str, dict]) -> dict[str, dict]:
     """Per precision, the measurement with the higher rate (either where the other has none)."""
     return {k: max((a[k], b.get(k, a[k])), key=lambda v: v.get("gflops") or 0.0) for k in a}
 
 
+def models_of(cfg: DictConfig) -> list[str | None]:
+    """The networks to time: `models` (peer names and checkpoints, checked), or [None]: `ckpt` alone."""
+    models = to_dict(cfg.get("models"))
+    if models is None:
+        return [None]
+    if not (isinstance(models, list) and models and all(isinstance(m, str) for m in models)):
+        raise CreamError(
+            f"models must be a list of peer names or checkpoints, e.g. models=[student,fastdepth], "
+            f"got {models!r}"
+        )
+    for m in models:
+        if m not in PEERS and m != "latest" and not m.endswith(".ckpt") and "/" not in m:
+            build_peer(m)  # the one-line error naming the valid peers
+    return list(models)
+
+
 def bench(cfg: DictConfig) -> dict[str, Any]:
     if int(cfg.threads) > 0:
         torch.set_num_threads(int(cfg.threads))
-    b = Bench(cfg)
+    entries = models_of(cfg)
+    many = len(entries) > 1
+    benches = [Bench(cfg, e, sub=f"net{i}" if many else None) for i, e in enumerate(entries)]
+    b = benches[0]
     roofline = matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats))
-    rows = b.timings(roofline)
+    rows = []
+    for i, one in enumerate(benches):
+        rows += [{**r, "network_index": i} for r in one.timings(roofline)]
     # measured again after the rows, the faster kept: a burst of load elsewhere skews one measurement less
     roofline = _faster(roofline, matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats)))
     for row in rows:
         peak = roofline.get(row["precision"], {}).get("gflops")
         if "gflops" in row:
             row["roofline_fraction"] = row["gflops"] / peak if peak else None
+    networks = [
+        {
+            "name": one.name,
+            "label": one.label,
+            "trained": one.trained,
+            "params": count_parameters(one.net),
+            "gmacs": {
+                r["resolution"]: r["gmacs"] * 1e9 for r in rows if r["network_index"] == i and "gmacs" in r
+            },
+            "accuracy": one.accuracy() if cfg.accuracy and one.trained else None,
+        }
+        for i, one in enumerate(benches)
+    ]
     report: dict[str, Any] = {
         "machine": machine(),
         "student": f"{b.info.regime} ({b.info.checkpoint or 'untrained'})",
@@ -207,7 +212,9 @@ def bench(cfg: DictConfig) -> dict[str, Any]:
         "warmup": int(cfg.warmup),
         "roofline": roofline,
         "rows": rows,
-        "accuracy": b.accuracy() if cfg.accuracy else None,
+        "accuracy": networks[0]["accuracy"],
+        "networks": networks,
+        "peers": peer_table(rows, networks) if many else None,
     }
     atomic_write_json(b.out / "bench.json", report)
     md = to_markdown(report)
@@ -222,28 +229,12 @@ def _to_wandb(report: dict[str, Any], out: Path, cfg: DictConfig) -> None:
     import wandb
 
     run = wandb.init(project="cream", job_type="bench", dir=str(out), mode="offline", config=to_dict(cfg))
-    cols = [
-        "resolution",
-        "backend",
-        "precision",
-        "fps_mean",
-        "fps_min",
-        "fps_max",
-        "gflops",
-        "roofline_fraction",
-    ]
+    cols = ["network", "resolution", "backend", "precision", "fps_mean", "fps_min", "fps_max", "gflops",
+            "roofline_fraction"]  # fmt: skip
     table = wandb.Table(columns=cols)
     for r in report["rows"]:
         f = r.get("fps", {})
-        table.add_data(
-            r["resolution"],
-            r["backend"],
-            r["precision"],
-            f.get("mean"),
-            f.get("min"),
-            f.get("max"),
-            r.get("gflops"),
-            r.get("roofline_fraction"),
-        )
+        table.add_data(*(r.get(c) for c in cols[:4]), f.get("mean"), f.get("min"), f.get("max"),
+                       r.get("gflops"), r.get("roofline_fraction"))  # fmt: skip
     run.log({"bench/table_v": table})
     run.finish()

@@ -27,10 +27,15 @@ def build_module(
     teacher: nn.Module | None,
     selection: dict[str, Any] | None = None,
 ) -> DepthModule:
-    arch = arch_of(cfg[REGIMES[cfg.regime.name].network])
+    spec = REGIMES[cfg.regime.name]
+    arch = arch_of(cfg[spec.network])
+    if arch.get("adapter") == "auto":  # recorded resolved, so the checkpoint rebuilds the same network
+        arch["adapter"] = spec.reads_teacher_tensor
     loss_kwargs = {k: v for k, v in to_dict(cfg.loss).items() if k != "name"}
     try:
         net = build_network(arch)
+        if spec.reads_teacher_tensor and teacher is not None:
+            check_distillation_point(net, teacher, cfg.model.name)
         depth_loss = build_depth_loss(cfg.loss.name, **loss_kwargs)
     except (ValueError, TypeError) as err:
         raise CreamError(str(err)) from None
@@ -50,6 +55,23 @@ def build_module(
         averaging=cfg.metrics_averaging,
         run_config={"arch": arch, **to_dict(cfg), "checkpoint_selection": selection},
     )
+
+
+def check_distillation_point(net: nn.Module, teacher: nn.Module, name: str) -> None:
+    """The student's declared distillation point, features() and the solver that reads it, must exist and be
+    as wide as the teacher's for T and TR."""
+    solver = getattr(net, "solver", None)
+    if not isinstance(solver, nn.Conv2d) or solver.in_channels != getattr(net, "feature_channels", None):
+        raise CreamError(
+            f"model={name}: {type(net).__name__} declares no distillation point (a `solver` Conv2d reading "
+            "its `feature_channels`-wide features()), so T and TR cannot reach it; give the network both"
+        )
+    mine, theirs = getattr(net, "feature_channels", None), getattr(teacher, "feature_channels", None)
+    if mine != theirs:
+        raise CreamError(
+            f"model={name}: its distillation point (features(), the solver's input) has {mine} channels, the "
+            f"teacher's {theirs}; set model.adapter=true (or auto) to bridge it with a learnt 1x1 adapter"
+        )
 
 
 def resolve_trainer_precision(cfg: DictConfig) -> dict[str, str]:
