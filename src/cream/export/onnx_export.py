@@ -130,7 +130,8 @@ def export_student(
     seed: int = 0,
     graph: str = "tensorrt",
 ) -> dict[str, Any]:
-    """Write `out_path` (.onnx) and `out_path`.json; returns the sidecar. parity_tol=None skips ORT parity.
+    """Write `out_path` (.onnx) and `out_path`.json; returns the sidecar. parity_tol: ONNX Runtime's largest
+    difference from PyTorch, metres per metre of the largest |depth| (at least 1 m); None skips the check.
 
     graph: one of EXPORT_GRAPHS; all are the same function (the fold/rewrite difference is recorded)."""
     ((height, width),) = check_resolutions([[height, width]])
@@ -151,11 +152,14 @@ def export_student(
     meta = _metadata(net, height, width, opset, dynamo, info, graph)
     meta["fold_max_abs_diff_m"] = fold_diff
     if parity_tol is not None:
+        # relative where the depth is large: float32 rounding grows with the values (a trained network fed
+        # the noise image can predict beyond +-100 m there)
+        tol = float(parity_tol) * max(1.0, float(reference.abs().max()))
         diff = ort_parity(model.SerializeToString(), image.numpy(), reference.numpy())
-        if diff > parity_tol:
-            raise CreamError(f"{where}: ONNX Runtime differs from PyTorch by {diff:.3g} m (> {parity_tol} m)")
+        if diff > tol:
+            raise CreamError(f"{where}: ONNX Runtime differs from PyTorch by {diff:.3g} m (> {tol:.3g} m)")
         meta["ort_parity_max_abs_diff_m"] = diff
-        meta["ort_parity_tol_m"] = parity_tol
+        meta["ort_parity_tol_m"] = tol
     del model.metadata_props[:]
     for key, value in meta.items():
         entry = model.metadata_props.add()
