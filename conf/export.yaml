@@ -11,7 +11,7 @@ ckpt: latest # a train.py checkpoint; latest = best checkpoint of the newest run
 resolutions: null # [[H, W], ...] to export; null = the profile's hardware.resolutions
 opset: null # null = the profile's hardware.opset (checked against its TensorRT version)
 dynamo: false # false: legacy TorchScript exporter (any opset, no onnxscript); true: torch.export based (needs onnxscript)
-parity_tol: 1.0e-4 # max |ONNX Runtime - PyTorch| in metres, fp32; null skips the parity run
+parity_tol: 1.0e-4 # max |ONNX Runtime - PyTorch|, metres per metre of the largest |depth| (>= 1 m), fp32; null: skip
 calib_images: 64 # training images in the int8 calibration batch (profiles with int8; 0 = none)
 bundle: true # write the trtexec timing bundle (run.sh, parse_trtexec.py) for jetson and gpu profiles
 latency_table: false # also blocks/*.onnx and run_blocks.sh in the bundle: on the device it times every block
