@@ -13,12 +13,18 @@ from pathlib import Path
 
 import torch
 
-from cream.models import DepthNet, Student, Teacher
+from cream.models import DepthNet, FastDepth, Student, Teacher
+from cream.models.peers import build_peer
 from cream.models.stats import count_macs, count_parameters
 
 RESOLUTIONS = [(640, 480), (320, 240), (640, 192), (320, 96)]  # W x H, as in the paper
 NETWORKS = {
     "student": lambda: Student(),
+    "fastdepth": lambda: FastDepth(),
+    "fastdepth + adapter (T, TR; folded at export)": lambda: FastDepth(adapter=True),
+    "depth_anything_v2_small (convs and linears; attention matmuls not counted)": lambda: build_peer(
+        "depth_anything_v2_small"
+    ),
     "teacher-small (1,1,1,1) w16": lambda: Teacher(layers=(1, 1, 1, 1), width=16),
     "teacher (ResNet-50)": lambda: Teacher(),
 }

@@ -45,7 +45,8 @@ class Bench:
         work = self.out / sub if sub else self.out
         self.trained = True  # weights from a checkpoint, or the untrained student bench always scored
         if entry in PEERS:
-            self.net, self.info, run_ds = build_peer(entry), ExportInfo("random weights", check_tensorrt=False), None
+            self.info = ExportInfo("random weights", check_tensorrt=False)
+            self.net, run_ds = build_peer(entry), None
             self.name, self.trained = entry, False
         else:
             self.net, self.info, run_ds = resolve_student(entry or cfg.ckpt, cfg.paths.log_dir)

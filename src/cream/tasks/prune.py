@@ -50,7 +50,10 @@ def _prune(cfg: DictConfig) -> dict[str, Any]:
     out = check_writable(cfg.paths.output_dir, "paths.log_dir")
     run = load_trained(resolve_ckpt(cfg.ckpt, cfg.paths.log_dir, untrained=False))
     if not isinstance(run.net, Student):
-        raise CreamError(f"ckpt {run.path} is a {run.arch.get('arch')} network: prune.py prunes students")
+        raise CreamError(
+            f"ckpt {run.path} is a {run.arch.get('arch')} network: prune.py prunes the Table I student's "
+            "non-bottleneck widths (model=student); FastDepth's own NetAdapt pruning is not in cream"
+        )
     search = Search(cfg, run, out)
     net, g = run.net.eval(), int(cfg.prune.granularity)
     local = cfg.latency_table is None
