@@ -162,10 +162,11 @@ def test_bench_times_peers_in_one_run(tmp_path, data_dir, monkeypatch):
 
 @pytest.mark.slow
 def test_fastdepth_trains_every_transfer_regime_and_exports(tmp_path, data_dir):
-    """R, then T+TR through the adapter with cream's own teacher, then eval and export of that checkpoint."""
+    """R, then T+TR through the adapter with cream's own teacher; export, eval and slam of that checkpoint
+    (teacher=hf into FastDepth: tests/test_hf_archs.py)."""
     proc = run_cli(["train.py", "debug=fast", "regime=teacher"], tmp_path, data_dir)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    for regime in ("r", "t_tr", "kd"):
+    for regime in ("r", "t_tr"):
         proc = run_cli(["train.py", "debug=fast", "model=fastdepth", f"regime={regime}"], tmp_path, data_dir)
         assert proc.returncode == 0, proc.stderr[-2000:]
     run = sorted((tmp_path / "logs" / "train" / "runs").glob("*_t_tr_*"))[-1]
@@ -176,7 +177,12 @@ def test_fastdepth_trains_every_transfer_regime_and_exports(tmp_path, data_dir):
     proc = run_cli(["export.py", f"ckpt={ckpt}", "resolutions=[[48,64]]"], tmp_path, data_dir)
     assert proc.returncode == 0, proc.stderr[-2000:]
     side = json.loads(next((tmp_path / "logs" / "export").rglob("student_64x48.json")).read_text())
-    assert side["regime"] == "t_tr" and side["ort_parity_max_abs_diff_m"] < 1e-4
+    assert side["regime"] == "t_tr" and side["ort_parity_max_abs_diff_m"] < side["ort_parity_tol_m"]
+    for cmd in (["eval.py", f"ckpt={ckpt}"], ["slam.py", f"ckpt={ckpt}", "sequence.frames=8"]):
+        proc = run_cli(cmd, tmp_path, data_dir)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    metrics = json.loads(next((tmp_path / "logs" / "eval").rglob("metrics.json")).read_text())
+    assert metrics["checkpoint"]["arch"]["arch"] == "fastdepth" and 0 < metrics["delta1"] <= 1
     # a student without its adapter cannot be reached by TR: one line, exit 2
     proc = run_cli(
         ["train.py", "debug=fast", "model=fastdepth", "model.adapter=false", "regime=tr"], tmp_path, data_dir

@@ -121,7 +121,8 @@ def test_a_failure_inside_the_source_is_one_line_naming_it_the_size_and_the_near
 @pytest.mark.parametrize("kind", REGISTERED)
 def test_each_architecture_fits_its_head_then_teaches_t_and_tr(kind, tiny, tmp_path, data_dir):
     """Head fitting, then T+TR (a tensor stage, then the transplanted solver) for 2 batches a stage on the
-    synthetic world at 48x64 (debug=fast); Depth Anything also through T, TR and KD alone."""
+    synthetic world at 48x64 (debug=fast); Depth Anything also through T, TR and KD alone, and into
+    FastDepth by T+TR."""
     short = [f"+trainer.limit_{s}_batches=2" for s in ("train", "val", "test")]
     teacher = ["teacher=hf", f"teacher.path={tiny[kind]}", *short]
     head = fit(["regime=teacher_head", *teacher], tmp_path, data_dir, "head")
@@ -138,6 +139,10 @@ def test_each_architecture_fits_its_head_then_teaches_t_and_tr(kind, tiny, tmp_p
         if regime in ("tr", "t_tr"):  # the transplanted solver is the fitted head's, frozen
             got = student_solver(tmp_path / regime)
             assert all(torch.equal(got[k], saved["state_dict"][f"solver.{k}"]) for k in ("weight", "bias"))
+    if kind == "depth_anything":  # FastDepth reaches the head's solver through its adapter
+        fit(["regime=t_tr", "model=fastdepth", *teacher], tmp_path, data_dir, "fastdepth")
+        got = student_solver(tmp_path / "fastdepth")
+        assert all(torch.equal(got[k], saved["state_dict"][f"solver.{k}"]) for k in ("weight", "bias"))
 
 
 @pytest.mark.slow
