@@ -4,8 +4,8 @@
 
 A synthetic test split is rendered once at the NYU resolution (cached under --cache) and looped to
 --images; each precision streams it through eval.py's own scoring loop (cream.tasks.evaluate.score:
-Predictor + DepthMetrics under inference_mode, channels_last). The network alone is also timed, and the
-metrics of every precision are compared with fp32's.
+the runtime's torch predictor + DepthMetrics under inference_mode, channels_last). The network alone is
+also timed, and the metrics of every precision are compared with fp32's.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import json
 import os
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -27,7 +28,7 @@ from cream.evaluation import score
 from cream.metrics import METRIC_KEYS, DepthMetrics
 from cream.models import Student
 from cream.runtime.checkpoint import load_trained
-from cream.runtime.predictor import Predictor
+from cream.runtime.predictor import torch_predictor
 
 CAPS = {"min_depth": 1e-3, "max_depth": 10.0, "crop": (45, 471, 41, 601), "crop_fractional": False}  # NYU
 
@@ -59,7 +60,7 @@ def network(args: argparse.Namespace) -> torch.nn.Module:
     return net.eval()
 
 
-def net_only(predict: Predictor, data: DataLoader) -> float:
+def net_only(predict: Callable[[torch.Tensor], torch.Tensor], data: DataLoader) -> float:
     started = time.perf_counter()
     with torch.inference_mode():
         for batch in data:
@@ -86,7 +87,7 @@ def main() -> None:
     data, net = loader(args), network(args)
     rows, reference = [], None
     for precision in args.precisions.split(","):
-        predict = Predictor(net, torch.device("cpu"), precision, channels_last=True, flip=False)
+        predict = torch_predictor(net, torch.device("cpu"), precision, channels_last=True).batch
         with torch.inference_mode():
             predict(next(iter(data))["image"])  # warm-up: oneDNN picks its kernels on the first call
         cpu = time.process_time()

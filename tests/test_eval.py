@@ -16,7 +16,7 @@ from cream.errors import CreamError
 from cream.figures.eval_panels import Pearson, band_height, tensor_maps
 from cream.metrics import METRIC_KEYS
 from cream.runtime.checkpoint import load_trained
-from cream.runtime.predictor import Predictor
+from cream.runtime.predictor import torch_predictor
 from cream.runtime.teachers import load_any_teacher
 from cream.tasks.evaluate import eval_label, evaluate, resolve_dataset
 from helpers.cli import run_cli
@@ -102,7 +102,7 @@ def test_flip_tta_averages_the_unmirrored_prediction_of_the_mirror():
     net = Student().eval()
     x = torch.rand(2, 3, 16, 24)
     with torch.inference_mode():
-        got = Predictor(net, torch.device("cpu"), "fp32", True, flip=True)(x)
+        got = torch_predictor(net, torch.device("cpu"), "fp32", True).batch(x, flip=True)
         want = (net(x) + net(x.flip(-1)).flip(-1)) / 2
     assert torch.allclose(got, want, atol=1e-5)
 

@@ -120,7 +120,7 @@ def test_every_pytorch_path_follows_one_bf16_rule_and_one_flip_rule(monkeypatch)
     from cream.export.fold import fold_batchnorm
     from cream.models import Student
     from cream.runtime.backends import make_backend
-    from cream.runtime.predictor import DepthPredictor, Predictor
+    from cream.runtime.predictor import DepthPredictor, torch_predictor
 
     monkeypatch.setattr(
         cream.device, "bf16_supported", lambda: True
@@ -128,11 +128,11 @@ def test_every_pytorch_path_follows_one_bf16_rule_and_one_flip_rule(monkeypatch)
     torch.manual_seed(0)
     net = Student().eval()
     x = torch.rand(2, 3, 16, 24)
-    eval_path = Predictor(fold_batchnorm(net), torch.device("cpu"), "bf16", True, flip=False)(x)
+    eval_path = torch_predictor(fold_batchnorm(net), torch.device("cpu"), "bf16", True).batch(x)
     run = make_backend("torch_cl_bf16", net, None, 0, None).run
     backend_path = torch.from_numpy(np.concatenate([run(x[i : i + 1].numpy()) for i in range(2)]))
     assert torch.allclose(eval_path, backend_path, atol=1e-5)
     assert not torch.equal(backend_path, backend_path.bfloat16().float())  # the solver ran in fp32
     fp32 = DepthPredictor(net, None, None, 0.0, 10.0, "test", "torch_fp32")
-    flipped = Predictor(net, torch.device("cpu"), "fp32", False, flip=True)(x)
+    flipped = torch_predictor(net, torch.device("cpu"), "fp32", False).batch(x, flip=True)
     assert torch.allclose(fp32.batch(x, flip=True), flipped, atol=1e-5)

@@ -25,7 +25,7 @@ from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import compute_depth_metrics
 from cream.protocol import scored_mask
 
-Predict = Any  # cream.tasks.evaluate.Predictor: __call__(image) -> depth, features(image) -> (B,64,H,W)
+Predict = Any  # a batch -> depth callable; the diagnostics: a DepthPredictor (backend=torch)
 
 
 # ----- drawing -------------------------------------------------------------------------------------------

@@ -1,6 +1,8 @@
-"""Running a network: Predictor (batches of tensors, torch, for eval and the diagnostics) and DepthPredictor
-(whole frames on any backend: torch, ONNX Runtime, OpenVINO, CUDA; resized to the network's training
-resolution and back), for eval, predict, slam and bench."""
+"""Running a network: DepthPredictor, the one predictor of eval, predict, slam, bench and prune, with a batch
+entry (tensors at the network's size) and a frame entry (a whole uint8 frame, resized to the network's
+training resolution and back) on any backend: `torch` (the module as trained, on its device, whole batches:
+eval's default), the folded torch backends, ONNX Runtime, OpenVINO, CUDA. One flip rule and one bf16 rule
+(cream.runtime.backends.flip_mean, depth_of) for all of them."""
 
 from __future__ import annotations
 
@@ -50,8 +52,18 @@ class DepthPredictor:
     opset: int = 17  # of the ONNX file the ONNX-reading backends load
     threads: int = 0  # 0: the backend's default
     info: Any = None  # the ExportInfo its ONNX files record (None: the checkpoint path only)
+    device: torch.device | None = None  # backend=torch: where the module runs (None: the CPU)
+    precision: str = "fp32"  # backend=torch: fp32 or bf16 (the body in bf16, the solver in fp32)
+    channels_last: bool = False  # backend=torch: NHWC memory layout
     calib_cache: dict = field(default_factory=dict, repr=False)  # (h, w) -> int8 calibration batch; shareable
     _runners: dict = field(default_factory=dict, repr=False)  # (h, w) -> Backend
+
+    def __post_init__(self) -> None:
+        if self.backend == "torch":
+            self.device = self.device or torch.device("cpu")
+            self.net = self.net.eval().to(self.device)
+            if self.channels_last:
+                self.net.to(memory_format=torch.channels_last)
 
     @torch.no_grad()
     def __call__(self, rgb: np.ndarray) -> np.ndarray:
@@ -64,9 +76,24 @@ class DepthPredictor:
         pred = cv2.resize(np.asarray(pred, np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
         return np.clip(pred, self.min_depth, self.max_depth).astype(np.float32)
 
+    def _input(self, image: torch.Tensor) -> torch.Tensor:
+        x = image.to(self.device, non_blocking=True)
+        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
+
+    def features(self, image: torch.Tensor) -> torch.Tensor:
+        """backend=torch: the penultimate tensor (B,C,H,W) as float32 (no flip TTA: a per-view quantity)."""
+        if self.backend != "torch":
+            raise CreamError(f"the penultimate tensor is read in PyTorch: backend={self.backend} has none")
+        return features_of(self.net, self._input(image), self.precision == "bf16")
+
     def batch(self, image: torch.Tensor, flip: bool = False) -> torch.Tensor:
-        """(B,3,h,w) in [0, 1] at the network's resolution -> (B,1,h,w) metres, image by image at batch 1
-        (static shapes); flip: flip TTA by the one rule (backends.flip_mean)."""
+        """(B,3,h,w) in [0, 1] at the network's resolution -> (B,1,h,w) metres float32: backend=torch on its
+        device, whole batches; any other image by image at batch 1 (static shapes), on the CPU. flip: flip
+        TTA by the one rule (backends.flip_mean)."""
+        if self.backend == "torch":
+            bf16 = self.precision == "bf16"
+            depth = lambda x: depth_of(self.net, self._input(x), bf16)  # noqa: E731
+            return flip_mean(depth, image) if flip else depth(image)
         run = self.runner(*image.shape[-2:])
 
         def images(x: torch.Tensor) -> torch.Tensor:
@@ -95,6 +122,10 @@ class DepthPredictor:
 
     def _build(self, h: int, w: int) -> Backend:
         from cream.export.calibration import calibration_batch  # Lightning's data stack: int8 only
+
+        if self.backend == "torch":
+            run = lambda x: self.batch(torch.from_numpy(x)).cpu().numpy()  # noqa: E731
+            return Backend("torch", self.precision, torch.no_grad()(run))
 
         calib = None
         if PRECISION[self.backend] == "int8" and self.calib_images > 0:
@@ -158,28 +189,12 @@ def predictor_for(
     return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d))
 
 
-class Predictor:
-    """A network ready for scoring: device, memory layout, precision and optional flip TTA in one call.
-
-    bf16 and flip TTA follow the runtime's one rule for each (backends.depth_of, backends.flip_mean), as the
-    torch backends of DepthPredictor do.
-    """
-
-    def __init__(self, net: nn.Module, device: torch.device, precision: str, channels_last: bool, flip: bool):
-        self.net = net.eval().to(device)
-        self.device, self.precision, self.channels_last, self.flip = device, precision, channels_last, flip
-        if channels_last:
-            self.net.to(memory_format=torch.channels_last)
-
-    def _input(self, image: torch.Tensor) -> torch.Tensor:
-        x = image.to(self.device, non_blocking=True)
-        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x
-
-    def features(self, image: torch.Tensor) -> torch.Tensor:
-        """The penultimate tensor (B,64,H,W) as float32 (no flip TTA: it is a per-view quantity)."""
-        return features_of(self.net, self._input(image), self.precision == "bf16")
-
-    def __call__(self, image: torch.Tensor) -> torch.Tensor:
-        """Depth (B,1,H,W) float32 metres; with flip TTA by the one rule (backends.flip_mean)."""
-        depth = lambda x: depth_of(self.net, self._input(x), self.precision == "bf16")  # noqa: E731
-        return flip_mean(depth, image) if self.flip else depth(image)
+def torch_predictor(
+    net: nn.Module, device: torch.device, precision: str, channels_last: bool, label: str = "torch"
+) -> DepthPredictor:
+    """eval's default: the module as trained (BN not folded) on `device`, whole batches, `precision` fp32
+    or bf16; its batch() and features() are what scoring, the figures and the diagnostics read."""
+    return DepthPredictor(
+        net, None, None, 0.0, float("inf"), label, "torch", device=device, precision=precision,
+        channels_last=channels_last,
+    )  # fmt: skip

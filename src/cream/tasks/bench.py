@@ -137,14 +137,14 @@ class Bench:
             "resolution": resolution_label(h, w),
             "backends": {},
         }
-        for be in self.backends(h, w):
+        for p in self.predictors:  # the runtime's one batch entry, as eval.py's backend= runs it
+            be = self._backend(p, h, w)
             if be.run is None:
                 result["backends"][be.name] = {"note": be.note}
                 continue
             metrics = DepthMetrics(**dm.metric_kwargs)
             for s in samples:
-                pred = torch.from_numpy(be.run(s["image"][None].numpy().astype(np.float32))).float()
-                metrics.update(pred, s["depth"][None], s["valid"][None])
+                metrics.update(p.batch(s["image"][None]), s["depth"][None], s["valid"][None])
             scores = {k: float(v) for k, v in metrics.compute().items()}
             result["backends"][be.name] = {"delta1": scores["delta1"], "rmse": scores["rmse"]}
         ref = result["backends"].get("torch_fp32", {})

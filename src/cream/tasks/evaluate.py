@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import io
 import logging
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +34,7 @@ from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
 from cream.runtime.backends import FRAME_BACKENDS
 from cream.runtime.checkpoint import TrainedRun, folder_name, load_trained, peek, resolve_ckpt
-from cream.runtime.predictor import Predictor, predictor_for
+from cream.runtime.predictor import DepthPredictor, predictor_for, torch_predictor
 from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
 from cream.runtime.teachers import load_any_teacher
 from cream.validate import check_values
@@ -132,15 +131,16 @@ def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
 # ----- the task ------------------------------------------------------------------------------------------
 
 
-def backend_predict(cfg: DictConfig, run: TrainedRun, backend: str, out: Path, teacher: Any) -> Callable:
+def backend_predict(
+    cfg: DictConfig, run: TrainedRun, backend: str, out: Path, teacher: Any
+) -> DepthPredictor:
     """backend=<a bench.py backend>: the checkpoint exported and run there (its accuracy, not PyTorch's)."""
 
     if backend not in FRAME_BACKENDS:
         raise CreamError(f"unknown backend '{backend}' (valid: torch, {', '.join(FRAME_BACKENDS)})")
     if teacher is not None:
         raise CreamError("diagnostics.teacher reads the penultimate tensors in PyTorch: use backend=torch")
-    runner = predictor_for(run, backend, out, at_own_size=False)
-    return functools.partial(runner.batch, flip=bool(cfg.flip_tta))
+    return predictor_for(run, backend, out, at_own_size=False)
 
 
 def _npz(**arrays: np.ndarray) -> bytes:
@@ -164,13 +164,11 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     precision = inference_precision(cfg.precision, device)
     backend = str(cfg.get("backend", "torch"))
     if backend == "torch":
-        predict = Predictor(run.net, device, precision, bool(cfg.channels_last), bool(cfg.flip_tta))
+        predictor = torch_predictor(run.net, device, precision, bool(cfg.channels_last), str(run.path))
     else:  # the exported network on another runtime, image by image, through cream.runtime
-        predict, precision, device = (
-            backend_predict(cfg, run, backend, out, teacher),
-            backend,
-            torch.device("cpu"),
-        )
+        predictor = backend_predict(cfg, run, backend, out, teacher)
+        precision, device = backend, torch.device("cpu")
+    predict = functools.partial(predictor.batch, flip=bool(cfg.flip_tta))
     dm, loader = split_loader(dataset, cfg.split, cfg.batch_size)
     median_scaling = bool(cfg.get("median_scaling", False))
     metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging, median_scaling=median_scaling).to(device)
@@ -210,8 +208,8 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
             predict, split_set, list(cfg.figure.indices), dm.metric_kwargs, out
         )
     if teacher is not None:
-        teacher_predict = Predictor(teacher[0], device, precision, bool(cfg.channels_last), False)
-        diag = diagnose(predict, teacher_predict, split_set, cfg.diagnostics, dm.metric_kwargs, out)
+        teacher_predict = torch_predictor(teacher[0], device, precision, bool(cfg.channels_last))
+        diag = diagnose(predictor, teacher_predict, split_set, cfg.diagnostics, dm.metric_kwargs, out)
         result["diagnostics"] = {"teacher": teacher[1], **diag["summary"]}
         figures.update(diag["figures"])
     result["figures"] = {k: str(v) for k, v in figures.items()}
