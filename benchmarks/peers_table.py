@@ -97,7 +97,7 @@ def main() -> None:
         )
     for name in nets:
         if not any(item.split("=", 1)[0] == name for item in args.sweep):
-            lines.append(f"| {name} ({nets[name]['label']}) | {nets[name]['params'] / 1e6:.2f} | "
+            lines.append(f"| {nets[name]['label']} | {nets[name]['params'] / 1e6:.2f} | "
                          f"{nets[name]['gmacs'].get(args.resolution, 0) / 1e9:.2f} | - | - | - | - "
                          f"| {speed(name)} |")  # fmt: skip
     m = bench["machine"]
