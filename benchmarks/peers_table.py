@@ -8,7 +8,7 @@ Each sweep is a train.py multirun of one student (e.g. `experiment=few_labels se
 test abs_rel and delta1 as mean ± sample std over its seeds; R and the transfer regime with the lowest mean
 abs_rel are shown. fps come from one bench.py run with `models=[...]` (the same machine, the same run): each
 network's best backend at the chosen resolution, and its ratio to Table I's there. A prune.py run adds its
-final network (its own fine-tune: one checkpoint) at its measured fps. Markdown on stdout.
+final network (its own fine-tune: one checkpoint) at the bench fps of `student_pruned`. Markdown on stdout.
 """
 
 from __future__ import annotations
@@ -88,12 +88,10 @@ def main() -> None:
         p = json.loads(args.pruned.read_text())
         final = p["final"]
         test = final.get("test", {})
-        fps = final["measured"]["mean"] if final.get("measured") else final["fps"]
-        ratio = f"{fps / ref[1]:.2f}" if ref else "-"
         lines.append(
-            f"| prune.py student, widths {final['widths']} | - | - | prune.py fine-tune | 1 "
+            f"| prune.py's own network, widths {final['widths']} | - | - | prune.py fine-tune | 1 "
             f"| {test.get('abs_rel', float('nan')):.3f} | {100 * test.get('delta1', float('nan')):.1f} "
-            f"| {p['latency_source']} (prune.py's timing) | {fps:.1f} | {ratio} |"
+            f"| {speed('student_pruned')} |"
         )
     for name in nets:
         if not any(item.split("=", 1)[0] == name for item in args.sweep):

@@ -100,6 +100,7 @@ def test_build_network_and_student_archs():
 
 def test_peers_by_name_and_their_errors(monkeypatch):
     assert isinstance(build_peer("fastdepth"), FastDepth) and peer_name(Student()) == "student"
+    assert peer_name(Student(widths=[64] * 4 + [8] * 3 + [64, 8])) == "student_pruned"
     with pytest.raises(NetworkError, match="unknown peer 'fastdept' in models"):
         build_peer("fastdept")
     monkeypatch.setitem(sys.modules, "transformers", None)  # as if the optional extra were not installed

@@ -33,6 +33,8 @@ class Student(DepthNet):
             (cream.models.pruning) keeps every block's residual width, so the solver still reads 64 channels.
     """
 
+    FULL_WIDTHS = [FEATURE_CHANNELS] * 4 + [128] * 3 + [FEATURE_CHANNELS] * 2  # Table I's inner widths
+
     def __init__(
         self,
         mean: Sequence[float] = IMAGENET_MEAN,
@@ -46,7 +48,7 @@ class Student(DepthNet):
         if len(nd_kernels) != 3:
             raise NetworkError(f"nd_kernels needs 3 kernel sizes (Table I: 5, 5, 7), got {list(nd_kernels)}")
         c = FEATURE_CHANNELS
-        full = [c] * 4 + [128] * 3 + [c] * 2
+        full = self.FULL_WIDTHS
         widths = full if widths is None else [int(w) for w in widths]
         if len(widths) != len(full) or not all(1 <= w <= f for w, f in zip(widths, full, strict=True)):
             raise NetworkError(
