@@ -100,7 +100,8 @@ class FastDepth(DepthNet):
         skips = {}
         for i, block in enumerate(self.encoder):
             x = block(x)
-            skips[i - 1] = x  # index in MOBILENET (-1: the first convolution)
+            if i - 1 in SKIPS.values():  # i - 1: the index in MOBILENET (-1: the first convolution)
+                skips[i - 1] = x
         for stage, block in enumerate(self.decoder):
             x = F.interpolate(block(x), scale_factor=2, mode="nearest")
             if stage in SKIPS:

@@ -98,6 +98,6 @@ def peer_name(net: nn.Module) -> str:
     """The PEERS name of a network's architecture (a trained student's; a pruned Table I student is
     `student_pruned`), else its class name."""
     kind = type(net)
-    if isinstance(net, Student) and list(net.widths) != Student.FULL_WIDTHS:
+    if isinstance(net, Student) and tuple(net.widths) != Student.FULL_WIDTHS:
         return "student_pruned"
     return next((n for n, p in PEERS.items() if p.build is kind), kind.__name__)

@@ -33,7 +33,7 @@ class Student(DepthNet):
             (cream.models.pruning) keeps every block's residual width, so the solver still reads 64 channels.
     """
 
-    FULL_WIDTHS = [FEATURE_CHANNELS] * 4 + [128] * 3 + [FEATURE_CHANNELS] * 2  # Table I's inner widths
+    FULL_WIDTHS = (FEATURE_CHANNELS,) * 4 + (128,) * 3 + (FEATURE_CHANNELS,) * 2  # Table I's inner widths
 
     def __init__(
         self,
@@ -48,7 +48,7 @@ class Student(DepthNet):
         if len(nd_kernels) != 3:
             raise NetworkError(f"nd_kernels needs 3 kernel sizes (Table I: 5, 5, 7), got {list(nd_kernels)}")
         c = FEATURE_CHANNELS
-        full = self.FULL_WIDTHS
+        full = list(self.FULL_WIDTHS)  # a fresh list: self.widths may be it
         widths = full if widths is None else [int(w) for w in widths]
         if len(widths) != len(full) or not all(1 <= w <= f for w, f in zip(widths, full, strict=True)):
             raise NetworkError(

@@ -17,6 +17,7 @@ from cream.export.onnx_export import ExportInfo, resolution_label
 from cream.export.profiles import check_resolutions, load_profile
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
+from cream.models import STUDENT_ARCHS
 from cream.models.peers import PEERS, build_peer, peer_name
 from cream.models.stats import count_macs, count_parameters
 from cream.runtime.backends import BACKENDS, GRAPH, PRECISION, Backend
@@ -45,7 +46,8 @@ class Bench:
         work = self.out / sub if sub else self.out
         self.trained = True  # weights from a checkpoint, or the untrained student bench always scored
         if entry in PEERS:
-            self.info = ExportInfo("random weights", check_tensorrt=False)
+            # cream's own students stay TensorRT-checked; another peer's graph is for the CPU backends only
+            self.info = ExportInfo("random weights", check_tensorrt=entry in STUDENT_ARCHS)
             self.net, run_ds = build_peer(entry), None
             self.name, self.trained = entry, False
         else:
