@@ -27,6 +27,7 @@ prune:
   lr: 1.0e-4 # Adam learning rate of every fine-tune
   val_images: 16 # validation frames scoring each proposal (null: all); each step is scored on all of them
   max_steps: 20 # stop (and say so) after this many steps
+  table_points: 7 # widths of each shape timed for the latency table (the fit through them gives every width)
   repeats: 3 # timings per network (the median counts); table entries: paired with the starting network's
   seed: 0
 

@@ -95,12 +95,16 @@ def test_build_network_and_student_archs():
     net = build_network({"arch": "fastdepth", "adapter": True})
     assert isinstance(net, FastDepth) and net.feature_channels == 64
     with pytest.raises(NetworkError, match="bad options for arch 'fastdepth'"):
+        build_network({"arch": "fastdepth", "width": [8]})
+    with pytest.raises(NetworkError, match="FastDepth widths needs 15 widths"):
         build_network({"arch": "fastdepth", "widths": [8]})
 
 
 def test_peers_by_name_and_their_errors(monkeypatch):
     assert isinstance(build_peer("fastdepth"), FastDepth) and peer_name(Student()) == "student"
     assert peer_name(Student(widths=[64] * 4 + [8] * 3 + [64, 8])) == "student_pruned"
+    assert peer_name(FastDepth()) == "fastdepth"
+    assert peer_name(FastDepth(widths=[*FastDepth.FULL_WIDTHS[:-1], 8])) == "fastdepth_pruned"
     with pytest.raises(NetworkError, match="unknown peer 'fastdept' in models"):
         build_peer("fastdept")
     monkeypatch.setitem(sys.modules, "transformers", None)  # as if the optional extra were not installed
@@ -173,7 +177,11 @@ def test_fastdepth_trains_every_transfer_regime_and_exports(tmp_path, data_dir):
     run = sorted((tmp_path / "logs" / "train" / "runs").glob("*_t_tr_*"))[-1]
     ckpt = next((run / "checkpoints").glob("best-*.ckpt"))
     state = torch.load(ckpt, map_location="cpu", weights_only=True)
-    assert state["hyper_parameters"]["config"]["arch"] == {"arch": "fastdepth", "adapter": True}
+    assert state["hyper_parameters"]["config"]["arch"] == {
+        "arch": "fastdepth",
+        "adapter": True,
+        "widths": None,
+    }
     assert "net.adapter.weight" in state["state_dict"]
     proc = run_cli(["export.py", f"ckpt={ckpt}", "resolutions=[[48,64]]"], tmp_path, data_dir)
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -20,10 +20,12 @@ from cream.errors import CreamError
 from cream.export.block_timing import block_shapes, candidate_widths, needed, write_block_files
 from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import ExportInfo, export_student
+from cream.models import FastDepth, NetworkError
+from cream.models.peers import peer_name
 from cream.models.pruning import blocks
 from cream.models.student import Student
 from cream.netadapt.search import proposals
-from cream.runtime.checkpoint import load_trained
+from cream.runtime.checkpoint import load_trained, write_trained
 from cream.tasks.evaluate import evaluate
 from cream.tasks.prune import prune
 from helpers.cli import run_cli
@@ -89,7 +91,8 @@ def test_measured_savings_are_fitted_to_a_line_in_the_block_multiply_adds():
 
     shape = "c64_k3x3_80x60"
     noisy = {64: 0.0, 56: 0.05, 48: -0.3, 40: -0.1, 32: -0.5, 8: -0.6}  # timing noise on a real trend
-    fitted = fit_deltas(shape, noisy, 64)
+    macs = {w: block_macs(shape, w) - block_macs(shape, 64) for w in candidate_widths(64, 8)}
+    fitted = fit_deltas(noisy, macs)
     assert fitted[64] == 0.0 and all(
         fitted[a] > fitted[b] for a, b in zip([56, 48, 40, 32], [48, 40, 32, 8], strict=True)
     )
@@ -97,9 +100,7 @@ def test_measured_savings_are_fitted_to_a_line_in_the_block_multiply_adds():
     assert all(
         fitted[w] == pytest.approx(slope * (block_macs(shape, w) - block_macs(shape, 64))) for w in noisy
     )
-    slower = fit_deltas(
-        shape, {64: 0.0, 32: 0.2, 8: 0.1}, 64
-    )  # narrower measured slower: no saving, never a cost
+    slower = fit_deltas({64: 0.0, 32: 0.2, 8: 0.1}, macs)  # narrower measured slower: no saving, never a cost
     assert set(slower.values()) == {0.0}
 
 
@@ -275,6 +276,40 @@ def test_a_local_search_times_the_blocks_and_the_network_on_the_backend(runs, da
     assert report["final"]["measured"]["mean"] > 0
 
 
+@pytest.mark.slow
+def test_fastdepth_prunes_like_table_i_and_its_pruned_checkpoint_runs_everywhere(runs, data_dir, tmp_path):
+    """Issue 26: a FastDepth checkpoint (the session's R run's config, arch fastdepth) through a local search;
+    pruned.ckpt is a FastDepth at the chosen widths that eval, export and bench.py's naming take."""
+    r = load_trained(ckpt_of(runs["r"]))
+    config = {**r.config, "arch": {"arch": "fastdepth", "adapter": False, "widths": None}}
+    fd = write_trained(tmp_path / "fastdepth.ckpt", FastDepth(), "r", config)
+    cfg = prune_cfg(
+        runs, data_dir, tmp_path, f"ckpt={fd}", "backend=torch_fp32", "target_fps=1000000",
+        "prune.max_steps=1", "runs=2", "warmup=1", "prune.granularity=64", "prune.table_points=2",
+    )  # fmt: skip
+    with pytest.raises(CreamError, match="not reached: stopped after prune.max_steps=1"):
+        prune(cfg)
+    out = tmp_path / "prune_run"
+    table = read_table(str(out / "latency_table.csv"))
+    assert len(table.blocks) == 15 and all(k.startswith("g") for k in table.blocks)
+    assert all(len(v) == 2 + 1 for v in table.raw.values())  # two timed widths + the current one
+    report = json.loads((out / "pareto.json").read_text())
+    step = report["points"][1]["choice"]
+    assert step["from"] > step["to"] and report["final"]["widths"][step["block"]] == step["to"]
+    assert "model=fastdepth 'model.widths=[" in (out / "pareto.md").read_text()
+    pruned = load_trained(out / "pruned.ckpt")
+    assert isinstance(pruned.net, FastDepth) and pruned.net.widths == report["final"]["widths"]
+    assert pruned.arch["widths"] == report["final"]["widths"] and peer_name(pruned.net) == "fastdepth_pruned"
+    export_student(
+        pruned.net, H, W, tmp_path / "p.onnx", 17, ExportInfo(checkpoint="pruned"), parity_tol=1e-4
+    )
+    cfg = compose_cfg([f"ckpt={out / 'pruned.ckpt'}"], tmp_path, data_dir, name="eval")
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(tmp_path / "eval_run")
+    evaluate(cfg, overrides=[f"ckpt={out / 'pruned.ckpt'}"])
+    assert 0 <= json.loads((tmp_path / "eval_run" / "metrics.json").read_text())["delta1"] <= 1
+
+
 # ----- the Jetson bundle --------------------------------------------------------------------------------
 FAKE_TRTEXEC = """#!/usr/bin/env bash
 # a recorded-format trtexec: GPU compute time = inner width / 1000 ms (from the file name)
@@ -359,3 +394,16 @@ def test_a_table_without_the_network_s_blocks_is_one_line(runs, data_dir, tmp_pa
     with pytest.raises(CreamError, match=r"empty.csv has no entry for block .* time that shape") as err:
         prune(prune_cfg(runs, data_dir, tmp_path, f"latency_table={tmp_path / 'empty.csv'}", "target_ms=1.9"))
     assert type(err.value) is CreamError and "\n" not in str(err.value)
+
+
+def test_the_jetson_block_bundle_of_fastdepth_is_one_line_before_anything_is_written(tmp_path):
+    from cream.export.pipeline import export_all
+    from cream.export.profiles import load_profile
+
+    with pytest.raises(
+        NetworkError, match="block bundle times the Table I student's blocks, not FastDepth's"
+    ):
+        export_all(
+            FastDepth(), load_profile("orin_nano"), tmp_path / "out", ExportInfo(), block_granularity=8
+        )
+    assert not (tmp_path / "out").exists()

@@ -1,5 +1,6 @@
-"""Channel pruning of the student (issue 16, the mechanics): a step removes the chosen inner channels, the
-pruned network keeps its output shape, its 64-channel solver input and export parity, and loads by widths."""
+"""Channel pruning of the students (issue 16, the mechanics; FastDepth: issue 26): a step removes the chosen
+channels, the pruned network keeps its output shape, its distillation point and export parity, and loads by
+widths."""
 
 from __future__ import annotations
 
@@ -7,8 +8,10 @@ import pytest
 import torch
 
 from cream.errors import CreamError
+from cream.export.block_timing import block_shapes, candidate_widths, timed_widths, width_macs
+from cream.export.latency_table import GROUP
 from cream.export.onnx_export import ExportInfo, export_student
-from cream.models import Student, build_network
+from cream.models import FastDepth, NetworkError, Student, Teacher, build_network
 from cream.models.pruning import blocks, prune_block
 from cream.models.stats import count_macs, count_parameters
 
@@ -93,3 +96,67 @@ def test_model_widths_is_a_config_key(make_cfg):
     widths = [48, 64, 64, 64, 96, 128, 128, 64, 32]
     net = build_network(arch_of(make_cfg([f"model.widths=[{','.join(map(str, widths))}]"]).model))
     assert net.widths == widths
+
+
+# ----- FastDepth (issue 26): its 15 widths prune like Table I's inner widths ---------------------------
+def fastdepth_like(seed: int = 0) -> FastDepth:
+    torch.manual_seed(seed)
+    net = FastDepth(adapter=True)
+    with torch.no_grad():
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.weight.uniform_(0.1, 1.0)
+                m.bias.uniform_(-0.1, 0.1)
+                m.running_mean.uniform_(-0.1, 0.1)
+                m.running_var.uniform_(0.5, 1.5)
+    return net.eval()
+
+
+@pytest.mark.parametrize("index", range(15))
+def test_a_fastdepth_width_prunes_its_dead_channels_exactly(index):
+    """Channels whose BatchNorms give 0 (gamma = beta = 0 in every producer, a skip's two included) carry
+    nothing: removing them, as the |gamma| ranking does first, leaves the depth unchanged."""
+    net = fastdepth_like()
+    producers, readers = net.width_groups()[index]
+    dead = torch.arange(0, net.widths[index], 4)  # every fourth channel
+    with torch.no_grad():
+        for p in producers:
+            p.bn.weight[dead] = 0.0
+            p.bn.bias[dead] = 0.0
+    x = torch.rand(1, 3, 48, 64)
+    pruned, kept = prune_block(net, index, len(dead))
+    assert set(kept["out"]).isdisjoint(dead.tolist()) and pruned.widths[index] == net.widths[index] - len(
+        dead
+    )
+    assert torch.allclose(pruned(x), net(x), atol=1e-5)
+    assert net.widths == list(FastDepth.FULL_WIDTHS)  # the original is untouched
+    rebuilt = build_network({"arch": "fastdepth", "adapter": True, "widths": pruned.widths})
+    rebuilt.load_state_dict(pruned.state_dict())  # loads by widths, as a pruned checkpoint does
+    assert torch.equal(rebuilt.eval()(x), pruned(x)) and pruned.features(x).shape == (1, 64, 48, 64)
+    assert all(r[0].conv.groups == pruned.widths[index] for r in pruned.width_groups()[index][1])
+
+
+def test_fastdepth_widths_are_checked_and_its_skips_tie_encoder_and_decoder():
+    groups = FastDepth().width_groups()
+    assert [len(p) for p, _ in groups] == [1, 2, 1, 2, 1, 2] + [1] * 9  # skips at widths 1, 3 and 5
+    with pytest.raises(NetworkError, match="FastDepth widths needs 15 widths"):
+        FastDepth(widths=[32] * 14)
+    with pytest.raises(NetworkError, match="cannot be pruned"):
+        prune_block(Teacher(layers=(1, 1, 1, 1), width=16), 0, 1)
+
+
+def test_table_keys_macs_and_timed_widths_of_both_students():
+    shapes = block_shapes(FastDepth(), 240, 320)  # padded to 256x320 inside: 1/2 is 160x128
+    assert shapes[0] == "g0_c32_160x128" and shapes[1] == "g1_c64_160x128" and len(set(shapes)) == 15
+    assert shapes[13] == "g13_c1024_10x8" and shapes[14] == "g14_c512_10x8"  # before its upsample
+    assert all(GROUP.match(s) for s in shapes)
+    for net, index in ((Student(), 5), (FastDepth(), 3), (FastDepth(), 14)):
+        widths = candidate_widths(net.widths[index], 8)
+        exact = {w: count_macs(prune_block(net, index, net.widths[index] - w)[0], 48, 64) for w in widths[1:]}
+        base = count_macs(net, 48, 64)
+        fitted = width_macs(net, index, widths, 48, 64)  # three counted, the rest by the quadratic
+        assert fitted[widths[0]] == 0 and all(
+            fitted[w] == pytest.approx(exact[w] - base, rel=1e-9, abs=1) for w in widths[1:]
+        )
+    assert timed_widths(64, 8, 7) == [56, 48, 40, 32, 24, 16, 8]  # Table I's 64: every width, as before
+    assert timed_widths(1024, 8, 4) == [1016, 680, 344, 8]

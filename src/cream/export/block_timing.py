@@ -1,7 +1,8 @@
-"""The latency tables prune.py searches with: what each non-bottleneck block shape costs at each inner width.
+"""The latency tables prune.py searches with: what each prunable width of a network costs at each value.
 
-A block's cost depends on its channels, kernels, input size and inner width, so blocks of one shape (the
-encoder's four 64-channel blocks and the decoder's first) share entries. On a local backend the entries are
+Table I: a non-bottleneck block's cost depends on its channels, kernels, input size and inner width, so
+blocks of one shape (the encoder's four 64-channel blocks and the decoder's first) share entries. FastDepth:
+each of its 15 widths has its own entry (g<index>_c<channels>_<W>x<H>). On a local backend the entries are
 timed in the network (measure_in_network: the whole network with one block pruned, as bench.py times it):
 blocks timed alone on OpenVINO int8 were dominated by each call's overhead and by kernel-shape effects
 (a 64-channel 160x120 block alone took 5.0 ms, the whole network 6.2 ms), so their sum predicted nothing.
@@ -16,35 +17,49 @@ import statistics
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
-from cream.export.latency_table import LatencyTable, parse_shape, shape_key
+from cream.export.latency_table import LatencyTable, group_key, parse_shape, shape_key
 from cream.export.onnx_export import to_onnx_bytes
 from cream.io import atomic_write_bytes
-from cream.models.blocks import NonBottleneck, init_weights
-from cream.models.pruning import blocks, prune_block
+from cream.models.blocks import NetworkError, NonBottleneck, init_weights
+from cream.models.pruning import Prunable, blocks, prune_block
+from cream.models.stats import count_macs
 from cream.models.student import Student
 
 log = logging.getLogger(__name__)
 
 
-def block_shapes(net: Student, height: int, width: int) -> list[str]:
-    """The shape key of each of the 9 blocks (Student.widths order) for a height x width input."""
+def block_shapes(net: Prunable, height: int, width: int) -> list[str]:
+    """The table key of each entry of `net.widths` for a height x width input (Table I: its block's shape;
+    FastDepth: g<index>_c<the paper's width>_<W>x<H> of that tensor)."""
     found: list[str] = []
-    hooks = [
-        b.register_forward_pre_hook(
-            lambda m, args: found.append(shape_key(m.bn2.num_features, m.kernels, *args[0].shape[-2:]))
-        )
-        for b in blocks(net)
-    ]
+    if isinstance(net, Student):
+        hooks = [
+            b.register_forward_pre_hook(
+                lambda m, args: found.append(shape_key(m.bn2.num_features, m.kernels, *args[0].shape[-2:]))
+            )
+            for b in blocks(net)
+        ]
+    else:
+        full, firsts = net.FULL_WIDTHS, [producers[0] for producers, _ in net.width_groups()]
+        hooks = [
+            p.register_forward_hook(
+                lambda m, args, y, i=i: found.append(group_key(i, full[i], *y.shape[-2:]))
+            )
+            for i, p in enumerate(firsts)
+        ]
     try:
         with torch.no_grad():
             net.eval()(torch.zeros(1, 3, height, width))
     finally:
         for h in hooks:
             h.remove()
-    return found
+    if isinstance(net, Student):
+        return found
+    return sorted(found, key=lambda k: int(k[1:].split("_")[0]))  # hooks fire in the forward's order
 
 
 def candidate_widths(current: int, granularity: int) -> list[int]:
@@ -52,12 +67,40 @@ def candidate_widths(current: int, granularity: int) -> list[int]:
     return sorted({current, *range(granularity, current, granularity)}, reverse=True)
 
 
-def needed(net: Student, shapes: list[str], granularity: int) -> dict[str, set[int]]:
+def timed_widths(current: int, granularity: int, points: int) -> list[int]:
+    """At most `points` of the widths below `current`, evenly spread from the widest to the narrowest (the
+    fit through them is a line, so a 1024-channel tensor needs no 127 timings)."""
+    below = candidate_widths(current, granularity)[1:]
+    if len(below) <= points:
+        return below
+    return sorted({below[round(i * (len(below) - 1) / (points - 1))] for i in range(points)}, reverse=True)
+
+
+def needed(net: Prunable, shapes: list[str], granularity: int) -> dict[str, set[int]]:
     """Every (shape, width) entry a search from `net` can ask of the table, full widths included."""
     out: dict[str, set[int]] = {}
-    for shape, block, mid in zip(shapes, blocks(net), net.widths, strict=True):
-        out.setdefault(shape, set()).update({block.bn2.num_features, *candidate_widths(mid, granularity)})
+    for shape, full, mid in zip(shapes, type(net).FULL_WIDTHS, net.widths, strict=True):
+        out.setdefault(shape, set()).update({full, *candidate_widths(mid, granularity)})
     return out
+
+
+def width_macs(net: Prunable, index: int, widths: list[int], height: int, width: int) -> dict[int, float]:
+    """Multiply-adds of `net` with widths[index] at each of `widths`, less `net`'s own. One width enters a
+    network's MACs as a polynomial of degree <= 2 (a block's inner convolutions read and write it), so three
+    counted widths give every other exactly."""
+    cur = net.widths[index]
+    base = count_macs(net, height, width)
+
+    def counted(w: int) -> float:
+        return (
+            0.0 if w == cur else float(count_macs(prune_block(net, index, cur - w)[0], height, width) - base)
+        )
+
+    probes = sorted({cur, max(1, cur // 2), 1})
+    if len(probes) < 3 or len(widths) <= 3:
+        return {w: counted(w) for w in widths}
+    coef = np.polyfit(probes, [counted(w) for w in probes], 2)
+    return {w: float(np.polyval(coef, w)) if w != cur else 0.0 for w in widths}
 
 
 def block_stack(channels: int, kernels: tuple[int, int], mid: int, stack: int) -> nn.Module:
@@ -72,25 +115,27 @@ def _onnx(chain: nn.Module, channels: int, h: int, w: int, opset: int) -> bytes:
 
 
 def measure_in_network(
-    net: Student,
+    net: Prunable,
     shapes: list[str],
     granularity: int,
-    timer: Callable[[Student], Callable[[], float]],
+    timer: Callable[[Prunable], Callable[[], float]],
     repeats: int,
     resolution: tuple[int, int],
     backend: str,
     device: str = "",
+    points: int = 7,
 ) -> LatencyTable:
     """The table of `net` timed in context: the entry (shape, w) is the whole network's ms with the first
     block of that shape pruned to w (every other block as it is), as `net`'s ms plus the median of `repeats`
     paired differences (candidate, then `net` again), so a slow drift of the machine cancels; the current
-    widths' entries are `net`'s own ms. timer(net) builds a network on the backend and returns its timing."""
+    widths' entries are `net`'s own ms. At most `points` widths of each shape are timed; the fitted line
+    gives every width on the granularity's grid. timer(net) builds a network on the backend and times it."""
     time_base = timer(net)
     base_runs = [time_base()]
     first: dict[str, int] = {}
     for i, shape in enumerate(shapes):
         first.setdefault(shape, i)
-    entries = {s: candidate_widths(net.widths[i], granularity)[1:] for s, i in first.items()}
+    entries = {s: timed_widths(net.widths[i], granularity, points) for s, i in first.items()}
     log.info(
         "timing %d pruned networks on %s for the latency table", sum(map(len, entries.values())), backend
     )
@@ -107,7 +152,9 @@ def measure_in_network(
                 pairs[-1] -= base_runs[-1]
             deltas[shape][w] = float(statistics.median(pairs))
     base = float(statistics.median(base_runs))
-    fitted = {s: fit_deltas(s, ds, net.widths[first[s]]) for s, ds in deltas.items()}
+    h, w = resolution
+    grid = {s: candidate_widths(net.widths[i], granularity) for s, i in first.items()}
+    fitted = {s: fit_deltas(deltas[s], width_macs(net, i, grid[s], h, w)) for s, i in first.items()}
     blocks_ms = {s: {w: base + d for w, d in ds.items()} for s, ds in fitted.items()}
     table = LatencyTable(resolution, base, blocks_ms, device, f"{backend} (in-network, fitted)", 1)
     table.raw = {s: {w: base + d for w, d in ds.items()} for s, ds in deltas.items()}
@@ -116,25 +163,35 @@ def measure_in_network(
 
 
 def block_macs(shape: str, mid: int) -> int:
-    """Multiply-adds of one block of this shape at inner width `mid` (its four 1-D convolutions)."""
+    """Multiply-adds of one Table I block of this shape at inner width `mid` (its four 1-D convolutions)."""
     c, (k1, k2), h, w = parse_shape(shape)
     return h * w * (k1 * c * mid + k1 * mid * mid + k2 * mid * mid + k2 * mid * c)
 
 
-def fit_deltas(shape: str, deltas: dict[int, float], mid: int) -> dict[int, float]:
-    """The measured savings of one shape as a line in the block's multiply-adds through its current width
-    (least squares, slope >= 0): one block's saving is often below the timing noise, while its trend over
-    8-16 widths is not (all blocks at half width measured 28% faster on OpenVINO int8 here)."""
-    dm = {w: block_macs(shape, w) - block_macs(shape, mid) for w in deltas}
-    den = sum(m * m for m in dm.values())
-    slope = max(0.0, sum(deltas[w] * m for w, m in dm.items()) / den) if den else 0.0
-    return {w: slope * m for w, m in dm.items()}
+def fit_deltas(deltas: dict[int, float], macs: dict[int, float]) -> dict[int, float]:
+    """The measured savings of one shape (`deltas`: width -> ms, the current width's 0) as a line through
+    the current width in the multiply-adds each width removes (`macs`: width -> MACs less the current's, for
+    every width wanted; least squares, slope >= 0): one block's saving is often below the timing noise, while
+    its trend over 8-16 widths is not (all blocks at half width measured 28% faster on OpenVINO int8 here)."""
+    den = sum(macs[w] ** 2 for w in deltas)
+    slope = max(0.0, sum(deltas[w] * macs[w] for w in deltas) / den) if den else 0.0
+    return {w: slope * m for w, m in macs.items()}
+
+
+def check_block_files(net: nn.Module) -> None:
+    """The block files are Table I's blocks: a NetworkError for any other network."""
+    if not isinstance(net, Student):
+        raise NetworkError(
+            f"the Jetson block bundle times the Table I student's blocks, not {type(net).__name__}'s widths: "
+            "export without latency_table=, and prune it on a local backend (prune.py backend=...)"
+        )
 
 
 def write_block_files(
     folder: Path, net: Student, height: int, width: int, granularity: int, opset: int
 ) -> list:
     """One ONNX file per table entry (a single block, for trtexec) in folder/blocks; returns their names."""
+    check_block_files(net)
     shapes = block_shapes(net, height, width)
     names = []
     for shape, mids in needed(net, shapes, granularity).items():

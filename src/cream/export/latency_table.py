@@ -16,6 +16,7 @@ Format (CSV after `# key: value` header lines):
     kind,shape,mid,ms
     network,student,0,4.2130       (the network as a whole, at the widths the search starts from)
     block,c64_k3x3_80x60,64,0.2104 (block shape c<channels>_k<k1>x<k2>_<W>x<H> of its input, inner width)
+    block,g3_c128_80x60,96,1.9001  (FastDepth: widths[3], paper width 128, a 80x60 tensor; its width)
 
 A block row's ms is the block timed alone (trtexec on the device) or, for a table prune.py times locally,
 the whole network with that block pruned to that width: either way a network's latency is predicted as
@@ -36,6 +37,7 @@ from dataclasses import dataclass, field
 MAGIC = "# cream latency table 1"
 HEADER = ["kind", "shape", "mid", "ms"]
 SHAPE = re.compile(r"c(\d+)_k(\d+)x(\d+)_(\d+)x(\d+)$")
+GROUP = re.compile(r"g(\d+)_c(\d+)_(\d+)x(\d+)$")  # a FastDepth width: g<index>_c<channels>_<W>x<H>
 BLOCK_LOG = re.compile(r"time_(c\d+_k\d+x\d+_\d+x\d+)_m(\d+)\.log$")  # the bundle's block timing logs
 
 
@@ -46,6 +48,11 @@ class TableError(ValueError):
 def shape_key(channels: int, kernels: tuple[int, int], height: int, width: int) -> str:
     """c64_k3x3_80x60: a block's channels, kernel pair and input W x H."""
     return f"c{channels}_k{kernels[0]}x{kernels[1]}_{width}x{height}"
+
+
+def group_key(index: int, channels: int, height: int, width: int) -> str:
+    """g3_c128_80x60: entry `index` of a FastDepth's widths, its paper width and the tensor's W x H."""
+    return f"g{index}_c{channels}_{width}x{height}"
 
 
 def parse_shape(key: str) -> tuple[int, tuple[int, int], int, int]:
@@ -152,8 +159,11 @@ def read_table(path: str) -> LatencyTable:
         if kind == "network":
             network_ms = ms_f
         elif kind == "block":
-            if not SHAPE.match(shape):
-                raise TableError(f"{where}: block shape {shape!r} is not c<channels>_k<k1>x<k2>_<W>x<H>")
+            if not (SHAPE.match(shape) or GROUP.match(shape)):
+                raise TableError(
+                    f"{where}: block shape {shape!r} is not c<channels>_k<k1>x<k2>_<W>x<H> (a Table I block) "
+                    "or g<index>_c<channels>_<W>x<H> (a FastDepth width)"
+                )
             blocks.setdefault(shape, {})[mid_i] = ms_f
         else:
             raise TableError(f"{where}: kind must be network or block, got {kind!r}")

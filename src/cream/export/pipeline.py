@@ -10,7 +10,7 @@ import numpy as np
 import onnx
 from torch import nn
 
-from cream.export.block_timing import write_block_files
+from cream.export.block_timing import check_block_files, write_block_files
 from cream.export.calibration import calibration_batch, quantize_qdq
 from cream.export.jetson import write_block_bundle, write_bundle
 from cream.export.onnx_checks import check_trt_ops, ort_parity
@@ -38,6 +38,8 @@ def export_all(
     """Export every resolution; with int8 in the profile and calib_images > 0 also a calibrated Q/DQ model;
     block_granularity: also the block files and run_blocks.sh of prune.py's latency table (in a bundle)."""
     opset = check_profile(profile, opset)
+    if bundle and block_granularity:
+        check_block_files(net)  # before anything is written
     sizes = check_resolutions(resolutions if resolutions is not None else profile.resolutions)
     out = Path(out_dir)
     info.hardware, info.tensorrt = profile.name, profile.tensorrt

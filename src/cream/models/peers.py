@@ -95,9 +95,10 @@ def build_peer(name: str) -> nn.Module:
 
 
 def peer_name(net: nn.Module) -> str:
-    """The PEERS name of a network's architecture (a trained student's; a pruned Table I student is
-    `student_pruned`), else its class name."""
+    """The PEERS name of a network's architecture (a trained student's; a pruned student is
+    `student_pruned` or `fastdepth_pruned`), else its class name."""
     kind = type(net)
-    if isinstance(net, Student) and tuple(net.widths) != Student.FULL_WIDTHS:
-        return "student_pruned"
-    return next((n for n, p in PEERS.items() if p.build is kind), kind.__name__)
+    name = next((n for n, p in PEERS.items() if p.build is kind), kind.__name__)
+    if isinstance(net, (Student, FastDepth)) and tuple(net.widths) != kind.FULL_WIDTHS:
+        return f"{name}_pruned"
+    return name

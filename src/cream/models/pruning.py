@@ -1,11 +1,22 @@
-"""Channel pruning of the Table I student: remove inner channels of one non-bottleneck block.
+"""Channel pruning of cream's students: remove channels of one entry of a network's `widths`.
+
+The Table I student (Student.widths: the 9 non-bottleneck blocks' inner widths):
 
 A non-bottleneck block's three inner tensors (after its k1x1 conv, after 1xk1 + BN, after k2x1) have the
 block's `mid` width; its input, output and residual keep the block's channels, so the decoder's last tensor,
 the solver's input, stays 64 channels and T and TR still apply to a pruned student. Each inner tensor keeps
 its most important channels by its own measure (the L1 norm of the filters that produce it; for the BN'd
 tensor the |gamma| of its BatchNorm, as network slimming does), and the kept channels' weights are copied, so
-a pruned student starts from what the unpruned one learnt. A NetAdapt-style search builds on `prune_block`.
+a pruned student starts from what the unpruned one learnt.
+
+FastDepth (FastDepth.widths: its first convolution, the 13 MobileNet blocks' and the first decoder stage's
+outputs): each entry is one tensor, made by a pointwise convolution + BN + ReLU (two, summed, where a skip
+adds an encoder tensor to a decoder stage's) and read by the next depthwise-separable block(s). The tensor
+keeps the channels with the largest summed |gamma| of the BatchNorms that make it (network slimming); its
+producers lose those output channels, its readers' depthwise convolutions those channels and their pointwise
+convolutions those inputs. The decoder's last tensor (the distillation point) keeps its 32 channels.
+
+A NetAdapt-style search (cream.netadapt) builds on `prune_block`.
 """
 
 from __future__ import annotations
@@ -16,7 +27,11 @@ import torch
 from torch import Tensor, nn
 
 from cream.models.blocks import NetworkError, NonBottleneck
+from cream.models.fastdepth import FastDepth
 from cream.models.student import Student
+
+PRUNABLE = (Student, FastDepth)  # the networks prune_block prunes
+Prunable = Student | FastDepth
 
 
 def blocks(net: Student) -> list[NonBottleneck]:
@@ -50,17 +65,27 @@ def _bn(bn: nn.BatchNorm2d, idx: Tensor) -> None:
 
 
 @torch.no_grad()
-def prune_block(net: Student, index: int, remove: int) -> tuple[Student, dict[str, list[int]]]:
-    """A copy of `net` with `remove` inner channels less in block `index`; returns it and the kept channels
-    of each inner tensor (`a`: after conv1_v, `b`: after conv1_h + bn1, `c`: after conv2_v)."""
+def prune_block(net: Prunable, index: int, remove: int) -> tuple[Prunable, dict[str, list[int]]]:
+    """A copy of `net` with `remove` channels less in `net.widths[index]`; returns it and the kept channels
+    of each tensor it changed (Student: `a` after conv1_v, `b` after conv1_h + bn1, `c` after conv2_v;
+    FastDepth: `out`)."""
+    if not isinstance(net, PRUNABLE):
+        raise NetworkError(f"{type(net).__name__} cannot be pruned (prunable: Student, FastDepth)")
     if not 0 <= index < len(net.widths):
         raise NetworkError(f"block index must be in [0, {len(net.widths) - 1}], got {index}")
     keep = net.widths[index] - int(remove)
     if remove < 1 or keep < 1:
         raise NetworkError(
-            f"block {index} has {net.widths[index]} inner channels: cannot remove {remove} (at least 1 stays)"
+            f"block {index} has {net.widths[index]} {'inner ' if isinstance(net, Student) else ''}channels: "
+            f"cannot remove {remove} (at least 1 stays)"
         )
     out = copy.deepcopy(net)
+    kept = _student(out, index, keep) if isinstance(out, Student) else _fastdepth(out, index, keep)
+    out.widths = [*net.widths[:index], keep, *net.widths[index + 1 :]]
+    return out, kept
+
+
+def _student(out: Student, index: int, keep: int) -> dict[str, list[int]]:
     block = blocks(out)[index]
     a = _keep(block.conv1_v.weight.abs().sum(dim=(1, 2, 3)), keep)
     _out(block.conv1_v, a)
@@ -73,5 +98,25 @@ def prune_block(net: Student, index: int, remove: int) -> tuple[Student, dict[st
     _out(block.conv2_v, c)
     _in(block.conv2_h, c)
     block.mid = keep
-    out.widths = [*net.widths[:index], keep, *net.widths[index + 1 :]]
-    return out, {"a": a.tolist(), "b": b.tolist(), "c": c.tolist()}
+    return {"a": a.tolist(), "b": b.tolist(), "c": c.tolist()}
+
+
+def _fastdepth(out: FastDepth, index: int, keep: int) -> dict[str, list[int]]:
+    producers, readers = out.width_groups()[index]
+    idx = _keep(sum(p.bn.weight.abs() for p in producers), keep)
+    for p in producers:
+        _out(p.conv, idx)
+        _bn(p.bn, idx)
+    gone = torch.ones(out.widths[index], dtype=torch.bool)
+    gone[idx] = False
+    for depthwise, pointwise in readers:
+        # a removed channel still gave the pointwise layer ReLU(BN(0)) where its input was 0: its BN absorbs
+        # that constant, so channels that carried nothing leave the network exact
+        bn = depthwise.bn
+        floor = torch.relu(bn.bias - bn.weight * bn.running_mean / torch.sqrt(bn.running_var + bn.eps))
+        pointwise.bn.running_mean -= pointwise.conv.weight[:, gone, 0, 0] @ floor[gone]
+        _out(depthwise.conv, idx)
+        depthwise.conv.in_channels = depthwise.conv.groups = keep
+        _bn(depthwise.bn, idx)
+        _in(pointwise.conv, idx)
+    return {"out": idx.tolist()}

@@ -9,11 +9,11 @@ from typing import Any
 
 from cream.figures.pareto import plot_pareto
 from cream.io import atomic_write_bytes, atomic_write_json
-from cream.models.student import Student
+from cream.models.pruning import Prunable
 from cream.runtime.checkpoint import TrainedRun, write_trained
 
 
-def pareto_point(step: int, net: Student, ms: dict | None, predicted: float, val: dict, extra: dict) -> dict:
+def pareto_point(step: int, net: Prunable, ms: dict | None, predicted: float, val: dict, extra: dict) -> dict:
     fps = None if ms is None else ms["mean"]
     return {
         "step": step,
@@ -26,7 +26,7 @@ def pareto_point(step: int, net: Student, ms: dict | None, predicted: float, val
     }
 
 
-def save_pruned(path: Path, net: Student, run: TrainedRun, record: dict[str, Any]) -> None:
+def save_pruned(path: Path, net: Prunable, run: TrainedRun, record: dict[str, Any]) -> None:
     """A train.py-format checkpoint of the pruned student (weights and run config only)."""
     config = copy.deepcopy(run.config)
     config["arch"] = {**config["arch"], "widths": list(net.widths)}
@@ -64,7 +64,8 @@ def to_markdown(report: dict[str, Any]) -> str:
             f"test delta1 {final['test']['delta1']:.4f} "
             f"(unpruned {first['test']['delta1']:.4f}), abs_rel {final['test']['abs_rel']:.4f} "
             f"(unpruned {first['test']['abs_rel']:.4f})",
-            f"retrain this shape with transfer: python train.py regime=tr 'model.widths={widths_arg(final)}'",
+            f"retrain this shape with transfer: python train.py regime=tr {report.get('model_arg', '')}"
+            f"'model.widths={widths_arg(final)}'",
         ]
     return "\n".join(lines) + "\n"
 

@@ -27,7 +27,7 @@ from cream.export.latency_table import LatencyTable, TableError, read_table, wri
 from cream.export.onnx_export import resolution_label
 from cream.losses import TensorLoss, build_depth_loss
 from cream.metrics import DepthMetrics
-from cream.models.student import Student
+from cream.models.pruning import Prunable
 from cream.runtime.backends import BACKENDS
 from cream.runtime.checkpoint import TrainedRun
 from cream.runtime.predictor import DepthPredictor
@@ -72,6 +72,8 @@ def check_config(cfg: DictConfig) -> tuple[int, int]:
         raise CreamError(f"prune.step_fraction must be in (0, 1), got {p.step_fraction}")
     if int(p.granularity) < 1:
         raise CreamError(f"prune.granularity must be at least 1 channel, got {p.granularity}")
+    if int(p.table_points) < 2:
+        raise CreamError(f"prune.table_points must be at least 2 widths per shape, got {p.table_points}")
     return int(res[0]), int(res[1])
 
 
@@ -108,7 +110,7 @@ class Search:
         result = score(net.eval(), loader, DepthMetrics(**self.dm.metric_kwargs))
         return {k: result["metrics"][k] for k in SCORED}
 
-    def finetune(self, net: Student, steps: int) -> Student:
+    def finetune(self, net: Prunable, steps: int) -> Prunable:
         """`steps` Adam steps with the depth loss (or the tensor loss against the checkpoint's teacher)."""
         if steps <= 0:
             return net
@@ -133,7 +135,7 @@ class Search:
         return net.eval()
 
     # ----- latency ----------------------------------------------------------------------------------
-    def timer(self, net: Student) -> Callable[[], float]:
+    def timer(self, net: Prunable) -> Callable[[], float]:
         """The whole network built on the backend once; each call times it at batch 1 as bench.py does
         (warmup, then runs frames) and returns the mean ms per frame."""
         d = self.dataset
@@ -150,7 +152,7 @@ class Search:
         x = np.random.default_rng(0).random((1, 3, self.h, self.w), dtype=np.float32)
         return lambda: fps_stats(time_backend(be, x, int(self.cfg.warmup), int(self.cfg.runs)))["mean_ms"]
 
-    def measure(self, net: Student) -> dict[str, Any]:
+    def measure(self, net: Prunable) -> dict[str, Any]:
         """prune.repeats timings of the network: fps of their median, with the spread (min, max)."""
         time_once = self.timer(net)
         ms = sorted(time_once() for _ in range(int(self.cfg.prune.repeats)))
@@ -158,7 +160,7 @@ class Search:
         return {"mean": 1000.0 / mid, "min": 1000.0 / ms[-1], "max": 1000.0 / ms[0], "mean_ms": mid, "ms": ms}
 
 
-def load_table(cfg: DictConfig, search: Search, net: Student) -> LatencyTable:
+def load_table(cfg: DictConfig, search: Search, net: Prunable) -> LatencyTable:
     """latency_table=<file>, checked against the resolution; else every needed entry timed on the backend."""
     if cfg.latency_table is not None:
         try:
@@ -175,6 +177,7 @@ def load_table(cfg: DictConfig, search: Search, net: Student) -> LatencyTable:
     table = measure_in_network(
         net, block_shapes(net, search.h, search.w), int(cfg.prune.granularity),
         search.timer, int(cfg.prune.repeats), (search.h, search.w), cfg.backend, _cpu_name(),
+        int(cfg.prune.table_points),
     )  # fmt: skip
     write_table(str(search.out / "latency_table.csv"), table)
     return table
@@ -185,7 +188,7 @@ def _cpu_name() -> str:
     return f"{m['cpu']} ({m['cores']} cores)"
 
 
-def proposals(net: Student, shapes: list[str], table: LatencyTable, want_ms: float, g: int) -> list[dict]:
+def proposals(net: Prunable, shapes: list[str], table: LatencyTable, want_ms: float, g: int) -> list[dict]:
     """Per block: the widest width (a multiple of g) that saves want_ms by the table. Where no block can
     save that much, the request halves (to a sixty-fourth), then every block offers one step of g."""
     options = {i: [w for w in range(mid - 1, 0, -1) if w % g == 0] for i, mid in enumerate(net.widths)}

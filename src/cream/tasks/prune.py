@@ -23,8 +23,7 @@ from cream.errors import CreamError
 from cream.export.block_timing import block_shapes
 from cream.export.latency_table import TableError
 from cream.export.onnx_export import resolution_label
-from cream.models.pruning import prune_block
-from cream.models.student import Student
+from cream.models.pruning import PRUNABLE, Prunable, prune_block
 from cream.netadapt.pareto_outputs import pareto_point, save_pruned, to_markdown, write_outputs
 from cream.netadapt.search import Search, check_config, load_table, proposals, target_ms
 from cream.runtime.checkpoint import load_trained, resolve_ckpt
@@ -49,10 +48,10 @@ def _prune(cfg: DictConfig) -> dict[str, Any]:
     check_config(cfg)
     out = check_writable(cfg.paths.output_dir, "paths.log_dir")
     run = load_trained(resolve_ckpt(cfg.ckpt, cfg.paths.log_dir, untrained=False))
-    if not isinstance(run.net, Student):
+    if not isinstance(run.net, PRUNABLE):
         raise CreamError(
-            f"ckpt {run.path} is a {run.arch.get('arch')} network: prune.py prunes the Table I student's "
-            "non-bottleneck widths (model=student); FastDepth's own NetAdapt pruning is not in cream"
+            f"ckpt {run.path} is a {run.arch.get('arch')} network: prune.py prunes the students "
+            "(model=student, model=fastdepth); train one with train.py"
         )
     search = Search(cfg, run, out)
     net, g = run.net.eval(), int(cfg.prune.granularity)
@@ -65,7 +64,7 @@ def _prune(cfg: DictConfig) -> dict[str, Any]:
     def ms_of(m: dict | None, widths: list[int]) -> float:
         return m["mean_ms"] if m is not None else table.predict(shapes, start, widths)
 
-    def point_of(step: int, net: Student, measured: dict | None, extra: dict) -> dict:
+    def point_of(step: int, net: Prunable, measured: dict | None, extra: dict) -> dict:
         predicted = table.predict(shapes, start, net.widths)
         return pareto_point(step, net, measured, predicted, search.scores(net), extra)
 
@@ -78,6 +77,7 @@ def _prune(cfg: DictConfig) -> dict[str, Any]:
         "latency_source": cfg.backend if local else f"latency table {cfg.latency_table} ({table.backend})",
         "target": {"ms": goal, "fps": 1000.0 / goal},
         "config": to_dict(cfg.prune),
+        "model_arg": "" if run.arch.get("arch") == "student" else f"model={run.arch.get('arch')} ",
         "table": {"noise_ms": table.noise_ms, "raw": table.raw, "used": table.blocks} if local else None,
         "points": points,
     }
