@@ -1,5 +1,6 @@
 # cream prune: `python prune.py ckpt=PATH backend=NAME resolution=[H,W] target_fps=N` -> a student that fits
-# the latency budget (NetAdapt-style channel pruning of the 9 non-bottleneck blocks' inner widths)
+# the latency budget (NetAdapt-style channel pruning: Table I's 9 inner and 2 decoder trunk widths, or
+# FastDepth's 15 widths)
 defaults:
   - paths: default
   - hydra: default # the writable-folder check (cream.cli.CheckWritable); the run folder is set below

@@ -22,7 +22,6 @@ from cream.export.latency_table import LatencyTable, TableError, read_table, wri
 from cream.export.onnx_export import ExportInfo, export_student
 from cream.models import FastDepth, NetworkError
 from cream.models.peers import peer_name
-from cream.models.pruning import blocks
 from cream.models.student import Student
 from cream.netadapt.search import proposals
 from cream.runtime.checkpoint import load_trained, write_trained
@@ -71,9 +70,9 @@ def test_a_table_round_trips_and_predicts_from_the_block_deltas(tmp_path):
     table = read_table(str(path))
     assert table.resolution == (H, W) and table.network_ms == 2.0 and table.device == "recorded"
     net = Student()
-    shapes, full = block_shapes(net, H, W), [b.bn2.num_features for b in blocks(net)]
+    shapes, full = block_shapes(net, H, W), net.widths
     assert table.predict(shapes, full, full) == pytest.approx(2.0)
-    widths = [*full[:8], 32]  # the last block 64 -> 32: 0.32 ms less
+    widths = [*full[:8], 32, *full[9:]]  # the last block 64 -> 32: 0.32 ms less
     assert table.predict(shapes, full, widths) == pytest.approx(2.0 - 0.32)
 
 
@@ -82,6 +81,9 @@ def test_blocks_of_one_shape_share_entries_and_widths_step_by_the_granularity():
     assert shapes[:4] == ["c64_k3x3_80x60"] * 4 and shapes[7] == shapes[0]  # encoder and decoder 1/4 blocks
     assert shapes[4] == shapes[5] == "c128_k3x5_40x30" and shapes[6] == "c128_k3x7_40x30"
     assert shapes[8] == "c64_k3x3_160x120"
+    assert shapes[9:] == ["g9_c64_80x60", "g10_c64_160x120"]  # the decoder's trunks, each its own entry
+    pruned = Student(widths=[*Student.FULL_WIDTHS[:9], 32, 16])
+    assert block_shapes(pruned, 240, 320) == shapes  # keys name Table I's shape, so one table serves a search
     assert candidate_widths(64, 8) == [64, 56, 48, 40, 32, 24, 16, 8]
     assert candidate_widths(60, 8)[:2] == [60, 56]  # a width off the grid steps onto it
 
@@ -143,9 +145,9 @@ def test_proposals_ask_the_step_and_never_prune_a_block_to_zero(tmp_path):
     net = Student()
     shapes = block_shapes(net, H, W)
     offers = proposals(net, shapes, table, 0.1, 8)
-    assert {p["block"] for p in offers} == set(range(9))
+    assert {p["block"] for p in offers} == set(range(11))  # 9 blocks and the decoder's 2 trunks
     assert all(p["from"] - p["to"] == 16 and p["meets"] for p in offers)  # 16 channels save 0.16 >= 0.1
-    tiny = Student(widths=[8] * 9)
+    tiny = Student(widths=[8] * 11)
     assert proposals(tiny, shapes, table, 0.1, 8) == []  # every block at the granularity: nothing to offer
 
 
@@ -186,7 +188,7 @@ def test_a_target_already_met_says_so_and_writes_the_unpruned_point(runs, data_d
 
 @pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
 def test_an_unreachable_target_stops_at_the_minimum_widths_and_keeps_the_point(runs, data_dir, tmp_path):
-    table = linear_table(tmp_path / "t.csv", per_channel=0.001)  # the 9 blocks hold 0.768 of its 2 ms
+    table = linear_table(tmp_path / "t.csv", per_channel=0.001)  # the 11 widths hold 0.896 of its 2 ms
     cfg = prune_cfg(
         runs,
         data_dir,
@@ -203,7 +205,7 @@ def test_an_unreachable_target_stops_at_the_minimum_widths_and_keeps_the_point(r
     ):
         prune(cfg)
     run = load_trained(tmp_path / "prune_run" / "pruned.ckpt")
-    assert run.net.widths == [32] * 9
+    assert run.net.widths == [32] * 11
 
 
 @pytest.mark.slow  # trains the session's two tiny runs (runs fixture) or prunes
@@ -367,6 +369,7 @@ def test_the_bundle_times_every_block_and_writes_the_table_prune_reads(runs, dat
         )
     )
     assert report["status"] == "target met" and report["final"]["measured"] is None
+    assert report["final"]["widths"][9:] == [64, 64]  # the device table times blocks: the trunks stay
     assert (
         torch.load(tmp_path / "prune_run" / "pruned.ckpt", weights_only=True)["hyper_parameters"]["regime"]
         == "r"

@@ -15,7 +15,8 @@ from cream.models import FastDepth, NetworkError, Student, Teacher, build_networ
 from cream.models.pruning import blocks, prune_block
 from cream.models.stats import count_macs, count_parameters
 
-TABLE_I = [64] * 4 + [128] * 3 + [64] * 2
+TABLE_I = [64] * 4 + [128] * 3 + [64] * 2  # the inner widths
+FULL = [*TABLE_I, 64, 64]  # and the decoder's trunks at 1/4 and 1/2
 
 
 def trained_like(seed: int = 0) -> Student:
@@ -34,7 +35,7 @@ def trained_like(seed: int = 0) -> Student:
 
 def test_table_i_is_the_unpruned_widths():
     net = Student()
-    assert net.widths == TABLE_I and [b.mid for b in blocks(net)] == TABLE_I
+    assert net.widths == FULL and [b.mid for b in blocks(net)] == TABLE_I
     assert abs(count_parameters(net) / 1e6 - 1.46) < 0.01  # Table I: 1.46 M
 
 
@@ -46,7 +47,7 @@ def test_a_pruning_step_removes_the_chosen_channels_and_keeps_the_rest(index):
         block.conv1_v.weight[3].zero_()  # the least important filter of tensor a
         block.bn1.weight[7] = 0.0  # and of tensor b
     pruned, kept = prune_block(net, index, 5)
-    assert pruned.widths[index] == TABLE_I[index] - 5 and net.widths == TABLE_I  # a copy, the original intact
+    assert pruned.widths[index] == TABLE_I[index] - 5 and net.widths == FULL  # a copy, the original intact
     assert 3 not in kept["a"] and 7 not in kept["b"]
     assert all(len(v) == TABLE_I[index] - 5 for v in kept.values())
     new = blocks(pruned)[index]
@@ -76,7 +77,7 @@ def test_a_pruned_student_exports_with_parity(tmp_path):
 
 @pytest.mark.parametrize(
     ("widths", "needle"),
-    [([64] * 8, "widths needs 9 inner widths"), ([0, *TABLE_I[1:]], "each in \\[1, the block's channels")],
+    [([64] * 8, "widths needs 9 inner widths"), ([0, *TABLE_I[1:]], "each in \\[1, Table I's")],
 )
 def test_bad_widths_are_one_line(widths, needle):
     with pytest.raises(CreamError, match=needle):
@@ -87,7 +88,7 @@ def test_a_block_never_reaches_zero_channels():
     with pytest.raises(CreamError, match="block 0 has 64 inner channels: cannot remove 64"):
         prune_block(Student(), 0, 64)
     with pytest.raises(CreamError, match="block index must be in"):
-        prune_block(Student(), 9, 1)
+        prune_block(Student(), 11, 1)
 
 
 def test_model_widths_is_a_config_key(make_cfg):
@@ -95,7 +96,28 @@ def test_model_widths_is_a_config_key(make_cfg):
 
     widths = [48, 64, 64, 64, 96, 128, 128, 64, 32]
     net = build_network(arch_of(make_cfg([f"model.widths=[{','.join(map(str, widths))}]"]).model))
-    assert net.widths == widths
+    assert net.widths == [*widths, 64, 64]  # nine widths: Table I's trunks
+
+
+@pytest.mark.parametrize("trunk", [9, 10])
+def test_a_decoder_trunk_prunes_its_dead_channels_exactly_and_keeps_the_teachers_64(trunk, tmp_path):
+    """widths[9] and [10]: the channels a deconvolution writes, its block adds onto and the next deconvolution
+    reads. Channels that both BatchNorms writing them zero (gamma = beta = 0) carry nothing."""
+    net = trained_like()
+    up, block = net.decoder[2 * (trunk - 9)], net.decoder[2 * (trunk - 9) + 1]
+    dead = torch.arange(1, 64, 3)
+    with torch.no_grad():
+        for bn in (up.bn, block.bn2):
+            bn.weight[dead] = 0.0
+            bn.bias[dead] = 0.0
+    pruned, kept = prune_block(net, trunk, len(dead))
+    assert set(kept["trunk"]).isdisjoint(dead.tolist()) and pruned.widths[trunk] == 64 - len(dead)
+    x = torch.rand(1, 3, 48, 64)
+    assert torch.allclose(pruned(x), net(x), atol=1e-5) and pruned.features(x).shape[1] == 64
+    assert count_macs(pruned, 48, 64) < count_macs(net, 48, 64)
+    rebuilt = build_network({"arch": "student", "widths": pruned.widths})
+    rebuilt.load_state_dict(pruned.state_dict())
+    export_student(pruned, 48, 64, tmp_path / "trunk.onnx", 17, ExportInfo(), parity_tol=1e-4)
 
 
 # ----- FastDepth (issue 26): its 15 widths prune like Table I's inner widths ---------------------------

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from cream.export.latency_table import LatencyTable, group_key, parse_shape, shape_key
+from cream.export.latency_table import GROUP, LatencyTable, group_key, parse_shape, shape_key
 from cream.export.onnx_export import to_onnx_bytes
 from cream.io import atomic_write_bytes
 from cream.models.blocks import NetworkError, NonBottleneck, init_weights
@@ -36,12 +36,20 @@ def block_shapes(net: Prunable, height: int, width: int) -> list[str]:
     """The table key of each entry of `net.widths` for a height x width input (Table I: its block's shape;
     FastDepth: g<index>_c<the paper's width>_<W>x<H> of that tensor)."""
     found: list[str] = []
+    trunks: list[str] = []
     if isinstance(net, Student):
+        full = net.FULL_WIDTHS  # Table I's channels name a block's shape, a pruned trunk's block's too
         hooks = [
             b.register_forward_pre_hook(
-                lambda m, args: found.append(shape_key(m.bn2.num_features, m.kernels, *args[0].shape[-2:]))
+                lambda m, args, c=full[i]: found.append(shape_key(c, m.kernels, *args[0].shape[-2:]))
             )
-            for b in blocks(net)
+            for i, b in enumerate(blocks(net))
+        ]
+        hooks += [  # the decoder's trunks: what its first two deconvolutions write
+            net.decoder[2 * t].register_forward_hook(
+                lambda m, args, y, i=Student.INNER + t: trunks.append(group_key(i, full[i], *y.shape[-2:]))
+            )
+            for t in range(2)
         ]
     else:
         full, firsts = net.FULL_WIDTHS, [producers[0] for producers, _ in net.width_groups()]
@@ -58,7 +66,7 @@ def block_shapes(net: Prunable, height: int, width: int) -> list[str]:
         for h in hooks:
             h.remove()
     if isinstance(net, Student):
-        return found
+        return found + trunks
     return sorted(found, key=lambda k: int(k[1:].split("_")[0]))  # hooks fire in the forward's order
 
 
@@ -195,6 +203,8 @@ def write_block_files(
     shapes = block_shapes(net, height, width)
     names = []
     for shape, mids in needed(net, shapes, granularity).items():
+        if GROUP.match(shape):  # a trunk spans three layers: the device table times the blocks only
+            continue
         channels, kernels, h, w = parse_shape(shape)
         for mid in sorted(mids, reverse=True):
             name = f"blocks/{shape}_m{mid}.onnx"

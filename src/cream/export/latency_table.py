@@ -89,7 +89,9 @@ class LatencyTable:
 
     def predict(self, shapes: list[str], ref: list[int], widths: list[int]) -> float:
         """Predicted ms of the network (its block shapes; network_ms at widths `ref`) at these widths."""
-        delta = sum(self.ms(s, w) - self.ms(s, r) for s, r, w in zip(shapes, ref, widths, strict=True))
+        delta = sum(
+            self.ms(s, w) - self.ms(s, r) for s, r, w in zip(shapes, ref, widths, strict=True) if w != r
+        )  # a width the search never changed needs no entry (a device table may time the blocks only)
         return self.network_ms + delta
 
     def to_text(self) -> str:

@@ -140,7 +140,7 @@ class NonBottleneck(nn.Module):
     the first pair stays 3x1/1x3 and the second pair grows to Nx1/1xN. This mirrors ERFNet, whose second
     pair is the one that is dilated; TensorRT lacked dilation, so a longer kernel widens the receptive field.
     `mid` is the width of its three inner tensors (None: `channels`, Table I); the residual keeps `channels`,
-    so a pruned block (mid < channels) still adds onto its input.
+    so a pruned block (mid != channels) still adds onto its input.
     """
 
     def __init__(
@@ -150,8 +150,8 @@ class NonBottleneck(nn.Module):
         if not 0.0 <= dropout < 1.0:
             raise NetworkError(f"dropout must be in [0, 1), got {dropout}")
         mid = channels if mid is None else int(mid)
-        if not 1 <= mid <= channels:
-            raise NetworkError(f"a non-bottleneck block's inner width must be in [1, {channels}], got {mid}")
+        if mid < 1:  # a pruned trunk may be narrower than its block's inside
+            raise NetworkError(f"a non-bottleneck block's inner width must be at least 1, got {mid}")
         self.kernels, self.mid = tuple(kernels), mid
         self.conv1_v, self.conv1_h = _asym_pair(channels, mid, mid, kernels[0], bias_second=False)
         self.bn1 = nn.BatchNorm2d(mid)

@@ -1,6 +1,8 @@
 """Channel pruning of cream's students: remove channels of one entry of a network's `widths`.
 
-The Table I student (Student.widths: the 9 non-bottleneck blocks' inner widths):
+The Table I student (Student.widths: the 9 non-bottleneck blocks' inner widths, then the decoder's two
+trunks). A trunk (the channels one deconvolution writes, its block adds onto and the next deconvolution reads)
+keeps the channels with the largest summed |gamma| of the two BatchNorms that write it. A block's inner width:
 
 A non-bottleneck block's three inner tensors (after its k1x1 conv, after 1xk1 + BN, after k2x1) have the
 block's `mid` width; its input, output and residual keep the block's channels, so the decoder's last tensor,
@@ -86,6 +88,8 @@ def prune_block(net: Prunable, index: int, remove: int) -> tuple[Prunable, dict[
 
 
 def _student(out: Student, index: int, keep: int) -> dict[str, list[int]]:
+    if index >= Student.INNER:
+        return _trunk(out, index - Student.INNER, keep)
     block = blocks(out)[index]
     a = _keep(block.conv1_v.weight.abs().sum(dim=(1, 2, 3)), keep)
     _out(block.conv1_v, a)
@@ -99,6 +103,20 @@ def _student(out: Student, index: int, keep: int) -> dict[str, list[int]]:
     _in(block.conv2_h, c)
     block.mid = keep
     return {"a": a.tolist(), "b": b.tolist(), "c": c.tolist()}
+
+
+def _trunk(out: Student, trunk: int, keep: int) -> dict[str, list[int]]:
+    up, block, reader = out.decoder[2 * trunk : 2 * trunk + 3]
+    idx = _keep(up.bn.weight.abs() + block.bn2.weight.abs(), keep)
+    up.deconv.weight = nn.Parameter(up.deconv.weight.data[:, idx].clone())  # ConvTranspose2d: (in, out, ...)
+    up.deconv.out_channels = keep
+    _bn(up.bn, idx)
+    _in(block.conv1_v, idx)
+    _out(block.conv2_h, idx)
+    _bn(block.bn2, idx)
+    reader.deconv.weight = nn.Parameter(reader.deconv.weight.data[idx].clone())
+    reader.deconv.in_channels = keep
+    return {"trunk": idx.tolist()}
 
 
 def _fastdepth(out: FastDepth, index: int, keep: int) -> dict[str, list[int]]:

@@ -28,12 +28,16 @@ class Student(DepthNet):
         mean, std: input normalisation applied inside the network (input is RGB in [0, 1]).
         dropout: Dropout2d probability inside every non-bottleneck block (0 disables it).
         nd_kernels: N of the three 128-channel "Non-btl ND (3xN)" blocks; Table I uses (5, 5, 7).
-        widths: inner widths of the 9 non-bottleneck blocks in order (4 at 64 and 3 at 128 channels in the
-            encoder, 2 at 64 in the decoder); None: Table I's (the block's own channels). A pruned student
-            (cream.models.pruning) keeps every block's residual width, so the solver still reads 64 channels.
+        widths: the 11 widths prune.py may shrink: the inner widths of the 9 non-bottleneck blocks in
+            order (4 at 64 and 3 at 128 channels in the encoder, 2 at 64 in the decoder), then the decoder's
+            trunk at 1/4 and 1/2 resolution (the channels between its deconvolutions that its block adds
+            onto);
+            9 entries: those inner widths at Table I's trunks; None: Table I's. The last deconvolution always
+            writes 64 channels, so the solver still reads the teacher's tensor and T and TR apply.
     """
 
-    FULL_WIDTHS = (FEATURE_CHANNELS,) * 4 + (128,) * 3 + (FEATURE_CHANNELS,) * 2  # Table I's inner widths
+    INNER = 9  # widths[:INNER]: the blocks' inner widths; widths[INNER:]: the decoder's two trunks
+    FULL_WIDTHS = (FEATURE_CHANNELS,) * 4 + (128,) * 3 + (FEATURE_CHANNELS,) * 2 + (FEATURE_CHANNELS,) * 2
 
     def __init__(
         self,
@@ -50,12 +54,15 @@ class Student(DepthNet):
         c = FEATURE_CHANNELS
         full = list(self.FULL_WIDTHS)  # a fresh list: self.widths may be it
         widths = full if widths is None else [int(w) for w in widths]
+        if len(widths) == self.INNER:  # inner widths only (as before the trunks could be pruned)
+            widths += full[self.INNER :]
         if len(widths) != len(full) or not all(1 <= w <= f for w, f in zip(widths, full, strict=True)):
             raise NetworkError(
-                f"widths needs 9 inner widths, each in [1, the block's channels {full}], got {list(widths)}"
+                f"widths needs 9 inner widths (and optionally the decoder's 2 trunk widths), each in [1, "
+                f"Table I's {full}], got {list(widths)}"
             )
         self.widths = widths
-        nb = iter(widths)
+        nb, (quarter, half) = iter(widths), widths[self.INNER :]
         self.normalize = Normalize(mean, std)
         self.encoder = nn.Sequential(
             Downsample(3, 16),
@@ -65,11 +72,11 @@ class Student(DepthNet):
             *[NonBottleneck(128, (3, k), dropout, next(nb)) for k in nd_kernels],
         )
         self.decoder = nn.Sequential(
-            Upsample(128, c),
-            NonBottleneck(c, (3, 3), dropout, next(nb)),
-            Upsample(c, c),
-            NonBottleneck(c, (3, 3), dropout, next(nb)),
-            Upsample(c, c),
+            Upsample(128, quarter),
+            NonBottleneck(quarter, (3, 3), dropout, next(nb)),
+            Upsample(quarter, half),
+            NonBottleneck(half, (3, 3), dropout, next(nb)),
+            Upsample(half, c),
         )
         self.solver = make_solver()
         init_weights(self)

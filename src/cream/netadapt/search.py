@@ -28,6 +28,7 @@ from cream.export.onnx_export import resolution_label
 from cream.losses import TensorLoss, build_depth_loss
 from cream.metrics import DepthMetrics
 from cream.models.pruning import Prunable
+from cream.models.student import Student
 from cream.runtime.backends import BACKENDS
 from cream.runtime.checkpoint import TrainedRun
 from cream.runtime.predictor import DepthPredictor
@@ -191,7 +192,11 @@ def _cpu_name() -> str:
 def proposals(net: Prunable, shapes: list[str], table: LatencyTable, want_ms: float, g: int) -> list[dict]:
     """Per block: the widest width (a multiple of g) that saves want_ms by the table. Where no block can
     save that much, the request halves (to a sixty-fourth), then every block offers one step of g."""
-    options = {i: [w for w in range(mid - 1, 0, -1) if w % g == 0] for i, mid in enumerate(net.widths)}
+    options = {  # a Jetson table times the blocks only: there Table I's trunks stay as they are
+        i: [w for w in range(mid - 1, 0, -1) if w % g == 0]
+        for i, mid in enumerate(net.widths)
+        if not (isinstance(net, Student) and i >= Student.INNER and shapes[i] not in table.blocks)
+    }
 
     def offer(i: int, w: int, meets: bool) -> dict:
         now = table.ms(shapes[i], net.widths[i])
