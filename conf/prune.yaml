@@ -26,6 +26,7 @@ prune:
   finetune_steps: 50 # fine-tune steps of the chosen network after each step
   final_steps: 300 # fine-tune steps of the last network (NetAdapt's long-term fine-tune)
   lr: 1.0e-4 # Adam learning rate of every fine-tune
+  precision: auto # of the fine-tunes, as trainer.precision: auto = bf16-mixed where the CPU has native bf16, else 32-true
   val_images: 16 # validation frames scoring each proposal (null: all); each step is scored on all of them
   max_steps: 20 # stop (and say so) after this many steps
   table_points: 7 # widths of each shape timed for the latency table (the fit through them gives every width)

@@ -256,7 +256,12 @@ def test_the_command_exits_2_with_one_line(runs, data_dir, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_local_search_times_the_blocks_and_the_network_on_the_backend(runs, data_dir, tmp_path):
+@pytest.mark.parametrize("native_bf16", [False, True])
+def test_a_local_search_times_the_blocks_and_the_network_on_the_backend(
+    runs, data_dir, tmp_path, monkeypatch, native_bf16
+):
+    """... and fine-tunes in bf16 only where the CPU has it (the detection mocked both ways)."""
+    monkeypatch.setattr("cream.device.bf16_supported", lambda: native_bf16)
     cfg = prune_cfg(
         runs,
         data_dir,
@@ -276,6 +281,7 @@ def test_a_local_search_times_the_blocks_and_the_network_on_the_backend(runs, da
     report = json.loads((out / "pareto.json").read_text())
     assert [p["measured"] is not None for p in report["points"]] == [True, True]
     assert report["final"]["measured"]["mean"] > 0
+    assert report["precision"] == ("bf16-mixed" if native_bf16 else "32-true")
 
 
 @pytest.mark.slow

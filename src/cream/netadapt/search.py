@@ -20,15 +20,17 @@ from torch.utils.data import DataLoader, Subset
 
 from cream.data import build_datamodule
 from cream.data.datamodule import collate
+from cream.device import training_precision
 from cream.errors import CreamError
 from cream.evaluation import score
 from cream.export.block_timing import block_shapes, measure_in_network
 from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import resolution_label
-from cream.losses import TensorLoss, build_depth_loss
+from cream.losses import build_depth_loss
 from cream.metrics import DepthMetrics
 from cream.models.pruning import Prunable
 from cream.models.student import Student
+from cream.regimes import REGIME_MODULES
 from cream.runtime.backends import BACKENDS
 from cream.runtime.checkpoint import TrainedRun
 from cream.runtime.predictor import DepthPredictor
@@ -104,6 +106,8 @@ class Search:
             )
             self.teacher.eval()
         self.calib: dict = {}  # int8 calibration batches, shared by every network timed
+        self.precision, why = training_precision(cfg.prune.precision, "cpu")
+        log.info("fine-tunes in %s (%s)", self.precision, why)
 
     # ----- accuracy ---------------------------------------------------------------------------------
     def scores(self, net: nn.Module, loader: DataLoader | None = None, split: str = "val") -> dict:
@@ -112,20 +116,21 @@ class Search:
         return {k: result["metrics"][k] for k in SCORED}
 
     def finetune(self, net: Prunable, steps: int) -> Prunable:
-        """`steps` Adam steps with the depth loss (or the tensor loss against the checkpoint's teacher)."""
+        """`steps` Adam steps with the depth loss (or the tensor loss against the checkpoint's teacher), each
+        the loss of train.py's DepthModule for that stage, in prune.precision."""
         if steps <= 0:
             return net
+        stage = "depth" if self.teacher is None else "tensor"
+        module = REGIME_MODULES["r" if self.teacher is None else "t"](
+            net=net, depth_loss=self.depth_loss, optim={}, metric_kwargs=self.dm.metric_kwargs, epochs=1,
+            teacher=self.teacher, channels_last=bool(self.run.config.get("channels_last", False)),
+        )  # fmt: skip
         net.train()
         opt = torch.optim.Adam(net.parameters(), lr=float(self.cfg.prune.lr))
-        tensor = TensorLoss()
         for _ in range(steps):
             batch = next(self.batches)
-            if self.teacher is None:
-                loss = self.depth_loss(net(batch["image"]), batch["depth"], batch["valid"])
-            else:
-                with torch.no_grad():
-                    target = self.teacher.features(batch["image"]).float()
-                loss = tensor(net.features(batch["image"]), target)
+            with torch.autocast("cpu", torch.bfloat16, enabled=self.precision == "bf16-mixed"):
+                loss = module.stage_loss(stage, batch)
             if not torch.isfinite(loss):
                 raise CreamError(
                     f"non-finite fine-tune loss {loss.item()}: lower prune.lr (now {self.cfg.prune.lr})"

@@ -225,10 +225,15 @@ class DepthModule(L.LightningModule):
         self.log("train/distil_truth_loss", truth, on_step=False, on_epoch=True, batch_size=n)
         return truth + self.distil_weight * teacher
 
+    def stage_loss(self, stage: str, batch: dict) -> torch.Tensor:
+        """The loss of training stage `stage` (tensor, depth, distil) on one batch: training_step's, and
+        prune.py's fine-tunes."""
+        step = {"tensor": self._tensor_loss, "depth": self._depth_loss, "distil": self._distil_loss}[stage]
+        return step(batch)
+
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         stage = self.stage
-        step = {"tensor": self._tensor_loss, "depth": self._depth_loss, "distil": self._distil_loss}[stage]
-        loss = step(batch)
+        loss = self.stage_loss(stage, batch)
         if not torch.isfinite(loss):
             ids = batch.get("index")
             ids = ids.tolist() if torch.is_tensor(ids) else ids

@@ -77,6 +77,7 @@ def _prune(cfg: DictConfig) -> dict[str, Any]:
         "latency_source": cfg.backend if local else f"latency table {cfg.latency_table} ({table.backend})",
         "target": {"ms": goal, "fps": 1000.0 / goal},
         "config": to_dict(cfg.prune),
+        "precision": search.precision,
         "model_arg": "" if run.arch.get("arch") == "student" else f"model={run.arch.get('arch')} ",
         "table": {"noise_ms": table.noise_ms, "raw": table.raw, "used": table.blocks} if local else None,
         "points": points,
