@@ -17,11 +17,16 @@ from cream.models import DepthNet, FastDepth, Student, Teacher
 from cream.models.peers import build_peer
 from cream.models.stats import count_macs, count_parameters
 
+PRUNED_STUDENT = [64, 24, 24, 24, 16, 16, 8, 24, 8, 8, 8]
+PRUNED_FASTDEPTH = [32, 64, 128, 128, 184, 256, 48, 160, 208, 512, 32, 512, 136, 1024, 512]
 RESOLUTIONS = [(640, 480), (320, 240), (640, 192), (320, 96)]  # W x H, as in the paper
 NETWORKS = {
     "student": lambda: Student(),
     "fastdepth": lambda: FastDepth(),
     "fastdepth + adapter (T, TR; folded at export)": lambda: FastDepth(adapter=True),
+    # the shapes prune.py found on the EPYC (docs/pruning.md): Table I's at 2.8x its fps, FastDepth's at 1.4x
+    "student pruned [64,24,24,24,16,16,8,24,8,8,8]": lambda: Student(widths=PRUNED_STUDENT),
+    "fastdepth pruned (prune.py)": lambda: FastDepth(widths=PRUNED_FASTDEPTH),
     "depth_anything_v2_small (convs and linears; attention matmuls not counted)": lambda: build_peer(
         "depth_anything_v2_small"
     ),

@@ -22,7 +22,8 @@ from cream.runtime.timing import fps_stats, time_backend
 
 
 def narrowed(net, keep: float):
-    for i, w in enumerate(net.widths):
+    """Every block's inner width (not the decoder's trunks: Student.widths[INNER:]) times `keep`."""
+    for i, w in enumerate(net.widths[: net.INNER]):
         net = prune_block(net, i, w - max(1, int(w * keep)))[0]
     return net
 
