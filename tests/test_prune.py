@@ -416,3 +416,12 @@ def test_the_jetson_block_bundle_of_fastdepth_is_one_line_before_anything_is_wri
             FastDepth(), load_profile("orin_nano"), tmp_path / "out", ExportInfo(), block_granularity=8
         )
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow  # trains the session's two tiny runs (runs fixture)
+def test_a_fine_tune_that_diverges_is_one_line_naming_prune_lr(runs, data_dir, tmp_path):
+    """The fine-tunes are train.py's DepthModule in a Lightning loop: its non-finite-loss check, reworded."""
+    table = linear_table(tmp_path / "t.csv")
+    cfg = prune_cfg(runs, data_dir, tmp_path, f"latency_table={table}", "target_ms=1.9", "prune.lr=1e30")
+    with pytest.raises(CreamError, match=r"non-finite depth loss .* in a fine-tune: lower prune.lr \(now 1e\+30\)"):
+        prune(cfg)

@@ -3,17 +3,19 @@ each step's proposals."""
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import logging
 import math
 import tempfile
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import lightning as L
 import numpy as np
-import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 from torch.utils.data import DataLoader, Subset
@@ -40,6 +42,20 @@ from cream.runtime.timing import fps_stats, machine, time_backend
 log = logging.getLogger(__name__)
 LOSSES = ("depth", "tensor")
 SCORED = ("delta1", "abs_rel", "rmse")
+
+
+@contextlib.contextmanager
+def quiet_lightning() -> Iterator[None]:
+    """Each fine-tune is a short Lightning fit: without its start-up lines and its data-loader advice."""
+    logger = logging.getLogger("lightning.pytorch")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        logger.setLevel(level)
 
 
 def target_ms(cfg: DictConfig) -> float:
@@ -116,28 +132,33 @@ class Search:
         return {k: result["metrics"][k] for k in SCORED}
 
     def finetune(self, net: Prunable, steps: int) -> Prunable:
-        """`steps` Adam steps with the depth loss (or the tensor loss against the checkpoint's teacher), each
-        the loss of train.py's DepthModule for that stage, in prune.precision."""
+        """`steps` Adam steps (prune.lr, constant) of train.py's DepthModule and Lightning loop, in
+        prune.precision: regime r's depth stage, or with prune.loss=tensor regime t's tensor stage against the
+        checkpoint's teacher. The batches are the next `steps` of one training stream that is never reset."""
         if steps <= 0:
             return net
-        stage = "depth" if self.teacher is None else "tensor"
+        lr = float(self.cfg.prune.lr)
         module = REGIME_MODULES["r" if self.teacher is None else "t"](
-            net=net, depth_loss=self.depth_loss, optim={}, metric_kwargs=self.dm.metric_kwargs, epochs=1,
-            teacher=self.teacher, channels_last=bool(self.run.config.get("channels_last", False)),
+            net=net, depth_loss=self.depth_loss, metric_kwargs=self.dm.metric_kwargs,
+            epochs=1, tensor_epochs=1,
+            optim={"lr": lr, "weight_decay": 0.0, "lr_step_epochs": 1, "lr_gamma": 1.0}, teacher=self.teacher,
+            channels_last=bool(self.run.config.get("channels_last", False)),
         )  # fmt: skip
-        net.train()
-        opt = torch.optim.Adam(net.parameters(), lr=float(self.cfg.prune.lr))
-        for _ in range(steps):
-            batch = next(self.batches)
-            with torch.autocast("cpu", torch.bfloat16, enabled=self.precision == "bf16-mixed"):
-                loss = module.stage_loss(stage, batch)
-            if not torch.isfinite(loss):
+        trainer = L.Trainer(
+            max_steps=steps, max_epochs=1, accelerator="cpu", devices=1, precision=self.precision,
+            logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+            num_sanity_val_steps=0, limit_val_batches=0,
+        )  # fmt: skip
+        batches = DataLoader([next(self.batches) for _ in range(steps)], batch_size=None)
+        with quiet_lightning():
+            try:
+                trainer.fit(module, train_dataloaders=batches)
+            except CreamError as err:
+                if "non-finite" not in str(err):
+                    raise
                 raise CreamError(
-                    f"non-finite fine-tune loss {loss.item()}: lower prune.lr (now {self.cfg.prune.lr})"
-                )
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
+                    f"{str(err).split(';')[0]} in a fine-tune: lower prune.lr (now {lr})"
+                ) from None
         return net.eval()
 
     # ----- latency ----------------------------------------------------------------------------------
