@@ -423,5 +423,7 @@ def test_a_fine_tune_that_diverges_is_one_line_naming_prune_lr(runs, data_dir, t
     """The fine-tunes are train.py's DepthModule in a Lightning loop: its non-finite-loss check, reworded."""
     table = linear_table(tmp_path / "t.csv")
     cfg = prune_cfg(runs, data_dir, tmp_path, f"latency_table={table}", "target_ms=1.9", "prune.lr=1e30")
-    with pytest.raises(CreamError, match=r"non-finite depth loss .* in a fine-tune: lower prune.lr \(now 1e\+30\)"):
+    with pytest.raises(
+        CreamError, match=r"non-finite depth loss .* in a fine-tune: lower prune.lr \(now 1e\+30\)"
+    ):
         prune(cfg)
