@@ -175,9 +175,8 @@ def test_no_import_circle_and_no_import_inside_a_function_to_dodge_one():
     assert not dodges, f"imports inside functions that would close a circle at module level: {dodges}"
 
 
-# Where files are deserialised: cream's own formats in runtime/ alone; the builders of cream's teacher and of
-# a module teacher read a pretrained source's foreign weights (a torchvision ResNet, a user's state_dict).
-FOREIGN_WEIGHTS = {"cream.models.teacher", "cream.models.pretrained"}
+# Where files are deserialised: cream.io's safe_load, called from runtime/ alone (cream's own formats, and a
+# pretrained source's weights: cream.runtime.checkpoint.build_from_files).
 
 
 def calls(path: Path, names: set[str]) -> set[str]:
@@ -202,7 +201,7 @@ def test_only_io_and_the_runtime_deserialise_files():
     }
     assert torch_load <= {"cream.io", "cream.runtime.checkpoint"}, torch_load
     outside = sorted(r for r in readers if r != "cream.io" and unit(r) != "cream.runtime")
-    assert set(outside) <= FOREIGN_WEIGHTS, f"read cream's files through cream.runtime: {outside}"
+    assert not outside, f"read files through cream.runtime: {outside}"
 
 
 TASK_LINES = 250  # a task is glue: what it composes lives in the floors below

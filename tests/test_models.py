@@ -9,8 +9,10 @@ import torch
 from torch import nn
 
 from cream.errors import CreamError
+from cream.io import safe_load
 from cream.models import DepthNet, Student, Teacher, build_network
 from cream.models.stats import count_macs, count_parameters
+from cream.runtime.checkpoint import build_from_files
 
 torch.set_num_threads(1)  # the machine is shared; these are tiny forwards
 
@@ -153,12 +155,14 @@ def test_load_encoder_state_dict(tmp_path) -> None:
     del state["bn1.num_batches_tracked"]  # old torchvision files lack these; must not count as missing
     path = tmp_path / "resnet.pth"
     torch.save(state, path)
-    report = net.load_encoder_state_dict(str(path))
+    report = net.load_encoder_state_dict(safe_load(path))
     assert report.ignored == ["fc.weight", "fc.bias"] and not report.missing and not report.unexpected
     torch.testing.assert_close(net.encoder.layer2[0].conv2.weight, state["layer2.0.conv2.weight"])
-    # The constructor argument does the same.
-    built = Teacher(layers=(1, 1, 1, 1), width=8, encoder_weights=path)
+    # The constructor argument does the same, the file read by cream.runtime (models never read files).
+    built = build_from_files({"arch": "teacher", "layers": [1, 1, 1, 1], "width": 8, "encoder_weights": path})
     torch.testing.assert_close(built.encoder.conv1.weight, state["conv1.weight"])
+    with pytest.raises(CreamError, match="cream.runtime reads weights files"):
+        Teacher(layers=(1, 1, 1, 1), width=8, encoder_weights=path)
 
 
 def test_load_encoder_reports_missing_and_unexpected() -> None:
@@ -180,7 +184,7 @@ def test_load_encoder_shape_mismatch_names_key_and_shapes(tmp_path) -> None:
     with pytest.raises(
         ValueError, match=r"'layer2\.0\.conv2\.weight'.*\(3, 3, 3, 3\).*\(16, 16, 3, 3\)"
     ) as err:
-        net.load_encoder_state_dict(path)
+        net.load_encoder_state_dict(safe_load(path), where=f" in {path}")
     assert isinstance(err.value, CreamError)
     torch.testing.assert_close(net.encoder.conv1.weight, before)  # nothing copied on failure
 

@@ -21,6 +21,7 @@ from cream.data.datamodule import collate
 from cream.errors import CreamError
 from cream.models import build_network
 from cream.models.pretrained import HF_EXTRA, PretrainedTeacher, hf_teacher, module_teacher
+from cream.runtime.checkpoint import build_from_files
 from cream.runtime.teachers import load_teacher, save_teacher
 from cream.transfer.teacher_cache import build_cache, check_cacheable
 from helpers.config import compose_cfg
@@ -127,11 +128,29 @@ def test_any_module_is_a_teacher(tiny_module, tmp_path):
 
     weights = tmp_path / "tiny.pt"
     torch.save(TinyDepth().state_dict(), weights)
-    teacher = module_teacher(tiny_module, "body.2", weights=str(weights), input_multiple=2)
+    teacher = build_from_files(
+        {
+            "arch": "module",
+            "target": tiny_module,
+            "features": "body.2",
+            "weights": str(weights),
+            "input_multiple": 2,
+        }
+    )
     assert teacher.features(torch.rand(1, 3, 48, 64)).shape == (1, 64, 48, 64)
     assert teacher.record["source"] == str(weights.resolve())
     with pytest.raises(CreamError, match="teacher.weights .* does not fit user_nets.TinyDepth"):
-        module_teacher(tiny_module, "body.2", kwargs={"width": 4}, weights=str(weights))
+        build_from_files(
+            {
+                "arch": "module",
+                "target": tiny_module,
+                "features": "body.2",
+                "kwargs": {"width": 4},
+                "weights": str(weights),
+            }
+        )
+    with pytest.raises(CreamError, match="cream.runtime reads weights files"):
+        module_teacher(tiny_module, "body.2", weights=str(weights))
     with pytest.raises(CreamError, match="gives a tuple|names no module"):
         module_teacher(tiny_module, "body.9")
 

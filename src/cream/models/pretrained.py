@@ -26,7 +26,7 @@ from torch import Tensor, nn
 
 from cream.device import inference_precision
 from cream.errors import one_line
-from cream.io import hash_files, safe_load
+from cream.io import hash_files
 from cream.models.blocks import (
     FEATURE_CHANNELS,
     IMAGENET_MEAN,
@@ -359,14 +359,21 @@ def module_teacher(
     input_multiple: int = 32,
     input_size: Sequence[int] | None = None,
     precision: str = "auto",
+    weights_state: Any = None,
 ) -> PretrainedTeacher:
     """Any PyTorch module: teacher.target builds it with teacher.kwargs, teacher.weights (a state_dict file,
-    loaded weights-only) fills it, teacher.features names the layer whose output the head reads."""
+    read weights-only by cream.runtime.checkpoint.build_from_files, which passes it as `weights_state`) fills
+    it, teacher.features names the layer whose output the head reads."""
     if not features:
         raise NetworkError("teacher=module needs teacher.features=<module path> (the layer the head reads)")
+    if weights and weights_state is None:
+        raise NetworkError(
+            f"teacher.weights {weights}: cream.runtime reads weights files; build with "
+            "cream.runtime.checkpoint.build_from_files (or pass weights_state, its state_dict)"
+        )
     net = teacher_class(target)(**dict(kwargs or {}))
     if weights:
-        state = safe_load(weights, what="teacher.weights")
+        state = weights_state
         state = state.get("state_dict", state) if isinstance(state, dict) else state
         try:
             net.load_state_dict(state)

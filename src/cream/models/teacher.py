@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from cream.io import safe_load
 from cream.models.blocks import (
     FEATURE_CHANNELS,
     IMAGENET_MEAN,
@@ -136,7 +135,9 @@ class Teacher(DepthNet):
         decoder_channels: 6 ints: the 1x1 reduction of layer4 at 1/32, then the outputs of the
             up-projections at 1/16, 1/8, 1/4, 1/2, 1/1; the last must be 64. Default (16w, 8w, 4w, 2w, w, 64).
         mean, std: input normalisation inside the network (input is RGB in [0, 1]).
-        encoder_weights: optional path to a local torchvision ResNet state_dict to start the encoder from.
+        encoder_weights: optional path to a local torchvision ResNet state_dict to start the encoder from
+            (recorded; cream.runtime.checkpoint.build_from_files reads it and passes `encoder_state`).
+        encoder_state: that file's state_dict.
     """
 
     def __init__(
@@ -147,6 +148,7 @@ class Teacher(DepthNet):
         mean: Sequence[float] = IMAGENET_MEAN,
         std: Sequence[float] = IMAGENET_STD,
         encoder_weights: str | os.PathLike | None = None,
+        encoder_state: Mapping[str, Tensor] | None = None,
     ) -> None:
         super().__init__()
         w = int(width)
@@ -169,7 +171,12 @@ class Teacher(DepthNet):
         init_weights(self)
         self.init_solver()
         if encoder_weights is not None:
-            self.load_encoder_state_dict(encoder_weights)
+            if encoder_state is None:
+                raise NetworkError(
+                    f"encoder_weights {os.fspath(encoder_weights)}: cream.runtime reads weights files; build "
+                    "with cream.runtime.checkpoint.build_from_files (or pass encoder_state, its state_dict)"
+                )
+            self.load_encoder_state_dict(encoder_state, where=f" in {os.fspath(encoder_weights)}")
 
     def _features(self, x: Tensor) -> Tensor:
         feats = self.encoder(x)
@@ -180,17 +187,13 @@ class Teacher(DepthNet):
             y = block(y, size, skip)
         return y
 
-    def load_encoder_state_dict(self, source: str | os.PathLike | Mapping[str, Tensor]) -> EncoderLoadReport:
-        """Copy a torchvision-format ResNet state_dict (a local .pth path, or the dict) into the encoder.
+    def load_encoder_state_dict(self, state: Mapping[str, Tensor], where: str = "") -> EncoderLoadReport:
+        """Copy a torchvision-format ResNet state_dict into the encoder (`where`: " in <its file>", for the
+        messages; cream.runtime reads the file).
 
         Every shape is checked before anything is copied; fc.* is ignored; missing and unexpected keys
         are logged and returned (BN's num_batches_tracked is not required: old torchvision files lack it).
         """
-        where = f" in {os.fspath(source)}" if not isinstance(source, Mapping) else ""
-        if isinstance(source, Mapping):
-            state = dict(source)
-        else:
-            state = safe_load(source, what="encoder weights file")  # weights only, one-line errors
         if not isinstance(state, Mapping):
             raise NetworkError(
                 f"expected a state_dict (a mapping of names to tensors){where}, got {type(state)}"

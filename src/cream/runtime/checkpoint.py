@@ -70,10 +70,28 @@ def check_arch(arch: Any, path: str | Path, what: str = "checkpoint", key: str =
     return dict(arch)
 
 
+# arch -> (its key naming a pretrained source's weights file, the builder's key for what the file holds, the
+# file in the messages): cream's teacher's torchvision ResNet, a module teacher's state_dict
+FOREIGN_WEIGHTS = {
+    "teacher": ("encoder_weights", "encoder_state", "encoder weights file"),
+    "module": ("weights", "weights_state", "teacher.weights"),
+}
+
+
+def build_from_files(arch: dict[str, Any]) -> nn.Module:
+    """build_network(arch), with the pretrained-source weights file that arch names read here, weights only
+    (each file once; the arch dict, as recorded, keeps its path)."""
+    kwargs = dict(arch)
+    key, into, what = FOREIGN_WEIGHTS.get(kwargs.get("arch"), (None, None, None))
+    if key and kwargs.get(key) is not None:
+        kwargs[into] = safe_load(kwargs[key], what=what)
+    return build_network(kwargs)
+
+
 def build_checked(arch: dict[str, Any], path: str | Path, what: str = "checkpoint") -> nn.Module:
-    """build_network(arch), with a bad architecture reported as one line naming the file."""
+    """build_from_files(arch), with a bad architecture reported as one line naming the file."""
     try:
-        return build_network(arch)
+        return build_from_files(arch)
     except (CreamError, TypeError, ValueError, RuntimeError, IndexError, KeyError) as err:
         first = (str(err).strip().splitlines() or [_kind(err)])[0]
         raise CreamError(f"{what} {path}: architecture {arch} does not build ({first})") from None

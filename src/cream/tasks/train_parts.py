@@ -14,8 +14,8 @@ from cream.config import instantiate_group, stage_optims, to_dict
 from cream.device import training_precision
 from cream.errors import CreamError
 from cream.losses import build_depth_loss
-from cream.models import build_network
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
+from cream.runtime.checkpoint import build_from_files
 from cream.tasks.teacher_supply import arch_of
 
 log = logging.getLogger(__name__)
@@ -33,7 +33,7 @@ def build_module(
         arch["adapter"] = spec.reads_teacher_tensor
     loss_kwargs = {k: v for k, v in to_dict(cfg.loss).items() if k != "name"}
     try:
-        net = build_network(arch)
+        net = build_from_files(arch)
         if spec.reads_teacher_tensor and teacher is not None:
             check_distillation_point(net, teacher, cfg.model.name)
         depth_loss = build_depth_loss(cfg.loss.name, **loss_kwargs)
