@@ -43,7 +43,7 @@ def test_every_json_writer_goes_through_the_strict_one():
     """A json.dump(s) call in cream writes only through cream.io (strict) or names no file (a digest key, a
     table cell, stdout); the Jetson bundle's stdlib-only scripts write only finite timings."""
     allowed = {"io.py", "tables.py", "report.py", "onnx_export.py", "synthetic.py", "vocabulary_cache.py",
-               "teacher_cache.py", "trtexec_log.py", "orbslam3.py", "slam.py"}  # fmt: skip
+               "teachers.py", "trtexec_log.py", "orbslam3.py", "slam.py"}  # fmt: skip
     writers = set()
     for path in (ROOT / "src/cream").rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):

@@ -1,7 +1,9 @@
-"""Teacher files: what a teacher run publishes and what the students load (weights only, never code)."""
+"""Teacher files: what a teacher run publishes and what the students load (weights only, never code), and
+the key of the teacher cache (what its tensors depend on)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +28,24 @@ from cream.runtime.checkpoint import (
 NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache", "pool")
 
 FORMAT = "cream-teacher-v1"
+# dataset keys that do not change a training input (where and how fast it is read)
+NOT_INPUT_KEYS = (
+    "root",
+    "batch_size",
+    "eval_batch_size",
+    "num_workers",
+    "skip_corrupt",
+    "limit",
+    "labelled_fraction",  # which frames keep their depth, not what the teacher sees
+)
+
+
+def cache_key(teacher_sha256: str, dataset_cfg: dict[str, Any], frames: int, kind: str = "features") -> str:
+    """What a cache's tensors depend on: the teacher file, the training inputs, the number of frames and what
+    is cached (the features key is unchanged from caches written before kd existed)."""
+    inputs = {k: v for k, v in dataset_cfg.items() if k not in NOT_INPUT_KEYS}
+    key = {"teacher": teacher_sha256, "dataset": inputs, "frames": frames}
+    return json.dumps(key if kind == "features" else {**key, "kind": kind}, sort_keys=True, default=str)
 
 
 def save_teacher(path: str | Path, net: nn.Module, arch: dict[str, Any], info: dict[str, Any]) -> Path:

@@ -24,18 +24,9 @@ from torch.utils.data import DataLoader, Dataset
 from cream.errors import CreamError, one_line
 from cream.io import atomic_file, atomic_write_json, file_hash
 from cream.models.blocks import FEATURE_CHANNELS
+from cream.runtime.teachers import cache_key
 
 log = logging.getLogger(__name__)
-# dataset keys that do not change a training input (where and how fast it is read)
-NOT_INPUT_KEYS = (
-    "root",
-    "batch_size",
-    "eval_batch_size",
-    "num_workers",
-    "skip_corrupt",
-    "limit",
-    "labelled_fraction",  # which frames keep their depth, not what the teacher sees
-)
 
 
 def check_cacheable(dataset_cfg: dict[str, Any]) -> None:
@@ -46,14 +37,6 @@ def check_cacheable(dataset_cfg: dict[str, Any]) -> None:
             "teacher.cache=true needs the same training input every epoch, but dataset "
             f"'{dataset_cfg['name']}' augments it at random: add dataset/augment=none, or teacher.cache=false"
         )
-
-
-def cache_key(teacher_sha256: str, dataset_cfg: dict[str, Any], frames: int, kind: str = "features") -> str:
-    """What a cache's tensors depend on: the teacher file, the training inputs, the number of frames and what
-    is cached (the features key is unchanged from caches written before kd existed)."""
-    inputs = {k: v for k, v in dataset_cfg.items() if k not in NOT_INPUT_KEYS}
-    key = {"teacher": teacher_sha256, "dataset": inputs, "frames": frames}
-    return json.dumps(key if kind == "features" else {**key, "kind": kind}, sort_keys=True, default=str)
 
 
 def cache_file(folder: str | Path, key: str, dataset_name: str) -> Path:
