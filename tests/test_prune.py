@@ -17,12 +17,12 @@ import torch
 from omegaconf import open_dict
 
 from cream.errors import CreamError
-from cream.export.block_timing import block_shapes, candidate_widths, needed, write_block_files
-from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import ExportInfo, export_student
 from cream.models import FastDepth, NetworkError
 from cream.models.peers import peer_name
 from cream.models.student import Student
+from cream.netadapt.block_timing import block_shapes, candidate_widths, needed, write_block_files
+from cream.netadapt.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.netadapt.search import proposals
 from cream.runtime.checkpoint import load_trained, write_trained
 from cream.tasks.evaluate import evaluate
@@ -89,7 +89,7 @@ def test_blocks_of_one_shape_share_entries_and_widths_step_by_the_granularity():
 
 
 def test_measured_savings_are_fitted_to_a_line_in_the_block_multiply_adds():
-    from cream.export.block_timing import block_macs, fit_deltas
+    from cream.netadapt.block_timing import block_macs, fit_deltas
 
     shape = "c64_k3x3_80x60"
     noisy = {64: 0.0, 56: 0.05, 48: -0.3, 40: -0.1, 32: -0.5, 8: -0.6}  # timing noise on a real trend
@@ -316,6 +316,11 @@ def test_fastdepth_prunes_like_table_i_and_its_pruned_checkpoint_runs_everywhere
         cfg.paths.output_dir = str(tmp_path / "eval_run")
     evaluate(cfg, overrides=[f"ckpt={out / 'pruned.ckpt'}"])
     assert 0 <= json.loads((tmp_path / "eval_run" / "metrics.json").read_text())["delta1"] <= 1
+    # the Jetson block bundle is Table I's: one line, exit 2, before any ONNX is written
+    cmd = ["export.py", f"ckpt={fd}", "hardware=orin_nano", "latency_table=true", f"out_dir={tmp_path / 'x'}"]
+    proc = run_cli(cmd, tmp_path, data_dir)
+    assert proc.returncode == 2 and "not FastDepth's widths" in proc.stderr.strip().splitlines()[-1]
+    assert not list((tmp_path / "x").rglob("*.onnx"))
 
 
 # ----- the Jetson bundle --------------------------------------------------------------------------------
@@ -332,11 +337,12 @@ echo "[12/13/2026-10:48:01] [I] GPU Compute Time: min = $ms ms, max = $ms ms, me
 def test_the_bundle_times_every_block_and_writes_the_table_prune_reads(runs, data_dir, tmp_path):
     from cream.export.jetson import write_block_bundle
     from cream.export.profiles import load_profile
+    from cream.netadapt import latency_table
 
     out = tmp_path / "bundle"
     names = write_block_files(out, Student(), H, W, 16, 13)
     assert len(names) == 4 + 8 + 8 + 4 and all((out / n).is_file() for n in names)
-    write_block_bundle(out, load_profile("tx2"), [f"{W}x{H}"])
+    write_block_bundle(out, load_profile("tx2"), [f"{W}x{H}"], latency_table.__file__)
     fake = tmp_path / "trtexec"
     fake.write_text(FAKE_TRTEXEC)
     fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
@@ -405,17 +411,14 @@ def test_a_table_without_the_network_s_blocks_is_one_line(runs, data_dir, tmp_pa
     assert type(err.value) is CreamError and "\n" not in str(err.value)
 
 
-def test_the_jetson_block_bundle_of_fastdepth_is_one_line_before_anything_is_written(tmp_path):
-    from cream.export.pipeline import export_all
-    from cream.export.profiles import load_profile
+def test_the_jetson_block_bundle_is_table_i_s():
+    from cream.netadapt.block_timing import check_block_files
 
+    check_block_files(Student(widths=[64] * 4 + [8] * 3 + [64, 8]))
     with pytest.raises(
         NetworkError, match="block bundle times the Table I student's blocks, not FastDepth's"
     ):
-        export_all(
-            FastDepth(), load_profile("orin_nano"), tmp_path / "out", ExportInfo(), block_granularity=8
-        )
-    assert not (tmp_path / "out").exists()
+        check_block_files(FastDepth())
 
 
 @pytest.mark.slow  # trains the session's two tiny runs (runs fixture)
@@ -427,3 +430,16 @@ def test_a_fine_tune_that_diverges_is_one_line_naming_prune_lr(runs, data_dir, t
         CreamError, match=r"non-finite depth loss .* in a fine-tune: lower prune.lr \(now 1e\+30\)"
     ):
         prune(cfg)
+
+
+@pytest.mark.slow  # a subprocess export
+def test_export_latency_table_true_adds_the_block_bundle_beside_the_jetson_bundle(tmp_path, data_dir):
+    out = tmp_path / "bundle"
+    cmd = ["export.py", "ckpt=null", "hardware=orin_nano", "latency_table=true", f"out_dir={out}"]
+    proc = run_cli([*cmd, "resolutions=[[48,64]]", "calib_images=0"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((out / "export.json").read_text())
+    assert summary["block_bundle"] == str(out / "run_blocks.sh") and summary["blocks"]
+    assert all((out / name).is_file() for name in summary["blocks"])
+    assert (out / "latency_table.py").read_text().startswith("#!/usr/bin/env python3")
+    assert "bash run_blocks.sh" in proc.stdout

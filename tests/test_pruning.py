@@ -8,12 +8,12 @@ import pytest
 import torch
 
 from cream.errors import CreamError
-from cream.export.block_timing import block_shapes, candidate_widths, timed_widths, width_macs
-from cream.export.latency_table import GROUP
 from cream.export.onnx_export import ExportInfo, export_student
 from cream.models import FastDepth, NetworkError, Student, Teacher, build_network
 from cream.models.pruning import blocks, prune_block
 from cream.models.stats import count_macs, count_parameters
+from cream.netadapt.block_timing import block_shapes, candidate_widths, timed_widths, width_macs
+from cream.netadapt.latency_table import GROUP
 
 TABLE_I = [64] * 4 + [128] * 3 + [64] * 2  # the inner widths
 FULL = [*TABLE_I, 64, 64]  # and the decoder's trunks at 1/4 and 1/2

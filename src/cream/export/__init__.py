@@ -2,8 +2,8 @@
 
 Modules: profiles (HardwareConfig, load_profile, TensorRT opsets and ops), fold (BN folding), cpu_graph,
 onnx_export (export_student), onnx_checks, calibration (int8 data and Q/DQ), pipeline (export_all), jetson
-(write_bundle), trtexec_log (stdlib-only Table V parser), latency_table (stdlib-only prune.py tables) and
-block_timing (timing blocks for them). The backends that run an export, and their timing, are cream.runtime's;
+(write_bundle, write_block_bundle), trtexec_log (stdlib-only Table V parser). prune.py's latency tables
+and block timing are cream.netadapt's; the backends that run an export, and their timing, are cream.runtime's;
 the end-of-training export is cream.callbacks.ExportOnTrainEnd.
 This package root stays light: cream.config imports the hardware schema from it.
 """

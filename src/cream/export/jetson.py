@@ -11,7 +11,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from cream.export import latency_table, trtexec_log
+from cream.export import trtexec_log
 from cream.export.profiles import parse_version
 from cream.io import atomic_write_bytes, atomic_write_json
 
@@ -100,9 +100,12 @@ def write_bundle(out_dir: str | Path, profile: Any, models: list[dict[str, Any]]
     return out
 
 
-def write_block_bundle(out_dir: str | Path, profile: Any, labels: list[str]) -> Path:
-    """run_blocks.sh and latency_table.py beside run.sh: trtexec times the blocks/*.onnx files on the device
-    and writes one prune.py latency table per resolution (labels: W x H)."""
+def write_block_bundle(
+    out_dir: str | Path, profile: Any, labels: list[str], table_script: str | Path
+) -> Path:
+    """run_blocks.sh and latency_table.py (`table_script`, prune.py's stdlib-only table writer) beside run.sh:
+    trtexec times the blocks/*.onnx files on the device and writes one prune.py latency table per resolution
+    (labels: W x H)."""
     out = Path(out_dir)
     precision = "fp16" if "fp16" in profile.precisions else "fp32"
     script = render_template(
@@ -118,7 +121,7 @@ def write_block_bundle(out_dir: str | Path, profile: Any, labels: list[str]) -> 
     )
     atomic_write_bytes(out / "run_blocks.sh", script.encode())
     (out / "run_blocks.sh").chmod(0o755)
-    shutil.copyfile(latency_table.__file__, out / "latency_table.py")
+    shutil.copyfile(table_script, out / "latency_table.py")
     return out / "run_blocks.sh"
 
 

@@ -10,9 +10,8 @@ import numpy as np
 import onnx
 from torch import nn
 
-from cream.export.block_timing import check_block_files, write_block_files
 from cream.export.calibration import calibration_batch, quantize_qdq
-from cream.export.jetson import write_block_bundle, write_bundle
+from cream.export.jetson import write_bundle
 from cream.export.onnx_checks import check_trt_ops, ort_parity
 from cream.export.onnx_export import ExportInfo, export_student, onnx_file, resolution_label
 from cream.export.profiles import HardwareConfig, check_profile, check_resolutions
@@ -33,13 +32,10 @@ def export_all(
     dataset_cfg: Any = None,
     calib_images: int = 0,
     bundle: bool = True,
-    block_granularity: int | None = None,
 ) -> dict[str, Any]:
-    """Export every resolution; with int8 in the profile and calib_images > 0 also a calibrated Q/DQ model;
-    block_granularity: also the block files and run_blocks.sh of prune.py's latency table (in a bundle)."""
+    """Export every resolution; with int8 in the profile and calib_images > 0 also a calibrated Q/DQ model
+    (prune.py's block files for a Jetson table: cream.netadapt.block_timing.add_block_bundle)."""
     opset = check_profile(profile, opset)
-    if bundle and block_granularity:
-        check_block_files(net)  # before anything is written
     sizes = check_resolutions(resolutions if resolutions is not None else profile.resolutions)
     out = Path(out_dir)
     info.hardware, info.tensorrt = profile.name, profile.tensorrt
@@ -61,12 +57,6 @@ def export_all(
     if bundle and profile.kind in ("jetson", "gpu"):
         write_bundle(out, profile, [{k: m[k] for k in ("label", "onnx", "qdq")} for m in models])
         summary["bundle"] = str(out / "run.sh")
-        if block_granularity:
-            for h, w in sizes:
-                summary.setdefault("blocks", []).extend(
-                    write_block_files(out, net, h, w, int(block_granularity), opset)
-                )
-            summary["block_bundle"] = str(write_block_bundle(out, profile, [m["label"] for m in models]))
     atomic_write_json(out / "export.json", summary)
     return summary
 

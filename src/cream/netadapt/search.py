@@ -25,13 +25,13 @@ from cream.data.datamodule import collate
 from cream.device import training_precision
 from cream.errors import CreamError
 from cream.evaluation import score
-from cream.export.block_timing import block_shapes, measure_in_network
-from cream.export.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.export.onnx_export import resolution_label
 from cream.losses import build_depth_loss
 from cream.metrics import DepthMetrics
 from cream.models.pruning import Prunable
 from cream.models.student import Student
+from cream.netadapt.block_timing import block_shapes, measure_in_network
+from cream.netadapt.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.regimes import REGIME_MODULES
 from cream.runtime.backends import BACKENDS
 from cream.runtime.checkpoint import TrainedRun

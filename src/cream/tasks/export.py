@@ -10,6 +10,7 @@ from omegaconf import DictConfig
 from cream.config import to_dict
 from cream.export.pipeline import export_all
 from cream.export.profiles import load_profile
+from cream.netadapt.block_timing import add_block_bundle, check_block_files
 from cream.runtime.checkpoint import resolve_student
 from cream.validate import check_values, check_writable
 
@@ -24,6 +25,9 @@ def export(cfg: DictConfig) -> dict[str, Any]:
     dataset = run_dataset or to_dict(cfg.dataset)  # calibrate on the data the student was trained on
     if info.min_depth is None:
         info.min_depth, info.max_depth = dataset.get("min_depth"), dataset.get("max_depth")
+    blocks = bool(cfg.latency_table and cfg.bundle) and profile.kind in ("jetson", "gpu")
+    if blocks:
+        check_block_files(net)  # before anything is written
     summary = export_all(
         net,
         profile,
@@ -36,8 +40,9 @@ def export(cfg: DictConfig) -> dict[str, Any]:
         dataset_cfg=dataset,
         calib_images=int(cfg.calib_images),
         bundle=bool(cfg.bundle),
-        block_granularity=int(cfg.latency_granularity) if cfg.latency_table else None,
     )
+    if blocks:  # prune.py's block files and run_blocks.sh beside the bundle
+        summary = add_block_bundle(net, profile, summary, int(cfg.latency_granularity))
     lines = [f"exported {info.regime} student ({info.checkpoint or 'untrained'}) for {profile.name}:"]
     for m in summary["models"]:
         side = m["sidecar"]

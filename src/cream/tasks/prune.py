@@ -20,10 +20,10 @@ from omegaconf import DictConfig
 
 from cream.config import to_dict
 from cream.errors import CreamError
-from cream.export.block_timing import block_shapes
-from cream.export.latency_table import TableError
 from cream.export.onnx_export import resolution_label
 from cream.models.pruning import PRUNABLE, Prunable, prune_block
+from cream.netadapt.block_timing import block_shapes
+from cream.netadapt.latency_table import TableError
 from cream.netadapt.pareto_outputs import pareto_point, save_pruned, to_markdown, write_outputs
 from cream.netadapt.search import Search, check_config, load_table, proposals, target_ms
 from cream.runtime.checkpoint import load_trained, resolve_ckpt

@@ -16,18 +16,21 @@ import logging
 import statistics
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from cream.export.latency_table import GROUP, LatencyTable, group_key, parse_shape, shape_key
+from cream.export.jetson import write_block_bundle
 from cream.export.onnx_export import to_onnx_bytes
-from cream.io import atomic_write_bytes
+from cream.io import atomic_write_bytes, atomic_write_json
 from cream.models.blocks import NetworkError, NonBottleneck, init_weights
 from cream.models.pruning import Prunable, blocks, prune_block
 from cream.models.stats import count_macs
 from cream.models.student import Student
+from cream.netadapt import latency_table
+from cream.netadapt.latency_table import GROUP, LatencyTable, group_key, parse_shape, shape_key
 
 log = logging.getLogger(__name__)
 
@@ -193,6 +196,24 @@ def check_block_files(net: nn.Module) -> None:
             f"the Jetson block bundle times the Table I student's blocks, not {type(net).__name__}'s widths: "
             "export without latency_table=, and prune it on a local backend (prune.py backend=...)"
         )
+
+
+def add_block_bundle(
+    net: nn.Module, profile: Any, summary: dict[str, Any], granularity: int
+) -> dict[str, Any]:
+    """After export_all wrote a Jetson bundle: the block files, run_blocks.sh and latency_table.py beside it,
+    and export.json again with their names (`blocks`, `block_bundle`)."""
+    check_block_files(net)
+    out = Path(summary["out_dir"])
+    labels = [m["label"] for m in summary["models"]]  # W x H
+    for label in labels:
+        w, h = (int(v) for v in label.split("x"))
+        summary.setdefault("blocks", []).extend(
+            write_block_files(out, net, h, w, granularity, summary["opset"])
+        )
+    summary["block_bundle"] = str(write_block_bundle(out, profile, labels, latency_table.__file__))
+    atomic_write_json(out / "export.json", summary)
+    return summary
 
 
 def write_block_files(
