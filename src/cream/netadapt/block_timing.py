@@ -30,7 +30,14 @@ from cream.models.pruning import Prunable, blocks, prune_block
 from cream.models.stats import count_macs
 from cream.models.student import Student
 from cream.netadapt import latency_table
-from cream.netadapt.latency_table import GROUP, LatencyTable, group_key, parse_shape, shape_key
+from cream.netadapt.latency_table import (
+    GROUP,
+    LatencyTable,
+    group_key,
+    parse_resolution,
+    parse_shape,
+    shape_key,
+)
 
 log = logging.getLogger(__name__)
 
@@ -38,39 +45,34 @@ log = logging.getLogger(__name__)
 def block_shapes(net: Prunable, height: int, width: int) -> list[str]:
     """The table key of each entry of `net.widths` for a height x width input (Table I: its block's shape;
     FastDepth: g<index>_c<the paper's width>_<W>x<H> of that tensor)."""
-    found: list[str] = []
-    trunks: list[str] = []
+    found: dict[
+        int, str
+    ] = {}  # widths index -> key (the hooks return None: a value would replace the tensor)
+    full = net.FULL_WIDTHS  # Table I's channels name a block's shape, a pruned trunk's block's too
     if isinstance(net, Student):
-        full = net.FULL_WIDTHS  # Table I's channels name a block's shape, a pruned trunk's block's too
         hooks = [
             b.register_forward_pre_hook(
-                lambda m, args, c=full[i]: found.append(shape_key(c, m.kernels, *args[0].shape[-2:]))
+                lambda m, args, i=i: found.__setitem__(i, shape_key(full[i], m.kernels, *args[0].shape[-2:]))
             )
             for i, b in enumerate(blocks(net))
         ]
-        hooks += [  # the decoder's trunks: what its first two deconvolutions write
-            net.decoder[2 * t].register_forward_hook(
-                lambda m, args, y, i=Student.INNER + t: trunks.append(group_key(i, full[i], *y.shape[-2:]))
-            )
-            for t in range(2)
-        ]
+        grouped = {Student.INNER + t: net.decoder[2 * t] for t in range(2)}  # what the trunks' deconvs write
     else:
-        full, firsts = net.FULL_WIDTHS, [producers[0] for producers, _ in net.width_groups()]
-        hooks = [
-            p.register_forward_hook(
-                lambda m, args, y, i=i: found.append(group_key(i, full[i], *y.shape[-2:]))
-            )
-            for i, p in enumerate(firsts)
-        ]
+        grouped = {i: producers[0] for i, (producers, _) in enumerate(net.width_groups())}
+        hooks = []
+    hooks += [
+        m.register_forward_hook(
+            lambda m, args, y, i=i: found.__setitem__(i, group_key(i, full[i], *y.shape[-2:]))
+        )
+        for i, m in grouped.items()
+    ]
     try:
         with torch.no_grad():
             net.eval()(torch.zeros(1, 3, height, width))
     finally:
         for h in hooks:
             h.remove()
-    if isinstance(net, Student):
-        return found + trunks
-    return sorted(found, key=lambda k: int(k[1:].split("_")[0]))  # hooks fire in the forward's order
+    return [found[i] for i in range(len(net.widths))]
 
 
 def candidate_widths(current: int, granularity: int) -> list[int]:
@@ -203,11 +205,10 @@ def add_block_bundle(
 ) -> dict[str, Any]:
     """After export_all wrote a Jetson bundle: the block files, run_blocks.sh and latency_table.py beside it,
     and export.json again with their names (`blocks`, `block_bundle`)."""
-    check_block_files(net)
     out = Path(summary["out_dir"])
     labels = [m["label"] for m in summary["models"]]  # W x H
     for label in labels:
-        w, h = (int(v) for v in label.split("x"))
+        h, w = parse_resolution(label, f"{out / 'export.json'} model label")
         summary.setdefault("blocks", []).extend(
             write_block_files(out, net, h, w, granularity, summary["opset"])
         )

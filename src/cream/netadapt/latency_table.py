@@ -114,7 +114,7 @@ class LatencyTable:
         return buf.getvalue()
 
 
-def _resolution(text: str, where: str) -> tuple[int, int]:
+def parse_resolution(text: str, where: str) -> tuple[int, int]:
     m = re.fullmatch(r"\s*(\d+)x(\d+)\s*", text)
     if m is None:
         raise TableError(f"{where}: resolution {text.strip()!r} is not <W>x<H> (e.g. 320x240)")
@@ -176,7 +176,7 @@ def read_table(path: str) -> LatencyTable:
     except ValueError:
         raise TableError(f"latency table {path}: '# stack:' must be an integer") from None
     return LatencyTable(
-        _resolution(meta["resolution"], f"latency table {path}"),
+        parse_resolution(meta["resolution"], f"latency table {path}"),
         network_ms,
         blocks,
         meta.get("device", ""),
@@ -215,7 +215,7 @@ def _compute_ms(log_path: str) -> float:
 
 def from_trtexec_logs(log_dir: str, resolution: str, device: str, network_log: str | None) -> LatencyTable:
     """The table of the bundle's block timing logs (time_<shape>_m<mid>.log, one block per file)."""
-    table = LatencyTable(_resolution(resolution, "--resolution"), 0.0, device=device, backend="trtexec")
+    table = LatencyTable(parse_resolution(resolution, "--resolution"), 0.0, device=device, backend="trtexec")
     for name in sorted(os.listdir(log_dir)):
         m = BLOCK_LOG.search(name)
         if m:

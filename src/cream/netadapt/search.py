@@ -18,7 +18,7 @@ import lightning as L
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
-from torch.utils.data import DataLoader, Subset
+from torch.utils.data import DataLoader, IterableDataset, Subset
 
 from cream.data import build_datamodule
 from cream.data.datamodule import collate
@@ -30,7 +30,7 @@ from cream.losses import build_depth_loss
 from cream.metrics import DepthMetrics
 from cream.models.pruning import Prunable
 from cream.models.student import Student
-from cream.netadapt.block_timing import block_shapes, measure_in_network
+from cream.netadapt.block_timing import measure_in_network
 from cream.netadapt.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.regimes import REGIME_MODULES
 from cream.runtime.backends import BACKENDS
@@ -42,6 +42,16 @@ from cream.runtime.timing import fps_stats, machine, time_backend
 log = logging.getLogger(__name__)
 LOSSES = ("depth", "tensor")
 SCORED = ("delta1", "abs_rel", "rmse")
+
+
+class NextBatches(IterableDataset):
+    """The next `n` batches of a stream that is never reset, drawn as the fit asks for them."""
+
+    def __init__(self, stream: Iterator[dict], n: int) -> None:
+        self.stream, self.n = stream, n
+
+    def __iter__(self) -> Iterator[dict]:
+        return itertools.islice(self.stream, self.n)
 
 
 @contextlib.contextmanager
@@ -149,7 +159,7 @@ class Search:
             logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
             num_sanity_val_steps=0, limit_val_batches=0,
         )  # fmt: skip
-        batches = DataLoader([next(self.batches) for _ in range(steps)], batch_size=None)
+        batches = DataLoader(NextBatches(self.batches, steps), batch_size=None)
         with quiet_lightning():
             try:
                 trainer.fit(module, train_dataloaders=batches)
@@ -187,7 +197,7 @@ class Search:
         return {"mean": 1000.0 / mid, "min": 1000.0 / ms[-1], "max": 1000.0 / ms[0], "mean_ms": mid, "ms": ms}
 
 
-def load_table(cfg: DictConfig, search: Search, net: Prunable) -> LatencyTable:
+def load_table(cfg: DictConfig, search: Search, net: Prunable, shapes: list[str]) -> LatencyTable:
     """latency_table=<file>, checked against the resolution; else every needed entry timed on the backend."""
     if cfg.latency_table is not None:
         try:
@@ -202,7 +212,7 @@ def load_table(cfg: DictConfig, search: Search, net: Prunable) -> LatencyTable:
             )
         return table
     table = measure_in_network(
-        net, block_shapes(net, search.h, search.w), int(cfg.prune.granularity),
+        net, shapes, int(cfg.prune.granularity),
         search.timer, int(cfg.prune.repeats), (search.h, search.w), cfg.backend, _cpu_name(),
         int(cfg.prune.table_points),
     )  # fmt: skip

@@ -57,8 +57,8 @@ def _prune(cfg: DictConfig) -> dict[str, Any]:
     net, g = run.net.eval(), int(cfg.prune.granularity)
     local = cfg.latency_table is None
     measured = search.measure(net) if local else None
-    table = load_table(cfg, search, net)
     shapes = block_shapes(net, search.h, search.w)
+    table = load_table(cfg, search, net, shapes)
     start = list(net.widths)  # predictions add the table's differences to the starting network's time
 
     def ms_of(m: dict | None, widths: list[int]) -> float:
