@@ -22,10 +22,13 @@ from cream.runtime.backends import _openvino_model, _ov_config
 from cream.runtime.checkpoint import resolve_student
 
 
+EXTRA = {}
+
+
 def profile(model, threads: int, x: np.ndarray, runs: int = 50) -> dict[str, tuple[str, float]]:
     import openvino as ov
 
-    config = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_NUM_THREADS": threads, "PERF_COUNT": True}
+    config = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_NUM_THREADS": threads, "PERF_COUNT": True, **EXTRA}
     request = ov.Core().compile_model(model, "CPU", {**config, **_ov_config("int8")}).create_infer_request()
     for _ in range(10):
         request.infer({0: x})

@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 import cream.device
 from cream.errors import CreamError
-from cream.export.cpu_graph import cpu_graph
+from cream.export.cpu_graph import PhaseSpaceSolver, cpu_graph
 from cream.export.fold import fold_batchnorm
 from cream.models import Student
 from cream.runtime.backends import BACKENDS, FRAME_BACKENDS, GRAPH, PRECISION, make_backend
@@ -173,16 +173,21 @@ def test_avx2_backends_in_the_table(tmp_path):
     assert "openvino_int8_avx2" in FRAME_BACKENDS and "openvino_int8_avx2_stream" not in FRAME_BACKENDS
 
 
-def test_avx2_graph_upsamples_by_phase_convs_exactly():
-    net = Student().eval()
+@pytest.mark.parametrize(
+    "widths, size", [(None, (48, 64)), (None, (40, 56)), ([64, 24, 24, 24, 16, 16, 8, 24, 8, 8, 8], (32, 48))]
+)
+def test_avx2_graph_upsamples_by_phase_convs_exactly(widths, size):
+    net = Student(widths=widths).eval()
     gen = torch.Generator().manual_seed(0)
     for bn in (m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)):  # non-trivial folds
         bn.running_mean.normal_(generator=gen)
         bn.running_var.uniform_(0.5, 2.0, generator=gen)
         bn.weight.data.normal_(generator=gen)
-    x = torch.rand(1, 3, 48, 64, generator=gen)
+        bn.bias.data.normal_(generator=gen)  # phases whose padding the deconv never reads must still be exact
+    x = torch.rand(1, 3, *size, generator=gen)
     graph = cpu_graph(fold_batchnorm(net), phase_upsample=True)
     assert not any(isinstance(m, torch.nn.ConvTranspose2d) for m in graph.modules())
+    assert isinstance(graph.solver, PhaseSpaceSolver)  # the full-resolution 64-channel map is never formed
     with torch.no_grad():
         assert float((graph(x) - net(x)).abs().max()) < 1e-4
 

@@ -8,14 +8,17 @@ Two layers of Table I cost far more on an AVX-512/AMX CPU than their arithmetic,
 - the solver (3x3, 64 -> 1) has one output channel, which AMX pads to 16; here one 6x6 stride-4 conv gives
   the 16 pixels of every 4x4 output block as 16 channels (each the same 3x3 weights at its offset), then
   pixel_shuffle puts them in place: the same multiply-adds, all 16 output lanes used.
-The avx2 graph also rewrites each Upsample's 4x4 stride-2 deconv as a 2x2 conv to its 4 output phases
-(PhaseUpsample): on AVX2 OpenVINO runs deconvolutions in f32 (40% of an int8 frame there), convs in int8.
+The avx2 graph also rewrites each Upsample's 4x4 stride-2 deconv as one 2x2 conv per output phase
+(PhaseUpsample): on AVX2 OpenVINO runs deconvolutions in f32 (40% of an int8 frame there), convs in int8. The
+solver then reads the last Upsample's phases (PhaseSpaceSolver), so the full-resolution 64-channel map, whose
+depth-to-space and crop ran in f32 (12% of the frame), is never formed.
 Results match the folded network to float rounding (checked at export, 1e-4 m). TensorRT gets Table I as is.
 """
 
 from __future__ import annotations
 
 import copy
+import itertools
 
 import torch
 import torch.nn.functional as F
@@ -91,35 +94,81 @@ class PhaseSolver(nn.Module):
 
 
 class PhaseUpsample(nn.Module):
-    """A folded Upsample (ConvTranspose2d 4x4, stride 2, padding 1; ReLU) as a 2x2 conv with padding 1 to
-    4 x Cout phases, ReLU, pixel_shuffle(2) and a 1-pixel crop: the deconv's multiply-adds, in a Conv."""
+    """A folded Upsample (ConvTranspose2d 4x4, stride 2, padding 1; ReLU) as one 2x2 conv per output phase:
+    pixel (2m+a, 2n+b) reads input rows m-1+a, m+a and columns n-1+b, n+b, so phase (a, b) is a conv of the
+    input zero-padded by 1-a above, a below, 1-b left and b right. The deconv's multiply-adds, each phase
+    aligned with the input grid: no crop, and interleaving the phases is a plain depth-to-space."""
 
     def __init__(self, block: Upsample) -> None:
         super().__init__()
         deconv = block.deconv
         if deconv.kernel_size != (4, 4) or deconv.stride != (2, 2) or deconv.padding != (1, 1):
             raise NetworkError(f"the phase upsample rewrites a 4x4, stride 2, padding 1 deconv, got {deconv}")
-        wt = deconv.weight.detach()  # (Cin, Cout, 4, 4)
+        wt = (
+            deconv.weight.detach()
+        )  # (Cin, Cout, 4, 4); output row 2m+a takes deconv tap 3-a-2t from row m-1+a+t
         cin, cout = wt.shape[:2]
-        # Conv window j (padded) covers input rows j-1, j (tap t = 0, 1) and gives output rows 2j-1 (sub-row
-        # s = 0) and 2j (s = 1); deconv tap k = o - 2i + 1 = 2 + s - 2t; pixel_shuffle channel 4co+2sy+sx.
-        weight = torch.zeros(cout, 2, 2, cin, 2, 2)
-        for sy in range(2):
-            for sx in range(2):
+        bias = deconv.bias.detach() if deconv.bias is not None else torch.zeros(cout)
+        self.convs = nn.ModuleList()
+        for a in range(2):
+            for b in range(2):
+                conv = nn.Conv2d(cin, cout, 2, bias=True)
                 for ty in range(2):
                     for tx in range(2):
-                        weight[:, sy, sx, :, ty, tx] = wt[:, :, 2 + sy - 2 * ty, 2 + sx - 2 * tx].T
-        self.conv = nn.Conv2d(cin, 4 * cout, 2, padding=1, bias=True)
-        self.conv.weight.data.copy_(weight.reshape(4 * cout, cin, 2, 2))
-        bias = deconv.bias.detach() if deconv.bias is not None else torch.zeros(cout)
-        self.conv.bias.data.copy_(bias.repeat_interleave(4))
+                        conv.weight.data[:, :, ty, tx] = wt[:, :, 3 - a - 2 * ty, 3 - b - 2 * tx].T
+                conv.bias.data.copy_(bias)
+                self.convs.append(conv)
+
+    def phases(self, x: Tensor) -> list[Tensor]:
+        """The 4 output phases (B, Cout, H, W), phase (a, b) at index 2a+b."""
+        return [
+            F.relu(conv(F.pad(x, (1 - i % 2, i % 2, 1 - i // 2, i // 2))))
+            for i, conv in enumerate(self.convs)
+        ]
 
     def forward(self, x: Tensor) -> Tensor:
-        return F.pixel_shuffle(F.relu(self.conv(x)), 2)[..., 1:-1, 1:-1]
+        q = torch.cat(self.phases(x), 1)
+        b, c4, h, w = q.shape
+        c = c4 // 4
+        return q.view(b, 2, 2, c, h, w).permute(0, 3, 4, 1, 5, 2).reshape(b, c, 2 * h, 2 * w)
+
+
+class PhaseSpaceSolver(nn.Module):
+    """The solver (3x3, padding 1, one output channel) on the 4 phases of the last PhaseUpsample, so the
+    full-resolution 64-channel map is never formed: from each phase one (2, 3) conv of stride (1, 2) gives
+    the pixels of every 2x4 output block it touches as 8 channels (all 8 AVX2 lanes used); their sum,
+    rearranged, is the depth map."""
+
+    def __init__(self, solver: nn.Conv2d) -> None:
+        super().__init__()
+        if solver.out_channels != 1 or solver.kernel_size != (3, 3) or solver.padding != (1, 1):
+            raise NetworkError(f"the phase solver rewrites a 3x3, padding 1 conv to 1 channel, got {solver}")
+        w0 = solver.weight.detach()[0]  # (C, 3, 3)
+        self.convs = nn.ModuleList()
+        for ay in range(2):
+            for ax in range(2):
+                conv = nn.Conv2d(solver.in_channels, 8, (2, 3), stride=(1, 2), bias=ay == ax == 0)
+                conv.weight.data.zero_()
+                # output pixel (2m+a, 4N+b) reads full-resolution row 2m+a+dy = 2(m+ry)+ay: kernel row ry+ay
+                for a, b, dy, dx in itertools.product(range(2), range(4), (-1, 0, 1), (-1, 0, 1)):
+                    (ry, py), (rx, px) = divmod(a + dy, 2), divmod(b + dx, 2)
+                    if (py, px) == (ay, ax):
+                        conv.weight.data[4 * a + b, :, ry + ay, rx + ax] = w0[:, dy + 1, dx + 1]
+                if conv.bias is not None:
+                    conv.bias.data.fill_(float(solver.bias[0]) if solver.bias is not None else 0.0)
+                self.convs.append(conv)
+
+    def forward(self, phases: list[Tensor]) -> Tensor:
+        pads = [(i % 2, 1 - i % 2, i // 2, 1 - i // 2) for i in range(4)]
+        parts = [conv(F.pad(q, pad)) for conv, q, pad in zip(self.convs, phases, pads, strict=True)]
+        out = parts[0] + parts[1] + parts[2] + parts[3]
+        b, _, h, w = out.shape
+        return out.view(b, 2, 4, h, w).permute(0, 3, 1, 4, 2).reshape(b, 1, 2 * h, 4 * w)
 
 
 class CpuStudent(nn.Module):
-    """The folded student, both rewrites: RGB in [0, 1] (B,3,H,W) -> metres (B,1,H,W); H, W multiples of 8."""
+    """The folded student, both rewrites: RGB in [0, 1] (B,3,H,W) -> metres (B,1,H,W); H, W multiples of 8.
+    phase_upsample: the deconvs as phase convs, the solver reading the last one's phases (the avx2 graph)."""
 
     def __init__(self, folded: DepthNet, phase_upsample: bool = False) -> None:
         super().__init__()
@@ -129,14 +178,17 @@ class CpuStudent(nn.Module):
                 "the CPU graph needs a folded student (fold_batchnorm), its first layer a Downsample"
             )
         self.first = SpaceToDepthDownsample(encoder[0], folded.normalize)
-        phase = phase_upsample
-        decoder = [PhaseUpsample(b) if phase and isinstance(b, Upsample) else b for b in folded.decoder]
+        decoder = [
+            PhaseUpsample(b) if phase_upsample and isinstance(b, Upsample) else b for b in folded.decoder
+        ]
+        self.last = decoder.pop() if decoder and isinstance(decoder[-1], PhaseUpsample) else None
         self.body = nn.Sequential(*encoder[1:], *decoder)
-        self.solver = PhaseSolver(folded.solver)
+        self.solver = PhaseSolver(folded.solver) if self.last is None else PhaseSpaceSolver(folded.solver)
 
     def forward(self, x: Tensor) -> Tensor:
         check_input_size(x)
-        return self.solver(self.body(self.first(x)))
+        h = self.body(self.first(x))
+        return self.solver(h) if self.last is None else self.solver(self.last.phases(h))
 
 
 @torch.no_grad()
