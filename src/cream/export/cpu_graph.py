@@ -104,9 +104,7 @@ class PhaseUpsample(nn.Module):
         deconv = block.deconv
         if deconv.kernel_size != (4, 4) or deconv.stride != (2, 2) or deconv.padding != (1, 1):
             raise NetworkError(f"the phase upsample rewrites a 4x4, stride 2, padding 1 deconv, got {deconv}")
-        wt = (
-            deconv.weight.detach()
-        )  # (Cin, Cout, 4, 4); output row 2m+a takes deconv tap 3-a-2t from row m-1+a+t
+        wt = deconv.weight.detach()  # (Cin, Cout, 4, 4); row 2m+a takes tap 3-a-2t from input row m-1+a+t
         cin, cout = wt.shape[:2]
         bias = deconv.bias.detach() if deconv.bias is not None else torch.zeros(cout)
         self.convs = nn.ModuleList()
@@ -118,6 +116,9 @@ class PhaseUpsample(nn.Module):
                         conv.weight.data[:, :, ty, tx] = wt[:, :, 3 - a - 2 * ty, 3 - b - 2 * tx].T
                 conv.bias.data.copy_(bias)
                 self.convs.append(conv)
+                # OpenVINO merges equal constants, and a bias shared by 4 convs is not fused into them (their
+                # f32 outputs then cost 5% of an int8 frame): each phase's bias is a few ulps from the next
+                bias = torch.nextafter(bias, torch.full_like(bias, float("inf")))
 
     def phases(self, x: Tensor) -> list[Tensor]:
         """The 4 output phases (B, Cout, H, W), phase (a, b) at index 2a+b."""
