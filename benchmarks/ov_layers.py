@@ -1,10 +1,10 @@
-"""Where OpenVINO int8 spends a frame: per-layer times of the paper's graph and of cream's CPU rewrite.
+"""Where OpenVINO int8 spends a frame: per-layer times of the paper's graph and cream's CPU rewrites.
 
 Usage: python benchmarks/ov_layers.py CKPT [H W] [THREADS]   (defaults 240 320 1; needs the openvino extra)
-Both graphs are quantized the way bench.py's openvino_int8 does it (NNCF, 64 training images of the
-checkpoint's dataset) and profiled with PERF_COUNT over 50 runs; per graph it prints the summed kernel time,
-the time per node type and the slowest nodes. Profiling adds overhead: compare the graphs, not the totals
-with bench.py.
+The three graphs (tensorrt, cpu, avx2) are quantized the way bench.py's openvino_int8 does it (NNCF, 64
+training images of the checkpoint's dataset) and profiled with PERF_COUNT over 50 runs; per graph it prints
+the summed kernel time, the time per node type and the slowest nodes. Profiling adds overhead: compare the
+graphs, not the totals with bench.py.
 """
 
 from __future__ import annotations
@@ -22,13 +22,10 @@ from cream.runtime.backends import _openvino_model, _ov_config
 from cream.runtime.checkpoint import resolve_student
 
 
-EXTRA = {}
-
-
 def profile(model, threads: int, x: np.ndarray, runs: int = 50) -> dict[str, tuple[str, float]]:
     import openvino as ov
 
-    config = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_NUM_THREADS": threads, "PERF_COUNT": True, **EXTRA}
+    config = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_NUM_THREADS": threads, "PERF_COUNT": True}
     request = ov.Core().compile_model(model, "CPU", {**config, **_ov_config("int8")}).create_infer_request()
     for _ in range(10):
         request.infer({0: x})
@@ -51,7 +48,7 @@ def main() -> None:
     calib = calibration_batch(dataset, 64, h, w)
     x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
     with tempfile.TemporaryDirectory() as tmp:
-        for graph in ("tensorrt", "cpu"):
+        for graph in ("tensorrt", "cpu", "avx2"):
             path = Path(tmp) / f"{graph}.onnx"
             export_student(net, h, w, path, 17, info, graph=graph)
             nodes = profile(_openvino_model(path, "int8", calib), threads, x)

@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 import cream.device
 from cream.errors import CreamError
-from cream.export.cpu_graph import PhaseSpaceSolver, cpu_graph
+from cream.export.cpu_graph import PhaseSpaceSolver, PhaseUpsample, cpu_graph
 from cream.export.fold import fold_batchnorm
 from cream.models import Student
 from cream.runtime.backends import BACKENDS, FRAME_BACKENDS, GRAPH, PRECISION, make_backend
@@ -190,6 +190,22 @@ def test_avx2_graph_upsamples_by_phase_convs_exactly(widths, size):
     assert isinstance(graph.solver, PhaseSpaceSolver)  # the full-resolution 64-channel map is never formed
     with torch.no_grad():
         assert float((graph(x) - net(x)).abs().max()) < 1e-4
+
+
+def test_avx2_phase_convs_each_have_their_own_bias():
+    # OpenVINO merges equal constants and does not fuse a bias shared by several convs into them
+    net = Student().eval()
+    for bn in (m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)):
+        bn.bias.data.uniform_(-1.0, 1.0)
+    graph = cpu_graph(fold_batchnorm(net), phase_upsample=True)
+    ups = [m for m in graph.modules() if isinstance(m, PhaseUpsample)]
+    assert len(ups) == 3
+    for up in ups:
+        biases = [conv.bias.detach() for conv in up.convs]
+        for i in range(4):
+            for j in range(i):
+                assert not torch.equal(biases[i], biases[j])
+            assert torch.allclose(biases[i], biases[0], rtol=1e-6, atol=1e-30)
 
 
 AVX2_CHECK = """
