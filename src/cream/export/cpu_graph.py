@@ -11,7 +11,7 @@ Two layers of Table I cost far more on an AVX-512/AMX CPU than their arithmetic,
 The avx2 graph also rewrites each Upsample's 4x4 stride-2 deconv as one 2x2 conv per output phase
 (PhaseUpsample): on AVX2 OpenVINO runs deconvolutions in f32 (40% of an int8 frame there), convs in int8. The
 solver then reads the last Upsample's phases (PhaseSpaceSolver), so the full-resolution 64-channel map, whose
-depth-to-space and crop ran in f32 (12% of the frame), is never formed.
+depth-to-space and crop ran in f32 (15% of the frame), is never formed.
 Results match the folded network to float rounding (checked at export, 1e-4 m). TensorRT gets Table I as is.
 """
 
@@ -117,7 +117,7 @@ class PhaseUpsample(nn.Module):
                 conv.bias.data.copy_(bias)
                 self.convs.append(conv)
                 # OpenVINO merges equal constants, and a bias shared by 4 convs is not fused into them (their
-                # f32 outputs then cost 5% of an int8 frame): each phase's bias is a few ulps from the next
+                # f32 outputs then cost 3-4% of an int8 frame): each phase's bias is a few ulps from the next
                 bias = torch.nextafter(bias, torch.full_like(bias, float("inf")))
 
     def phases(self, x: Tensor) -> list[Tensor]:
