@@ -45,9 +45,8 @@ log = logging.getLogger(__name__)
 def block_shapes(net: Prunable, height: int, width: int) -> list[str]:
     """The table key of each entry of `net.widths` for a height x width input (Table I: its block's shape;
     FastDepth: g<index>_c<the paper's width>_<W>x<H> of that tensor)."""
-    found: dict[
-        int, str
-    ] = {}  # widths index -> key (the hooks return None: a value would replace the tensor)
+    # widths index -> key; the hooks return None (a value would replace the tensor)
+    found: dict[int, str] = {}
     full = net.FULL_WIDTHS  # Table I's channels name a block's shape, a pruned trunk's block's too
     if isinstance(net, Student):
         hooks = [
