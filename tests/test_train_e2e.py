@@ -195,6 +195,7 @@ def test_default_callbacks_write_panels_and_log_to_wandb_offline(tmp_path, data_
         data_dir,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "LeafSpec" not in proc.stderr  # torch's deprecation of Lightning's internals is not the user's
     run = next((tmp_path / "logs/train/runs").iterdir())
     panel = cv2.imread(str(run / "panels/epoch000.png"))
     assert panel.shape == (4 * 48, 3 * 64, 3)  # 4 images x (RGB | ground truth | prediction) at 64x48

@@ -7,6 +7,7 @@ import functools
 import re
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,8 @@ from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:
     """Hand over to Hydra (which also handles -m multiruns and composes every sweep job before the first
     runs), checking every config it composes before it builds anything from it."""
+    # Lightning 2.6 builds torch's deprecated LeafSpec on each fit and test: torch's warning, not the user's
+    warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated")
     exit_on_error(check_flags)(sys.argv[1:])
     check_compositions()
 
