@@ -79,7 +79,8 @@ FLOORS = (
     # the LightningModule; figures; reports; prune.py's search
     {"cream.regimes", "cream.figures", "cream.reporting", "cream.netadapt"},
     {"cream.callbacks", "cream.lineage", "cream.validate", "cream.runs"},  # run records, resume claims
-    {"cream.config"},
+    # composed configs; what Hydra runs; bench.py and eval.py settings
+    {"cream.config", "cream.hydra_guard", "cream.logging_guard", "cream.task_settings"},
     {"cream.cli"},
     {"cream.tasks"},  # glue: one module per command
     {"cream.__main__"},

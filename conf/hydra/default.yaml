@@ -9,5 +9,7 @@ job_logging:
   root:
     level: INFO
 callbacks:
+  launcher: # a multirun: one line if SLURM's launcher is chosen where SLURM is not, or a value is refused
+    _target_: cream.cli.CheckLauncher
   writable: # stop with one line if the run folder cannot be written
     _target_: cream.cli.CheckWritable

@@ -20,6 +20,8 @@ from omegaconf import DictConfig, OmegaConf
 from cream import CONF_DIR
 from cream.config import check_config
 from cream.errors import CreamError, cause_of, exit_on_error, one_line
+from cream.hydra_guard import check_launcher, take_shell_flag
+from cream.logging_guard import guard_configure_log
 from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
 
 
@@ -28,23 +30,43 @@ def run(task: Callable[[DictConfig], object], config_name: str) -> None:
     runs), checking every config it composes before it builds anything from it."""
     # Lightning 2.6 builds torch's deprecated LeafSpec on each fit and test: torch's warning, not the user's
     warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated")
-    exit_on_error(check_flags)(sys.argv[1:])
+    sys.argv[1:] = exit_on_error(check_flags)(sys.argv[1:])
     check_compositions()
+    guard_configure_log()
+    checked = CheckedTask(task)
 
     @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=config_name)
     def main(cfg: DictConfig) -> None:
-        exit_on_error(task)(cfg)
+        checked(cfg)
 
     main()
 
 
-def check_flags(argv: list[str]) -> None:
+class CheckedTask:
+    """The task with one-line errors. A submitit job process unpickles it (that process never ran `run`):
+    it guards Hydra's logging there too, before Hydra configures the job's logging."""
+
+    def __init__(self, task: Callable[[DictConfig], object]) -> None:
+        self.task = task
+
+    def __call__(self, cfg: DictConfig) -> None:
+        exit_on_error(self.task)(cfg)
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        guard_configure_log()
+
+
+def check_flags(argv: list[str]) -> list[str]:
     """Refuse Hydra's --experimental-rerun (however abbreviated): it unpickles a run folder's config.pickle,
     which can run any code, and skips every check; and pkg:// search paths, which Hydra imports while it
-    composes (before check_config could refuse them)."""
+    composes (before check_config could refuse them). Returns argv without allow_launcher_shell=..., which
+    only the command line may give (cream.hydra_guard)."""
     from hydra._internal.utils import get_args_parser
 
     args, _ = get_args_parser().parse_known_args(argv)
+    kept = take_shell_flag(list(args.overrides or []))
+    flags = set(args.overrides or []) - set(kept)
     if getattr(args, "experimental_rerun", None) is not None:
         raise CreamError(
             f"--experimental-rerun {args.experimental_rerun} is refused: it unpickles a file, which can run "
@@ -53,12 +75,13 @@ def check_flags(argv: list[str]) -> None:
     for folder in filter(None, (args.config_dir, args.config_path)):  # a primary config of the user's
         for yaml_file in sorted(Path(folder).glob("*.yaml")) if Path(folder).is_dir() else []:
             _refuse_pkg_searchpath(yaml_file)
-    for override in args.overrides or []:  # Hydra imports a pkg:// search path's package as it composes
+    for override in kept:  # Hydra imports a pkg:// search path's package as it composes
         key, _, value = str(override).partition("=")
         if key.lstrip("+~").startswith("hydra.searchpath") and "pkg://" in value:
             raise CreamError(
                 f"{override} is refused: a pkg:// search path imports a package; use file://<folder> instead"
             )
+    return [arg for arg in argv if arg not in flags]
 
 
 def _refuse_pkg_searchpath(yaml_file: Path) -> None:
@@ -110,8 +133,24 @@ def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConf
             return load(*args, **kwargs)
         except (HydraException, OmegaConfBaseException) as err:
             raise CreamError(composition_error(err)) from None
+        except KeyError as err:  # hydra.job.env_copy names a variable this environment does not set
+            if not _env_copy_error(err):
+                raise
+            raise CreamError(
+                f"hydra.job.env_copy names {err.args[0]}, which is not set in this environment: set it in "
+                "the shell that starts cream, or remove it from hydra.job.env_copy"
+            ) from None
 
     return composed
+
+
+def _env_copy_error(err: KeyError) -> bool:
+    """Whether Hydra raised err copying hydra.job.env_copy (`os.environ[key]` in its composition)."""
+    frames, tb = [], err.__traceback__
+    while tb is not None:
+        frames.append(tb.tb_frame.f_code.co_name)
+        tb = tb.tb_next
+    return frames[-2:] == ["_load_configuration_impl", "__getitem__"]
 
 
 def composition_error(err: BaseException) -> str:
@@ -171,3 +210,24 @@ class CheckWritable(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         self._check(config, "hydra.sweep.dir")
+
+
+class CheckLauncher(Callback):
+    """Hydra callback: before a multirun launches, the launcher's values fully resolved (cream.hydra_guard),
+    and SLURM's launcher only where SLURM is (submitit's own check is a traceback)."""
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        exit_on_error(self._check)(config)
+
+    @staticmethod
+    def _check(config: DictConfig) -> None:
+        import shutil
+
+        target = str(OmegaConf.select(config, "hydra.launcher._target_", default=""))
+        if target.endswith(".SlurmLauncher") and shutil.which("srun") is None:
+            raise CreamError(
+                "hydra/launcher=slurm needs SLURM, and SLURM is not here (no srun on PATH): run it on a "
+                "SLURM login node, or use hydra/launcher=submitit_local to run the jobs on this machine"
+            )
+        HydraConfig.instance().set_config(config)  # so ${hydra:...} in a launcher value resolves
+        check_launcher(config, strict=True)

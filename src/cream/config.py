@@ -24,10 +24,12 @@ from cream import CONF_DIR  # noqa: F401  (cream.config.CONF_DIR, as importers a
 from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.export.profiles import HardwareConfig
+from cream.hydra_guard import ENV_SET_ALLOWED, check_hydra_environment, check_launcher  # noqa: F401
+from cream.logging_guard import STD_STREAMS, check_logging
 from cream.pose.slam_backends import SlamConfig
 from cream.regime_table import REGIMES, regime_spec
 from cream.typed import typed
-from cream.validate import check_dataset_values, check_optim, check_values
+from cream.validate import check_dataset_values, check_regime_values, check_values
 
 _TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
 
@@ -139,17 +141,13 @@ def validate(cfg: DictConfig) -> DictConfig:
             f"regime.distil_align must be none (a metric teacher) or scale_shift (a relative one), "
             f"got {regime.distil_align!r}"
         )
-    if regime.distil_weight < 0:
-        raise CreamError(f"regime.distil_weight must be >= 0, got {regime.distil_weight}")
     stage2 = to_dict(regime.stage2) or {}
     if len(spec.stages) < 2 and any(v is not None for v in stage2.values()):
         raise CreamError(
             f"regime {regime.name} has one stage: regime.stage2.* applies to {_TWO_STAGES} only "
             "(set regime.stage1.* instead)"
         )
-    for i, node in enumerate((regime.stage1, regime.stage2), 1):
-        if node is not None:
-            check_optim(node, f"regime.stage{i}")
+    check_regime_values(regime)  # the loss weights and the stages' optimisers: finite, in range
     validate_dataset(cfg)
     check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
     OmegaConf.set_struct(cfg, False)
@@ -206,10 +204,11 @@ def to_dict(node: Any) -> Any:
 # A config names objects to build with `_target_` (Hydra's instantiate, here and in Hydra itself) and logging
 # factories (`()`, `class`). Every such name is resolved to the object it means, without calling anything, and
 # must be a class cream expects at that place; a YAML file or an override must never be able to run code
-# (`_target_: os.system`, `cream.io.torch.load`, `cream.export.jetson.shutil.copyfile`, ...).
+# (`_target_: os.system`, `cream.io.torch.load`, `cream.export.jetson.shutil.copyfile`, ...). What Hydra runs
+# besides (the environment, the launcher's shell lines, logging handlers and their files): cream.hydra_guard
+# and cream.logging_guard, called from check_config.
 BUILT_GROUPS = ("callbacks", "logger")  # cream builds every entry of these (instantiate_group)
 IMPORT_ROOTS = ("cream", "lightning", "hydra", "hydra_plugins", "logging")  # packages a name may import
-STD_STREAMS = ("ext://sys.stdout", "ext://sys.stderr")  # the only ext:// objects a logging config may name
 LOGGING_TREES = (("hydra", "job_logging"), ("hydra", "hydra_logging"))  # logging.config.dictConfig input
 MAX_DEPTH = 48  # deeper than any real config: an interpolation that points at its own parent
 BUILD_RULE = "cream builds only Lightning Callback/Logger subclasses and classes defined in cream"
@@ -364,34 +363,6 @@ def _refuse_unresolved(path: tuple, raw: Any, err: Exception) -> None:
     raise CreamError(f"{_dotted(path)}: '{raw}' cannot be resolved ({first}), so cream cannot check it")
 
 
-# What a run may set through hydra.job.env_set: thread counts, the CUDA device choice, W&B's mode.
-ENV_SET_ALLOWED = (
-    "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-    "CUDA_VISIBLE_DEVICES", "WANDB_MODE", "WANDB_SILENT",
-)  # fmt: skip
-
-
-def check_hydra_environment(hydra: Any) -> None:
-    """hydra.job.env_set may set only ENV_SET_ALLOWED (PYTHONPATH, LD_PRELOAD and the like run code in every
-    process the run starts); hydra.searchpath may not name pkg:// entries (they import a package)."""
-    env = OmegaConf.select(hydra, "job.env_set", default=None) if isinstance(hydra, DictConfig) else None
-    for key in env or {}:
-        if str(key) not in ENV_SET_ALLOWED:
-            raise CreamError(
-                f"hydra.job.env_set.{key} is not allowed (a run may set only {', '.join(ENV_SET_ALLOWED)}); "
-                "set other variables in the shell that starts cream"
-            )
-    searchpath = (
-        OmegaConf.select(hydra, "searchpath", default=None) if isinstance(hydra, DictConfig) else None
-    )
-    for entry in searchpath or []:
-        if str(entry).startswith("pkg://"):
-            raise CreamError(
-                f"hydra.searchpath entry '{entry}' is not allowed (pkg:// imports a package); "
-                "use file://<folder> for extra configs"
-            )
-
-
 def check_config(cfg: Any, path: tuple = ()) -> None:
     """Refuse everything a composed config would have Hydra or cream build that cream does not expect.
 
@@ -401,7 +372,9 @@ def check_config(cfg: Any, path: tuple = ()) -> None:
     hydra.launcher / hydra.sweeper (Hydra's own); logging configs may not name factories (`()`), attribute
     setters (`.`), classes outside `logging` or ext:// objects other than sys.stdout / sys.stderr;
     `_partial_` and `_args_` are refused everywhere. Interpolations are followed (so `${oc.create:...}` is
-    checked too); one that cannot be resolved yet is refused where it could name something to build.
+    checked too); one that cannot be resolved yet is refused where it could name something to build. Then
+    hydra.job.env_set values, the launcher's shell keys (cream.hydra_guard) and the logging handlers and
+    formatters (cream.logging_guard).
     """
     if len(path) > MAX_DEPTH:
         raise CreamError(f"{_dotted(path)}: config nested deeper than {MAX_DEPTH} levels (a cycle?)")
@@ -441,6 +414,9 @@ def check_config(cfg: Any, path: tuple = ()) -> None:
                 )
         if isinstance(value, DictConfig | ListConfig):
             check_config(value, here)
+    if not path and isinstance(cfg, DictConfig) and "hydra" in cfg:  # what Hydra runs before cream's task
+        check_launcher(cfg)
+        check_logging(cfg.hydra)
 
 
 def _may_build(raw: str) -> bool:
