@@ -72,8 +72,11 @@ def _build_opts(profile: Any) -> str:
     return f"--memPoolSize=workspace:{mib} " + ("--buildOnly" if version < (8, 5) else "--skipInference")
 
 
-def write_bundle(out_dir: str | Path, profile: Any, models: list[dict[str, Any]]) -> Path:
-    """models: [{"label": "640x480", "onnx": "student_640x480.onnx", "qdq": name | None}, ...] in out_dir."""
+def write_bundle(
+    out_dir: str | Path, profile: Any, models: list[dict[str, Any]], source: dict[str, Any] | None = None
+) -> Path:
+    """models: [{"label": "640x480", "onnx": "student_640x480.onnx", "qdq": name | None}, ...] in out_dir
+    (with anything else to record of them); source: the checkpoint they came from, recorded in bundle.json."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     body = [line for m in models for line in _runs(profile, m["label"], m["onnx"], m.get("qdq"))]
@@ -96,7 +99,7 @@ def write_bundle(out_dir: str | Path, profile: Any, models: list[dict[str, Any]]
     atomic_write_bytes(out / "run.sh", script.encode())
     (out / "run.sh").chmod(0o755)
     shutil.copyfile(trtexec_log.__file__, out / PARSER_NAME)
-    atomic_write_json(out / "bundle.json", {"profile": _plain(profile), "models": models})
+    atomic_write_json(out / "bundle.json", {"profile": _plain(profile), **(source or {}), "models": models})
     return out
 
 

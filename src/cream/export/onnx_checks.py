@@ -1,8 +1,11 @@
-"""Checks of an exported ONNX graph: TensorRT-readable ops, no BatchNorm left, ONNX Runtime parity."""
+"""Checks of an exported ONNX graph: TensorRT-readable ops, no BatchNorm left, ONNX Runtime parity, and
+external data that stays in the file's own folder."""
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -39,8 +42,8 @@ def check_no_batchnorm(model: onnx.ModelProto, where: str) -> None:
         raise CreamError(f"{where} still has a BatchNormalization node: BatchNorm folding failed")
 
 
-def ort_session(model_bytes: bytes, threads: int = 0, optimize: bool = True):
-    """An ONNX Runtime CPU session (threads=0: ORT's default)."""
+def ort_session(model_bytes: bytes | str, threads: int = 0, optimize: bool = True):
+    """An ONNX Runtime CPU session of a model's bytes, or its path (threads=0: ORT's default)."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
@@ -58,3 +61,59 @@ def ort_parity(model_bytes: bytes, image: np.ndarray, reference: np.ndarray) -> 
     if out.shape != reference.shape:
         raise CreamError(f"ONNX output shape {out.shape} differs from PyTorch {reference.shape}")
     return float(np.abs(out - reference).max())
+
+
+def _tensors(graph: onnx.GraphProto) -> Iterator[onnx.TensorProto]:
+    """Every tensor a graph holds: initializers, sparse ones, Constant values, and those of subgraphs."""
+    yield from graph.initializer
+    for sparse in graph.sparse_initializer:
+        yield from (sparse.values, sparse.indices)
+    for node in graph.node:
+        for attr in node.attribute:
+            yield from ([attr.t] if attr.HasField("t") else [])
+            yield from attr.tensors
+            for sub in ([attr.g] if attr.HasField("g") else []) + list(attr.graphs):
+                yield from _tensors(sub)
+
+
+def check_external_data(model: bytes | onnx.ModelProto, path: str | Path) -> bool:
+    """Whether the ONNX file `path` (its bytes or parsed model) keeps tensors in files beside it; a location
+    outside its own folder (absolute, `..`, a link resolving outside, not a regular file) is one CreamError,
+    raised before anything opens it. Only the proto is parsed here: no external file is read."""
+    path = Path(path)
+    if isinstance(model, bytes):
+        try:
+            model = onnx.load_from_string(model)
+        except Exception as err:  # protobuf's DecodeError and friends: a truncated or foreign file
+            raise CreamError(f"{path} is not an ONNX model ({type(err).__name__}); delete it") from None
+    tensors = list(_tensors(model.graph))
+    for function in model.functions:  # local functions' Constant nodes
+        tensors += _tensors(onnx.GraphProto(node=function.node))
+    folder = path.parent.resolve()
+    external = False
+    for tensor in tensors:
+        entries = {e.key: e.value for e in tensor.external_data}
+        if tensor.data_location != onnx.TensorProto.EXTERNAL and not entries:
+            continue
+        external = True
+        where = entries.get("location", "")
+        plain = where.replace("\\", "/")
+        if (
+            not where
+            or "\0" in where
+            or plain.startswith("/")
+            or Path(where).is_absolute()
+            or ".." in Path(plain).parts
+            or not (folder / where).resolve().is_relative_to(folder)  # a link inside pointing out
+        ):
+            raise CreamError(
+                f"ONNX file {path}: tensor {tensor.name!r} keeps its data at {where!r}, outside the file's "
+                f"folder {path.parent}; cream opens no external data from elsewhere (delete the file to "
+                "export again)"
+            )
+        if not (folder / where).is_file():  # a FIFO or a device would hang the reader
+            raise CreamError(
+                f"ONNX file {path}: tensor {tensor.name!r} keeps its data in {where!r}, which is not a "
+                "regular file in its folder"
+            )
+    return external

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import warnings
@@ -23,6 +24,7 @@ from cream.io import atomic_write_bytes, atomic_write_json
 INPUT_NAME, OUTPUT_NAME = "image", "depth"
 # the hardware profiles' graphs, and avx2: the cpu rewrite, deconvs as phase convs (the *_avx2 backends)
 EXPORT_GRAPHS = (*GRAPHS, "avx2")
+EXPORT_KEY_FORMAT = 1  # raise when what export_student writes changes for the same key: old files re-export
 
 
 @dataclass
@@ -46,6 +48,35 @@ def onnx_file(folder: str | Path, height: int, width: int, graph: str = "tensorr
     student_<W>x<H>_<graph>.onnx for another graph (the CPU rewrite: cpu). Caches and bundles use it."""
     suffix = "" if graph == "tensorrt" else f"_{graph}"
     return Path(folder) / f"student_{resolution_label(height, width)}{suffix}.onnx"
+
+
+def weights_sha256(net: nn.Module) -> str:
+    """sha256 of the network as exported: its class, its layers (repr) and every parameter and buffer (name,
+    dtype, shape, bytes; non-persistent buffers too). The same for every copy of one checkpoint's weights."""
+    h = hashlib.sha256(f"{type(net).__module__}.{type(net).__qualname__}\n{net!r}\n".encode())
+    for name, tensor in [*net.named_parameters(), *net.named_buffers()]:
+        t = tensor.detach().cpu().contiguous()
+        h.update(f"{name} {t.dtype} {list(t.shape)}\n".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+def export_key(
+    net: nn.Module | str, height: int, width: int, opset: int, graph: str, dynamo: bool, info: ExportInfo
+) -> dict[str, Any]:
+    """What an exported file depends on: the weights (net, or its weights_sha256), the checkpoint file it
+    came from, and every setting that changes the graph or its numbers. Recorded in the ONNX metadata and
+    the sidecar; a reused file must record the same key (cream.export.onnx_cache)."""
+    return {
+        "format": EXPORT_KEY_FORMAT,
+        "weights_sha256": net if isinstance(net, str) else weights_sha256(net),
+        "checkpoint_sha256": info.checkpoint_sha256,
+        "graph": graph,
+        "opset": int(opset),
+        "input_shape": [1, 3, int(height), int(width)],
+        "exporter": "dynamo" if dynamo else "torchscript",
+        "batchnorm_folded": True,
+    }
 
 
 def resolution_label(height: int, width: int) -> str:
@@ -129,14 +160,18 @@ def export_student(
     parity_tol: float | None = 1e-4,
     seed: int = 0,
     graph: str = "tensorrt",
+    weights: str | None = None,
 ) -> dict[str, Any]:
     """Write `out_path` (.onnx) and `out_path`.json; returns the sidecar. parity_tol: ONNX Runtime's largest
     difference from PyTorch, metres per metre of the largest |depth| (at least 1 m); None skips the check.
 
-    graph: one of EXPORT_GRAPHS; all are the same function (the fold/rewrite difference is recorded)."""
+    graph: one of EXPORT_GRAPHS; all are the same function (the fold/rewrite difference is recorded).
+    weights: net's weights_sha256 where the caller has it. The export key goes into the metadata, and the
+    file's own sha256 into the sidecar."""
     ((height, width),) = check_resolutions([[height, width]])
     if graph not in EXPORT_GRAPHS:
         raise CreamError(f"graph must be one of {', '.join(EXPORT_GRAPHS)}, got {graph!r}")
+    key = export_key(weights or net, height, width, opset, graph, dynamo, info)  # before .float() changes it
     net = net.eval().cpu().float()
     folded = fold_batchnorm(net)
     if graph in ("cpu", "avx2"):
@@ -151,6 +186,7 @@ def export_student(
         check_trt_ops(model, info.tensorrt, where)
     meta = _metadata(net, height, width, opset, dynamo, info, graph)
     meta["fold_max_abs_diff_m"] = fold_diff
+    meta["export_key"] = key
     if parity_tol is not None:
         # relative where the depth is large: float32 rounding grows with the values (a trained network fed
         # the noise image can predict beyond +-100 m there)
@@ -169,8 +205,19 @@ def export_student(
         onnx.checker.check_model(model, full_check=True)
     except onnx.checker.ValidationError as err:
         raise CreamError(f"{where} fails onnx.checker: {str(err).splitlines()[0]}") from None
-    out_path = Path(out_path)
-    atomic_write_bytes(out_path, model.SerializeToString())
-    sidecar = {**meta, "file": out_path.name, "ops": op_counts(model), "bytes": out_path.stat().st_size}
-    atomic_write_json(out_path.with_suffix(".json"), sidecar)
+    out_path, data = Path(out_path), model.SerializeToString()
+    atomic_write_bytes(out_path, data)
+    sidecar = {
+        **meta,
+        "file": out_path.name,
+        "ops": op_counts(model),
+        "bytes": len(data),
+        "onnx_sha256": hashlib.sha256(data).hexdigest(),
+    }
+    atomic_write_json(sidecar_file(out_path), sidecar)
     return sidecar
+
+
+def sidecar_file(onnx_path: str | Path) -> Path:
+    """The JSON beside an exported ONNX file: its metadata, export key and sha256."""
+    return Path(onnx_path).with_suffix(".json")

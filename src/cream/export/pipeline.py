@@ -18,6 +18,7 @@ from cream.export.profiles import HardwareConfig, check_profile, check_resolutio
 from cream.io import atomic_write_bytes, atomic_write_json
 
 log = logging.getLogger(__name__)
+SIDECAR_KEYS = ("export_key", "onnx_sha256")  # what bundle.json repeats of each model's sidecar
 
 
 def export_all(
@@ -53,9 +54,15 @@ def export_all(
         log.info(
             "exported %s (opset %d, ORT parity %s m)", onnx_path, opset, side.get("ort_parity_max_abs_diff_m")
         )
-    summary = {"profile": profile.name, "opset": opset, "out_dir": str(out), "models": models}
+    # the deployed files name the checkpoint they came from, and each model its export key and sha256
+    source = {"checkpoint": info.checkpoint, "checkpoint_sha256": info.checkpoint_sha256}
+    summary = {"profile": profile.name, "opset": opset, "out_dir": str(out), **source, "models": models}
     if bundle and profile.kind in ("jetson", "gpu"):
-        write_bundle(out, profile, [{k: m[k] for k in ("label", "onnx", "qdq")} for m in models])
+        recorded = [
+            {**{k: m[k] for k in ("label", "onnx", "qdq")}, **{k: m["sidecar"][k] for k in SIDECAR_KEYS}}
+            for m in models
+        ]
+        write_bundle(out, profile, recorded, source)
         summary["bundle"] = str(out / "run.sh")
     atomic_write_json(out / "export.json", summary)
     return summary

@@ -20,7 +20,9 @@ import torch
 from torch import nn
 
 from cream import device
+from cream.errors import CreamError
 from cream.export.fold import fold_batchnorm
+from cream.io import read_regular
 
 Runner = Callable[[np.ndarray], np.ndarray]
 Timer = Callable[[np.ndarray, int, int], list[float]]  # (x, warmup, runs) -> ms per frame
@@ -123,10 +125,26 @@ def _cuda_fp16(net: nn.Module) -> Runner:
     return run
 
 
-def _ort(onnx_path: Path, threads: int) -> Runner:
+def _model(onnx_path: str | Path, data: bytes | None) -> tuple[bytes | str, str]:
+    """(what ONNX Runtime and OpenVINO open, its sha256): the ONNX file's bytes (`data`: already read and
+    checked by the caller, cream.export.onnx_cache), or its path where tensors keep their data in files
+    beside it (each checked first to lie in the file's own folder, which a path resolves them from)."""
+    from cream.export.onnx_checks import check_external_data
+
+    path = Path(onnx_path)
+    if data is None:
+        try:
+            data = read_regular(path, "ONNX file ")  # a FIFO or a device would hang the read
+        except OSError as err:
+            raise CreamError(f"cannot read the ONNX file {path}: {err.strerror or err}") from None
+    digest = hashlib.sha256(data).hexdigest()
+    return (str(path), f"{digest} {path.resolve()}") if check_external_data(data, path) else (data, digest)
+
+
+def _ort(onnx_path: Path, threads: int, data: bytes | None) -> Runner:
     from cream.export.onnx_checks import ort_session
 
-    sess = ort_session(onnx_path.read_bytes(), threads=threads)
+    sess = ort_session(_model(onnx_path, data)[0], threads=threads)
     name = sess.get_inputs()[0].name
     return lambda x: sess.run(None, {name: x})[0]
 
@@ -199,23 +217,24 @@ def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int,
     return _ov_runner(compiled), timer, streams, in_flight
 
 
-_QUANTIZED: dict[tuple, object] = {}  # (ONNX file, its mtime, calibration digest) -> NNCF's int8 model
+_QUANTIZED: dict[tuple, object] = {}  # (the ONNX bytes' sha256, calibration digest) -> NNCF's int8 model
 
 
-def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None):
-    """The OpenVINO model of the ONNX file; int8: after NNCF post-training quantization on `calib` (once
-    per file and calibration batch: a backend and its _stream variant share it)."""
+def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None, data: bytes | None = None):
+    """The OpenVINO model of the ONNX file (`data`: its checked bytes); int8: after NNCF post-training
+    quantization on `calib` (once per ONNX content and calibration batch, in memory: a backend and its
+    _stream variant share it)."""
     ov = _openvino_core()
     _ov_config(precision)  # bf16 without native bf16: skipped before reading anything
     if precision == "int8" and calib is None:
         raise Unavailable("no calibration images for int8 (calib_images=0)")
+    source, onnx_digest = _model(onnx_path, data)
     key = None
     if precision == "int8":
-        digest = hashlib.sha1(np.ascontiguousarray(calib).tobytes()).hexdigest()
-        key = (str(Path(onnx_path).resolve()), Path(onnx_path).stat().st_mtime_ns, digest)
+        key = (onnx_digest, hashlib.sha1(np.ascontiguousarray(calib).tobytes()).hexdigest())
         if key in _QUANTIZED:
             return _QUANTIZED[key]
-    model = ov.Core().read_model(str(onnx_path))
+    model = ov.Core().read_model(source)
     if precision == "int8":
         try:
             import nncf
@@ -228,27 +247,38 @@ def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None):
     return model
 
 
-def _stream_backend(name: str, onnx_path: Path, threads: int, calib: np.ndarray | None) -> Backend:
-    run, timer, streams, in_flight = _ov_stream(_openvino_model(onnx_path, "int8", calib), "int8", threads)
+def _stream_backend(
+    name: str, onnx_path: Path, threads: int, calib: np.ndarray | None, data: bytes | None
+) -> Backend:
+    model = _openvino_model(onnx_path, "int8", calib, data)
+    run, timer, streams, in_flight = _ov_stream(model, "int8", threads)
     note = f"{streams} streams, {in_flight} frames in flight; latency about {in_flight} frame times"
     return Backend(name, "int8", run, note, timer)
 
 
 def make_backend(
-    name: str, net: nn.Module, onnx_path: Path, threads: int = 0, calib: np.ndarray | None = None
+    name: str,
+    net: nn.Module,
+    onnx_path: Path,
+    threads: int = 0,
+    calib: np.ndarray | None = None,
+    onnx_bytes: bytes | None = None,
 ) -> Backend:
-    """Build one backend for the static shape of `onnx_path` (the fp32 export of the backend's GRAPH)."""
-    int8 = lambda: _ov_compile(_openvino_model(onnx_path, "int8", calib), "int8", threads)  # noqa: E731
+    """Build one backend for the static shape of `onnx_path` (the fp32 export of the backend's GRAPH);
+    onnx_bytes: the file's bytes as the caller checked them (cream.export.onnx_cache), opened instead of the
+    file. Any ONNX is checked for external data outside its folder before it is opened."""
+    ov = lambda p: _openvino_model(onnx_path, p, calib if p == "int8" else None, onnx_bytes)  # noqa: E731
+    stream = lambda: _stream_backend(name, onnx_path, threads, calib, onnx_bytes)  # noqa: E731
     builders: dict[str, Callable[[], Runner | Backend]] = {
         "torch_fp32": lambda: _torch(net, channels_last=False, bf16=False),
         "torch_cl_bf16": lambda: _torch(net, channels_last=True, bf16=True),
-        "ort_fp32": lambda: _ort(onnx_path, threads),
-        "openvino_fp32": lambda: _ov_compile(_openvino_model(onnx_path, "fp32", None), "fp32", threads),
-        "openvino_bf16": lambda: _ov_compile(_openvino_model(onnx_path, "bf16", None), "bf16", threads),
-        "openvino_int8": int8,
-        "openvino_int8_stream": lambda: _stream_backend(name, onnx_path, threads, calib),
-        "openvino_int8_avx2": int8,
-        "openvino_int8_avx2_stream": lambda: _stream_backend(name, onnx_path, threads, calib),
+        "ort_fp32": lambda: _ort(onnx_path, threads, onnx_bytes),
+        "openvino_fp32": lambda: _ov_compile(ov("fp32"), "fp32", threads),
+        "openvino_bf16": lambda: _ov_compile(ov("bf16"), "bf16", threads),
+        "openvino_int8": lambda: _ov_compile(ov("int8"), "int8", threads),
+        "openvino_int8_stream": stream,
+        "openvino_int8_avx2": lambda: _ov_compile(ov("int8"), "int8", threads),
+        "openvino_int8_avx2_stream": stream,
         "cuda_fp16": lambda: _cuda_fp16(net),
     }
     if name not in builders:

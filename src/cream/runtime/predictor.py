@@ -18,7 +18,9 @@ import torch
 from torch import nn
 
 from cream.errors import CreamError
-from cream.export.onnx_export import ExportInfo, export_student, onnx_file
+from cream.export.onnx_cache import exported_onnx
+from cream.export.onnx_export import ExportInfo, onnx_file, weights_sha256
+from cream.io import file_hash
 from cream.models import Student
 from cream.runtime.backends import (
     FRAME_BACKENDS,
@@ -46,7 +48,8 @@ class DepthPredictor:
     max_depth: float
     label: str  # the checkpoint path, or UNTRAINED
     backend: str = "torch_fp32"  # one of FRAME_BACKENDS: what runs the network
-    work_dir: Path | None = None  # ONNX files of the ONNX-reading backends land in work_dir/onnx
+    work_dir: Path | None = None  # ONNX files of the ONNX-reading backends land in work_dir/onnx, keyed by
+    # the weights, the checkpoint file and the export settings (cream.export.onnx_cache)
     dataset: dict[str, Any] | None = None  # the checkpoint's dataset: int8 calibrates on its training images
     calib_images: int = 64  # int8 calibration images (0: none, the backend then says it is skipped)
     opset: int = 17  # of the ONNX file the ONNX-reading backends load
@@ -57,6 +60,7 @@ class DepthPredictor:
     channels_last: bool = False  # backend=torch: NHWC memory layout
     calib_cache: dict = field(default_factory=dict, repr=False)  # (h, w) -> int8 calibration batch; shareable
     _runners: dict = field(default_factory=dict, repr=False)  # (h, w) -> Backend
+    _keys: dict = field(default_factory=dict, repr=False)  # the export key's hashes, shared by on()'s copies
 
     def __post_init__(self) -> None:
         if self.backend == "torch":
@@ -141,12 +145,24 @@ class DepthPredictor:
             calib = self.calib_cache[(h, w)]
         graph = GRAPH[self.backend]
         onnx_path = onnx_file(Path(self.work_dir or ".") / "onnx", h, w, graph)
-        if self.backend in ONNX_BACKENDS and not onnx_path.is_file():  # torch and CUDA run the module
-            info = self.info or ExportInfo(checkpoint=self.label)
-            export_student(self.net, h, w, onnx_path, self.opset, info, parity_tol=1e-4, graph=graph)
-        backend = make_backend(self.backend, self.net, onnx_path, self.threads, calib)
+        data = None  # torch and CUDA run the module
+        if self.backend in ONNX_BACKENDS:
+            if "weights" not in self._keys:
+                self._keys["weights"] = weights_sha256(self.net)
+            info, weights = self.export_info(), self._keys["weights"]
+            data = exported_onnx(self.net, h, w, onnx_path, self.opset, info, graph, weights=weights)
+        backend = make_backend(self.backend, self.net, onnx_path, self.threads, calib, data)
         log.info("depth by %s at %dx%d", self.backend, w, h)
         return backend
+
+    def export_info(self) -> ExportInfo:
+        """What the ONNX files record: `info`, or the checkpoint `label` names, with its file's sha256."""
+        info = self.info or ExportInfo(checkpoint=self.label)
+        if info.checkpoint_sha256 is None and info.checkpoint and Path(info.checkpoint).is_file():
+            if "checkpoint" not in self._keys:
+                self._keys["checkpoint"] = file_hash(info.checkpoint)
+            info = replace(info, checkpoint_sha256=self._keys["checkpoint"])
+        return info
 
 
 def load_predictor(
@@ -186,7 +202,8 @@ def predictor_for(
         ) from None
     if not at_own_size:
         size = (None, None, *size[2:])
-    return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d))
+    info = ExportInfo(run.regime, d.get("name"), str(run.path), min_depth=size[2], max_depth=size[3])
+    return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d), info=info)
 
 
 def torch_predictor(
