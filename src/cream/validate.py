@@ -1,110 +1,130 @@
 """Values that are valid YAML but not valid settings, checked before anything is built.
 
 Each check names the key, the value given and the fix in one line (a CreamError). The checks look only at the
-keys a command's config has: `seed`, `dataset.*`, `optim.*`, `trainer.*`, eval's `batch_size`.
+keys a command's config has: `seed`, `steps_per_epoch`, `dataset.*`, `optim.*`, `loss.*`, `teacher.*`,
+`regime.*` (cream.config.validate), `trainer.*`, eval's `batch_size`; the dataset's own numbers are
+cream.data.ranges'. Every number is checked by require_number or require_int (cream.typed, re-exported here
+for the commands): finite, in its range, never a bool or a string.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
 import logging
 import os
+import sys
 import tempfile
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
-from cream.data.datamodule import SPLITS
+from cream.data.ranges import check_dataset_values
 from cream.errors import CreamError, cannot_write
+from cream.typed import is_int, require_int, require_number
 
 log = logging.getLogger(__name__)
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def require_int(value: Any, key: str, minimum: int, example: str | None = None) -> int:
-    if not _is_int(value) or value < minimum:
-        fix = f" (e.g. {key}={example})" if example is not None else ""
-        raise CreamError(f"{key} must be an integer >= {minimum}, got {value!r}{fix}")
-    return value
-
-
-# ----- dataset -------------------------------------------------------------------------------------------
-def check_limit(limit: Any, key: str = "dataset.limit") -> None:
-    """`limit` caps frames per split: keys train/val/test, values >= 1 or null (no cap)."""
-    if limit is None:
-        return
-    if not isinstance(limit, Mapping):
-        raise CreamError(f"{key} must map split names to frame counts, e.g. '{key}={{train: 24}}'")
-    for split, value in limit.items():
-        if split not in SPLITS:
-            raise CreamError(f"unknown split '{split}' in {key} (valid: {', '.join(SPLITS)})")
-        if value is None:
-            continue
-        if not _is_int(value) or value < 1:
-            raise CreamError(f"{key}.{split} must be >= 1, got {value!r} (omit it for no limit)")
-
-
-def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
-    """Loader sizes, resolution, depth caps and limit of a (typed) dataset node."""
-    for name in ("height", "width"):
-        value = dataset.get(name)
-        if not _is_int(value) or value <= 0 or value % 8:
-            key = f"{where}.{name}"
-            raise CreamError(f"{key} must be > 0 and divisible by 8, got {value!r} (e.g. {key}=96)")
-    for name in ("batch_size", "eval_batch_size"):
-        if name in dataset:
-            require_int(dataset[name], f"{where}.{name}", 1, "4")
-    if "num_workers" in dataset:
-        require_int(dataset.num_workers, f"{where}.num_workers", 0, "0")
-    lo, hi = dataset.get("min_depth"), dataset.get("max_depth")
-    if lo is not None and (not _is_number(lo) or lo <= 0):
-        raise CreamError(f"{where}.min_depth must be > 0 metres, got {lo!r} (e.g. {where}.min_depth=0.001)")
-    if hi is not None and lo is not None and (not _is_number(hi) or hi <= lo):
-        raise CreamError(f"{where}.max_depth must be greater than {where}.min_depth ({lo}), got {hi!r}")
-    check_limit(dataset.get("limit"), f"{where}.limit")
-    fraction = dataset.get("labelled_fraction")
-    if fraction is not None and (not _is_number(fraction) or not 0 < fraction <= 1):
-        raise CreamError(
-            f"{where}.labelled_fraction must be in (0, 1], got {fraction!r} "
-            f"(e.g. {where}.labelled_fraction=0.1)"
-        )
-    if "unlabelled_step" in dataset:
-        require_int(dataset.unlabelled_step, f"{where}.unlabelled_step", 1, "1")
-    split, scenes = dataset.get("train_split"), dataset.get("scenes")
-    if split is not None and scenes is not None and split not in scenes:
-        raise CreamError(
-            f"{where}.train_split={split} is not a split of {where}.scenes ({', '.join(scenes)}): add "
-            f"{where}.scenes.{split}=<n> or set {where}.train_split=train"
-        )
 
 
 # ----- run settings ----------------------------------------------------------------------------------------
 def check_optim(optim: DictConfig, key: str = "optim") -> None:
     """Optimiser values of `optim` or of a regime stage (key `regime.stage1`); None keeps the recipe's."""
-    lr = optim.get("lr")
-    if lr is not None and (not _is_number(lr) or lr <= 0):
-        raise CreamError(f"{key}.lr must be a number > 0, got {lr!r} (e.g. {key}.lr=1e-4)")
-    wd = optim.get("weight_decay")
-    if wd is not None and (not _is_number(wd) or wd < 0):
-        raise CreamError(f"{key}.weight_decay must be a number >= 0, got {wd!r} (0 for none)")
+    if optim.get("lr") is not None:
+        require_number(optim.lr, f"{key}.lr", gt=0, example="1e-4")
+    if optim.get("weight_decay") is not None:
+        require_number(optim.weight_decay, f"{key}.weight_decay", ge=0, hint="0 for none")
     if optim.get("lr_step_epochs") is not None:
         require_int(optim.lr_step_epochs, f"{key}.lr_step_epochs", 1, "2")
-    gamma = optim.get("lr_gamma")
-    if gamma is not None and (not _is_number(gamma) or not 0 < gamma <= 1):
-        raise CreamError(f"{key}.lr_gamma must be in (0, 1], got {gamma!r} (1 keeps the learning rate)")
+    if optim.get("lr_gamma") is not None:
+        require_number(optim.lr_gamma, f"{key}.lr_gamma", gt=0, le=1, hint="1 keeps the learning rate")
+
+
+def check_regime_values(regime: DictConfig) -> None:
+    """The loss weights of a (typed) regime node and its stages' optimisers."""
+    require_number(regime.tensor_loss_weight, "regime.tensor_loss_weight", gt=0, example="1.0")
+    require_number(regime.distil_weight, "regime.distil_weight", ge=0, example="1.0")
+    for i, node in enumerate((regime.get("stage1"), regime.get("stage2")), 1):
+        if node is not None:
+            check_optim(node, f"regime.stage{i}")
+
+
+# loss.* numbers (cream.losses): SILog's variance weight and output scale, berHu's threshold
+LOSS_NUMBERS: dict[str, dict[str, Any]] = {
+    "lambd": {"ge": 0, "le": 1},  # above 1 the variance term can go negative
+    "scale": {"gt": 0},
+    "threshold_ratio": {"gt": 0, "le": 1},
+    "eps": {"gt": 0},
+}
+
+
+def check_loss(loss: DictConfig) -> None:
+    for name, bounds in LOSS_NUMBERS.items():
+        if name in loss:
+            require_number(loss[name], f"loss.{name}", **bounds)
+
+
+def check_import_path(target: Any, key: str) -> None:
+    """A module teacher's class path, refused before anything is imported: Python's standard library holds no
+    depth network (`this.X`, `os.system`), and a package that is not installed is named as such."""
+    root = str(target).split(".")[0]
+    if root in sys.stdlib_module_names or root in sys.builtin_module_names:
+        raise CreamError(
+            f"{key}={target} names Python's standard library ({root}), which holds no depth network: name "
+            "your network's class, e.g. mynets.depth.MyDepthNet"
+        )
+    if root.isidentifier() and root not in sys.modules and importlib.util.find_spec(root) is None:
+        raise CreamError(f"{key}={target}: no installed package '{root}' (pip install it, or fix {key})")
+
+
+def check_pool(cfg: DictConfig) -> None:
+    """teacher.pool: the pool teacher's epochs and seed, and its dataset keys merged into the (typed) dataset
+    as pool_config will, so a misspelt key stops the student now, not after it started."""
+    pool = cfg.teacher.get("pool")
+    if not pool:
+        return
+    require_int(pool.get("epochs"), "teacher.pool.epochs", 1, "4")
+    require_int(pool.get("seed"), "teacher.pool.seed", 0, "0")
+    if pool.get("steps_per_epoch") is not None:
+        require_int(pool.steps_per_epoch, "teacher.pool.steps_per_epoch", 1, "50")
+    overrides = dict(pool.get("dataset") or {})
+    if not isinstance(cfg.get("dataset"), DictConfig):
+        return
+    if cfg.dataset.get("name") != "synthetic":  # pool_config says what to set, if it has to train the teacher
+        overrides.pop("train_split", None)
+    if not overrides:
+        return
+    try:
+        merged = OmegaConf.merge(cfg.dataset, overrides)
+    except OmegaConfBaseException as err:
+        key = str(getattr(err, "full_key", "") or getattr(err, "key", "")).removeprefix("dataset.")
+        schema = getattr(err, "object_type", None)
+        valid = [f.name for f in dataclasses.fields(schema)] if dataclasses.is_dataclass(schema) else []
+        if valid and key.split(".")[-1] not in valid:
+            parent = ".".join(["teacher.pool.dataset", *key.split(".")[:-1]])
+            raise CreamError(
+                f"unknown key 'teacher.pool.dataset.{key}' (valid {parent} keys: {', '.join(valid)})"
+            ) from None
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        raise CreamError(f"teacher.pool.dataset.{key}: {first}") from None
+    check_dataset_values(merged, "teacher.pool.dataset")
+
+
+def check_teacher_values(cfg: DictConfig) -> None:
+    teacher = cfg.teacher
+    if teacher.get("wait_min") is not None:
+        require_number(teacher.wait_min, "teacher.wait_min", ge=0, hint="0: do not wait")
+    if teacher.get("head_epochs") is not None:
+        require_int(teacher.head_epochs, "teacher.head_epochs", 1, "3")
+    if teacher.get("arch") == "module" and not OmegaConf.is_missing(teacher, "target"):
+        check_import_path(teacher.target, "teacher.target")
+    check_pool(cfg)
 
 
 def check_values(cfg: DictConfig) -> None:
     """Every value check whose key this config has (not the machine-dependent trainer: check_trainer)."""
-    if "seed" in cfg and (not _is_int(cfg.seed) or not 0 <= cfg.seed < 2**32):
+    if "seed" in cfg and (not is_int(cfg.seed) or not 0 <= cfg.seed < 2**32):
         raise CreamError(f"seed must be an integer in [0, 2**32), got {cfg.seed!r} (e.g. seed=42)")
     if cfg.get("steps_per_epoch") is not None:
         require_int(cfg.steps_per_epoch, "steps_per_epoch", 1, "50")
@@ -112,6 +132,10 @@ def check_values(cfg: DictConfig) -> None:
         check_dataset_values(cfg.dataset)
     if cfg.get("optim") is not None:
         check_optim(cfg.optim)
+    if isinstance(cfg.get("loss"), DictConfig):
+        check_loss(cfg.loss)
+    if isinstance(cfg.get("teacher"), DictConfig):
+        check_teacher_values(cfg)
     if cfg.get("batch_size") is not None:  # eval.py's per-pass override of dataset.eval_batch_size
         require_int(cfg.batch_size, "batch_size", 1, "12")
     check_owned_trainer_keys(cfg)
@@ -167,9 +191,9 @@ def _device_count(devices: Any, key: str, available: int) -> int:
             devices = int(parts[0])
         elif parts and all(p.isdigit() for p in parts):
             devices = [int(p) for p in parts]
-    if _is_int(devices) and devices >= 1:
+    if is_int(devices) and devices >= 1:
         return devices
-    if isinstance(devices, list | tuple) and devices and all(_is_int(d) and d >= 0 for d in devices):
+    if isinstance(devices, list | tuple) and devices and all(is_int(d) and d >= 0 for d in devices):
         return max(devices) + 1  # indices: the highest one must exist
     raise CreamError(f"{key} must be an integer >= 1, a list of device indices or auto, got {devices!r}")
 

@@ -84,7 +84,7 @@ def split_report(
 
 
 def problems(report: dict) -> list[str]:
-    """The findings that make the check fail: an empty split, missing or corrupt files."""
+    """The findings that make the check fail: an empty split, missing or corrupt files, no valid depth."""
     out = []
     for split, r in report["splits"].items():
         if r["samples"] == 0:
@@ -97,6 +97,12 @@ def problems(report: dict) -> list[str]:
             )
         if r["corrupt_count"]:
             out.append(f"{split}: {r['corrupt_count']} corrupt sample(s): {r['corrupt'][0]}")
+        read = r["checked_frames"] - r["corrupt_count"]
+        if read and not r["depth"]["valid_fraction"]:  # every pixel invalid: nothing to train or score on
+            out.append(
+                f"{split}: no valid depth pixel in the {read} frame(s) read (check the depth files, "
+                "dataset.depth_scale and dataset.invalid_value)"
+            )
     return out
 
 

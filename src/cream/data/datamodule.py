@@ -2,19 +2,36 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from typing import Any
 
 import lightning as L
 from torch.utils.data import DataLoader, Dataset, default_collate
 
+from cream.data.readers import pixel_cap
 from cream.data.resumable import ResumableLoader, ResumableSampler
 from cream.data.unlabelled import TrainingFrames, labelled_count, read_unlabelled
 from cream.protocol import Protocol
 
+log = logging.getLogger(__name__)
+
 SPLITS = ("train", "val", "test")
 GT_SOURCE_KEYS = ("gt", "gt_source", "depth_source")  # how a dataset config may name its ground truth
 NATIVE_KEYS = ("depth", "valid")  # evaluation ground truth stays at its native, possibly varying, size
+
+
+def say_rounded_fraction(fraction: float, labelled: int, frames: int, unit: int) -> None:
+    """One warning where dataset.labelled_fraction labels another number of frames than it says: the labelled
+    part is whole units (the synthetic world's scenes), at least one (1e-9 once labelled a quarter unsaid)."""
+    if fraction >= 1 or not frames or labelled == round(fraction * frames):
+        return
+    whole = f"whole scenes of {unit} frames, at least one" if unit > 1 else "at least one frame"
+    log.warning(
+        "dataset.labelled_fraction=%g labels %d of the %d training frames, a fraction of %.3g (%s); "
+        "metrics.json records the real count (frames.labelled)",
+        fraction, labelled, frames, labelled / frames, whole,
+    )  # fmt: skip
 
 
 def labelled_only(epoch: int) -> str:
@@ -64,9 +81,11 @@ class DepthDataModule(L.LightningDataModule):
             c = self.cfg
             extra = None
             if c.get("unlabelled"):
-                extra = read_unlabelled(c.unlabelled, int(c.height), int(c.width), int(c.unlabelled_step))
+                size, step = (int(c.height), int(c.width)), int(c.unlabelled_step)
+                extra = read_unlabelled(c.unlabelled, *size, step, pixel_cap(c))
             fraction = float(c.get("labelled_fraction", 1.0))
             labelled = labelled_count(len(train), fraction, self.label_unit())
+            say_rounded_fraction(fraction, labelled, len(train), self.label_unit())
             self.datasets["train"] = TrainingFrames(train, labelled, extra, reveal=self.reveal_labels)
 
     @property

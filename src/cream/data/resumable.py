@@ -56,25 +56,34 @@ class ResumableSampler(DistributedSampler):
     def current_epoch(self) -> int:
         return self._epoch() if self.custom and self._epoch is not None else self.epoch
 
-    def _order(self) -> list[int]:
-        if not self.custom:
-            return list(super().__iter__())
-        epoch = self.current_epoch()
-        pool = torch.tensor(self.pool() if self.pool is not None else range(len(self.dataset)))
-        total = len(self) * self.num_replicas
+    def _draw(self, pool: torch.Tensor, epoch: int, skip: int) -> Iterator[int]:
+        """This rank's indices of the epoch, from its `skip`-th on: position p of the epoch's sequence (fresh
+        shuffles of the pool, one after another) goes to rank p % num_replicas. Drawn one shuffle at a time,
+        so memory is one pool's whatever `samples` is (steps_per_epoch=10**9 once built a list of billions);
+        the order is the one a whole list gave, so a resumed run repeats none and skips none."""
+        size, step = len(pool), self.num_replicas
+        end = len(self) * step
+        if size == 0:
+            return
         g = torch.Generator().manual_seed(self.seed + epoch)
-        parts, n = [], 0
-        while n < total:
-            parts.append(pool[torch.randperm(len(pool), generator=g)] if self.shuffle else pool)
-            n += len(pool)
-        return torch.cat(parts)[:total][self.rank :: self.num_replicas].tolist()
+        p = self.rank + skip * step  # the next position this rank yields
+        for start in range(0, end, size):
+            part = pool[torch.randperm(size, generator=g)] if self.shuffle else pool  # keeps g in step
+            stop = min(start + size, end)
+            if p >= stop:
+                continue
+            yield from part[p - start : stop - start : step].tolist()
+            p += -(-(stop - p) // step) * step
 
     def __iter__(self) -> Iterator[int]:
-        order = self._order()
+        skip = 0
         if self.resume_at is not None and self.resume_at[0] == self.current_epoch():
-            order = order[self.resume_at[1] :]
+            skip = self.resume_at[1]
         self.resume_at = None
-        return iter(order)
+        if not self.custom:
+            return iter(list(super().__iter__())[skip:])
+        pool = torch.tensor(self.pool() if self.pool is not None else range(len(self.dataset)))
+        return self._draw(pool, self.current_epoch(), skip)  # the pool and epoch as they are now
 
 
 class ResumableLoader(DataLoader):

@@ -19,6 +19,7 @@ from cream.data.transforms import intrinsics_matrix
 from cream.data.tum import FREIBURG, associate, pose_at, read_poses, read_stamped
 from cream.errors import CreamError
 from cream.pose.trajectory import Trajectory, read_kitti, read_times
+from cream.typed import require_number
 
 SOURCES = ("synthetic", "tum", "kitti_odometry")
 
@@ -82,6 +83,7 @@ def _check_files(paths: list[Path], folder: Path) -> None:
 
 
 def tum(cfg: dict) -> Sequence:
+    scale = require_number(cfg["depth_scale"], "sequence.depth_scale", gt=0, hint="PNG value / it = metres")
     folder = Path(cfg["root"]) / str(cfg["name"] or "")
     if not (folder / "rgb.txt").is_file():
         raise CreamError(
@@ -111,7 +113,7 @@ def tum(cfg: dict) -> Sequence:
             )
         K = intrinsics_matrix(*FREIBURG[key])
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 30.0
-    return Sequence(folder.name, times, K, rgb, depth, gt, fps, float(cfg["depth_scale"]))
+    return Sequence(folder.name, times, K, rgb, depth, gt, fps, scale)
 
 
 def _cam0_to_cam2(calib: Calibration, K: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from cream.data.ranges import check_caps
 from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo
 from cream.io import atomic_torch_save, file_hash, safe_load
@@ -117,6 +118,7 @@ def read_header(ckpt: dict, path: str | Path) -> tuple[str, dict[str, Any], dict
             raise CreamError(
                 f"checkpoint {path}: config.{key} is a {_kind(config.get(key))}, expected a dict"
             )
+    check_recorded_caps(config["dataset"], path)
     teacher = config.get("teacher")
     if not isinstance(teacher, dict | None) or not isinstance(_dict(teacher).get("checkpoint"), str | None):
         raise CreamError(f"checkpoint {path}: config.teacher {teacher!r} is not a teacher config")
@@ -129,6 +131,15 @@ def read_header(ckpt: dict, path: str | Path) -> tuple[str, dict[str, Any], dict
     if not isinstance(regime, str):
         raise CreamError(f"checkpoint {path}: hyper_parameters.regime is a {_kind(regime)}, expected a name")
     return regime, arch, config, check_state_dict(ckpt["state_dict"], path)
+
+
+def check_recorded_caps(dataset: dict, path: str | Path) -> None:
+    """The depth caps a checkpoint records (config.dataset.min_depth, max_depth): they clip every depth it
+    predicts and mask every pixel it is scored on, so NaN or inf would give empty metrics, not an error."""
+    try:
+        check_caps(dataset.get("min_depth"), dataset.get("max_depth"), "config.dataset", examples=False)
+    except CreamError as err:
+        raise CreamError(f"checkpoint {path}: {err}; retrain it, or pass another checkpoint") from None
 
 
 def load_trained(path: str | Path) -> TrainedRun:

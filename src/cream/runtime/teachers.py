@@ -37,6 +37,7 @@ NOT_INPUT_KEYS = (
     "skip_corrupt",
     "limit",
     "labelled_fraction",  # which frames keep their depth, not what the teacher sees
+    "max_image_pixels",  # which frames may be read at all; the frames themselves are stamped (teacher_cache)
 )
 
 
@@ -53,8 +54,20 @@ def save_teacher(path: str | Path, net: nn.Module, arch: dict[str, Any], info: d
     return atomic_torch_save({"format": FORMAT, "arch": arch, "state_dict": state, "info": info}, path)
 
 
+TRAIN_IT = "train it with: "
+
+
 def make_hint(dataset: str, teacher_name: str, extra: str = "", regime: str = "teacher") -> str:
-    return f"train it with: python train.py regime={regime} dataset={dataset} teacher={teacher_name}{extra}"
+    return f"{TRAIN_IT}python train.py regime={regime} dataset={dataset} teacher={teacher_name}{extra}"
+
+
+def pool_hint(path: str | Path) -> str:
+    """The fix for a teacher.pool file: no command trains it but a student that finds no file (on its pool,
+    with its own settings), so the file is deleted, or another one named."""
+    return (
+        f"delete {path} and rerun: the first student that finds no file trains it again on teacher.pool "
+        "(teacher.pool.epochs, teacher.pool.dataset), or set teacher.checkpoint=<a teacher file>"
+    )
 
 
 def _pretrained_arch(recorded: dict[str, Any], arch: dict[str, Any] | None, path, key: str) -> dict[str, Any]:
@@ -101,10 +114,15 @@ def load_teacher(
     info = obj.get("info") if isinstance(obj.get("info"), dict) else {}
     for key, want in (expect or {}).items():
         if info.get(key) is not None and info[key] != want:
+            fix = (
+                f"train a teacher for it ({hint.removeprefix(TRAIN_IT)}) or pass teacher.checkpoint=<a "
+                "matching teacher file>"
+                if hint.startswith(TRAIN_IT) or not hint
+                else hint
+            )
             raise CreamError(
                 f"teacher file {path} was trained with {key}={info[key]}, but this student uses "
-                f"{key}={want}; train a teacher for it ({hint.removeprefix('train it with: ')}) "
-                "or pass teacher.checkpoint=<a matching teacher file>"
+                f"{key}={want}; {fix}"
             )
     what = "teacher file"
     recorded = check_arch(obj["arch"], path, what)

@@ -1,8 +1,9 @@
 """The depth demo: `python predict.py ckpt=PATH input=IMAGE|FOLDER|VIDEO|CAMERA_INDEX`.
 
 Images (one, or a folder's) -> <stem>_depth.png (16-bit, metres x depth_scale; the scale is in
-depth_scale.json) and <stem>_jet.png. A video file or camera -> depth.mp4: RGB | jet depth side by side, with
-the network's frame rate drawn on each frame (Fig. 1). Headless: nothing is shown on screen.
+depth_scale.json) and <stem>_jet.png; a folder holding a.png and a.jpg is refused (one output name for
+both). A video file or camera -> depth.mp4: RGB | jet depth side by side, with the network's frame rate
+drawn on each frame (Fig. 1). Headless: nothing is shown on screen.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.pose.orbslam import depth_factor, encode_depth_png
 from cream.runtime.predictor import UNTRAINED, DepthPredictor, load_predictor
+from cream.validate import require_number
 
 log = logging.getLogger(__name__)
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
@@ -77,6 +79,26 @@ def frames_of(cap: cv2.VideoCapture, limit: int | None) -> Iterator[np.ndarray]:
             return
         n += 1
         yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def folder_images(folder: Path) -> list[Path]:
+    """The folder's image files, sorted; two whose stems match (a.png, a.jpg) would write one a_depth.png, so
+    they are refused in one line rather than one silently overwriting the other."""
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_EXTS and p.is_file())
+    if not paths:
+        raise CreamError(f"folder {folder} holds no images ({', '.join(IMAGE_EXTS)})")
+    by_stem: dict[str, list[Path]] = {}
+    for path in paths:  # casefolded: A.png and a.jpg collide on macOS's and Windows' file systems
+        by_stem.setdefault(path.stem.casefold(), []).append(path)
+    clashes = [group for group in by_stem.values() if len(group) > 1]
+    if clashes:
+        names, stem = " and ".join(p.name for p in clashes[0]), clashes[0][0].stem
+        more = f" ({len(clashes) - 1} more such groups)" if len(clashes) > 1 else ""
+        raise CreamError(
+            f"folder {folder}: {names} would both write {stem}_depth.png and {stem}_jet.png{more}; "
+            "move one of them to another folder (or rename it) and run again"
+        )
+    return paths
 
 
 def predict_images(
@@ -139,11 +161,15 @@ def predict_video(
 
 
 def predict(cfg: DictConfig) -> dict[str, Any]:
+    if cfg.depth_scale is not None:  # 0 is not "choose one" (null is): a scale is a finite number > 0
+        fix = "PNG value / depth_scale = metres; null: the largest of 5000, 2000, ... that fits the depth cap"
+        require_number(cfg.depth_scale, "depth_scale", gt=0, hint=fix)
     kind = input_kind(cfg.input)
     out = Path(cfg.output or cfg.paths.output_dir)
     cap = open_capture(cfg.input, kind) if kind in ("camera", "video") else None  # fail before loading
+    paths = folder_images(Path(cfg.input)) if kind == "folder" else [Path(cfg.input)]
     predictor = load_predictor(cfg.ckpt, backend=str(cfg.backend), work_dir=out, log_dir=cfg.paths.log_dir)
-    scale = float(cfg.depth_scale or depth_factor(predictor.max_depth))
+    scale = depth_factor(predictor.max_depth) if cfg.depth_scale is None else float(cfg.depth_scale)
     if predictor.max_depth * scale > 65535:
         raise CreamError(
             f"depth_scale={scale:g} overflows 16 bits at the depth cap {predictor.max_depth:g} m: "
@@ -159,11 +185,6 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     if cap is not None:
         info |= predict_video(cap, cfg, out, predictor, jet_max)
     else:
-        paths = [Path(cfg.input)]
-        if kind == "folder":
-            paths = sorted(p for p in Path(cfg.input).iterdir() if p.suffix.lower() in IMAGE_EXTS)
-            if not paths:
-                raise CreamError(f"folder {cfg.input} holds no images ({', '.join(IMAGE_EXTS)})")
         info["images"] = predict_images(paths, out, predictor, scale, jet_max)
         info["depth_scale"] = scale
         atomic_write_json(

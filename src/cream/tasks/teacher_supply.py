@@ -4,16 +4,15 @@ teacher.pool, a teacher trained once, on its own larger pool of labelled frames,
 teacher.pool is the stand-in for a pretrained network (experiment=few_labels): the first student that needs
 the teacher file and finds none trains it (regime=teacher on the dataset with `teacher.pool.dataset` merged
 in, at `teacher.pool.seed`) into `<teacher file>-run/`, under a lock beside the file; a student that finds
-the lock held waits up to `teacher.wait_min` minutes for the file. Its cost is its own run's (metrics.json
+the lock held waits up to `teacher.wait_min` minutes for the file, and takes the lock over (and trains the
+teacher) as soon as its holder is gone (cream.runs.take_lock). Its cost is its own run's (metrics.json
 there), reported apart by report.py.
 """
 
 from __future__ import annotations
 
 import copy
-import json
 import logging
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,15 +22,19 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from torch import nn
 
 from cream.config import missing_keys, to_dict
-from cream.errors import CreamError
-from cream.io import dumps_json, file_hash
+from cream.errors import CreamError, cannot_write
+from cream.io import file_hash
 from cream.models import PRETRAINED_ARCHS
 from cream.models.pretrained import source_of
 from cream.regime_table import REGIMES
-from cream.runs import alive, this_process
-from cream.runtime.teachers import NON_ARCH_KEYS, load_teacher, make_hint
+from cream.runs import heartbeat, holds, read_lock, take_lock, this_process
+from cream.runtime.teachers import NON_ARCH_KEYS, load_teacher, make_hint, pool_hint
+from cream.validate import check_writable, require_number
 
 log = logging.getLogger(__name__)
+POLL_S = 5.0  # a waiting student looks for the teacher file, and at its lock's holder, this often
+LOCK_HEARTBEAT_S = 60.0  # the process training the pool teacher refreshes its lock this often
+LOCK_STALE_S = 600.0  # another host's lock unrefreshed this long: its holder is gone (clock skew allowed)
 
 
 def run_folder(checkpoint: str | Path) -> Path:
@@ -69,49 +72,52 @@ def pool_config(cfg: DictConfig) -> DictConfig:
 
 
 def _take_lock(lock: Path) -> bool:
-    """Create `lock` naming this process; False if a live process holds it (a dead holder's is taken over)."""
-    for _ in range(3):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                owner = json.loads(lock.read_text())
-            except (OSError, ValueError):
-                owner = {}
-            if owner and alive(owner) is False:
-                log.warning("removing the stale teacher lock %s (process %s is gone)", lock, owner.get("pid"))
-                lock.unlink(missing_ok=True)
-                continue
+    """Take `lock` naming this process; False while its holder lives. A gone holder's lock is taken over:
+    a dead pid on this host, an empty or unparsable lock past its few seconds of grace, or another host's
+    lock whose heartbeat stopped LOCK_STALE_S ago (a pid on another host cannot be asked)."""
+    try:
+        return take_lock(lock, this_process(), stale_after_s=LOCK_STALE_S) is None
+    except OSError as err:
+        raise cannot_write(lock, err, "set paths.teacher_dir=<a writable folder>") from err
+
+
+def _wait_for_holder(path: Path, lock: Path, minutes: float) -> bool:
+    """Wait up to `minutes` for the process holding `lock` to publish `path`, checking at every poll that it
+    still lives: True when the file appeared, False when its holder went away and this process took the
+    lock over (it then trains the teacher itself)."""
+    log.info("another process trains the teacher %s (%s): waiting up to %.0f min", path, lock, minutes)
+    deadline = time.time() + 60 * minutes
+    while time.time() < deadline:
+        time.sleep(min(POLL_S, max(0.0, deadline - time.time())))
+        if path.exists():
+            return True
+        if _take_lock(lock):
             return False
-        with os.fdopen(fd, "w") as f:
-            f.write(dumps_json(this_process()))
+    if path.exists():
         return True
-    return False
+    owner = read_lock(lock) or {}
+    raise CreamError(
+        f"the teacher {path} is being trained by another process (pid {owner.get('pid')} on "
+        f"{owner.get('host')}, {lock}) and did not appear within teacher.wait_min={minutes:g} minutes: "
+        f"raise teacher.wait_min, or delete {lock} if that process is gone"
+    )
 
 
 def ensure_pool_teacher(cfg: DictConfig, train: Callable[[DictConfig], dict[str, Any]]) -> float:
-    """Train the pool teacher if its file is missing (or wait for the process that trains it); returns the
-    seconds this process spent training it (0 when it was there or another process trained it)."""
+    """Train the pool teacher if its file is missing (or wait for the process that trains it, or take over
+    from one that died); returns the seconds this process spent training it (0 when it was there or another
+    process trained it)."""
     path = Path(cfg.teacher.checkpoint)
     if path.exists():
         return 0.0
-    path.parent.mkdir(parents=True, exist_ok=True)
+    check_writable(path.parent, "paths.teacher_dir")  # before a teacher trains for nothing
     lock = path.with_name(path.name + ".training")
-    if not _take_lock(lock):
-        minutes = float(cfg.teacher.get("wait_min", 0))
-        log.info("another process trains the teacher %s (%s): waiting up to %.0f min", path, lock, minutes)
-        deadline = time.time() + 60 * minutes
-        while not path.exists() and time.time() < deadline:
-            time.sleep(5)
-        if not path.exists():
-            raise CreamError(
-                f"the teacher {path} is being trained by another process ({lock}) and did not appear within "
-                f"teacher.wait_min={minutes:g} minutes: raise teacher.wait_min, or delete {lock} if that "
-                "process is gone"
-            )
+    if not _take_lock(lock) and _wait_for_holder(path, lock, wait_minutes(cfg)):
         return 0.0
     started = time.time()
     try:
+        if path.exists():  # published, and its lock released, since the first look
+            return 0.0
         pool = cfg.teacher.pool
         log.info(
             "no teacher at %s: training it once on its pool (%s, %d epochs, seed %d) for every student",
@@ -120,10 +126,26 @@ def ensure_pool_teacher(cfg: DictConfig, train: Callable[[DictConfig], dict[str,
             int(pool.epochs),
             int(pool.seed),
         )
-        train(pool_config(cfg))
+        with heartbeat(lock, LOCK_HEARTBEAT_S):
+            train(pool_config(cfg))
     finally:
-        lock.unlink(missing_ok=True)
+        if holds(lock):  # a lock taken over meanwhile is its new holder's
+            lock.unlink(missing_ok=True)
     return round(time.time() - started, 1)
+
+
+def check_teacher_dirs(cfg: DictConfig, cached: bool) -> None:
+    """The folders this run writes teacher files into can be written, before anything trains: where a
+    teacher regime publishes its file, and the teacher cache (a pool teacher's: ensure_pool_teacher)."""
+    if REGIMES[cfg.regime.name].is_teacher:
+        check_writable(Path(cfg.teacher.checkpoint).parent, "paths.teacher_dir")
+    if cached:
+        check_writable(Path(cfg.paths.teacher_dir) / "cache", "paths.teacher_dir")
+
+
+def wait_minutes(cfg: DictConfig) -> float:
+    """teacher.wait_min, a finite number >= 0 (cream.validate checks it first; a bare float() read 'abc')."""
+    return require_number(cfg.teacher.get("wait_min", 0), "teacher.wait_min", ge=0, hint="0: do not wait")
 
 
 def arch_of(node: DictConfig) -> dict[str, Any]:
@@ -145,9 +167,11 @@ def teacher_for(cfg: DictConfig, train: Callable[[DictConfig], Any]) -> tuple[nn
         extra += f" teacher.{key}={cfg.teacher[key]}"
     regime = "teacher_head" if pretrained else "teacher"
     hint = make_hint(cfg.dataset.name, cfg.teacher.name, extra, regime)
+    if cfg.teacher.get("pool") and not pretrained:  # the first student that finds no file trains it
+        hint = pool_hint(cfg.teacher.checkpoint)
     path = Path(cfg.teacher.checkpoint)
     trained_s = ensure_pool_teacher(cfg, train) if cfg.teacher.get("pool") and not pretrained else 0.0
-    wait_for_file(path, float(cfg.teacher.get("wait_min", 0)))
+    wait_for_file(path, wait_minutes(cfg))
     if not path.exists() and pretrained:
         fit_head(cfg, train)
     return load_teacher(path, hint=hint, expect=teacher_expect(cfg), arch=arch_of(cfg.teacher)), trained_s
