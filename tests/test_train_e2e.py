@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from omegaconf import open_dict
+from omegaconf import OmegaConf, open_dict
 
 from cream.metrics import METRIC_KEYS
 from cream.tasks.train import train
@@ -212,7 +212,7 @@ def test_legacy_torch_save_format_loads(tmp_path):
     assert torch.equal(safe_load(path)["state_dict"]["w"], torch.ones(2))
 
 
-def test_a_failing_run_still_finishes_the_w_and_b_run_it_opened(monkeypatch):
+def test_a_failing_run_still_finishes_the_w_and_b_run_it_opened(monkeypatch, tmp_path):
     import cream.tasks.train as task
 
     finished = []
@@ -224,5 +224,5 @@ def test_a_failing_run_still_finishes_the_w_and_b_run_it_opened(monkeypatch):
     monkeypatch.setattr(task, "_train", fail)
     monkeypatch.setattr(task, "finish_wandb", lambda loggers: finished.append(list(loggers)))
     with pytest.raises(RuntimeError, match="killed mid-fit"):
-        task.train(None)
+        task.train(OmegaConf.create({"paths": {"output_dir": str(tmp_path)}}))
     assert finished == [["a W&B logger"]]

@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import torch
 
@@ -90,21 +90,103 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     return Path(path)
 
 
+# ----- reading: regular files only (a FIFO blocks its reader, /dev/zero never ends) ------------------------
+KINDS = {
+    stat.S_IFIFO: "a FIFO",
+    stat.S_IFCHR: "a character device",
+    stat.S_IFBLK: "a block device",
+    stat.S_IFSOCK: "a socket",
+    stat.S_IFDIR: "a folder",
+}
+
+
+def _kind(mode: int) -> str:
+    return KINDS.get(stat.S_IFMT(mode), "not a plain file")
+
+
+def not_regular(path: str | Path, what: str = "") -> str | None:
+    """The one line for a `path` that exists but is no regular file once links are followed (a FIFO, a device,
+    a socket, a folder); None for a regular or a missing file (its reader says it is missing)."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return None
+    if stat.S_ISREG(mode):
+        return None
+    kind = _kind(mode)
+    if os.path.islink(path):
+        kind += f", through a link to {os.path.realpath(path)}"
+    return (
+        f"{what}{path} is not a regular file ({kind}): replace it with a regular file (cream never reads a "
+        "FIFO or a device: its reader would block or never end)"
+    )
+
+
+def check_regular(path: str | Path, what: str = "") -> Path:
+    """`path`, unless it exists and is no regular file: then the one line of not_regular (`what` prefixes
+    it, e.g. "dataset.unlabelled="). Call it before a reader that would block (cv2.VideoCapture, h5py)."""
+    problem = not_regular(path, what)
+    if problem:
+        raise CreamError(problem)
+    return Path(path)
+
+
+def open_regular(path: str | Path, what: str = "") -> BinaryIO:
+    """`path` opened for reading in binary, only if it is a regular file (checked on the open file itself, so
+    nothing swapped in after the check is read: a FIFO opens without blocking here and is refused)."""
+    check_regular(path, what)
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise CreamError(not_regular(path, what) or f"{what}{path} is not a regular file ({_kind(mode)})")
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_regular(path: str | Path, what: str = "") -> bytes:
+    """The whole of a regular file (see open_regular)."""
+    with open_regular(path, what) as f:
+        return f.read()
+
+
 def file_hash(path: str | Path, digits: int = 16) -> str:
     """sha256 of a file (the first `digits` hex digits)."""
     return hash_files([path], digits, names=False)
 
 
 def hash_files(paths: Iterable[str | Path], digits: int = 16, names: bool = True) -> str:
-    """sha256 over several files' bytes, read in 1 MiB chunks (names=True: each file's name too)."""
+    """sha256 over several regular files' bytes, read in 1 MiB chunks (names=True: each file's name too)."""
     h = hashlib.sha256()
     for path in paths:
         if names:
             h.update(Path(path).name.encode())
-        with open(path, "rb") as f:
+        with open_regular(path) as f:
             for chunk in iter(lambda: f.read(1 << 20), b""):
                 h.update(chunk)
     return h.hexdigest()[:digits]
+
+
+def file_stamps(paths: Iterable[str | Path], root: str | Path | None = None) -> list[tuple[str, int, int]]:
+    """(name, size, modification time in ns) of each file, links followed (name: relative to `root` where it
+    lies below it; a missing file: size and time -1): a cheap stamp of many files, one stat each, nothing
+    read, that changes when a file is replaced, edited, added or removed."""
+    base = os.path.abspath(root) if root is not None else None
+    out = []
+    for path in paths:
+        name = os.path.abspath(path)
+        if base is not None and name.startswith(base + os.sep):
+            name = os.path.relpath(name, base)
+        try:
+            st = os.stat(path)
+        except OSError:
+            out.append((name, -1, -1))
+            continue
+        out.append((name, st.st_size, st.st_mtime_ns))
+    return out
 
 
 def strict_json(obj: Any) -> Any:
@@ -177,6 +259,7 @@ def safe_load(path: str | Path, what: str = "checkpoint", hint: str = "") -> dic
     """
     path = Path(path)
     suffix = f"; {hint}" if hint else ""
+    check_regular(path, f"{what} ")
     if not path.is_file():
         raise CreamError(f"{what} not found: {path}{suffix}")
     try:

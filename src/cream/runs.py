@@ -1,14 +1,16 @@
 """Run records and `resume=auto`: continue the latest unfinished run of the same experiment.
 
 Every training run writes `run.json` into its folder: the experiment key (experiment name, dataset, regime,
-network, seed), its status and its W&B run id. `resume=auto` picks the newest run with the same key; if that
-run finished, a fresh run starts. A resumed run writes into a new folder of its own (the old one keeps its
-checkpoints) and continues the same W&B run.
+network, seed), its status (running, finished, or failed with the error's line) and its W&B run id.
+`resume=auto` picks the newest run with the same key; if that run finished, a fresh run starts. A resumed run
+writes into a new folder of its own (the old one keeps its checkpoints) and continues the same W&B run.
 
 Never two at once: a run that continues another first claims it with `<old run>/resume.lock` (pid, host,
 process start time, its own folder), created atomically; a second `resume=auto` that finds the claim held by
 a live process, or the old run itself still running, stops with one line. A claim whose process is gone
-(SIGKILL) is taken over; the claim is released when the claimant finishes or exits.
+(SIGKILL) is taken over; the claim is released when the claimant finishes or exits. take_lock is the one
+lock of cream's (the pool teacher's too): a dead pid on this host, or an empty lock past a few seconds'
+grace, is stale; another host's holder can be judged only by the heartbeat it keeps (where it keeps one).
 """
 
 from __future__ import annotations
@@ -19,19 +21,22 @@ import json
 import logging
 import os
 import socket
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig
 
-from cream.errors import CreamError
+from cream.errors import CreamError, one_line
 from cream.io import atomic_write_json, dumps_json
 from cream.regime_table import REGIMES
 
 log = logging.getLogger(__name__)
 RUN_FILE = "run.json"
 LOCK_FILE = "resume.lock"
+LOCK_GRACE_S = 5.0  # an empty or unparsable lock younger than this may be a holder between create and write
 RANK_VARS = ("RANK", "LOCAL_RANK", "NODE_RANK", "GROUP_RANK", "SLURM_PROCID")
 _claims: dict[Path, list[Path]] = {}  # this process's output folder -> the resume.lock files it holds
 
@@ -55,6 +60,20 @@ def write_record(out: Path, record: dict[str, Any], **changes: Any) -> dict[str,
     if record.get("status") == "finished":
         release_claims(out)
     return record
+
+
+def mark_failed(out: Path, err: BaseException) -> None:
+    """run.json "running" (written by this process) becomes "failed" with the error's first line, not a run
+    that seems to go on. Never raises: the error itself is what the user must see."""
+    path = Path(out) / RUN_FILE
+    if not path.is_file():
+        return  # it stopped before its record was written
+    try:
+        record = json.loads(path.read_text())
+        if record.get("status") == "running" and (record.get("process") or {}).get("pid") == os.getpid():
+            write_record(Path(out), record, status="failed", error=one_line(err)[:500])
+    except Exception as failure:  # noqa: BLE001 (a folder that cannot be written keeps its record)
+        log.warning("could not mark %s as failed: %s", path, failure)
 
 
 # ------------------------------------------------------------------------------------- who runs what
@@ -98,7 +117,7 @@ def is_rank_zero() -> bool:
 
 
 # ------------------------------------------------------------------------------------------- claims
-def _read_lock(lock: Path) -> dict[str, Any] | None:
+def read_lock(lock: Path) -> dict[str, Any] | None:
     try:
         owner = json.loads(lock.read_text())
     except FileNotFoundError:
@@ -127,47 +146,98 @@ def _guard(folder: Path):
         os.close(fd)  # closing drops the flock
 
 
+def holder_gone(lock: Path, owner: dict[str, Any], stale_after_s: float | None = None) -> bool | None:
+    """Whether the holder of `lock` (its record `owner`) is gone: a dead pid on this host; an empty or
+    unparsable lock older than LOCK_GRACE_S (killed between creating and writing it); with `stale_after_s`,
+    a lock not refreshed that long (another host's holder: only its heartbeat can be read). False: it
+    lives; None: it cannot be told."""
+    try:
+        age = time.time() - lock.stat().st_mtime
+    except OSError:
+        return True  # released meanwhile
+    if not owner:
+        return age > LOCK_GRACE_S
+    state = alive(owner)
+    if state is None and stale_after_s is not None:
+        return age > stale_after_s
+    return None if state is None else not state
+
+
+def take_lock(
+    lock: Path, record: dict[str, Any], stale_after_s: float | None = None
+) -> dict[str, Any] | None:
+    """Create `lock` holding `record`, atomically (a whole file linked in place: never an empty one); a lock
+    whose holder is gone (holder_gone) is taken over with one warning. None when taken, else the record of
+    the holder that lives or cannot be told ({} for an unparsable lock still in its grace period).
+    OSError: the folder cannot be written."""
+    tmp = lock.with_name(f".{lock.name}.{os.getpid()}.{time.time_ns()}")
+    tmp.write_text(dumps_json(record, indent=2, sort_keys=True) + "\n")
+    try:
+        with _guard(lock.parent):
+            for _ in range(3):
+                try:
+                    os.link(tmp, lock)  # atomic, whole file or nothing, and fails if a lock exists
+                    return None
+                except FileExistsError:
+                    pass
+                owner = read_lock(lock)
+                if owner is None:
+                    continue  # released meanwhile: try again
+                if not holder_gone(lock, owner, stale_after_s):
+                    return owner
+                why = f"pid {owner.get('pid')} is gone" if owner else "empty or unreadable (its holder died)"
+                log.warning("%s: %s: taking it over", lock, why)
+                lock.unlink(missing_ok=True)
+            raise CreamError(f"cannot take {lock} (it keeps changing): try again")
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def heartbeat(lock: Path, every_s: float) -> Iterator[None]:
+    """While the block runs, refresh `lock`'s modification time every `every_s` (a daemon thread): another
+    host, which cannot ask whether the holder lives, reads its age instead (take_lock's stale_after_s)."""
+    stop = threading.Event()
+
+    def beat() -> None:
+        while not stop.wait(every_s):
+            with contextlib.suppress(OSError):
+                os.utime(lock)
+
+    thread = threading.Thread(target=beat, name=f"heartbeat {lock.name}", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
+def holds(lock: Path) -> bool:
+    """Whether `lock` names this process (before it removes it: a lock taken over is the new holder's)."""
+    owner, me = read_lock(lock) or {}, this_process()
+    return owner.get("pid") == me["pid"] and owner.get("host") == me["host"]
+
+
 def claim(run_dir: Path, out: Path) -> Path:
     """Claim `run_dir` for the run writing to `out`, or one line naming the live process that holds it."""
     lock = run_dir / LOCK_FILE
     me = {**this_process(), "output_dir": str(out), "claimed": time.time()}
-    tmp = run_dir / f".{LOCK_FILE}.{me['pid']}.{time.time_ns()}"
     try:
-        tmp.write_text(dumps_json(me, indent=2, sort_keys=True) + "\n")
+        owner = take_lock(lock, me)
     except OSError as err:
         raise CreamError(
             f"cannot claim run {run_dir} for resume=auto ({err.strerror or err}): make its folder writable, "
             "or start fresh with resume=null"
         ) from None
-    try:
-        with _guard(run_dir):
-            for _ in range(3):
-                try:
-                    os.link(tmp, lock)  # atomic, whole file or nothing, and fails if a claim exists
-                    break
-                except FileExistsError:
-                    pass
-                owner = _read_lock(lock)
-                if owner is None:
-                    continue  # released meanwhile: try again
-                state = alive(owner)
-                if state is not False:
-                    where = "" if state else f" on host {owner.get('host')}"
-                    gone = "" if state else f" (if that process is gone, delete {lock})"
-                    raise CreamError(
-                        f"run {run_dir} is being resumed by pid {owner.get('pid')}{where} "
-                        f"({owner.get('output_dir')}); wait for it or start fresh with resume=null{gone}"
-                    )
-                log.warning(
-                    "resume=auto: %s was claimed by pid %s, which is gone: taking it over",
-                    run_dir,
-                    owner.get("pid"),
-                )
-                lock.unlink(missing_ok=True)
-            else:
-                raise CreamError(f"cannot claim {run_dir} for resume=auto ({lock} keeps changing): try again")
-    finally:
-        tmp.unlink(missing_ok=True)
+    if owner is not None:
+        here = alive(owner)
+        where = "" if here else f" on host {owner.get('host')}"
+        gone = "" if here else f" (if that process is gone, delete {lock})"
+        raise CreamError(
+            f"run {run_dir} is being resumed by pid {owner.get('pid')}{where} "
+            f"({owner.get('output_dir')}); wait for it or start fresh with resume=null{gone}"
+        )
     if not _claims:
         atexit.register(release_claims)
     _claims.setdefault(Path(out), []).append(lock)
@@ -176,11 +246,9 @@ def claim(run_dir: Path, out: Path) -> Path:
 
 def release_claims(out: Path | None = None) -> None:
     """Remove the resume.lock files this process holds (for the run writing to `out`, or all)."""
-    me = this_process()
     for folder in [Path(out)] if out is not None else list(_claims):
         for lock in _claims.pop(folder, []):
-            owner = _read_lock(lock) or {}
-            if owner.get("pid") == me["pid"] and owner.get("host") == me["host"]:
+            if holds(lock):
                 lock.unlink(missing_ok=True)
 
 

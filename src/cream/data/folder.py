@@ -10,6 +10,7 @@ from cream.data.readers import (
     IMAGE_EXTS,
     check_same_size,
     list_error,
+    pixel_cap,
     read_depth,
     read_rgb,
     require_root,
@@ -77,10 +78,11 @@ class FolderSource(Source):
         raise CreamError(f"folder dataset {split} split not found: {path} (expected {LAYOUT})")
 
     def load(self, record: Record) -> Frame:
-        rgb = read_rgb(record.rgb)
+        cap = pixel_cap(self.cfg)
+        rgb = read_rgb(record.rgb, cap)
         invalid = self.cfg["invalid_value"]
         depth = read_depth(
-            record.depth, float(self.cfg["depth_scale"]), None if invalid is None else float(invalid)
+            record.depth, float(self.cfg["depth_scale"]), None if invalid is None else float(invalid), cap
         )
         check_same_size(rgb, depth, record.rgb, record.depth)
         K = intrinsics_matrix(*self.cfg["intrinsics"]) if self.cfg["intrinsics"] else None

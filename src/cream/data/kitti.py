@@ -12,6 +12,7 @@ from cream.data.readers import (
     check_same_size,
     list_error,
     numbers,
+    pixel_cap,
     read_depth,
     read_rgb,
     read_text,
@@ -181,11 +182,11 @@ class KittiSource(Source):
 
     def load(self, record: Record) -> Frame:
         proj, size, K = self.calib(record.meta["date"], record.meta["cam"])
-        rgb = read_rgb(record.rgb)
+        rgb = read_rgb(record.rgb, pixel_cap(self.cfg))
         if self.cfg["gt"] == "velodyne":
             depth = project_velodyne(read_velodyne(record.depth), proj, size)
         else:
-            depth = read_depth(record.depth, 256.0)
+            depth = read_depth(record.depth, 256.0, max_pixels=pixel_cap(self.cfg))
         check_same_size(rgb, depth, record.rgb, record.depth)
         if self.cfg["intrinsics"]:
             K = intrinsics_matrix(*self.cfg["intrinsics"])

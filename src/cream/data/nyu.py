@@ -15,6 +15,7 @@ from cream.data.readers import (
     SampleError,
     check_same_size,
     list_error,
+    pixel_cap,
     read_depth,
     read_rgb,
     require_file,
@@ -194,8 +195,9 @@ class NyuSource(Source):
 
     def load(self, record: Record) -> Frame:
         if self.cfg["layout"] == "sync":
-            rgb = read_rgb(record.rgb)
-            depth = read_depth(record.depth, float(self.cfg["depth_scale"]))
+            cap = pixel_cap(self.cfg)
+            rgb = read_rgb(record.rgb, cap)
+            depth = read_depth(record.depth, float(self.cfg["depth_scale"]), max_pixels=cap)
             check_same_size(rgb, depth, record.rgb, record.depth)
             return Frame(rgb, depth, self._K(record.meta.get("focal")))
         f = self.h5()

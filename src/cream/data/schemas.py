@@ -42,6 +42,7 @@ class DatasetConfig:
     )
     unlabelled: str | None = MISSING  # extra frames without depth: a folder of images or a video file
     unlabelled_step: int = MISSING  # keep every n-th unlabelled frame (a long video)
+    max_image_pixels: int | None = MISSING  # larger images and video frames are refused before decoding
 
 
 @dataclass

@@ -15,6 +15,7 @@ from cream.data.readers import (
     check_same_size,
     list_error,
     numbers,
+    pixel_cap,
     read_depth,
     read_rgb,
     require_root,
@@ -206,8 +207,9 @@ class TumSource(Source):
         )
 
     def load(self, record: Record) -> Frame:
-        rgb = read_rgb(record.rgb)
-        depth = read_depth(record.depth, float(self.cfg["depth_scale"]))
+        cap = pixel_cap(self.cfg)
+        rgb = read_rgb(record.rgb, cap)
+        depth = read_depth(record.depth, float(self.cfg["depth_scale"]), max_pixels=cap)
         check_same_size(rgb, depth, record.rgb, record.depth)
         return Frame(rgb, depth, record.meta["K"].copy(), record.meta["pose"].copy())
 

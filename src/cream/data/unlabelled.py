@@ -17,9 +17,10 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from cream.data.readers import read_rgb
+from cream.data.readers import DEFAULT_MAX_PIXELS, check_pixels, read_rgb
 from cream.data.transforms import resize_image
 from cream.errors import CreamError
+from cream.io import check_regular
 
 log = logging.getLogger(__name__)
 
@@ -46,8 +47,18 @@ def _fit(rgb: np.ndarray, height: int, width: int, source: str, said: list[bool]
     return resize_image(rgb, height, width)
 
 
-def _read_folder(folder: Path, height: int, width: int, step: int) -> np.ndarray:
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+def unlabelled_files(path: str | Path, step: int = 1) -> list[Path]:
+    """The files dataset.unlabelled reads: every `step`-th image of a folder (name order), or the video itself
+    (the teacher cache's stamp of these frames)."""
+    path = Path(path)
+    if not path.is_dir():
+        return [path]
+    images = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and not p.is_dir())
+    return images[::step]
+
+
+def _read_folder(folder: Path, height: int, width: int, step: int, max_pixels: int | None) -> np.ndarray:
+    files = unlabelled_files(folder, step)
     if not files:
         raise CreamError(
             f"dataset.unlabelled={folder} holds no images ({', '.join(IMAGE_SUFFIXES)}): point it at a "
@@ -55,15 +66,16 @@ def _read_folder(folder: Path, height: int, width: int, step: int) -> np.ndarray
         )
     said: list[bool] = []
     frames = []
-    for path in files[::step]:
+    for path in files:
         try:
-            frames.append(_fit(read_rgb(path), height, width, str(folder), said))
+            frames.append(_fit(read_rgb(path, max_pixels), height, width, str(folder), said))
         except CreamError as err:
             raise CreamError(f"dataset.unlabelled: {err} (delete or replace that file)") from None
     return np.stack(frames)
 
 
-def _read_video(path: Path, height: int, width: int, step: int) -> np.ndarray:
+def _read_video(path: Path, height: int, width: int, step: int, max_pixels: int | None) -> np.ndarray:
+    check_regular(path, "dataset.unlabelled=")  # OpenCV would wait on a FIFO for ever
     cap = cv2.VideoCapture(str(path))
     try:
         if not cap.isOpened():
@@ -71,6 +83,8 @@ def _read_video(path: Path, height: int, width: int, step: int) -> np.ndarray:
                 f"dataset.unlabelled={path}: OpenCV cannot open this video (not a video, or a container "
                 "its FFmpeg build lacks): convert it (ffmpeg -i <in> -c:v mjpeg out.avi) or extract frames"
             )
+        size = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        check_pixels(*size, str(path), max_pixels, "dataset.unlabelled=", " a frame")  # before decoding
         fourcc = int(cap.get(cv2.CAP_PROP_FOURCC))
         said: list[bool] = []
         frames, n = [], 0
@@ -92,16 +106,18 @@ def _read_video(path: Path, height: int, width: int, step: int) -> np.ndarray:
     return np.stack(frames)
 
 
-def read_unlabelled(path: str | Path, height: int, width: int, step: int = 1) -> np.ndarray:
-    """Every `step`-th frame of a folder of images (in name order) or a video, (N,H,W,3) uint8 RGB."""
+def read_unlabelled(
+    path: str | Path, height: int, width: int, step: int = 1, max_pixels: int | None = DEFAULT_MAX_PIXELS
+) -> np.ndarray:
+    """Every `step`-th frame of a folder of images (in name order) or a video, (N,H,W,3) uint8 RGB; an image
+    or a video frame of more than `max_pixels` (dataset.max_image_pixels) is refused before decoding."""
     path = Path(path)  # step: checked with the dataset's values (cream.validate)
     if not path.exists():
         raise CreamError(
             f"dataset.unlabelled={path} does not exist: give a folder of images or a video file (or null)"
         )
-    frames = (
-        _read_folder(path, height, width, step) if path.is_dir() else _read_video(path, height, width, step)
-    )
+    read = _read_folder if path.is_dir() else _read_video
+    frames = read(path, height, width, step, max_pixels)
     log.info("unlabelled frames: %d from %s", len(frames), path)
     return frames
 

@@ -9,9 +9,16 @@ names its layer with teacher.features; tests/test_hf_archs.py enumerates the reg
 
 from __future__ import annotations
 
+import json
 import math
+import re
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
+
+from cream.errors import CreamError, one_line
+from cream.io import read_regular
 
 # The tensor the head reads, per model_type.
 HF_FEATURES = {
@@ -92,3 +99,53 @@ def source_shape(config: Any) -> SourceShape:
         return SourceShape(patch)
     strides = getattr(config, "strides", None)
     return SourceShape(math.prod(int(s) for s in strides) if strides else 32)
+
+
+# ----- reading a save_pretrained folder's own files (one line for any value transformers cannot take) -----
+WEIGHT_SUFFIXES = (".safetensors", ".json", ".bin", ".pt", ".pth")
+
+
+def folder_files(folder: Path) -> list[Path]:
+    """The weight and configuration files of a model folder (what its hash covers), in name order."""
+    return sorted(p for p in folder.iterdir() if p.suffix in WEIGHT_SUFFIXES)
+
+
+def config_problem(err: BaseException, path: str) -> str:
+    """The one line for a config.json transformers refuses: the key it names where it names one."""
+    field = re.search(r"field '([^']+)'", str(err))
+    cause = err.__cause__ or err  # a strict-dataclass error wraps the TypeError that says what is wrong
+    detail = " ".join(str(cause).split(". Errors:")[0].split())[:160] or type(cause).__name__
+    what = f"config.json key '{field.group(1)}'" if field else "config.json"
+    return (
+        f"teacher.path {path}: transformers cannot take {what} ({type(cause).__name__}: {detail}); fix "
+        "that value, or save the model again with save_pretrained"
+    )
+
+
+def read_preprocessor(folder: Path, path: str, mean: Sequence[float], std: Sequence[float]) -> tuple:
+    """(image_mean, image_std) of the folder's preprocessor_config.json, each 3 finite numbers (a single one
+    is every channel's; std > 0); `mean`, `std` where the file or a key is absent; one line otherwise."""
+    pre = folder / "preprocessor_config.json"
+    if not pre.exists():
+        return mean, std
+    name = f"teacher.path {path}: preprocessor_config.json"
+    try:
+        spec = json.loads(read_regular(pre, "teacher.path ").decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        raise CreamError(f"{name} is not readable JSON ({one_line(err)[:120]})") from None
+    if not isinstance(spec, dict):
+        raise CreamError(
+            f"{name} holds a JSON {type(spec).__name__}, not an object of preprocessing settings: save the "
+            "model's image processor again with save_pretrained"
+        )
+    out = []
+    for key, default, low in (("image_mean", mean, -math.inf), ("image_std", std, 0.0)):
+        value = spec.get(key, default)
+        values = [value] * 3 if isinstance(value, int | float) and not isinstance(value, bool) else value
+        ok = isinstance(values, list | tuple) and len(values) == 3
+        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+        if not ok or not all(math.isfinite(v) and v > low for v in values):
+            need = "3 numbers > 0" if low == 0 else "3 finite numbers"
+            raise CreamError(f"{name} key '{key}' is {value!r}, expected {need} (one per RGB channel)")
+        out.append([float(v) for v in values])
+    return tuple(out)

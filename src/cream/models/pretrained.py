@@ -26,7 +26,7 @@ from torch import Tensor, nn
 
 from cream.device import inference_precision
 from cream.errors import one_line
-from cream.io import hash_files
+from cream.io import check_regular, hash_files
 from cream.models.blocks import (
     FEATURE_CHANNELS,
     IMAGENET_MEAN,
@@ -37,7 +37,15 @@ from cream.models.blocks import (
     check_input_size,
     make_solver,
 )
-from cream.models.hf_sources import HF_FEATURES, SourceShape, depth_kind, source_shape
+from cream.models.hf_sources import (
+    HF_FEATURES,
+    SourceShape,
+    config_problem,
+    depth_kind,
+    folder_files,
+    read_preprocessor,
+    source_shape,
+)
 
 HF_EXTRA = "pip install -e '.[hf]' (transformers)"
 
@@ -74,8 +82,7 @@ def teacher_class(target: str) -> type[nn.Module]:
 def source_hash(path: str | Path) -> str:
     """sha256 (16 hex digits) of a weights file, or of a folder's weight and config files."""
     path = Path(path)
-    weights = (".safetensors", ".json", ".bin", ".pt", ".pth")
-    return hash_files([path] if path.is_file() else sorted(p for p in path.iterdir() if p.suffix in weights))
+    return hash_files(folder_files(path) if path.is_dir() else [path])
 
 
 def source_of(teacher: Mapping[str, Any]) -> str | None:
@@ -257,14 +264,6 @@ def _precision(precision: str) -> str:
     return inference_precision(precision, torch.device("cpu"), key="teacher.precision")
 
 
-def _safetensors_error() -> type[Exception]:
-    try:
-        from safetensors import SafetensorError
-    except ImportError:  # safetensors comes with transformers; without it nothing raises this
-        return OSError
-    return SafetensorError
-
-
 def _refuse_custom_code(folder: Path, path: str, registered: set[str]) -> None:
     """A folder whose config.json asks for its own code (auto_map) or names an architecture transformers does
     not register for depth estimation is refused before transformers reads it: it never offers to run code."""
@@ -297,6 +296,8 @@ def hf_teacher(
 ) -> PretrainedTeacher:
     """A transformers AutoModelForDepthEstimation folder (save_pretrained), read offline from safetensors."""
     folder = Path(str(path)).expanduser()
+    for file in folder_files(folder) if folder.is_dir() else []:  # a FIFO or /dev/zero would hang a reader
+        check_regular(file, "teacher.path ")
     if not (folder / "config.json").is_file():
         raise NetworkError(
             f"teacher.path {path} is not a local save_pretrained folder (no config.json there); cream never "
@@ -314,10 +315,13 @@ def hf_teacher(
     transformers.utils.logging.set_verbosity_error()
     try:
         config = AutoConfig.from_pretrained(folder, local_files_only=True, trust_remote_code=False)
+    except Exception as err:  # noqa: BLE001 (a value of the wrong type: TypeError, a strict-dataclass error)
+        raise NetworkError(config_problem(err, path)) from None
+    try:
         model = AutoModelForDepthEstimation.from_pretrained(
             folder, local_files_only=True, use_safetensors=True, trust_remote_code=False
         )
-    except (OSError, ValueError, KeyError, RuntimeError, _safetensors_error()) as err:  # incl. broken weights
+    except Exception as err:  # noqa: BLE001 (broken weights, or config values the model cannot be built from)
         raise NetworkError(
             f"teacher.path {path} is not a transformers depth-estimation model with safetensors weights "
             f"({type(err).__name__}: {one_line(err)[:160]}); save it again with save_pretrained"
@@ -329,11 +333,7 @@ def hf_teacher(
             f"teacher.features=null: cream knows no default layer for model_type '{kind}'; name the tensor "
             f"the head should read with teacher.features=<module path> (e.g. {_examples(model)})"
         )
-    mean, std = IMAGENET_MEAN, IMAGENET_STD
-    pre = folder / "preprocessor_config.json"
-    if pre.is_file():
-        spec = json.loads(pre.read_text())
-        mean, std = spec.get("image_mean", mean), spec.get("image_std", std)
+    mean, std = read_preprocessor(folder, path, IMAGENET_MEAN, IMAGENET_STD)
     record = {"source": source_of({"arch": "hf", "path": path}), "source_sha256": source_hash(folder)}
     record["model_type"], record["source_depth"] = kind, depth_kind(config)
     return PretrainedTeacher(

@@ -21,13 +21,15 @@ from cream.io import atomic_write_bytes, atomic_write_json
 from cream.lineage import finish_wandb, log_lineage, wandb_id
 from cream.models.pretrained import source_facts
 from cream.regimes import REGIMES, DepthModule
-from cream.runs import resolve_resume, run_key, write_record
+from cream.reporting.wandb_online import check_logger
+from cream.runs import mark_failed, resolve_resume, run_key, write_record
 from cream.runtime.checkpoint import check_resume_fits, load_weights
 from cream.runtime.checkpoint_io import AtomicCheckpointIO
 from cream.runtime.teachers import save_teacher
 from cream.tasks.teacher_supply import (
     arch_of,
     check_teacher_choice,
+    check_teacher_dirs,
     teacher_expect,
     teacher_for,
     teacher_record,
@@ -58,6 +60,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     opened: list = []
     try:
         return _train(cfg, opened)
+    except BaseException as err:  # run.json "running" would claim a run that goes on
+        mark_failed(Path(cfg.paths.output_dir), err)
+        raise
     finally:
         finish_wandb(opened)
 
@@ -66,6 +71,7 @@ def _train(cfg: DictConfig, opened: list) -> dict[str, Any]:
     started, cpu_started = time.time(), time.process_time()
     cfg = validate(cfg)
     check_trainer(cfg)  # a GPU trainer on a machine without one: one line before anything is built
+    check_logger(cfg)  # W&B online without a key: one line before any work
     precision = resolve_trainer_precision(cfg)
     out = Path(cfg.paths.output_dir)
     check_teacher_choice(cfg)
@@ -73,6 +79,7 @@ def _train(cfg: DictConfig, opened: list) -> dict[str, Any]:
     cached = bool(cfg.teacher.get("cache")) and (spec.tensor_stage or "distil" in spec.stages)
     if cached:
         check_cacheable(to_dict(cfg.dataset))  # before a head is fitted or a teacher loaded
+    check_teacher_dirs(cfg, cached)  # before a teacher trains only to find it cannot be published
     teacher, trained_s = teacher_for(cfg, train)  # first, so a missing teacher stops the run before any work
     if cfg.trainer.get("accelerator") == "cpu":
         device.warn_if_shared_cpu()
