@@ -19,7 +19,8 @@ from cream.models import STUDENT_ARCHS, FastDepth, NetworkError, Student, Teache
 from cream.models.peers import PEERS, build_peer, peer_name
 from cream.models.stats import count_macs, count_parameters
 from cream.runtime.bench_report import peer_table, to_markdown
-from cream.tasks.bench import bench, models_of
+from cream.task_settings import models_of
+from cream.tasks.bench import bench
 from cream.tasks.train_parts import check_distillation_point
 from cream.transfer.transplant import transplant_solver
 from helpers.cli import run_cli

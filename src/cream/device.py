@@ -133,11 +133,37 @@ def inference_precision(name: str, device: torch.device, key: str = "precision")
     return name
 
 
-def resolve_device(name: str) -> torch.device:
-    """`auto`: CUDA where there is one, else the CPU; any other name as torch spells it."""
-    return torch.device(
-        "cuda" if name == "auto" and torch.cuda.is_available() else "cpu" if name == "auto" else name
-    )
+DEVICES = "auto, cpu, cuda or cuda:<index>"
+
+
+def resolve_device(name: object, key: str = "device") -> torch.device:
+    """`auto`: CUDA where there is one, else the CPU; cpu, cuda, cuda:N (or mps) where this machine has it,
+    else one line naming `key` (instead of torch's traceback at the first tensor moved there)."""
+    text = str(name).strip()
+    if text == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(text)
+    except (RuntimeError, ValueError):
+        raise CreamError(f"{key}={text} is not a device: use {DEVICES}") from None
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise CreamError(
+                f"{key}={text}: this machine has no CUDA GPU (torch.cuda.is_available() is False); "
+                f"use {key}=cpu"
+            )
+        count = torch.cuda.device_count()
+        if device.index is not None and device.index >= count:
+            raise CreamError(
+                f"{key}={text}: this machine has {count} CUDA GPU{'s' if count != 1 else ''} "
+                f"(cuda:0..cuda:{count - 1}); use {key}=cuda:0 or {key}=auto"
+            )
+    elif device.type == "mps":
+        if not torch.backends.mps.is_available():
+            raise CreamError(f"{key}={text}: this machine lacks Apple's MPS backend; use {key}=cpu")
+    elif device.type != "cpu":
+        raise CreamError(f"{key}={text}: cream runs on {DEVICES} (or mps), not {device.type}")
+    return device
 
 
 def busy_elsewhere(seconds: float = 0.3) -> float:

@@ -21,6 +21,8 @@ Format (CSV after `# key: value` header lines):
 A block row's ms is the block timed alone (trtexec on the device) or, for a table prune.py times locally,
 the whole network with that block pruned to that width: either way a network's latency is predicted as
 network_ms + the sum over its blocks of ms(shape, width) - ms(shape, starting width).
+Each row's key (the network; a block's shape and width) has one ms: a repeat with the same ms is accepted, one
+with another ms is refused, naming both lines.
 """
 
 from __future__ import annotations
@@ -143,6 +145,7 @@ def read_table(path: str) -> LatencyTable:
     if header != HEADER:
         raise TableError(f"latency table {path}: line {rows_at + 1} must be {','.join(HEADER)}, got {header}")
     network_ms, blocks = None, {}
+    seen: dict[tuple, tuple[int, float]] = {}  # row key -> (line, ms): a key twice must agree
     for n, row in enumerate(reader, start=rows_at + 2):
         where = f"latency table {path} line {n}"
         if not row:
@@ -158,6 +161,14 @@ def read_table(path: str) -> LatencyTable:
             ) from None
         if not 0 < ms_f < 1e9:  # NaN, inf and 1e308 would reach pareto.json as NaN / Infinity
             raise TableError(f"{where}: ms must be a positive, finite number of milliseconds, got {ms}")
+        key = ("network",) if kind == "network" else (kind, shape, mid_i)
+        if key in seen and seen[key][1] != ms_f:  # the same row twice (a file appended twice) is harmless
+            first, what = seen[key][0], "network" if kind == "network" else f"{shape} at {mid_i} channels"
+            raise TableError(
+                f"latency table {path} lines {first} and {n}: {what} is timed twice with different ms "
+                f"({seen[key][1]:g} and {ms_f:g}); keep one of the two rows"
+            )
+        seen.setdefault(key, (n, ms_f))
         if kind == "network":
             network_ms = ms_f
         elif kind == "block":

@@ -14,17 +14,17 @@ from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo, resolution_label
-from cream.export.profiles import check_resolutions, load_profile
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models import STUDENT_ARCHS
 from cream.models.peers import PEERS, build_peer, peer_name
 from cream.models.stats import count_macs, count_parameters
-from cream.runtime.backends import BACKENDS, GRAPH, PRECISION, Backend
+from cream.runtime.backends import GRAPH, PRECISION, Backend
 from cream.runtime.bench_report import peer_table, to_markdown
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.predictor import DepthPredictor
 from cream.runtime.timing import fps_stats, machine, matmul_roofline, time_backend
+from cream.task_settings import check_settings, models_of, sizes_of
 from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)
@@ -36,9 +36,6 @@ class Bench:
     def __init__(self, cfg: DictConfig, entry: str | None = None, sub: str | None = None) -> None:
         """entry: one of `models` (a peer name or a checkpoint; None: `ckpt`); sub: its own work folder."""
         self.cfg = cfg
-        for name in cfg.backends:
-            if name not in BACKENDS:
-                raise CreamError(f"unknown backend '{name}' in backends (valid: {', '.join(BACKENDS)})")
         check_values(cfg)  # the dataset.* keys give the accuracy split of an untrained student (ckpt=null)
         self.out = check_writable(
             cfg.out_dir or cfg.paths.output_dir, "out_dir" if cfg.out_dir else "paths.log_dir"
@@ -91,10 +88,7 @@ class Bench:
 
     def timings(self, roofline: dict) -> list[dict[str, Any]]:
         rows = []
-        sizes = check_resolutions(
-            to_dict(self.cfg.resolutions) or load_profile(self.cfg.hardware).resolutions
-        )
-        for h, w in sizes:
+        for h, w in sizes_of(self.cfg):
             gmacs = count_macs(self.net, h, w) / 1e9
             x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
             for be in self.backends(h, w):
@@ -162,23 +156,8 @@ def _faster(a: dict[str, dict], b: dict[str, dict]) -> dict[str, dict]:
     return {k: max((a[k], b.get(k, a[k])), key=lambda v: v.get("gflops") or 0.0) for k in a}
 
 
-def models_of(cfg: DictConfig) -> list[str | None]:
-    """The networks to time: `models` (peer names and checkpoints, checked), or [None]: `ckpt` alone."""
-    models = to_dict(cfg.get("models"))
-    if models is None:
-        return [None]
-    if not (isinstance(models, list) and models and all(isinstance(m, str) for m in models)):
-        raise CreamError(
-            f"models must be a list of peer names or checkpoints, e.g. models=[student,fastdepth], "
-            f"got {models!r}"
-        )
-    for m in models:
-        if m not in PEERS and m != "latest" and not m.endswith(".ckpt") and "/" not in m:
-            build_peer(m)  # the one-line error naming the valid peers
-    return list(models)
-
-
 def bench(cfg: DictConfig) -> dict[str, Any]:
+    check_settings(cfg)
     if int(cfg.threads) > 0:
         torch.set_num_threads(int(cfg.threads))
     entries = models_of(cfg)

@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf
 from cream.config import to_dict, validate
 from cream.data import build_datamodule
 from cream.data.datamodule import SPLITS
-from cream.device import inference_precision, resolve_device
+from cream.device import inference_precision
 from cream.errors import CreamError
 from cream.evaluation import score
 from cream.figures.eval_panels import diagnose, qualitative
@@ -37,6 +37,7 @@ from cream.runtime.checkpoint import TrainedRun, folder_name, load_trained, peek
 from cream.runtime.predictor import DepthPredictor, predictor_for, torch_predictor
 from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
 from cream.runtime.teachers import load_any_teacher
+from cream.task_settings import check_eval_settings, check_positions
 from cream.validate import check_values
 
 log = logging.getLogger(__name__)
@@ -127,7 +128,6 @@ def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
     return dm, getattr(dm, f"{split}_dataloader")()
 
 
-# ----- inference -----------------------------------------------------------------------------------------
 # ----- the task ------------------------------------------------------------------------------------------
 
 
@@ -155,12 +155,12 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     `overrides` are the command-line overrides for the dataset rule (default: Hydra's, when run by eval.py).
     """
     check_values(cfg)  # batch_size and the dataset.* values given (the dataset used is validated below)
+    device = check_eval_settings(cfg)
     out = Path(cfg.paths.output_dir)
     run = load_checkpoint(resolve_ckpt(cfg.ckpt, cfg.paths.log_dir, untrained=False))
     dataset = resolve_dataset(cfg, run, _task_overrides(overrides))
     teacher = load_any_teacher(str(cfg.diagnostics.teacher), run) if cfg.diagnostics.teacher else None
     averaging = cfg.metrics_averaging or run.config.get("metrics_averaging", "image")
-    device = resolve_device(cfg.device)
     precision = inference_precision(cfg.precision, device)
     backend = str(cfg.get("backend", "torch"))
     if backend == "torch":
@@ -170,6 +170,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         precision, device = backend, torch.device("cpu")
     predict = functools.partial(predictor.batch, flip=bool(cfg.flip_tta))
     dm, loader = split_loader(dataset, cfg.split, cfg.batch_size)
+    check_positions(cfg, len(dm.datasets[cfg.split]))
     median_scaling = bool(cfg.get("median_scaling", False))
     metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging, median_scaling=median_scaling).to(device)
     log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, cfg.split, precision)
