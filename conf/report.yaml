@@ -13,6 +13,7 @@ allow_mixed: false # rows scored under different protocols: false refuses; true 
 wandb:
   enabled: true # also log the table (wandb.Table, per seed too) and the chart to Weights & Biases, offline by default
   offline: true # no account, no network: the run lands in the output folder; `wandb sync` uploads it
+  init_timeout: 30 # online: seconds to wait for the W&B server, then the run logs offline with one warning
   project: cream # W&B project
   group: null # W&B group; null: the experiment of the runs (their metrics.json), so it sits in the ablation's group
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import io
 from dataclasses import dataclass
-from pathlib import Path
 
 import matplotlib
 
@@ -17,7 +16,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cream.io import atomic_write_bytes  # noqa: E402
 from cream.regime_table import BASELINE, all_labels, is_teacher, label  # noqa: E402
 from cream.reporting.rows import Run  # noqa: E402
 
@@ -33,8 +31,15 @@ class Point:
         return float(self.values.mean())
 
     @property
-    def std(self) -> float:
-        return float(self.values.std(ddof=1)) if len(self.values) > 1 else 0.0
+    def std(self) -> float | None:
+        """The sample std over seeds; None for one seed (one value has no spread)."""
+        return float(self.values.std(ddof=1)) if len(self.values) > 1 else None
+
+    def text(self) -> str:
+        """`mean ± std (n)` over seeds; one seed's value alone, `(1 seed)`."""
+        if self.std is None:
+            return f"{self.mean:.3f} (1 seed)"
+        return f"{self.mean:.3f} ± {self.std:.3f} ({len(self.values)})"
 
 
 def labelled_counts(runs: list[Run]) -> set[int]:
@@ -98,9 +103,10 @@ def curve_png(curves: dict[str, list[Point]], key: str = "abs_rel", teacher: flo
     for family, pts in curves.items():
         x = np.array([p.labelled for p in pts])
         y = np.array([p.mean for p in pts])
-        s = np.array([p.std for p in pts])
-        seeds = "/".join(sorted({str(len(p.values)) for p in pts}))
-        ax.plot(x, y, marker="o", label=f"{label(family)} ({seeds} seeds)")
+        s = np.array([p.std or 0.0 for p in pts])  # no band where a point has one seed
+        counts = sorted({len(p.values) for p in pts})
+        seeds = "/".join(map(str, counts)) + (" seed" if counts == [1] else " seeds")
+        ax.plot(x, y, marker="o", label=f"{label(family)} ({seeds})")
         ax.fill_between(x, y - s, y + s, alpha=0.2)
     if teacher is not None:
         ax.axhline(teacher, color="grey", linestyle="--", label="teacher")
@@ -122,12 +128,6 @@ def curve_table(curves: dict[str, list[Point]], key: str = "abs_rel") -> str:
     head += "|" + "---|" * (len(counts) + 1) + "\n"
     for family, pts in curves.items():
         at = {p.labelled: p for p in pts}
-        cells = [
-            f"{at[n].mean:.3f} ± {at[n].std:.3f} ({len(at[n].values)})" if n in at else "" for n in counts
-        ]
+        cells = [at[n].text() if n in at else "" for n in counts]
         head += f"| {label(family)} | " + " | ".join(cells) + " |\n"
     return head
-
-
-def write_curve(out: Path, curves: dict[str, list[Point]], teacher: float | None) -> Path:
-    return atomic_write_bytes(out / "curve.png", curve_png(curves, teacher=teacher))

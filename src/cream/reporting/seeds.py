@@ -16,7 +16,7 @@ from cream.errors import CreamError
 from cream.metrics import METRIC_KEYS
 from cream.regime_table import BASELINE, is_teacher, label, row_rank
 from cream.reporting.paired import CONFIDENCE, Paired, holm, paired
-from cream.reporting.rows import COLUMNS, Run, cell, protocol_line, table_lines
+from cream.reporting.rows import COLUMNS, Run, cell, protocol_md, table_lines
 
 
 @dataclass
@@ -27,7 +27,7 @@ class Group:
     name: str
     runs: list[Run]
     mean: dict[str, float]
-    std: dict[str, float]
+    std: dict[str, float | None]  # None for one run: one value has no spread
     diff: dict[str, Paired] | None = None  # metric -> the paired difference against R
     pairs: int = 0  # seeds shared with R
 
@@ -66,7 +66,7 @@ def group_by_seed(runs: list[Run]) -> list[Group]:
                 label(regime),
                 rows,
                 {k: float(v.mean()) for k, v in values.items()},
-                {k: float(v.std(ddof=1)) if len(v) > 1 else 0.0 for k, v in values.items()},
+                {k: float(v.std(ddof=1)) if len(v) > 1 else None for k, v in values.items()},
             )
         )
     base = next((g for g in groups if g.regime == BASELINE), None)
@@ -108,7 +108,8 @@ def seed_table(groups: list[Group], proto: dict[str, Any]) -> str:
         cells = [g.name, str(len(g.runs))]
         for key, _ in COLUMNS:
             # a row of one run (a teacher trained once for every seed): its value, no spread
-            text = _pm(key, g.mean[key], g.std[key]) if len(g.runs) > 1 else cell(key, g.mean[key])
+            std = g.std[key]
+            text = _pm(key, g.mean[key], std) if std is not None else cell(key, g.mean[key])
             d = g.diff[key] if g.diff else None
             if d is not None and d.excludes_zero:
                 text = f"**{text}**" if wins(d, key) else f"{text} †"
@@ -127,7 +128,7 @@ def seed_table(groups: list[Group], proto: dict[str, Any]) -> str:
             cells = [_diff_cell(k, g.diff[k]) for k, _ in COLUMNS]
             table += f"| {g.name} − R | " + " | ".join(cells) + " |\n"
     seeds = sorted({s for g in groups for s in g.seeds})
-    table += f"\nProtocol: {protocol_line(proto)}. Seeds: {', '.join(map(str, seeds))}; std is the sample "
+    table += f"\nProtocol: {protocol_md(proto)}. Seeds: {', '.join(map(str, seeds))}; std is the sample "
     table += (
         "standard deviation over seeds. Bold: the paired interval against R excludes zero in the regime's "
     )
@@ -150,7 +151,7 @@ def aggregate_json(g: Group) -> dict[str, Any]:
         out["paired_vs_r"] = {
             k: {
                 "mean": d.mean,
-                "std": d.std,
+                "std": d.std if d.n > 1 else None,  # one pair: no spread, no interval (null, not 0)
                 "ci95": [d.lo, d.hi],
                 "better_seeds": d.better,
                 "pairs": d.n,

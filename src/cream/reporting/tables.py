@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import html
 import io
 import json
 from pathlib import Path
@@ -14,8 +15,9 @@ from omegaconf import DictConfig
 
 from cream.metrics import METRIC_KEYS
 from cream.regime_table import is_teacher
-from cream.reporting.rows import COLUMNS, PROTOCOL_KEYS, Run, cell, protocol_line, table_lines
+from cream.reporting.rows import COLUMNS, PROTOCOL_KEYS, Run, cell, protocol_md, table_lines
 from cream.reporting.seeds import Group
+from cream.reporting.wandb_online import init_run
 
 
 def markdown_table(runs: list[Run], per_row_protocol: bool = False) -> str:
@@ -33,11 +35,11 @@ def markdown_table(runs: list[Run], per_row_protocol: bool = False) -> str:
         for key, _ in COLUMNS:
             text = cell(key, r.metrics[key])
             cells.append(f"**{text}**" if best.get(key) == r.metrics[key] else text)
-        rows.append((r.regime, cells + ([protocol_line(r.protocol)] if per_row_protocol else [])))
+        rows.append((r.regime, cells + ([protocol_md(r.protocol)] if per_row_protocol else [])))
     lines = table_lines(head, rows)
     table = "\n".join(lines) + "\n"
     if not per_row_protocol:
-        table += f"\nProtocol: {protocol_line(runs[0].protocol)}.\n"
+        table += f"\nProtocol: {protocol_md(runs[0].protocol)}.\n"
     table += "Rel, RMS (m), RMSlog: lower is better; δ^k: % of pixels with max(d/d*, d*/d) < 1.25^k.\n"
     return table
 
@@ -62,10 +64,10 @@ PALETTE = [(90, 90, 90), (214, 39, 40), (255, 127, 14), (44, 160, 44), (31, 119,
 
 
 def bar_chart(
-    runs: list[Run], panel: tuple[int, int] = (260, 320), errors: list[dict[str, float]] | None = None
+    runs: list[Run], panel: tuple[int, int] = (260, 320), errors: list[dict[str, float | None]] | None = None
 ) -> np.ndarray:
     """One panel per table column, one bar per row (same colour per row everywhere), drawn with OpenCV;
-    `errors` (per row, per metric) draws a +-1 std whisker over each bar."""
+    `errors` (per row, per metric; None for a row of one run) draws a +-1 std whisker over each bar."""
     ph, pw = panel
     font = cv2.FONT_HERSHEY_SIMPLEX
     tiles = []
@@ -73,7 +75,7 @@ def bar_chart(
         tile = np.full((ph, pw, 3), 255, np.uint8)
         scale = 100 if key.startswith("delta") else 1
         values = [r.metrics[key] * scale for r in runs]
-        errs = [e[key] * scale for e in errors] if errors else [0.0] * len(runs)
+        errs = [(e[key] or 0.0) * scale for e in errors] if errors else [0.0] * len(runs)
         top = max(max(v + e for v, e in zip(values, errs, strict=True)), 1e-9) * 1.15
         name = key.replace("delta", "delta < 1.25^") if key.startswith("delta") else label  # Hershey: ASCII
         title = f"{name} ({'%, higher' if key.startswith('delta') else 'lower'} is better)"
@@ -109,13 +111,14 @@ def wandb_log(
     """Log a table (Markdown text or report rows), images and a summary to W&B (offline: into `out`)."""
     import wandb
 
-    run = wandb.init(
+    run = init_run(
+        wcfg,
+        "wandb",
         project=wcfg.project,
         group=wcfg.get("group"),
         name=name,
         job_type=job_type,
         dir=str(out),
-        mode="offline" if wcfg.offline else "online",
         reinit=True,
     )
     payload: dict[str, Any] = {k: v for k, v in summary.items() if isinstance(v, int | float)}
@@ -141,14 +144,14 @@ def wandb_log(
             ],
         )
         if markdown:
-            payload["table_markdown"] = wandb.Html(f"<pre>{markdown}</pre>")
+            payload["table_markdown"] = wandb.Html(f"<pre>{html.escape(markdown)}</pre>")
     elif isinstance(table, list):
         payload["report/table"] = wandb.Table(
             columns=["method", "regime", *METRIC_KEYS],
             data=[[r.name, r.regime, *(r.metrics[k] for k in METRIC_KEYS)] for r in table],
         )
     else:
-        payload["table_markdown"] = wandb.Html(f"<pre>{table}</pre>")
+        payload["table_markdown"] = wandb.Html(f"<pre>{html.escape(table)}</pre>")
     payload.update({f"figures/{k}": wandb.Image(str(v)) for k, v in images.items()})
     run.log(payload)
     run.finish()

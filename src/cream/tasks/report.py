@@ -11,19 +11,21 @@ from __future__ import annotations
 import json
 import logging
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
 from cream.colour import encode_png
-from cream.errors import CreamError
+from cream.errors import CreamError, one_line
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.regime_table import REGIMES, all_labels, is_teacher, label, row_rank
-from cream.reporting.curve import curve_table, labelled_counts, points, sentences, write_curve
-from cream.reporting.rows import PROTOCOL_KEYS, Run
+from cream.reporting.curve import curve_png, curve_table, labelled_counts, points, sentences
+from cream.reporting.rows import PROTOCOL_KEYS, Run, md_text, plain_text, read_result
 from cream.reporting.seeds import aggregate_json, group_by_seed, seed_table, seeded
 from cream.reporting.tables import bar_chart, csv_table, markdown_table, wandb_log
+from cream.reporting.wandb_online import INIT_TIMEOUT_S, check_online
 from cream.runtime.teachers import teacher_info
 
 log = logging.getLogger(__name__)
@@ -31,12 +33,9 @@ log = logging.getLogger(__name__)
 
 # ----- finding the rows ----------------------------------------------------------------------------------
 def read_run(folder: Path) -> Run:
-    path = folder / "metrics.json"
-    try:
-        result = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise CreamError(f"{path} is not valid JSON (line {err.lineno}): rerun that job") from None
-    return Run.from_result(folder.name, result, folder)
+    """One row from a folder's metrics.json; a file that is not a cream result is refused in one line naming
+    it (read_result): a table silently missing a row (R, or one seed) would compare something else."""
+    return Run.from_result(folder.name, read_result(folder / "metrics.json"), folder)
 
 
 def find_runs(paths: list[str]) -> list[Run]:
@@ -109,7 +108,8 @@ def cost_lines(runs: list[Run]) -> str:
             f"({sum(timed) / len(timed):.0f} s each)."
         )
     for t in (r for r in runs if is_teacher(r.regime) and r.duration_s is not None):
-        lines.append(f"Teacher ({t.path.name}): {t.duration_s / 60:.1f} min, {t.steps} steps, trained once.")
+        name = md_text(t.path.name)
+        lines.append(f"Teacher ({name}): {t.duration_s / 60:.1f} min, {t.steps} steps, trained once.")
     return ("\n" + " ".join(lines) + "\n") if lines else ""
 
 
@@ -119,7 +119,7 @@ def order_and_label(runs: list[Run]) -> list[Run]:
     counts = {r.regime: sum(x.regime == r.regime for x in runs) for r in runs}
     for r in runs:
         name = label(r.regime)
-        r.name = f"{name} [{r.path.name}]" if counts[r.regime] > 1 else name
+        r.name = f"{name} [{md_text(r.path.name)}]" if counts[r.regime] > 1 else name
     return runs
 
 
@@ -133,9 +133,21 @@ def protocol_conflicts(runs: list[Run]) -> dict[str, list[tuple[str, Any]]]:
     return conflicts
 
 
+def figure(path: Path, render: Callable[[], bytes]) -> Path | None:
+    """A figure drawn and written atomically, or None with one warning: the tables never depend on a figure
+    (an unwritable curve.png, a plotting failure), so they are written whatever happens to it."""
+    try:
+        return atomic_write_bytes(path, render())
+    except Exception as err:  # drawing or writing: either way the figure alone is lost
+        log.warning("%s not written (%s); the tables are written without it", path, one_line(err))
+        return None
+
+
 def report(cfg: DictConfig) -> dict[str, Any]:
     """Read the rows, check the protocol, write report.md, report.csv, report.png and report.json."""
     out = Path(cfg.paths.output_dir)
+    if cfg.wandb.enabled:  # an online run without a key: one line before anything is read or written
+        check_online(cfg.wandb.offline, cfg.wandb.get("init_timeout", INIT_TIMEOUT_S), "wandb")
     paths = [cfg.runs] if isinstance(cfg.runs, str) else list(cfg.runs or [])
     found = shared_teacher(find_runs(paths))
     curves = points(found) if len(labelled_counts(found)) > 1 else None
@@ -143,7 +155,7 @@ def report(cfg: DictConfig) -> dict[str, Any]:
     conflicts = protocol_conflicts(runs)
     if conflicts and not cfg.allow_mixed:
         key, values = next(iter(conflicts.items()))
-        seen = ", ".join(f"{n}: {v}" for n, v in values)
+        seen = ", ".join(f"{n}: {plain_text(v)}" for n, v in values)
         raise CreamError(
             f"the runs were scored under different protocols ({', '.join(conflicts)} differ; {key}: {seen}); "
             "re-score them with one eval.py protocol, or pass allow_mixed=true to print the protocol per row"
@@ -159,26 +171,33 @@ def report(cfg: DictConfig) -> dict[str, Any]:
     table = seed_table(groups, runs[0].protocol) if groups else markdown_table(runs, bool(conflicts))
     table += cost_lines(runs)
     summary: dict[str, Any] = {}
+    written = ["report.md", "report.csv"]
     if curves:
         teacher = next((r.metrics["abs_rel"] for r in runs if is_teacher(r.regime)), None)
-        write_curve(out, curves, teacher)
+        curve = figure(out / "curve.png", lambda: curve_png(curves, teacher=teacher))
         said = sentences(curves)
-        table += "\nLabel efficiency (test abs_rel, mean ± std (seeds), curve.png):\n\n" + curve_table(curves)
+        shown = ", curve.png" if curve else ""
+        table += f"\nLabel efficiency (test abs_rel, mean ± std (seeds){shown}):\n\n" + curve_table(curves)
         table += "".join(f"\n- {line}" for line in said) + ("\n" if said else "")
         summary["curve"] = {
-            f: [{"labelled": p.labelled, "abs_rel": p.values.tolist()} for p in pts]
+            f: [
+                {"labelled": p.labelled, "abs_rel": p.values.tolist(), "mean": p.mean, "std": p.std}
+                for p in pts
+            ]
             for f, pts in curves.items()
         }
         summary["label_efficiency"] = said
+        written += ["curve.png"] if curve else []
     title = f"# {cfg.title}\n\n" if cfg.title else ""
     atomic_write_bytes(out / "report.md", (title + table).encode())
     atomic_write_bytes(out / "report.csv", csv_table(runs).encode())
     if groups:
         bars = [Run(g.name, g.regime, g.mean, g.runs[0].protocol, g.runs[0].path) for g in groups]
-        image = bar_chart(bars, errors=[g.std for g in groups])
+        errors = [g.std for g in groups]
+        chart = figure(out / "report.png", lambda: encode_png(bar_chart(bars, errors=errors)))
     else:
-        image = bar_chart(runs)
-    chart = atomic_write_bytes(out / "report.png", encode_png(image))
+        chart = figure(out / "report.png", lambda: encode_png(bar_chart(runs)))
+    written += ["report.png"] if chart else []
     rows = [
         {
             "method": r.name,
@@ -194,11 +213,12 @@ def report(cfg: DictConfig) -> dict[str, Any]:
     if groups:
         summary["seeds"] = [aggregate_json(g) for g in groups]
     atomic_write_json(out / "report.json", summary)
+    written.append("report.json")
     if cfg.wandb.enabled:
         wcfg = cfg.wandb
         if wcfg.get("group") is None:  # the W&B group of the runs' experiment, where they record one
             wcfg = OmegaConf.merge(wcfg, {"group": next((r.experiment for r in runs if r.experiment), None)})
-        wandb_log(wcfg, out, cfg.title or "report", "report", groups or runs, {"chart": chart}, {}, table)
-    files = "report.md, report.csv, report.png" + (", curve.png" if curves else "")
-    print(f"\n{title}{table}\nwritten to {out} ({files})", flush=True)
+        images = {"chart": chart} if chart else {}
+        wandb_log(wcfg, out, cfg.title or "report", "report", groups or runs, images, {}, table)
+    print(f"\n{title}{table}\nwritten to {out} ({', '.join(written)})", flush=True)
     return {"rows": rows, "table": table, "out": str(out)}
