@@ -15,5 +15,5 @@ cpus_per_task: 8 # data-loading workers per rank + 1
 mem_gb: 64 # per node
 name: cream-${regime.name}-${dataset.name}
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j # job scripts and SLURM logs
-setup: [] # shell lines run before the job, e.g. ["module load cuda", "source .venv/bin/activate"]
-additional_parameters: {} # any other sbatch option, e.g. {constraint: a100}
+setup: [] # shell lines run before the job, e.g. ["module load cuda"]; non-empty only with allow_launcher_shell=true typed on the command line
+additional_parameters: {} # any other sbatch option, e.g. {constraint: a100}; non-empty needs allow_launcher_shell=true too
