@@ -20,7 +20,8 @@ from cream.data.synthetic import WorldSpec, load_split
 from cream.errors import CreamError
 from cream.export.trtexec_log import _write as write_table
 from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
-from cream.runs import LOCK_FILE, claim, release_claims, resolve_resume, run_key, this_process
+from cream.locks import this_process
+from cream.runs import LOCK_FILE, claim, release_claims, resolve_resume, run_key
 from cream.runtime.checkpoint_io import AtomicCheckpointIO
 from cream.runtime.teachers import save_teacher
 from helpers.cli import run_cli

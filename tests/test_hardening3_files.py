@@ -30,7 +30,7 @@ from omegaconf import OmegaConf
 from torch import nn
 from torch.utils.data import Dataset
 
-from cream import runs
+from cream import locks, runs
 from cream.data.datamodule import collate
 from cream.data.readers import DEFAULT_MAX_PIXELS, read_depth, read_rgb, text_lines
 from cream.data.unlabelled import TrainingFrames, read_unlabelled
@@ -361,7 +361,7 @@ def pool_cfg(tmp_path: Path, wait_min: float = 1.0):
 @pytest.fixture
 def fast_polls(monkeypatch):
     monkeypatch.setattr(teacher_supply, "POLL_S", 0.05)
-    monkeypatch.setattr(runs, "LOCK_GRACE_S", 0.5)
+    monkeypatch.setattr(locks, "LOCK_GRACE_S", 0.5)
 
 
 @pytest.fixture
@@ -369,7 +369,7 @@ def holder():
     """A live process (on this host) to stand for the teacher's trainer, and its lock record."""
     proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
     time.sleep(0.05)
-    stat = runs._proc_stat(proc.pid)
+    stat = locks._proc_stat(proc.pid)
     yield proc, {"pid": proc.pid, "host": socket.gethostname(), "proc_start": stat[1] if stat else None}
     proc.kill()
     proc.wait()
@@ -408,7 +408,7 @@ def test_an_empty_or_unparsable_lock_is_stale_after_its_grace(tmp_path, fast_pol
     lock = path.with_name(path.name + ".training")
     lock.write_text(content)  # a holder killed between creating and writing it
     calls: list = []
-    with caplog.at_level(logging.WARNING, logger="cream.runs"):
+    with caplog.at_level(logging.WARNING, logger="cream.locks"):
         teacher_supply.ensure_pool_teacher(cfg, trainer_of(path, calls))
     assert len(calls) == 1 and not lock.exists()
     assert warnings_of(caplog) == [f"{lock}: empty or unreadable (its holder died): taking it over"]
@@ -437,8 +437,8 @@ def test_another_host_s_lock_is_judged_by_its_heartbeat(tmp_path, fast_polls, mo
     assert not teacher_supply._take_lock(lock)  # fresh: it may be alive over there
     past = time.time() - 10
     os.utime(lock, (past, past))  # no heartbeat for 10 s
-    assert teacher_supply._take_lock(lock) and runs.holds(lock)
-    with runs.heartbeat(lock, 0.05):  # what the holder's thread does while it trains
+    assert teacher_supply._take_lock(lock) and locks.holds(lock)
+    with locks.heartbeat(lock, 0.05):  # what the holder's thread does while it trains
         os.utime(lock, (past, past))
         time.sleep(0.4)
     assert time.time() - lock.stat().st_mtime < 2

@@ -5,7 +5,7 @@ teacher.pool is the stand-in for a pretrained network (experiment=few_labels): t
 the teacher file and finds none trains it (regime=teacher on the dataset with `teacher.pool.dataset` merged
 in, at `teacher.pool.seed`) into `<teacher file>-run/`, under a lock beside the file; a student that finds
 the lock held waits up to `teacher.wait_min` minutes for the file, and takes the lock over (and trains the
-teacher) as soon as its holder is gone (cream.runs.take_lock). Its cost is its own run's (metrics.json
+teacher) as soon as its holder is gone (cream.locks.take_lock). Its cost is its own run's (metrics.json
 there), reported apart by report.py.
 """
 
@@ -24,10 +24,10 @@ from torch import nn
 from cream.config import missing_keys, to_dict
 from cream.errors import CreamError, cannot_write
 from cream.io import file_hash
+from cream.locks import heartbeat, holds, read_lock, take_lock, this_process
 from cream.models import PRETRAINED_ARCHS
 from cream.models.pretrained import source_of
 from cream.regime_table import REGIMES
-from cream.runs import heartbeat, holds, read_lock, take_lock, this_process
 from cream.runtime.teachers import NON_ARCH_KEYS, load_teacher, make_hint, pool_hint
 from cream.validate import check_writable, require_number
 
