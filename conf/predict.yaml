@@ -14,6 +14,7 @@ depth_scale: null # stored PNG value / depth_scale = metres; null: the largest o
 max_frames: null # video/camera: stop after N frames; null: the whole video (a camera needs a limit or Ctrl-C)
 video_fps: null # frame rate of the written video; null: the input's (a camera's nominal rate, else 30)
 jet_max: null # metres at the top of the jet scale; null: the network's depth cap
+max_image_pixels: 50000000 # an input image of more pixels is refused from its header, before decoding (null: no cap)
 # what runs the network: torch_fp32 (the trained module), torch_cl_bf16, ort_fp32, openvino_fp32, openvino_bf16,
 # openvino_int8 (NNCF int8 calibrated on 64 training images of the checkpoint's dataset; the real-time
 # CPU path), cuda_fp16. ONNX backends export the network once per input size into the output folder's onnx/

@@ -198,6 +198,47 @@ def test_predict_stems_collide_case_insensitively(tmp_path):
         folder_images(tmp_path)
 
 
+@pytest.mark.parametrize(
+    ("override", "needle"),
+    [
+        ("depth_scale=0", "depth_scale must be a number > 0, got 0"),
+        ("jet_max=-1", "jet_max must be a number > 0, got -1"),
+        ("video_fps=nan", "video_fps must be a finite number > 0, got nan"),
+        ("max_frames=0", "max_frames must be an integer >= 1, got 0"),
+        ("max_image_pixels=0", "max_image_pixels must be an integer >= 1, got 0"),
+    ],
+)
+def test_predict_settings_are_one_line_before_the_input_is_opened(
+    override, needle, tmp_path, data_dir, capsys
+):
+    cfg = compose_cfg([f"input={tmp_path / 'missing.png'}", override], tmp_path, data_dir, name="predict")
+    with pytest.raises(SystemExit) as stop:
+        exit_on_error(predict)(cfg)
+    assert stop.value.code == 2 and one_line(capsys).startswith(f"error: {needle}")
+
+
+def test_predict_input_that_is_a_fifo_is_one_line_not_a_hang(tmp_path):
+    import os
+
+    from cream.tasks.predict import input_kind
+
+    fifo = tmp_path / "clip.mp4"
+    os.mkfifo(fifo)
+    with pytest.raises(CreamError, match=r"^input .*clip.mp4 is not a regular file \(a FIFO\)"):
+        input_kind(fifo)  # stat only: a regression that opens it would block, not pass
+
+
+def test_predict_caps_the_decoded_size_of_an_input_image(tmp_path, data_dir, capsys):
+    src = _png(tmp_path / "big.png")  # 64x48 = 3072 pixels
+    overrides = [f"input={src}", "max_image_pixels=3000", f"output={tmp_path / 'out'}"]
+    cfg = compose_cfg(overrides, tmp_path, data_dir, name="predict")
+    with pytest.raises(SystemExit) as stop:
+        exit_on_error(predict)(cfg)
+    line = one_line(capsys)
+    assert stop.value.code == 2 and f"{src} is 64x48 pixels" in line and "max_image_pixels=3000" in line
+    assert not list((tmp_path / "out").glob("*_depth.png"))
+
+
 # ----- prune.py's latency tables: one value per key --------------------------------------------------------
 HEAD = "# cream latency table 1\n# resolution: 64x48\nkind,shape,mid,ms\nnetwork,student,0,2\n"
 

@@ -21,12 +21,12 @@ from omegaconf import DictConfig
 from rich.progress import track
 
 from cream.colour import colorize, encode_png
-from cream.data.readers import IMAGE_EXTS, read_rgb
+from cream.data.readers import DEFAULT_MAX_PIXELS, IMAGE_EXTS, read_rgb
 from cream.errors import CreamError
-from cream.io import atomic_write_bytes, atomic_write_json
+from cream.io import atomic_write_bytes, atomic_write_json, not_regular
 from cream.pose.orbslam import depth_factor, encode_depth_png
 from cream.runtime.predictor import UNTRAINED, DepthPredictor, load_predictor
-from cream.validate import require_number
+from cream.validate import require_int, require_number
 
 log = logging.getLogger(__name__)
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
@@ -38,6 +38,9 @@ def input_kind(value: Any) -> str:
     if text.isdigit():
         return "camera"
     path = Path(text)
+    problem = not_regular(path, "input ")  # a FIFO or a device would block its reader, not be "not found"
+    if problem and not path.is_dir():
+        raise CreamError(problem)
     if path.is_dir():
         return "folder"
     if not path.is_file():
@@ -102,10 +105,15 @@ def folder_images(folder: Path) -> list[Path]:
 
 
 def predict_images(
-    paths: list[Path], out: Path, predictor: DepthPredictor, scale: float, jet_max: float
+    paths: list[Path],
+    out: Path,
+    predictor: DepthPredictor,
+    scale: float,
+    jet_max: float,
+    max_pixels: int | None,
 ) -> int:
     for path in track(paths, description="predicting depth", transient=True, disable=len(paths) < 2):
-        depth = predictor(read_rgb(path))
+        depth = predictor(read_rgb(path, max_pixels))
         atomic_write_bytes(out / f"{path.stem}_depth.png", encode_depth_png(depth, scale))
         atomic_write_bytes(out / f"{path.stem}_jet.png", encode_png(colorize(depth, 0.0, jet_max)))
     return len(paths)
@@ -160,10 +168,22 @@ def predict_video(
     return {"video": str(target), "frames": n, "network_fps": n / spent, "video_fps": fps_in}
 
 
-def predict(cfg: DictConfig) -> dict[str, Any]:
+def check_settings(cfg: DictConfig) -> None:
+    """predict's own numbers, before any input is opened or a network loaded; null keeps each default."""
     if cfg.depth_scale is not None:  # 0 is not "choose one" (null is): a scale is a finite number > 0
         fix = "PNG value / depth_scale = metres; null: the largest of 5000, 2000, ... that fits the depth cap"
         require_number(cfg.depth_scale, "depth_scale", gt=0, hint=fix)
+    for key, example in (("jet_max", "jet_max=10"), ("video_fps", "video_fps=30")):
+        if cfg.get(key) is not None:
+            require_number(cfg[key], key, gt=0, example=example)
+    if cfg.get("max_frames") is not None:
+        require_int(cfg.max_frames, "max_frames", 1, "300")
+    if cfg.get("max_image_pixels") is not None:
+        require_int(cfg.max_image_pixels, "max_image_pixels", 1, "50000000")
+
+
+def predict(cfg: DictConfig) -> dict[str, Any]:
+    check_settings(cfg)
     kind = input_kind(cfg.input)
     out = Path(cfg.output or cfg.paths.output_dir)
     cap = open_capture(cfg.input, kind) if kind in ("camera", "video") else None  # fail before loading
@@ -185,7 +205,8 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     if cap is not None:
         info |= predict_video(cap, cfg, out, predictor, jet_max)
     else:
-        info["images"] = predict_images(paths, out, predictor, scale, jet_max)
+        max_pixels = cfg.get("max_image_pixels", DEFAULT_MAX_PIXELS)
+        info["images"] = predict_images(paths, out, predictor, scale, jet_max, max_pixels)
         info["depth_scale"] = scale
         atomic_write_json(
             out / "depth_scale.json",
