@@ -328,6 +328,16 @@ def test_teacher_target_in_the_standard_library_is_refused_before_any_import(com
     )
 
 
+
+def test_the_module_teacher_builder_refuses_the_standard_library_before_importing():
+    """The builder every path reaches (a head file's config, eval's diagnostics), not only train's check."""
+    from cream.models.pretrained import teacher_class
+
+    sys.modules.pop("this", None)
+    with pytest.raises(CreamError, match=r"^teacher.target=this.X names Python's standard library \(this\)"):
+        teacher_class("this.X")
+    assert "this" not in sys.modules
+
 def test_pool_epochs_zero_names_the_pool_key(composed):
     msg = refused(composed(*FEW, teacher__pool__epochs=0))
     assert msg == "teacher.pool.epochs must be an integer >= 1, got 0 (e.g. teacher.pool.epochs=4)"

@@ -158,9 +158,10 @@ def test_any_module_is_a_teacher(tiny_module, tmp_path):
 @pytest.mark.parametrize(
     ("target", "needle"),
     [
-        ("os.system", "is not a torch.nn.Module subclass"),
-        ("subprocess.Popen", "is not a torch.nn.Module subclass"),
-        ("no_such_pkg.Net", "does not import"),
+        ("os.system", r"names Python's standard library \(os\)"),  # refused before any import
+        ("subprocess.Popen", r"names Python's standard library \(subprocess\)"),
+        ("torch.nn.functional.relu", "is not a torch.nn.Module subclass"),
+        ("no_such_pkg.Net", "no installed package 'no_such_pkg'"),
         ("os.__class__", "is not an import path"),
     ],
 )
@@ -180,7 +181,7 @@ def test_a_crafted_head_file_cannot_name_a_function(tmp_path):
         CreamError, match="holds a head on a pretrained module network, which cream builds only"
     ):
         load_teacher(path)  # a file never names what to import: nothing is imported from it
-    with pytest.raises(CreamError, match="is not a torch.nn.Module subclass"):
+    with pytest.raises(CreamError, match=r"teacher.target=os.system names Python's standard library \(os\)"):
         load_teacher(path, arch={"arch": "module", "target": "os.system", "features": "x"})  # the config's
 
 

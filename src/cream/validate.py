@@ -10,10 +10,8 @@ for the commands): finite, in its range, never a bool or a string.
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import logging
 import os
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -23,6 +21,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from cream.data.ranges import check_dataset_values
 from cream.errors import CreamError, cannot_write
+from cream.models.pretrained import check_import_path
 from cream.typed import is_int, require_int, require_number
 
 log = logging.getLogger(__name__)
@@ -63,19 +62,6 @@ def check_loss(loss: DictConfig) -> None:
     for name, bounds in LOSS_NUMBERS.items():
         if name in loss:
             require_number(loss[name], f"loss.{name}", **bounds)
-
-
-def check_import_path(target: Any, key: str) -> None:
-    """A module teacher's class path, refused before anything is imported: Python's standard library holds no
-    depth network (`this.X`, `os.system`), and a package that is not installed is named as such."""
-    root = str(target).split(".")[0]
-    if root in sys.stdlib_module_names or root in sys.builtin_module_names:
-        raise CreamError(
-            f"{key}={target} names Python's standard library ({root}), which holds no depth network: name "
-            "your network's class, e.g. mynets.depth.MyDepthNet"
-        )
-    if root.isidentifier() and root not in sys.modules and importlib.util.find_spec(root) is None:
-        raise CreamError(f"{key}={target}: no installed package '{root}' (pip install it, or fix {key})")
 
 
 def check_pool(cfg: DictConfig) -> None:

@@ -12,10 +12,12 @@ read again from its folder or file, and its hash is recorded with the head.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import inspect
 import json
 import math
 import os
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -59,6 +61,19 @@ def _capture(module: nn.Module, inputs: Any, output: Any) -> None:
     raise _Captured(output)
 
 
+def check_import_path(target: Any, key: str) -> None:
+    """A module teacher's class path, refused before anything is imported: Python's standard library holds no
+    depth network (`this.X`, `os.system`), and a package that is not installed is named as such."""
+    root = str(target).split(".")[0]
+    if root in sys.stdlib_module_names or root in sys.builtin_module_names:
+        raise NetworkError(
+            f"{key}={target} names Python's standard library ({root}), which holds no depth network: name "
+            "your network's class, e.g. mynets.depth.MyDepthNet"
+        )
+    if root.isidentifier() and root not in sys.modules and importlib.util.find_spec(root) is None:
+        raise NetworkError(f"{key}={target}: no installed package '{root}' (pip install it, or fix {key})")
+
+
 def teacher_class(target: str) -> type[nn.Module]:
     """The nn.Module subclass `teacher.target` names (`package.module.Class`), imported like `import`; a
     function or anything else is refused, so a config or a head file can only construct a network."""
@@ -66,6 +81,7 @@ def teacher_class(target: str) -> type[nn.Module]:
     parts = str(target).split(".")
     if not module_name or not all(p.isidentifier() and not p.startswith("__") for p in parts):
         raise NetworkError(f"teacher.target '{target}' is not an import path like mypackage.nets.MyDepthNet")
+    check_import_path(target, "teacher.target")  # nothing imported before this refusal
     try:
         obj = getattr(importlib.import_module(module_name), attr)
     except (ImportError, AttributeError) as err:
