@@ -328,7 +328,6 @@ def test_teacher_target_in_the_standard_library_is_refused_before_any_import(com
     )
 
 
-
 def test_the_module_teacher_builder_refuses_the_standard_library_before_importing():
     """The builder every path reaches (a head file's config, eval's diagnostics), not only train's check."""
     from cream.models.pretrained import teacher_class
@@ -337,6 +336,7 @@ def test_the_module_teacher_builder_refuses_the_standard_library_before_importin
     with pytest.raises(CreamError, match=r"^teacher.target=this.X names Python's standard library \(this\)"):
         teacher_class("this.X")
     assert "this" not in sys.modules
+
 
 def test_pool_epochs_zero_names_the_pool_key(composed):
     msg = refused(composed(*FEW, teacher__pool__epochs=0))
