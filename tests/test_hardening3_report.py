@@ -271,3 +271,46 @@ def test_report_online_with_a_dead_server_logs_offline(tmp_path, data_dir, dead_
     assert said.count("W&B server not reached within 3 s") == 1 and "Traceback" not in said, said[-3000:]
     (out,) = (tmp_path / "logs/report/runs").iterdir()
     assert (out / "report.md").is_file() and list((out / "wandb").glob("offline-run-*"))
+
+
+# ----- python -m cream.lineage: online by nature ------------------------------------------------------------
+def _student_run(folder: Path) -> Path:
+    folder.mkdir(parents=True)
+    result = {"regime": "t", "dataset": "synthetic", "seed": 0, "test": {"abs_rel": 0.2}}
+    (folder / "metrics.json").write_text(json.dumps({**result, "teacher": {"path": str(folder / "t.pt")}}))
+    (folder / "run.json").write_text(json.dumps({"wandb_id": "abc123", "status": "finished"}))
+    return folder
+
+
+def test_lineage_without_a_key_is_one_line(no_wandb_key, tmp_path, capsys):
+    from cream.lineage import link
+
+    run = _student_run(tmp_path / "runs" / "0")
+    with pytest.raises(SystemExit) as stop:
+        exit_on_error(link)([str(run.parent)])
+    assert stop.value.code == 2
+    assert capsys.readouterr().err.strip() == (
+        "error: python -m cream.lineage declares artifacts on the W&B server and needs a key: run "
+        "`wandb login` or set WANDB_API_KEY"
+    )
+
+
+@pytest.mark.slow
+def test_lineage_with_an_unreachable_server_is_one_line(dead_server, tmp_path):
+    """In a child process: W&B reads WANDB_BASE_URL once per process, so only a fresh one is sure to aim at
+    the dead local port and never at a real host."""
+    import subprocess
+    import sys
+
+    run = _student_run(tmp_path / "runs" / "0")
+    code = (
+        "import sys; from cream.errors import exit_on_error; from cream.lineage import link; "
+        "exit_on_error(link)(sys.argv[1:], init_timeout=3)"
+    )
+    env = {**os.environ, "WANDB_SILENT": "true"}
+    proc = subprocess.run([sys.executable, "-c", code, str(run.parent)], capture_output=True, text=True,
+                          env=env, timeout=120)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    line = proc.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line, line
+    assert line.startswith("error: W&B server not reached within 3 s") and "(0 runs linked)" in line

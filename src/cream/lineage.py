@@ -9,12 +9,17 @@ run folders>` declares each student's teacher online, and the lineage graph show
 
 from __future__ import annotations
 
+import json
 import logging
 import re
 from pathlib import Path
 from typing import Any
 
+from cream.errors import CreamError, exit_on_error
+from cream.io import read_regular
 from cream.regime_table import is_teacher
+from cream.reporting.rows import read_result
+from cream.reporting.wandb_online import INIT_TIMEOUT_S, has_key
 
 log = logging.getLogger(__name__)
 
@@ -69,29 +74,51 @@ def log_lineage(
     return names
 
 
-def link(folders: list[str]) -> list[tuple[str, str]]:
+def link(folders: list[str], init_timeout: float = INIT_TIMEOUT_S) -> list[tuple[str, str]]:
     """Online, after `wandb sync`: declare each student run's teacher artifact (from its metrics.json).
 
     Returns (W&B run id, teacher artifact) per run linked.
     """
-    import json
-
     import wandb
 
+    if not has_key():  # linking is online by nature: no offline fallback, one line before any work
+        raise CreamError(
+            "python -m cream.lineage declares artifacts on the W&B server and needs a key: run `wandb login` "
+            "or set WANDB_API_KEY"
+        )
+    settings = wandb.Settings(init_timeout=init_timeout)
     linked = []
     for folder in folders:
         for path in sorted(Path(folder).glob("**/metrics.json")):
-            result = json.loads(path.read_text())
+            result = read_result(path)  # the one validating reader: bad JSON, NaN or a wrong type is one line
             teacher = (result.get("teacher") or {}).get("path")
             record = path.parent / "run.json"
-            run_id = json.loads(record.read_text()).get("wandb_id") if record.is_file() else None
+            run_id = _wandb_id_of(record) if record.is_file() else None
             if not teacher or not run_id:
                 continue
-            run = wandb.init(id=run_id, resume="must", project=result.get("wandb_project") or "cream")
+            project = result.get("wandb_project") or "cream"
+            try:
+                run = wandb.init(id=run_id, resume="must", project=project, settings=settings)
+            except wandb.errors.CommError as err:
+                raise CreamError(
+                    f"W&B server not reached within {init_timeout:g} s ({str(err).splitlines()[0]}): "
+                    f"run python -m cream.lineage again when it is reachable ({len(linked)} runs linked)"
+                ) from None
             run.use_artifact(f"{teacher_artifact_name(teacher)}:latest")
             run.finish()
             linked.append((run_id, teacher_artifact_name(teacher)))
     return linked
+
+
+def _wandb_id_of(record: Path) -> str | None:
+    """The W&B run id a run.json records (None: none recorded); a file that is no record is one line."""
+    try:
+        run_id = json.loads(read_regular(record)).get("wandb_id")
+    except (ValueError, AttributeError, RecursionError):
+        raise CreamError(
+            f"{record} is not a run record (JSON object); rerun that job or leave it out"
+        ) from None
+    return run_id if isinstance(run_id, str) else None
 
 
 def wandb_id(loggers: list) -> str | None:
@@ -113,5 +140,5 @@ def finish_wandb(loggers: list) -> None:
 if __name__ == "__main__":
     import sys
 
-    for run_id, name in link(sys.argv[1:]):
+    for run_id, name in exit_on_error(link)(sys.argv[1:]):
         print(f"{run_id} uses {name}")
