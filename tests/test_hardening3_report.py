@@ -135,6 +135,19 @@ def test_names_and_protocol_text_from_files_stay_inside_their_cells(tmp_path, da
     assert r"| R [1_r \| 9.999 \| evil] |" in table
 
 
+def test_a_csv_cell_never_starts_a_spreadsheet_formula(tmp_path, data_dir):
+    import csv
+
+    sweep = tmp_path / "sweep"
+    job(sweep, "0_teacher", result("teacher", None, 0.1, protocol={"dataset": "=HYPERLINK(1)"}))
+    job(sweep, "1_r", result("r", None, 0.3, protocol={"dataset": "=HYPERLINK(1)"}))
+    run_report(tmp_path, data_dir, str(sweep))
+    rows = list(csv.DictReader((tmp_path / "rep" / "report.csv").read_text().splitlines()))
+    assert [r["dataset"] for r in rows] == ["'=HYPERLINK(1)"] * 2
+    assert all(not v.startswith(("=", "+", "@")) for r in rows for v in r.values() if v)
+    assert float(rows[0]["abs_rel"]) == pytest.approx(0.1)  # metrics stay numbers
+
+
 # ----- one seed: its value alone, no spread ----------------------------------------------------------------
 def test_one_seed_shows_its_value_alone_and_records_no_std(tmp_path, data_dir):
     sweep = tmp_path / "sweep"

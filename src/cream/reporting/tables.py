@@ -44,6 +44,15 @@ def markdown_table(runs: list[Run], per_row_protocol: bool = False) -> str:
     return table
 
 
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")  # a spreadsheet runs a cell starting so as a formula
+
+
+def csv_cell(value: Any) -> Any:
+    """A text cell copied from a run's files (a folder or dataset name) as plain text: one starting like a
+    formula gets a leading apostrophe (OWASP's CSV-injection rule): a spreadsheet shows it, never runs it."""
+    return f"'{value}" if isinstance(value, str) and value.startswith(FORMULA_START) else value
+
+
 def csv_table(runs: list[Run]) -> str:
     """Machine-readable rows: raw metrics (deltas as fractions) and the protocol of each row."""
     buf = io.StringIO()
@@ -54,9 +63,9 @@ def csv_table(runs: list[Run]) -> str:
             json.dumps(r.protocol.get(k)) if isinstance(r.protocol.get(k), list) else r.protocol.get(k)
             for k in PROTOCOL_KEYS
         ]
-        writer.writerow(
-            [r.name, r.regime, r.seed, *(f"{r.metrics[k]:.6f}" for k in METRIC_KEYS), *proto, str(r.path)]
-        )
+        text = [csv_cell(c) for c in (r.name, r.regime)]
+        metrics = [f"{r.metrics[k]:.6f}" for k in METRIC_KEYS]  # numbers stay numbers
+        writer.writerow([*text, r.seed, *metrics, *map(csv_cell, proto), csv_cell(str(r.path))])
     return buf.getvalue()
 
 
