@@ -15,10 +15,11 @@ from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.figures.eval_panels import Pearson, band_height, tensor_maps
 from cream.metrics import METRIC_KEYS
+from cream.resolvers import eval_label
 from cream.runtime.checkpoint import load_trained
 from cream.runtime.predictor import torch_predictor
 from cream.runtime.teachers import load_any_teacher
-from cream.tasks.evaluate import eval_label, evaluate, resolve_dataset
+from cream.tasks.evaluate import evaluate, resolve_dataset
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 from helpers.metrics import reference_metrics

@@ -301,17 +301,13 @@ def test_a_new_log_file_and_the_job_log_on_a_rerun_pass(run_dir):
 
 
 @pytest.fixture
-def hydra_unpatched(monkeypatch):
+def hydra_unpatched():
     """cream.cli.run and guard_configure_log patch Hydra process-wide: restored after the test, so later tests
     in this worker compose with Hydra's own loader (its exceptions, not cream's SystemExit)."""
-    import sys
+    from cream.hydra_private import restore
 
-    from hydra._internal.config_loader_impl import ConfigLoaderImpl
-
-    monkeypatch.setattr(ConfigLoaderImpl, "load_configuration", ConfigLoaderImpl.load_configuration)
-    for name, module in list(sys.modules.items()):
-        if name.startswith("hydra") and hasattr(module, "configure_log"):
-            monkeypatch.setattr(module, "configure_log", module.configure_log)
+    yield
+    restore()
 
 
 def test_configured_logging_is_checked_against_the_job_folder(tmp_path, data_dir, capsys, hydra_unpatched):

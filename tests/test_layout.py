@@ -71,7 +71,8 @@ def test_no_two_modules_share_a_name_and_every_package_says_what_it_holds():
 FLOORS = (
     # ground: pure data and device facts
     {"cream", "cream.errors", "cream.typed", "cream.io", "cream.device", "cream.colour", "cream.protocol",
-     "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks"},
+     "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks",
+     "cream.hydra_private"},  # Hydra's and OmegaConf's private API, all of it
     {"cream.data", "cream.models"},  # datasets; networks
     {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
     {"cream.runtime"},  # reads, writes, runs and times trained networks
@@ -80,7 +81,7 @@ FLOORS = (
     {"cream.regimes", "cream.figures", "cream.reporting", "cream.netadapt"},
     {"cream.callbacks", "cream.lineage", "cream.validate", "cream.runs"},  # run records, resume claims
     # composed configs; what Hydra runs; bench.py and eval.py settings
-    {"cream.config", "cream.hydra_guard", "cream.logging_guard", "cream.task_settings"},
+    {"cream.config", "cream.hydra_guard", "cream.logging_guard", "cream.task_settings", "cream.resolvers"},
     {"cream.cli"},
     {"cream.tasks"},  # glue: one module per command
     {"cream.__main__"},
@@ -213,3 +214,48 @@ def test_tasks_are_glue():
         p.name: n for p in (SRC / "tasks").glob("*.py") if (n := len(p.read_text().splitlines())) > TASK_LINES
     }
     assert not long, f"tasks over {TASK_LINES} lines: {long}"
+
+
+# ----- Hydra's private API: cream.hydra_private alone (tests/test_hydra_private.py pins its releases) -------
+PRIVATE_OWNER = SRC / "hydra_private.py"
+# a test that emulates a part of Hydra no public API exposes: the file and the private names it may import
+SWEEPER = "hydra._internal.core_plugins.basic_sweeper"
+EMULATES_HYDRA = {"tests/test_readme_commands.py": [SWEEPER, f"{SWEEPER}.BasicSweeper"]}  # a multirun's jobs
+
+
+def private_imports(path: Path) -> list[str]:
+    """Modules of hydra, hydra_plugins or omegaconf with a `_`-prefixed part that a file imports (also by
+    importlib.import_module("...") with a literal name)."""
+    names = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and node.level == 0:
+            names.append(node.module or "")
+            names += [f"{node.module}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) in (
+            "import_module",
+            "__import__",
+        ):
+            names += [
+                a.value for a in node.args[:1] if isinstance(a, ast.Constant) and isinstance(a.value, str)
+            ]
+    roots = ("hydra", "hydra_plugins", "omegaconf")
+    return sorted(
+        {n for n in names if n.split(".")[0] in roots and any(p.startswith("_") for p in n.split(".")[1:])}
+    )
+
+
+def test_only_hydra_private_imports_hydras_private_modules():
+    files = [*SRC.rglob("*.py"), *(ROOT / "benchmarks").rglob("*.py"), *ROOT.glob("*.py")]
+    offenders = {}
+    for path in [*files, *(ROOT / "tests").rglob("*.py")]:
+        bad = private_imports(path)
+        if path != PRIVATE_OWNER and bad != EMULATES_HYDRA.get(path.relative_to(ROOT).as_posix(), []):
+            offenders[str(path.relative_to(ROOT))] = bad
+    assert not offenders, (
+        f"Hydra's private API goes through cream.hydra_private (its checked releases): {offenders}"
+    )
+    assert private_imports(PRIVATE_OWNER), (
+        "cream.hydra_private imports no private module: is it still needed?"
+    )

@@ -28,7 +28,6 @@ from pathlib import Path
 import pytest
 from hydra import compose
 from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-from hydra._internal.utils import get_args_parser
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.types import RunMode
@@ -37,6 +36,7 @@ from omegaconf import DictConfig, OmegaConf
 from cream.__main__ import COMMANDS as CREAM_COMMANDS
 from cream.cli import check_flags
 from cream.config import check_config
+from cream.hydra_private import args_parser
 from cream.metrics import METRIC_KEYS
 from helpers.config import ROOT, hydra_app
 
@@ -146,8 +146,8 @@ def config_name(script: str) -> str:
 
 
 def import_script_modules(script: str) -> None:
-    """Import the task module of the script's command: it registers the resolvers its config uses (eval.py's
-    output folder is named by cream.tasks.evaluate's `${cream_eval_label:...}`)."""
+    """Import the task module of the script's command, as the script does (the resolvers its config uses,
+    e.g. eval.py's `${cream_eval_label:...}`, are registered by hydra_app, as cream.cli.run does)."""
     importlib.import_module(CREAM_COMMANDS[Path(script).stem][0])
 
 
@@ -213,7 +213,7 @@ def compose_command(command: str) -> list[DictConfig]:
     name, argv = config_name(words[1]), words[2:]
     import_script_modules(words[1])
     check_flags(argv)  # cream.cli.run's pre-check
-    args = get_args_parser().parse_args(argv)  # hydra.main's own argument parser
+    args = args_parser().parse_args(argv)  # hydra.main's own argument parser
     # Every override parses, and a multirun's sweeps expand to their values (a sweep in a single run is
     # refused by Hydra's composition below, with Hydra's message)
     for override in OverridesParser.create().parse_overrides(args.overrides):

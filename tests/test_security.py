@@ -355,7 +355,8 @@ def test_crafted_checkpoint_base_loads(tmp_path):
 @pytest.mark.parametrize("name", sorted(CRAFTED))
 @pytest.mark.parametrize("command", ["eval", "export"])
 def test_eval_and_export_tasks_stop_with_one_line(command, name, tmp_path, data_dir, capsys):
-    from cream.tasks.evaluate import eval_label, evaluate
+    from cream.resolvers import eval_label
+    from cream.tasks.evaluate import evaluate
     from cream.tasks.export import export
 
     path = crafted(tmp_path, name)
@@ -386,7 +387,7 @@ def test_crafted_checkpoint_on_the_command_line(command, name, tmp_path, data_di
 
 
 def test_folder_name_from_a_checkpoint_cannot_leave_the_log_folder(tmp_path):
-    from cream.tasks.evaluate import eval_label
+    from cream.resolvers import eval_label
 
     path = tmp_path / "sneaky.ckpt"
     torch.save(_set(("hyper_parameters", "regime"), "../../../etc/x")(student_checkpoint()), path)

@@ -21,7 +21,9 @@ from cream import CONF_DIR
 from cream.config import check_config
 from cream.errors import CreamError, cause_of, exit_on_error, one_line
 from cream.hydra_guard import check_launcher, take_shell_flag
+from cream.hydra_private import args_parser, is_env_copy_error, wrap_composition
 from cream.logging_guard import guard_configure_log
+from cream.resolvers import register_resolvers
 from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
 
 
@@ -30,6 +32,7 @@ def run(task: Callable[[DictConfig], object], config_name: str) -> None:
     runs), checking every config it composes before it builds anything from it."""
     # Lightning 2.6 builds torch's deprecated LeafSpec on each fit and test: torch's warning, not the user's
     warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated")
+    register_resolvers()
     sys.argv[1:] = exit_on_error(check_flags)(sys.argv[1:])
     check_compositions()
     guard_configure_log()
@@ -44,7 +47,8 @@ def run(task: Callable[[DictConfig], object], config_name: str) -> None:
 
 class CheckedTask:
     """The task with one-line errors. A submitit job process unpickles it (that process never ran `run`):
-    it guards Hydra's logging there too, before Hydra configures the job's logging."""
+    it registers cream's resolvers and guards Hydra's logging there too, before Hydra resolves the job's
+    folder and configures its logging."""
 
     def __init__(self, task: Callable[[DictConfig], object]) -> None:
         self.task = task
@@ -54,6 +58,7 @@ class CheckedTask:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        register_resolvers()
         guard_configure_log()
 
 
@@ -62,9 +67,7 @@ def check_flags(argv: list[str]) -> list[str]:
     which can run any code, and skips every check; and pkg:// search paths, which Hydra imports while it
     composes (before check_config could refuse them). Returns argv without allow_launcher_shell=..., which
     only the command line may give (cream.hydra_guard)."""
-    from hydra._internal.utils import get_args_parser
-
-    args, _ = get_args_parser().parse_known_args(argv)
+    args, _ = args_parser().parse_known_args(argv)
     kept = take_shell_flag(list(args.overrides or []))
     flags = set(args.overrides or []) - set(kept)
     if getattr(args, "experimental_rerun", None) is not None:
@@ -105,21 +108,19 @@ def check_compositions() -> None:
     """Run cream.config.check_config on every config Hydra composes (the run's or the multirun's, each sweep
     job's, the one behind --cfg/--help) the moment it is composed: Hydra builds hydra.callbacks, its logging
     handlers, the launcher and the sweeper from it before cream's task starts, so this is the one place to
-    refuse them. A refusal is one line and exit code 2, before anything is built."""
-    from hydra._internal.config_loader_impl import ConfigLoaderImpl
+    refuse them (Hydra has no public hook there: cream.hydra_private.wrap_composition). A refusal is one line
+    and exit code 2, before anything is built."""
+    wrap_composition(_checked)
 
-    load = ConfigLoaderImpl.load_configuration
-    if getattr(load, "cream_checked", False):
-        return
 
+def _checked(load: Callable[..., DictConfig]) -> Callable[..., DictConfig]:
     @functools.wraps(load)
-    def load_checked(self: ConfigLoaderImpl, *args: Any, **kwargs: Any) -> DictConfig:
-        cfg = exit_on_error(_compose_one_line(load))(self, *args, **kwargs)
+    def load_checked(*args: Any, **kwargs: Any) -> DictConfig:
+        cfg = exit_on_error(_compose_one_line(load))(*args, **kwargs)
         exit_on_error(check_config)(cfg)
         return cfg
 
-    load_checked.cream_checked = True  # type: ignore[attr-defined]
-    ConfigLoaderImpl.load_configuration = load_checked  # type: ignore[method-assign]
+    return load_checked
 
 
 def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConfig]:
@@ -134,7 +135,7 @@ def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConf
         except (HydraException, OmegaConfBaseException) as err:
             raise CreamError(composition_error(err)) from None
         except KeyError as err:  # hydra.job.env_copy names a variable this environment does not set
-            if not _env_copy_error(err):
+            if not is_env_copy_error(err):
                 raise
             raise CreamError(
                 f"hydra.job.env_copy names {err.args[0]}, which is not set in this environment: set it in "
@@ -142,15 +143,6 @@ def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConf
             ) from None
 
     return composed
-
-
-def _env_copy_error(err: KeyError) -> bool:
-    """Whether Hydra raised err copying hydra.job.env_copy (`os.environ[key]` in its composition)."""
-    frames, tb = [], err.__traceback__
-    while tb is not None:
-        frames.append(tb.tb_frame.f_code.co_name)
-        tb = tb.tb_next
-    return frames[-2:] == ["_load_configuration_impl", "__getitem__"]
 
 
 def composition_error(err: BaseException) -> str:

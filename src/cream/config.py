@@ -106,12 +106,6 @@ def path_key(*parts: Any) -> str:
     return f"{name}-{hashlib.sha1(repr(parts).encode()).hexdigest()[:8]}"
 
 
-if not OmegaConf.has_resolver("cream_sweep"):
-    OmegaConf.register_new_resolver("cream_sweep", sweep_key)
-if not OmegaConf.has_resolver("cream_key"):
-    OmegaConf.register_new_resolver("cream_key", path_key)
-
-
 def validate(cfg: DictConfig) -> DictConfig:
     """Check the regime and dataset nodes against their schemas; returns cfg with typed nodes merged in."""
     regime = typed(cfg.regime, RegimeConfig, "regime")

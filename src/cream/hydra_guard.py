@@ -125,8 +125,9 @@ def _resolved(node: Any, key: Any, path: str, strict: bool) -> tuple[Any, bool]:
         if strict:
             first = (str(err).strip().splitlines() or [type(err).__name__])[0]
             raise CreamError(f"{path} cannot be resolved ({first}), so cream cannot check it") from None
-        try:
-            return str(node._get_node(key)._value()), False
+        try:  # the value as written (an interpolation's text)
+            raw = OmegaConf.to_container(node, resolve=False)[key]  # type: ignore[index]
+            return (raw if isinstance(raw, dict | list) else str(raw)), False
         except Exception:
             return "", False
 

@@ -16,7 +16,6 @@ import logging
 import logging.handlers
 import os
 import stat
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from cream.errors import CreamError, exit_on_error, one_line
+from cream.hydra_private import node_key, node_root, wrap_configure_log
 
 FILE_HANDLERS = (
     logging.FileHandler,
@@ -71,7 +71,7 @@ def check_logging(hydra: Any) -> None:
     must lie in the run's (or the multirun's) folder, where that resolves too; the rest at configure time."""
     if isinstance(hydra, DictConfig):
         for tree in TREES:
-            folder = functools.partial(_folder, hydra._get_root(), tree, final=False)
+            folder = functools.partial(_folder, node_root(hydra), tree, final=False)
             check_tree(_plain(OmegaConf.select(hydra, tree, default=None)), f"hydra.{tree}", folder)
 
 
@@ -212,32 +212,26 @@ def _folder(root: Any, tree: str, final: bool) -> Path | None:
 def _check_configure(log_config: Any) -> None:
     if not isinstance(log_config, DictConfig):
         return  # None: Hydra's default (stdout)
-    where = f"hydra.{log_config._key()}"
+    where = f"hydra.{node_key(log_config)}"
     try:
         conf = OmegaConf.to_container(log_config, resolve=True)
     except Exception as err:
         raise CreamError(f"{where} cannot be resolved ({one_line(err)})") from None
-    folder = functools.partial(_folder, log_config._get_root(), str(log_config._key()), final=True)
+    folder = functools.partial(_folder, node_root(log_config), node_key(log_config), final=True)
     check_tree(conf, where, folder, final=True)
 
 
 def guard_configure_log() -> None:
     """Check each logging config as Hydra applies it (hydra.core.utils.configure_log, wherever Hydra's modules
-    imported it): the run's folder is known then, and no handler has opened its file yet."""
-    import hydra.core.utils
+    imported it: cream.hydra_private.wrap_configure_log): the run's folder is known then, and no handler has
+    opened its file yet."""
+    wrap_configure_log(_checked)
 
-    original = hydra.core.utils.configure_log
-    if getattr(original, "cream_checked", False):
-        return
 
+def _checked(original: Callable[..., None]) -> Callable[..., None]:
     @functools.wraps(original)
     def configure_checked(log_config: Any, *args: Any, **kwargs: Any) -> None:
         exit_on_error(_check_configure)(log_config)
         original(log_config, *args, **kwargs)
 
-    configure_checked.cream_checked = True  # type: ignore[attr-defined]
-    for name in ("hydra.core.utils", "hydra._internal.hydra", "hydra._internal.core_plugins.basic_launcher"):
-        importlib.import_module(name)
-    for name, module in list(sys.modules.items()):
-        if name.startswith("hydra") and getattr(module, "configure_log", None) is original:
-            module.configure_log = configure_checked  # type: ignore[attr-defined]
+    return configure_checked

@@ -9,6 +9,7 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, open_dict
 
 import cream.config  # noqa: F401  (registers the ConfigStore schemas conf/ names, as the commands do)
+from cream.resolvers import register_resolvers
 
 ROOT = Path(__file__).resolve().parents[2]
 CONF = ROOT / "conf"
@@ -19,7 +20,9 @@ _APP: list = []  # the Hydra instance hydra_app() initialised
 
 def hydra_app():
     """Hydra initialised on conf/ once per test process (again only if a test replaced it): composing
-    hundreds of configs without re-initialising each time."""
+    hundreds of configs without re-initialising each time. cream's resolvers are registered first, as
+    cream.cli.run does at start-up."""
+    register_resolvers()
     global_hydra = GlobalHydra.instance()
     if not (_APP and global_hydra.is_initialized() and global_hydra.hydra is _APP[0]):
         global_hydra.clear()

@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 import torch
 from hydra.core.hydra_config import HydraConfig
-from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
 from cream.config import to_dict, validate
@@ -32,8 +31,9 @@ from cream.models.pretrained import source_facts
 from cream.regime_table import label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
+from cream.resolvers import dataset_overrides
 from cream.runtime.backends import FRAME_BACKENDS
-from cream.runtime.checkpoint import TrainedRun, folder_name, load_trained, peek, resolve_ckpt
+from cream.runtime.checkpoint import TrainedRun, load_trained, peek, resolve_ckpt
 from cream.runtime.predictor import DepthPredictor, predictor_for, torch_predictor
 from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
 from cream.runtime.teachers import load_any_teacher
@@ -43,34 +43,7 @@ from cream.validate import check_values
 log = logging.getLogger(__name__)
 
 
-# ----- before the task: the output folder's name and whether it can be written ----------------------------
-def eval_label(ckpt: Any, overrides: Any, log_dir: Any = None) -> str:
-    """`<regime>_<dataset>` for the folder name: the checkpoint's regime, the dataset per the rule."""
-    if str(ckpt) == "latest" and log_dir is not None:
-        try:
-            ckpt = resolve_ckpt(ckpt, str(log_dir))
-        except CreamError:  # the task says so in one line
-            pass
-    head = peek(str(ckpt))
-    group, _ = dataset_overrides([str(o) for o in (overrides or [])])
-    return f"{head['regime'] or 'unknown'}_{folder_name(group) or head['dataset'] or 'unknown'}"
-
-
-OmegaConf.register_new_resolver("cream_eval_label", eval_label, replace=True)
-
-
-# ----- the dataset rule ----------------------------------------------------------------------------------
-def dataset_overrides(overrides: list[str]) -> tuple[str | None, list]:
-    """(the `dataset=` group chosen or None, the parsed `dataset.*` key overrides) from the command line."""
-    group, keys = None, []
-    for ov in OverridesParser.create().parse_overrides(overrides):
-        if ov.key_or_group == "dataset" and not ov.is_delete():
-            group = str(ov.value())
-        elif ov.key_or_group.startswith("dataset."):
-            keys.append(ov)
-    return group, keys
-
-
+# ----- the dataset rule (its command-line part: cream.resolvers.dataset_overrides) --------------------
 def resolve_dataset(cfg: DictConfig, run: TrainedRun, overrides: list[str]) -> DictConfig:
     """The dataset config this evaluation uses (see the module docstring), validated by its schema."""
     group, keys = dataset_overrides(overrides)
