@@ -173,6 +173,22 @@ def test_a_line_break_in_any_launcher_value_is_refused_even_when_allowed(
     assert line.startswith(needle) and "refused even with allow_launcher_shell" in line
 
 
+def test_a_line_break_in_a_launcher_value_that_does_not_resolve_yet_is_refused_as_written():
+    """Before launch (not strict) a value that does not resolve yet is checked as written, nested ones too."""
+    from omegaconf import OmegaConf
+
+    for launcher, needle in (
+        ({"name": "${oc.env:CREAM_NOT_SET_X}\ntouch x"}, "hydra.launcher.name holds a newline"),
+        ({"opts": "${oc.env:CREAM_NOT_SET_X}", "x": {"a": ["${nope}", "b\rc"]}}, "hydra.launcher.x.a[1]"),
+    ):
+        with pytest.raises(CreamError) as err:
+            cream.hydra_guard.check_launcher(OmegaConf.create({"hydra": {"launcher": launcher}}))
+        assert str(err.value).startswith(needle), err.value
+    cream.hydra_guard.check_launcher(
+        OmegaConf.create({"hydra": {"launcher": {"n": "${oc.env:CREAM_NOT_SET_X}"}}})
+    )
+
+
 def test_slurm_launcher_without_slurm_is_one_line(tmp_path, data_dir, monkeypatch):
     cfg = hydra_cfg(["hydra/launcher=slurm"], tmp_path, data_dir)
     monkeypatch.setattr("shutil.which", lambda name: None)

@@ -127,9 +127,9 @@ def test_hydras_own_launcher_and_sweeper_live_where_the_allow_list_says(tmp_path
     cfg = compose_cfg([], tmp_path, data_dir, hydra=True)
     for key in ("hydra.launcher._target_", "hydra.sweeper._target_"):
         assert str(OmegaConf.select(cfg, key)).startswith(hydra_private.CORE_PLUGINS + "."), key
-    from cream.config import TARGET_RULES
+    from cream.config import check_config
 
-    assert hydra_private.CORE_PLUGINS in repr(TARGET_RULES)
+    check_config(cfg)  # the `_target_` allow-list lets Hydra's own through by that prefix
 
 
 def test_a_nodes_key_and_root(tmp_path, data_dir):
