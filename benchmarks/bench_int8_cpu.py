@@ -38,7 +38,7 @@ from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
-from cream.runtime.backends import Backend, _openvino_core, _ov_compile, _ov_stream, make_backend
+from cream.runtime.backends import Backend, make_backend, openvino_compile, openvino_core, openvino_stream
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.timing import fps_stats, time_backend
 
@@ -61,7 +61,7 @@ def default_dataset() -> dict:
 def ov_int8(onnx: Path, calib: np.ndarray, opts: list[str]) -> Backend:
     import nncf
 
-    ov = _openvino_core()
+    ov = openvino_core()
     ignored = [
         p for o, p in (("fp32_solver", ".*solver.*"), ("fp32_first", ".*(first|encoder\\.0).*")) if o in opts
     ]
@@ -74,9 +74,9 @@ def ov_int8(onnx: Path, calib: np.ndarray, opts: list[str]) -> Backend:
         **({"ignored_scope": scope} if scope else {}),
     )
     if "stream" in opts:
-        run, timer, streams, in_flight = _ov_stream(model, "int8", 0)
+        run, timer, streams, in_flight = openvino_stream(model, "int8", 0)
         return Backend("ov", "int8", run, f"{streams} streams, {in_flight} in flight", timer)
-    return Backend("ov", "int8", _ov_compile(model, "int8", 0))
+    return Backend("ov", "int8", openvino_compile(model, "int8", 0))
 
 
 def ort_int8(onnx: Path, calib: np.ndarray, opts: list[str], work: Path) -> Backend:

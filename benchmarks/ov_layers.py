@@ -18,7 +18,7 @@ import numpy as np
 
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
-from cream.runtime.backends import _openvino_model, _ov_config
+from cream.runtime.backends import openvino_config, openvino_model
 from cream.runtime.checkpoint import resolve_student
 
 
@@ -26,7 +26,9 @@ def profile(model, threads: int, x: np.ndarray, runs: int = 50) -> dict[str, tup
     import openvino as ov
 
     config = {"PERFORMANCE_HINT": "LATENCY", "INFERENCE_NUM_THREADS": threads, "PERF_COUNT": True}
-    request = ov.Core().compile_model(model, "CPU", {**config, **_ov_config("int8")}).create_infer_request()
+    request = (
+        ov.Core().compile_model(model, "CPU", {**config, **openvino_config("int8")}).create_infer_request()
+    )
     for _ in range(10):
         request.infer({0: x})
     ms: dict[str, float] = defaultdict(float)
@@ -51,7 +53,7 @@ def main() -> None:
         for graph in ("tensorrt", "cpu", "avx2"):
             path = Path(tmp) / f"{graph}.onnx"
             export_student(net, h, w, path, 17, info, graph=graph)
-            nodes = profile(_openvino_model(path, "int8", calib), threads, x)
+            nodes = profile(openvino_model(path, "int8", calib), threads, x)
             by_type: dict[str, float] = defaultdict(float)
             for node_type, t in nodes.values():
                 by_type[node_type.split("/")[0]] += t

@@ -79,8 +79,10 @@ def test_an_exported_backend_is_scored_through_the_runtime(runs, data_dir):
     assert ort["backend"] == "ort_fp32" and ref["backend"] == "torch"
     assert {k: ort[k] for k in METRIC_KEYS} == pytest.approx({k: ref[k] for k in METRIC_KEYS}, abs=1e-4)
     assert (runs["root"] / "ev_ort/onnx/student_64x48.onnx").is_file()  # cream's one ONNX file name
-    with pytest.raises(CreamError, match=r"unknown backend 'tensorrt' \(valid: torch, torch_fp32"):
+    frame = "torch, cuda_fp16, openvino_bf16, openvino_fp32, openvino_int8, openvino_int8_avx2, ort_fp32, "
+    with pytest.raises(CreamError) as bad:
         run_eval(runs, data_dir, "ev_bad", "backend=tensorrt")
+    assert str(bad.value) == f"unknown backend 'tensorrt' (valid: {frame}torch_cl_bf16, torch_fp32)"
     with pytest.raises(CreamError, match="diagnostics.teacher reads the penultimate tensors in PyTorch"):
         run_eval(runs, data_dir, "ev_bad2", "backend=ort_fp32", f"diagnostics.teacher={runs['teacher_file']}")
 

@@ -22,6 +22,11 @@ from cream.tasks.predict import folder_images, predict
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 
+ALL_BACKENDS = (
+    "cuda_fp16, openvino_bf16, openvino_fp32, openvino_int8, openvino_int8_avx2, openvino_int8_avx2_stream, "
+    "openvino_int8_stream, ort_fp32, torch_cl_bf16, torch_fp32"
+)
+
 
 def one_line(capsys) -> str:
     lines = capsys.readouterr().err.strip().splitlines()
@@ -43,7 +48,7 @@ def child_line(proc) -> str:
         ("backends=[]", "backends must be a non-empty list of backends, got [] (valid: torch_fp32,"),
         ("backends=torch_fp32", "backends must be a non-empty list of backends, got 'torch_fp32'"),
         ("backends=[ort_fp32,ort_fp32]", "backends lists ort_fp32 twice"),
-        ("backends=[torch_fp33]", "unknown backend 'torch_fp33' in backends (valid: torch_fp32,"),
+        ("backends=[torch_fp33]", f"unknown backend 'torch_fp33' in backends (valid: {ALL_BACKENDS})"),
         ("warmup=-3", "warmup must be an integer >= 0, got -3 (e.g. warmup=10)"),
         ("threads=-2", "threads must be an integer >= 0 (0: each library's default, all cores), got -2"),
         ("runs=0", "runs must be an integer >= 1, got 0 (e.g. runs=50)"),

@@ -134,7 +134,10 @@ def test_a_planted_onnx_is_exported_again_never_loaded(ckpts, fresh, rgb, tmp_pa
 
 def _untrained(seed: int, work: Path, **kwargs) -> DepthPredictor:
     torch.manual_seed(seed)
-    return DepthPredictor(Student().eval(), None, None, 0.0, 1e3, "untrained", "ort_fp32", work, **kwargs)
+    return DepthPredictor(
+        net=Student().eval(), min_depth=0.0, max_depth=1e3, label="untrained", backend="ort_fp32",
+        work_dir=work, **kwargs,
+    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")

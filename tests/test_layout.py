@@ -71,7 +71,8 @@ def test_no_two_modules_share_a_name_and_every_package_says_what_it_holds():
 FLOORS = (
     # ground: pure data and device facts
     {"cream", "cream.errors", "cream.typed", "cream.io", "cream.device", "cream.colour", "cream.protocol",
-     "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks"},
+     "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks",
+     "cream.registry"},
     {"cream.data", "cream.models"},  # datasets; networks
     {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
     {"cream.runtime"},  # reads, writes, runs and times trained networks

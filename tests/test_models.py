@@ -193,7 +193,9 @@ def test_build_network() -> None:
     assert isinstance(build_network({"arch": "student", "dropout": 0.1}), Student)
     t = build_network({"arch": "teacher", "layers": [1, 1, 1, 1], "width": 16})
     assert isinstance(t, Teacher) and len(t.encoder.layer1) == 1
-    with pytest.raises(ValueError, match="valid archs: fastdepth, hf, module, student, teacher"):
+    with pytest.raises(
+        ValueError, match=r"unknown network arch 'resnet' \(valid: fastdepth, hf, module, student, teacher\)"
+    ):
         build_network({"arch": "resnet"})
     with pytest.raises(ValueError, match="bad options for arch 'student'"):
         build_network({"arch": "student", "widht": 3})

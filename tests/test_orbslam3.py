@@ -271,7 +271,7 @@ def test_auto_backend_falls_back_to_odometry_without_the_extra(monkeypatch):
     with pytest.raises(CreamError, match="slam.backend=orbslam3 needs the pyorbslam3 package"):
         resolve_backend("orbslam3")
     with pytest.raises(
-        CreamError, match="unknown slam.backend 'orbslam2' \\(valid: auto, orbslam3, odometry\\)"
+        CreamError, match="unknown slam.backend 'orbslam2' \\(valid: auto, odometry, orbslam3\\)"
     ):
         resolve_backend("orbslam2")
 

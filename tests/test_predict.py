@@ -133,6 +133,6 @@ def test_every_pytorch_path_follows_one_bf16_rule_and_one_flip_rule(monkeypatch)
     backend_path = torch.from_numpy(np.concatenate([run(x[i : i + 1].numpy()) for i in range(2)]))
     assert torch.allclose(eval_path, backend_path, atol=1e-5)
     assert not torch.equal(backend_path, backend_path.bfloat16().float())  # the solver ran in fp32
-    fp32 = DepthPredictor(net, None, None, 0.0, 10.0, "test", "torch_fp32")
+    fp32 = DepthPredictor(net=net, min_depth=0.0, max_depth=10.0, label="test", backend="torch_fp32")
     flipped = torch_predictor(net, torch.device("cpu"), "fp32", False).batch(x, flip=True)
     assert torch.allclose(fp32.batch(x, flip=True), flipped, atol=1e-5)

@@ -221,7 +221,10 @@ def test_a_table_for_another_resolution_is_one_line(runs, data_dir, tmp_path):
 @pytest.mark.parametrize(
     "extra, needle",
     [
-        (["backend=tensorrt", "target_fps=30"], "unknown backend 'tensorrt' (valid: torch_fp32"),
+        (
+            ["backend=tensorrt", "target_fps=30"],
+            "unknown backend 'tensorrt' (valid: cuda_fp16, openvino_bf16, openvino_fp32, openvino_int8, ",
+        ),
         (["target_fps=30", "target_ms=10"], "give exactly one of target_fps"),
         (["target_fps=30", "resolution=[50,64]"], "multiples of 8"),
         (["target_fps=30", "prune.loss=kl"], "unknown prune.loss 'kl'"),

@@ -38,7 +38,9 @@ def test_a_predictor_moves_to_another_backend_with_its_settings():
     from cream.models.student import Student
     from cream.runtime.predictor import DepthPredictor
 
-    one = DepthPredictor(Student().eval(), None, None, 1e-3, 10.0, "untrained", calib_images=8, opset=13)
+    one = DepthPredictor(
+        net=Student().eval(), min_depth=1e-3, max_depth=10.0, label="untrained", calib_images=8, opset=13
+    )
     one.backend_for(16, 16)  # torch_fp32, built on first use
     other = one.on("ort_fp32")
     assert (other.backend, other.calib_images, other.opset, other.net) == ("ort_fp32", 8, 13, one.net)

@@ -118,9 +118,7 @@ def validate(cfg: DictConfig) -> DictConfig:
     missing = ", ".join(f"regime.{k}" for k in missing_keys(regime))
     if missing:
         raise CreamError(f"regime config sets no value for {missing}: each conf/regime/*.yaml sets every key")
-    if regime.name not in REGIMES:
-        raise CreamError(f"unknown regime.name '{regime.name}' (valid: {', '.join(sorted(REGIMES))})")
-    spec = REGIMES[regime.name]
+    spec = REGIMES.lookup(regime.name, where="in regime.name")
     if regime.epochs < 0 or regime.tensor_epochs < 0:
         raise CreamError("regime.epochs and regime.tensor_epochs must be >= 0")
     if spec.tensor_stage and regime.tensor_epochs == 0:
@@ -158,11 +156,7 @@ def validate(cfg: DictConfig) -> DictConfig:
 
 def validate_dataset(cfg: DictConfig) -> DictConfig:
     """Type `cfg.dataset` against its dataset's schema (in place, so ${paths.*} still resolve); returns it."""
-    schema = DATASET_SCHEMAS.get(cfg.dataset.get("name"))
-    if schema is None:
-        raise CreamError(
-            f"unknown dataset.name '{cfg.dataset.get('name')}' (valid: {', '.join(DATASET_SCHEMAS)})"
-        )
+    schema = DATASET_SCHEMAS.lookup(cfg.dataset.get("name"), where="in dataset.name")
     dataset = typed(cfg.dataset, schema, f"dataset '{cfg.dataset.name}'")
     check_dataset_values(dataset)
     if dataset.height % 8 or dataset.width % 8:

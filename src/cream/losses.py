@@ -11,6 +11,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from cream.registry import Registry
+
 
 def _depth_mask(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor | None) -> torch.Tensor:
     """Check shapes and return the bool mask of usable pixels."""
@@ -128,16 +130,11 @@ class TensorLoss(nn.Module):
         return _masked_mean(sq, mask.bool())
 
 
-DEPTH_LOSSES: dict[str, type[nn.Module]] = {
-    "l2": L2Loss,
-    "l1": L1Loss,
-    "berhu": BerHuLoss,
-    "silog": SILogLoss,
-}
+DEPTH_LOSSES: Registry[type[nn.Module]] = Registry(
+    "loss", {"l2": L2Loss, "l1": L1Loss, "berhu": BerHuLoss, "silog": SILogLoss}
+)
 
 
 def build_depth_loss(name: str, **kwargs) -> nn.Module:
     """Instantiate a depth loss by registry name (``l2``, ``l1``, ``berhu``, ``silog``)."""
-    if name not in DEPTH_LOSSES:
-        raise ValueError(f"unknown loss '{name}' (valid: {', '.join(sorted(DEPTH_LOSSES))})")
-    return DEPTH_LOSSES[name](**kwargs)
+    return DEPTH_LOSSES.lookup(name)(**kwargs)

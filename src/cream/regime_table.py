@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cream.errors import CreamError
+from cream.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -55,29 +55,29 @@ class RegimeSpec:
 BASELINE = "r"  # the student trained alone: every transfer regime is compared with it
 
 # In the paper's Table II row order.
-REGIMES: dict[str, RegimeSpec] = {
-    s.name: s
-    for s in (
-        RegimeSpec("teacher", "Teacher (baseline)", "teacher", ("depth",)),
-        # a pretrained teacher (teacher=hf|module): only its CReaM head trains, on the frozen network
-        RegimeSpec("teacher_head", "Teacher (pretrained, fitted head)", "teacher", ("depth",)),
-        RegimeSpec("r", "R", "model", ("depth",)),
-        RegimeSpec("t", "T", "model", ("tensor", "depth")),
-        RegimeSpec("t_tr", "T+TR", "model", ("tensor", "depth"), transplant=True),
-        RegimeSpec("tr", "TR", "model", ("depth",), transplant=True),
-        # output distillation (Hinton et al. 2015; Hu et al. 2021 for depth): the baseline a reviewer expects
-        RegimeSpec("kd", "KD", "model", ("distil",)),
-        # R with every training frame labelled, dataset.labelled_fraction ignored: a few-labels upper bound
-        RegimeSpec("r_all", "R (all frames labelled)", "model", ("depth",), all_labels=True),
-    )
-}
+REGIMES: Registry[RegimeSpec] = Registry(
+    "regime",
+    {
+        s.name: s
+        for s in (
+            RegimeSpec("teacher", "Teacher (baseline)", "teacher", ("depth",)),
+            # a pretrained teacher (teacher=hf|module): only its CReaM head trains, on the frozen network
+            RegimeSpec("teacher_head", "Teacher (pretrained, fitted head)", "teacher", ("depth",)),
+            RegimeSpec("r", "R", "model", ("depth",)),
+            RegimeSpec("t", "T", "model", ("tensor", "depth")),
+            RegimeSpec("t_tr", "T+TR", "model", ("tensor", "depth"), transplant=True),
+            RegimeSpec("tr", "TR", "model", ("depth",), transplant=True),
+            # output distillation (Hinton et al. 2015; Hu et al. 2021 for depth): a reviewer's baseline
+            RegimeSpec("kd", "KD", "model", ("distil",)),
+            # R with every frame labelled, dataset.labelled_fraction ignored: a few-labels upper bound
+            RegimeSpec("r_all", "R (all frames labelled)", "model", ("depth",), all_labels=True),
+        )
+    },
+)
 
 
 def regime_spec(name: str) -> RegimeSpec:
-    try:
-        return REGIMES[name]
-    except KeyError:
-        raise CreamError(f"unknown regime '{name}' (valid: {', '.join(sorted(REGIMES))})") from None
+    return REGIMES.lookup(name)
 
 
 def label(name: str) -> str:

@@ -13,7 +13,7 @@ from cream.config import to_dict
 from cream.device import resolve_device
 from cream.errors import CreamError
 from cream.export.profiles import check_resolutions, load_profile
-from cream.models.peers import PEERS, build_peer
+from cream.models.peers import PEERS
 from cream.reporting.wandb_online import INIT_TIMEOUT_S, check_online
 from cream.runtime.backends import BACKENDS
 from cream.validate import require_int
@@ -33,7 +33,7 @@ def models_of(cfg: DictConfig) -> list[str | None]:
     seen: dict[str, str] = {}
     for m in models:
         if m not in PEERS and m != "latest" and not m.endswith(".ckpt") and "/" not in m:
-            build_peer(m)  # the one-line error naming the valid peers
+            PEERS.lookup(m, where="in models")  # the one-line error naming the valid peers
         same = m if m in PEERS or m == "latest" else os.path.realpath(m)  # ./a.ckpt is a.ckpt
         if same in seen:  # two equal networks give one peers table column twice (and each ratio 1.00x)
             twice = m if seen[same] == m else f"{seen[same]} and {m} (the same file)"
@@ -58,8 +58,7 @@ def check_settings(cfg: DictConfig) -> None:
     if not isinstance(backends, list) or not backends:
         raise CreamError(f"backends must be a non-empty list of backends, got {backends!r} (valid: {valid})")
     for i, name in enumerate(backends):
-        if name not in BACKENDS:
-            raise CreamError(f"unknown backend '{name}' in backends (valid: {valid})")
+        BACKENDS.lookup(name, where="in backends")
         if name in backends[:i]:
             raise CreamError(f"backends lists {name} twice: name each backend once")
     require_int(cfg.runs, "runs", 1, "50")

@@ -2,28 +2,35 @@
 
 from __future__ import annotations
 
+import functools
+
 from cream.data.datamodule import DepthDataModule
-from cream.errors import CreamError
+from cream.registry import Registry
 
 
-def datamodule_classes() -> dict[str, type[DepthDataModule]]:
+@functools.cache
+def datamodule_classes() -> Registry[type[DepthDataModule]]:
+    """dataset.name -> its DataModule (imported on first use: NYU's readers bring h5py and scipy)."""
     from cream.data.folder import FolderDataModule
     from cream.data.kitti import KittiDataModule
     from cream.data.nyu import NyuDataModule
     from cream.data.synthetic_module import SyntheticDataModule
     from cream.data.tum import TumDataModule
 
-    return {
-        "synthetic": SyntheticDataModule,
-        "nyu": NyuDataModule,
-        "kitti": KittiDataModule,
-        "tum": TumDataModule,
-        "folder": FolderDataModule,
-    }
+    return Registry(
+        "dataset",
+        {
+            "synthetic": SyntheticDataModule,
+            "nyu": NyuDataModule,
+            "kitti": KittiDataModule,
+            "tum": TumDataModule,
+            "folder": FolderDataModule,
+        },
+    )
 
 
 def build_datamodule(cfg) -> DepthDataModule:
-    modules = datamodule_classes()
-    if cfg.name not in modules:
-        raise CreamError(f"unknown dataset '{cfg.name}' (valid: {', '.join(modules)})")
-    return modules[cfg.name](cfg)
+    return datamodule_classes().lookup(cfg.name)(cfg)
+
+
+__all__ = ["DepthDataModule", "build_datamodule", "datamodule_classes"]

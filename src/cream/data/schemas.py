@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 from omegaconf import MISSING
 
+from cream.registry import Registry
+
 
 @dataclass
 class SplitLimit:
@@ -125,10 +127,13 @@ class FolderDatasetConfig(RealDatasetConfig):
     invalid_value: float | None = MISSING  # stored value that means "no depth"
 
 
-DATASET_SCHEMAS: dict[str, type[DatasetConfig]] = {
-    "synthetic": SyntheticDatasetConfig,
-    "nyu": NyuDatasetConfig,
-    "kitti": KittiDatasetConfig,
-    "tum": TumDatasetConfig,
-    "folder": FolderDatasetConfig,
-}
+DATASET_SCHEMAS: Registry[type[DatasetConfig]] = Registry(
+    "dataset",
+    {
+        "synthetic": SyntheticDatasetConfig,
+        "nyu": NyuDatasetConfig,
+        "kitti": KittiDatasetConfig,
+        "tum": TumDatasetConfig,
+        "folder": FolderDatasetConfig,
+    },
+)

@@ -11,14 +11,19 @@ from cream.models.fastdepth import FastDepth
 from cream.models.pretrained import PretrainedTeacher, hf_teacher, module_teacher
 from cream.models.student import Student
 from cream.models.teacher import EncoderLoadReport, Teacher
+from cream.registry import Registry
 
-ARCHS: dict[str, Callable[..., DepthNet]] = {
-    "student": Student,
-    "fastdepth": FastDepth,
-    "teacher": Teacher,
-    "hf": hf_teacher,  # a transformers depth-estimation folder under a fitted head
-    "module": module_teacher,  # any PyTorch module under a fitted head
-}
+ARCHS: Registry[Callable[..., DepthNet]] = Registry(
+    "network arch",
+    {
+        "student": Student,
+        "fastdepth": FastDepth,
+        "teacher": Teacher,
+        "hf": hf_teacher,  # a transformers depth-estimation folder under a fitted head
+        "module": module_teacher,  # any PyTorch module under a fitted head
+    },
+    error=NetworkError,
+)
 PRETRAINED_ARCHS = ("hf", "module")  # teachers whose head regime=teacher_head fits
 STUDENT_ARCHS = ("student", "fastdepth")  # real-time networks: distilled, exported, timed
 
@@ -27,10 +32,9 @@ def build_network(cfg: Mapping[str, Any]) -> DepthNet:
     """Build a network from {"arch": one of ARCHS, **constructor kwargs}."""
     kwargs = dict(cfg)
     arch = kwargs.pop("arch", None)
-    if arch not in ARCHS:
-        raise NetworkError(f"unknown network arch {arch!r}; valid archs: {', '.join(sorted(ARCHS))}")
+    build = ARCHS.lookup(arch)
     try:
-        return ARCHS[arch](**kwargs)
+        return build(**kwargs)
     except TypeError as err:  # a misspelt key must fail loudly, naming the arch
         raise NetworkError(f"bad options for arch {arch!r}: {err}") from err
 

@@ -19,6 +19,7 @@ from cream.models.blocks import IMAGENET_MEAN, IMAGENET_STD, NetworkError, Norma
 from cream.models.fastdepth import FastDepth
 from cream.models.hf_sources import SourceShape
 from cream.models.student import Student
+from cream.registry import Registry
 
 HF_EXTRA = "pip install -e '.[hf]' (transformers)"
 
@@ -76,22 +77,23 @@ class Peer:
     what: str  # for bench.md
 
 
-PEERS: dict[str, Peer] = {
-    "student": Peer(Student, "Table I student (cream.models.student)"),
-    "fastdepth": Peer(FastDepth, "FastDepth, Wofk et al. 2019 (cream.models.fastdepth)"),
-    "depth_anything_v2_small": Peer(
-        depth_anything_v2_small, "Depth Anything V2 Small's published configuration (transformers)"
-    ),
-}
+PEERS: Registry[Peer] = Registry(
+    "peer",
+    {
+        "student": Peer(Student, "Table I student (cream.models.student)"),
+        "fastdepth": Peer(FastDepth, "FastDepth, Wofk et al. 2019 (cream.models.fastdepth)"),
+        "depth_anything_v2_small": Peer(
+            depth_anything_v2_small, "Depth Anything V2 Small's published configuration (transformers)"
+        ),
+    },
+    hint="or a train.py checkpoint path",
+    error=NetworkError,
+)
 
 
 def build_peer(name: str) -> nn.Module:
     """A peer by name, in eval mode, with random weights; NetworkError naming the valid ones otherwise."""
-    if name not in PEERS:
-        raise NetworkError(
-            f"unknown peer {name!r} in models (valid: {', '.join(PEERS)}, or a train.py checkpoint path)"
-        )
-    return PEERS[name].build().eval()
+    return PEERS.lookup(name, where="in models").build().eval()
 
 
 def peer_name(net: nn.Module) -> str:

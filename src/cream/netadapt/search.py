@@ -86,8 +86,8 @@ def target_ms(cfg: DictConfig) -> float:
 
 
 def check_config(cfg: DictConfig) -> tuple[int, int]:
-    if cfg.latency_table is None and cfg.backend not in BACKENDS:
-        raise CreamError(f"unknown backend '{cfg.backend}' (valid: {', '.join(BACKENDS)})")
+    if cfg.latency_table is None:
+        BACKENDS.lookup(cfg.backend)
     res = cfg.resolution
     res = OmegaConf.to_container(res, resolve=True) if OmegaConf.is_config(res) else res
     if not (isinstance(res, list) and len(res) == 2 and all(isinstance(v, int) and v >= 8 for v in res)):
@@ -178,8 +178,9 @@ class Search:
         d = self.dataset
         with tempfile.TemporaryDirectory(prefix="cream_prune_") as tmp:  # ONNX read at build time only
             predictor = DepthPredictor(
-                copy.deepcopy(net).eval(), None, None, float(d["min_depth"]), float(d["max_depth"]),
-                "pruning candidate", self.cfg.backend, work_dir=Path(tmp), dataset=d,
+                net=copy.deepcopy(net).eval(), min_depth=float(d["min_depth"]),
+                max_depth=float(d["max_depth"]), label="pruning candidate", backend=self.cfg.backend,
+                work_dir=Path(tmp), dataset=d,
                 calib_images=int(self.cfg.calib_images), threads=int(self.cfg.threads),
                 calib_cache=self.calib,
             )  # fmt: skip

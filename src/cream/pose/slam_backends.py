@@ -26,6 +26,7 @@ from cream.pose.orbslam3 import INSTALL, pyorbslam3_version, run_orbslam3
 from cream.pose.sources import Sequence
 from cream.pose.vocabulary import STANDARD_HINT, VocabularyParams, check_vocabulary
 from cream.pose.vocabulary_cache import vocabulary_for
+from cream.registry import Registry
 
 log = logging.getLogger(__name__)
 AUTO = "auto"
@@ -104,35 +105,37 @@ def run_orbslam3_backend(seq: Sequence, orb: dict, cfg: DictConfig, ctx: dict) -
     return runs
 
 
-BACKENDS: dict[str, Backend] = {
-    "orbslam3": Backend(
-        "orbslam3",
-        "ORB-SLAM3 (pyorbslam3 {version}), each run in a child process",
-        {
-            "predicted": ("predicted depth (ORB-SLAM3 RGB-D)", "se3"),
-            "gt_depth": ("ground-truth depth (ORB-SLAM3 RGB-D, upper bound)", "se3"),
-            "mono": ("monocular (ORB-SLAM3 monocular, Sim(3)-aligned)", "sim3"),
-        },
-        run_orbslam3_backend,
-    ),
-    "odometry": Backend(
-        "odometry",
-        "cream's built-in odometry (OpenCV RGB-D odometry, essential-matrix monocular baseline)",
-        {
-            "predicted": ("predicted depth (RGB-D odometry: {method})", "se3"),
-            "gt_depth": ("ground-truth depth (RGB-D odometry: {method}, upper bound)", "se3"),
-            "mono": ("monocular baseline (essential matrix, Sim(3)-aligned)", "sim3"),
-        },
-        run_odometry,
-    ),
-}
+BACKENDS: Registry[Backend] = Registry(
+    "slam.backend",
+    {
+        "orbslam3": Backend(
+            "orbslam3",
+            "ORB-SLAM3 (pyorbslam3 {version}), each run in a child process",
+            {
+                "predicted": ("predicted depth (ORB-SLAM3 RGB-D)", "se3"),
+                "gt_depth": ("ground-truth depth (ORB-SLAM3 RGB-D, upper bound)", "se3"),
+                "mono": ("monocular (ORB-SLAM3 monocular, Sim(3)-aligned)", "sim3"),
+            },
+            run_orbslam3_backend,
+        ),
+        "odometry": Backend(
+            "odometry",
+            "cream's built-in odometry (OpenCV RGB-D odometry, essential-matrix monocular baseline)",
+            {
+                "predicted": ("predicted depth (RGB-D odometry: {method})", "se3"),
+                "gt_depth": ("ground-truth depth (RGB-D odometry: {method}, upper bound)", "se3"),
+                "mono": ("monocular baseline (essential matrix, Sim(3)-aligned)", "sim3"),
+            },
+            run_odometry,
+        ),
+    },
+)
 
 
 def resolve_backend(name: str) -> tuple[Backend, str]:
     """The backend slam.backend names, and one line saying which runs and why (printed, in every output)."""
-    valid = (AUTO, *BACKENDS)
-    if name not in valid:
-        raise CreamError(f"unknown slam.backend '{name}' (valid: {', '.join(valid)})")
+    if name != AUTO:
+        BACKENDS.lookup(name, also=(AUTO,))
     version = pyorbslam3_version()
     if name == "orbslam3" and version is None:
         raise CreamError(

@@ -6,7 +6,7 @@ one and ground-truth depth where there is one (TUM, synthetic; KITTI odometry ha
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,9 +19,8 @@ from cream.data.transforms import intrinsics_matrix
 from cream.data.tum import FREIBURG, associate, pose_at, read_poses, read_stamped
 from cream.errors import CreamError
 from cream.pose.trajectory import Trajectory, read_kitti, read_times
+from cream.registry import Registry
 from cream.typed import require_number
-
-SOURCES = ("synthetic", "tum", "kitti_odometry")
 
 
 @dataclass
@@ -157,10 +156,14 @@ def kitti_odometry(cfg: dict) -> Sequence:
     return Sequence(f"kitti_{seq}", times[:n], K, rgb[:n], None, gt, fps, baseline_m=baseline, max_speed=40.0)
 
 
+SOURCES: Registry[Callable[[dict], Sequence]] = Registry(
+    "sequence.source", {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}
+)
+
+
 def load_sequence(cfg: dict) -> Sequence:
     source = cfg.get("source")
-    if source not in SOURCES:
-        raise CreamError(f"unknown sequence.source '{source}' (valid: {', '.join(SOURCES)})")
+    build = SOURCES.lookup(source)
     for key in ("frames", "limit") if source == "synthetic" else ("limit",):
         value = cfg.get(key)
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 2):
@@ -168,4 +171,4 @@ def load_sequence(cfg: dict) -> Sequence:
                 f"sequence.{key} must be an integer >= 2 (odometry needs two frames), got {value!r} "
                 f"(e.g. sequence.{key}=60)"
             )
-    return {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}[source](cfg)
+    return build(cfg)

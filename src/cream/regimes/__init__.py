@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from cream.regime_table import REGIMES, RegimeSpec, regime_spec
 from cream.regimes.depth_module import DepthModule
+from cream.registry import Registry
 
 
 class TeacherRegime(DepthModule):
@@ -58,19 +59,22 @@ class AllLabelsRegime(DepthModule):
     regime = "r_all"
 
 
-REGIME_MODULES: dict[str, type[DepthModule]] = {
-    m.regime: m
-    for m in (
-        TeacherRegime,
-        TeacherHeadRegime,
-        RandomRegime,
-        TensorRegime,
-        TransplantRegime,
-        TensorTransplantRegime,
-        DistilRegime,
-        AllLabelsRegime,
-    )
-}
+REGIME_MODULES: Registry[type[DepthModule]] = Registry(
+    "regime",
+    {
+        m.regime: m
+        for m in (
+            TeacherRegime,
+            TeacherHeadRegime,
+            RandomRegime,
+            TensorRegime,
+            TransplantRegime,
+            TensorTransplantRegime,
+            DistilRegime,
+            AllLabelsRegime,
+        )
+    },
+)
 
 __all__ = [
     "REGIMES",

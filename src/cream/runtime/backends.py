@@ -23,43 +23,10 @@ from cream import device
 from cream.errors import CreamError
 from cream.export.fold import fold_batchnorm
 from cream.io import read_regular
+from cream.registry import Registry
 
 Runner = Callable[[np.ndarray], np.ndarray]
 Timer = Callable[[np.ndarray, int, int], list[float]]  # (x, warmup, runs) -> ms per frame
-BACKENDS = (
-    "torch_fp32",
-    "torch_cl_bf16",
-    "ort_fp32",
-    "openvino_fp32",
-    "openvino_bf16",
-    "openvino_int8",
-    "openvino_int8_stream",
-    "openvino_int8_avx2",
-    "openvino_int8_avx2_stream",
-    "cuda_fp16",
-)
-FRAME_BACKENDS = tuple(b for b in BACKENDS if not b.endswith("_stream"))  # one frame at a time (predict.py)
-PRECISION = {
-    "torch_fp32": "fp32",
-    "torch_cl_bf16": "bf16",
-    "ort_fp32": "fp32",
-    "openvino_fp32": "fp32",
-    "openvino_bf16": "bf16",
-    "openvino_int8": "int8",
-    "openvino_int8_stream": "int8",
-    "openvino_int8_avx2": "int8",
-    "openvino_int8_avx2_stream": "int8",
-    "cuda_fp16": "fp16",
-}
-
-
-# The ONNX graph each backend reads (cream.export.profiles.GRAPHS): OpenVINO runs a CPU rewrite, ONNX
-# Runtime the paper's graph as exported for TensorRT.
-GRAPH = {
-    name: "avx2" if "_avx2" in name else "cpu" if name.startswith("openvino") else "tensorrt"
-    for name in BACKENDS
-}
-ONNX_BACKENDS = tuple(b for b in BACKENDS if b.startswith(("ort_", "openvino_")))  # the rest run the module
 
 
 @dataclass
@@ -149,7 +116,7 @@ def _ort(onnx_path: Path, threads: int, data: bytes | None) -> Runner:
     return lambda x: sess.run(None, {name: x})[0]
 
 
-def _openvino_core():
+def openvino_core():
     try:
         import openvino as ov
     except ImportError:
@@ -157,7 +124,7 @@ def _openvino_core():
     return ov
 
 
-def _ov_config(precision: str) -> dict:
+def openvino_config(precision: str) -> dict:
     if precision == "bf16" and not device.bf16_supported():
         raise Unavailable("this CPU has no bf16 support")
     if precision == "int8":  # the precision of the parts that stay in floating point
@@ -175,23 +142,23 @@ def _ov_runner(compiled) -> Runner:
     return run
 
 
-def _ov_compile(model, precision: str, threads: int) -> Runner:
+def openvino_compile(model, precision: str, threads: int) -> Runner:
     # One stream: batch-1 latency, all cores on one request.
-    config = {"PERFORMANCE_HINT": "LATENCY", **_ov_config(precision)}
+    config = {"PERFORMANCE_HINT": "LATENCY", **openvino_config(precision)}
     if threads > 0:
         config["INFERENCE_NUM_THREADS"] = threads
-    return _ov_runner(_openvino_core().Core().compile_model(model, "CPU", config))
+    return _ov_runner(openvino_core().Core().compile_model(model, "CPU", config))
 
 
-def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int, int]:
+def openvino_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int, int]:
     """A video pipeline: one stream per core (1 thread each) and one frame more in flight than streams, so a
     stream never waits for Python to hand it the next frame; each frame is still batch 1 and its latency is
     about in_flight / fps. Frames go to the requests in turn and complete in order; the timer gives, for each
     of `runs` frames, the time since the frame `in_flight` completions earlier divided by in_flight (the first
     frames count from the start), so mean fps = runs / wall time and min/max show the steadiness."""
-    ov = _openvino_core()
+    ov = openvino_core()
     streams = threads if threads > 0 else (os.cpu_count() or 1)
-    config = {"PERFORMANCE_HINT": "THROUGHPUT", "NUM_STREAMS": streams, **_ov_config(precision)}
+    config = {"PERFORMANCE_HINT": "THROUGHPUT", "NUM_STREAMS": streams, **openvino_config(precision)}
     compiled = ov.Core().compile_model(model, "CPU", config)
     streams = int(compiled.get_property("NUM_STREAMS"))
     in_flight = streams + 1
@@ -220,12 +187,12 @@ def _ov_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int,
 _QUANTIZED: dict[tuple, object] = {}  # (the ONNX bytes' sha256, calibration digest) -> NNCF's int8 model
 
 
-def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None, data: bytes | None = None):
+def openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None, data: bytes | None = None):
     """The OpenVINO model of the ONNX file (`data`: its checked bytes); int8: after NNCF post-training
     quantization on `calib` (once per ONNX content and calibration batch, in memory: a backend and its
     _stream variant share it)."""
-    ov = _openvino_core()
-    _ov_config(precision)  # bf16 without native bf16: skipped before reading anything
+    ov = openvino_core()
+    openvino_config(precision)  # bf16 without native bf16: skipped before reading anything
     if precision == "int8" and calib is None:
         raise Unavailable("no calibration images for int8 (calib_images=0)")
     source, onnx_digest = _model(onnx_path, data)
@@ -250,10 +217,75 @@ def _openvino_model(onnx_path: Path, precision: str, calib: np.ndarray | None, d
 def _stream_backend(
     name: str, onnx_path: Path, threads: int, calib: np.ndarray | None, data: bytes | None
 ) -> Backend:
-    model = _openvino_model(onnx_path, "int8", calib, data)
-    run, timer, streams, in_flight = _ov_stream(model, "int8", threads)
+    model = openvino_model(onnx_path, "int8", calib, data)
+    run, timer, streams, in_flight = openvino_stream(model, "int8", threads)
     note = f"{streams} streams, {in_flight} frames in flight; latency about {in_flight} frame times"
     return Backend(name, "int8", run, note, timer)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BuildInputs:
+    """What a backend is built from: the network, its fp32 ONNX export (and the bytes the caller checked),
+    the CPU threads (0: the library's default) and the int8 calibration batch."""
+
+    name: str
+    net: nn.Module
+    onnx_path: Path
+    threads: int = 0
+    calib: np.ndarray | None = None
+    onnx_bytes: bytes | None = None
+
+    def openvino(self, precision: str):
+        """OpenVINO's model of the ONNX file in `precision` (int8: quantised on the calibration batch)."""
+        calib = self.calib if precision == "int8" else None
+        return openvino_model(self.onnx_path, precision, calib, self.onnx_bytes)
+
+
+@dataclass(frozen=True)
+class BackendKind:
+    """One inference backend: its precision, the ONNX graph it reads (cream.export.profiles.GRAPHS: OpenVINO
+    runs a CPU rewrite, ONNX Runtime the paper's graph as exported for TensorRT), and its builder (a Runner,
+    or a whole Backend where it brings its own timer and note; Unavailable where it cannot run here)."""
+
+    precision: str
+    graph: str
+    build: Callable[[BuildInputs], Runner | Backend]
+
+
+def _openvino(precision: str) -> Callable[[BuildInputs], Runner]:
+    return lambda i: openvino_compile(i.openvino(precision), precision, i.threads)
+
+
+def _stream(i: BuildInputs) -> Backend:
+    return _stream_backend(i.name, i.onnx_path, i.threads, i.calib, i.onnx_bytes)
+
+
+BACKENDS: Registry[BackendKind] = Registry(
+    "backend",
+    {
+        "torch_fp32": BackendKind(
+            "fp32", "tensorrt", lambda i: _torch(i.net, channels_last=False, bf16=False)
+        ),
+        "torch_cl_bf16": BackendKind(
+            "bf16", "tensorrt", lambda i: _torch(i.net, channels_last=True, bf16=True)
+        ),
+        "ort_fp32": BackendKind("fp32", "tensorrt", lambda i: _ort(i.onnx_path, i.threads, i.onnx_bytes)),
+        "openvino_fp32": BackendKind("fp32", "cpu", _openvino("fp32")),
+        "openvino_bf16": BackendKind("bf16", "cpu", _openvino("bf16")),
+        "openvino_int8": BackendKind("int8", "cpu", _openvino("int8")),
+        "openvino_int8_stream": BackendKind("int8", "cpu", _stream),
+        "openvino_int8_avx2": BackendKind("int8", "avx2", _openvino("int8")),
+        "openvino_int8_avx2_stream": BackendKind("int8", "avx2", _stream),
+        "cuda_fp16": BackendKind("fp16", "tensorrt", lambda i: _cuda_fp16(i.net)),
+    },
+)
+# One frame at a time (predict.py, eval.py); a _stream backend pipelines frames (bench.py only).
+FRAME_BACKENDS: Registry[BackendKind] = Registry(
+    "backend", {n: k for n, k in BACKENDS.items() if not n.endswith("_stream")}
+)
+PRECISION = {name: kind.precision for name, kind in BACKENDS.items()}
+GRAPH = {name: kind.graph for name, kind in BACKENDS.items()}  # the ONNX graph each backend reads
+ONNX_BACKENDS = tuple(b for b in BACKENDS if b.startswith(("ort_", "openvino_")))  # the rest run the module
 
 
 def make_backend(
@@ -267,24 +299,12 @@ def make_backend(
     """Build one backend for the static shape of `onnx_path` (the fp32 export of the backend's GRAPH);
     onnx_bytes: the file's bytes as the caller checked them (cream.export.onnx_cache), opened instead of the
     file. Any ONNX is checked for external data outside its folder before it is opened."""
-    ov = lambda p: _openvino_model(onnx_path, p, calib if p == "int8" else None, onnx_bytes)  # noqa: E731
-    stream = lambda: _stream_backend(name, onnx_path, threads, calib, onnx_bytes)  # noqa: E731
-    builders: dict[str, Callable[[], Runner | Backend]] = {
-        "torch_fp32": lambda: _torch(net, channels_last=False, bf16=False),
-        "torch_cl_bf16": lambda: _torch(net, channels_last=True, bf16=True),
-        "ort_fp32": lambda: _ort(onnx_path, threads, onnx_bytes),
-        "openvino_fp32": lambda: _ov_compile(ov("fp32"), "fp32", threads),
-        "openvino_bf16": lambda: _ov_compile(ov("bf16"), "bf16", threads),
-        "openvino_int8": lambda: _ov_compile(ov("int8"), "int8", threads),
-        "openvino_int8_stream": stream,
-        "openvino_int8_avx2": lambda: _ov_compile(ov("int8"), "int8", threads),
-        "openvino_int8_avx2_stream": stream,
-        "cuda_fp16": lambda: _cuda_fp16(net),
-    }
-    if name not in builders:
-        raise ValueError(f"unknown backend '{name}' (valid: {', '.join(BACKENDS)})")
+    kind = BACKENDS.lookup(name)
+    inputs = BuildInputs(
+        name=name, net=net, onnx_path=onnx_path, threads=threads, calib=calib, onnx_bytes=onnx_bytes
+    )
     try:
-        built = builders[name]()  # a Runner, or a whole Backend where it brings its own timer and note
-        return built if isinstance(built, Backend) else Backend(name, PRECISION[name], built)
+        built = kind.build(inputs)
+        return built if isinstance(built, Backend) else Backend(name, kind.precision, built)
     except Unavailable as why:
-        return Backend(name, PRECISION[name], None, f"skipped: {why}")
+        return Backend(name, kind.precision, None, f"skipped: {why}")

@@ -39,14 +39,18 @@ log = logging.getLogger(__name__)
 UNTRAINED = "untrained Student (ckpt=null): smoke test only, the depth is meaningless"
 
 
-@dataclass
+@dataclass(kw_only=True)
 class DepthPredictor:
+    """A network and how to run it: every setting by keyword (DepthPredictor(net=..., min_depth=...))."""
+
     net: nn.Module
-    height: int | None  # the network's input size; None: the frame's own, rounded down to multiples of 8
-    width: int | None
     min_depth: float
     max_depth: float
     label: str  # the checkpoint path, or UNTRAINED
+    height: int | None = (
+        None  # the network's input size; None: the frame's own, rounded down to multiples of 8
+    )
+    width: int | None = None
     backend: str = "torch_fp32"  # one of FRAME_BACKENDS: what runs the network
     work_dir: Path | None = None  # ONNX files of the ONNX-reading backends land in work_dir/onnx, keyed by
     # the weights, the checkpoint file and the export settings (cream.export.onnx_cache)
@@ -176,14 +180,15 @@ def load_predictor(
     Student for smoke tests (run at the frame's own size, so tests on tiny frames stay fast). backend: one of
     FRAME_BACKENDS."""
 
-    if backend not in FRAME_BACKENDS:
-        raise CreamError(f"unknown backend '{backend}' (valid: {', '.join(FRAME_BACKENDS)})")
+    FRAME_BACKENDS.lookup(backend)
     ckpt = resolve_ckpt(ckpt, log_dir)
     if ckpt is None:
         log.warning("using an %s", UNTRAINED)
         torch.manual_seed(0)
         net = Student().eval()
-        return DepthPredictor(net, None, None, 1e-3, max_depth, UNTRAINED, backend, work_dir)
+        return DepthPredictor(
+            net=net, min_depth=1e-3, max_depth=max_depth, label=UNTRAINED, backend=backend, work_dir=work_dir
+        )
     return predictor_for(load_trained(ckpt), backend, work_dir)
 
 
@@ -203,7 +208,11 @@ def predictor_for(
     if not at_own_size:
         size = (None, None, *size[2:])
     info = ExportInfo(run.regime, d.get("name"), str(run.path), min_depth=size[2], max_depth=size[3])
-    return DepthPredictor(run.net, *size, str(run.path), backend, work_dir, dict(d), info=info)
+    height, width, min_depth, max_depth = size
+    return DepthPredictor(
+        net=run.net, height=height, width=width, min_depth=min_depth, max_depth=max_depth,
+        label=str(run.path), backend=backend, work_dir=work_dir, dataset=dict(d), info=info,
+    )  # fmt: skip
 
 
 def torch_predictor(
@@ -212,6 +221,6 @@ def torch_predictor(
     """eval's default: the module as trained (BN not folded) on `device`, whole batches, `precision` fp32
     or bf16; its batch() and features() are what scoring, the figures and the diagnostics read."""
     return DepthPredictor(
-        net, None, None, 0.0, float("inf"), label, "torch", device=device, precision=precision,
-        channels_last=channels_last,
+        net=net, min_depth=0.0, max_depth=float("inf"), label=label, backend="torch", device=device,
+        precision=precision, channels_last=channels_last,
     )  # fmt: skip

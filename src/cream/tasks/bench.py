@@ -53,12 +53,10 @@ class Bench:
         self.dataset = run_ds or to_dict(cfg.dataset)
         d = self.dataset
         one = DepthPredictor(
-            self.net,
-            None,
-            None,
-            float(d.get("min_depth", 1e-3)),
-            float(d.get("max_depth", 10.0)),
-            self.info.checkpoint or "untrained",
+            net=self.net,
+            min_depth=float(d.get("min_depth", 1e-3)),
+            max_depth=float(d.get("max_depth", 10.0)),
+            label=self.info.checkpoint or "untrained",
             work_dir=work,
             dataset=self.dataset,
             calib_images=int(cfg.calib_images),

@@ -136,8 +136,7 @@ def backend_predict(
 ) -> DepthPredictor:
     """backend=<a bench.py backend>: the checkpoint exported and run there (its accuracy, not PyTorch's)."""
 
-    if backend not in FRAME_BACKENDS:
-        raise CreamError(f"unknown backend '{backend}' (valid: torch, {', '.join(FRAME_BACKENDS)})")
+    FRAME_BACKENDS.lookup(backend, also=("torch",))  # torch: eval's own path, not this one
     if teacher is not None:
         raise CreamError("diagnostics.teacher reads the penultimate tensors in PyTorch: use backend=torch")
     return predictor_for(run, backend, out, at_own_size=False)
