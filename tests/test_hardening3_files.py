@@ -244,7 +244,7 @@ class Plain(Dataset):
 
 def _frames(folder: Path, cfg: dict) -> TrainingFrames:
     extra = read_unlabelled(folder, 8, 8, int(cfg["unlabelled_step"]))
-    return TrainingFrames(Plain(), 2, extra)
+    return TrainingFrames(Plain(), labelled=2, extra=extra)
 
 
 @pytest.fixture
@@ -338,7 +338,10 @@ def test_a_real_dataset_s_frames_are_its_images_and_containers(tmp_path):
     records.append(Record(f"{tmp_path}/x.mat[4]", 4, 4))
     data = FrameDataset(Source({**cfg, "augment": {"enabled": False}}), records, train=True)
     assert teacher_cache.frame_files(data, {}) == ["rgb/a.png", f"{tmp_path}/x.mat"]
-    assert teacher_cache.frame_files(TrainingFrames(data, 1, None), {}) == ["rgb/a.png", f"{tmp_path}/x.mat"]
+    assert teacher_cache.frame_files(TrainingFrames(data, labelled=1, extra=None), {}) == [
+        "rgb/a.png",
+        f"{tmp_path}/x.mat",
+    ]
 
 
 # ----- item 8: the pool teacher's lock --------------------------------------------------------------------

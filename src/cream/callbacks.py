@@ -108,6 +108,7 @@ class ExportOnTrainEnd(L.Callback):
 
     def __init__(
         self,
+        *,
         hardware: Any = "tx2",
         resolutions: list[list[int]] | None = None,
         parity_tol: float | None = 1e-4,

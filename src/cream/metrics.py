@@ -217,6 +217,7 @@ class DepthMetrics(Metric):
 
     def __init__(
         self,
+        *,
         min_depth: float = 1e-3,
         max_depth: float = 10.0,
         crop: Sequence[float] | None = None,

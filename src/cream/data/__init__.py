@@ -34,3 +34,18 @@ def build_datamodule(cfg) -> DepthDataModule:
 
 
 __all__ = ["DepthDataModule", "build_datamodule", "datamodule_classes"]
+
+__all__ = [
+    # the modules other packages may import (cream.data.<module>); any other module is the package's own
+    "check",
+    "datamodule",
+    "kitti",
+    "ranges",
+    "readers",
+    "real",
+    "schemas",
+    "synthetic",
+    "transforms",
+    "tum",
+    "unlabelled",
+]

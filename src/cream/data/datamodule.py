@@ -86,7 +86,9 @@ class DepthDataModule(L.LightningDataModule):
             fraction = float(c.get("labelled_fraction", 1.0))
             labelled = labelled_count(len(train), fraction, self.label_unit())
             say_rounded_fraction(fraction, labelled, len(train), self.label_unit())
-            self.datasets["train"] = TrainingFrames(train, labelled, extra, reveal=self.reveal_labels)
+            self.datasets["train"] = TrainingFrames(
+                train, labelled=labelled, extra=extra, reveal=self.reveal_labels
+            )
 
     @property
     def has_unlabelled(self) -> bool:

@@ -26,6 +26,7 @@ class ResumableSampler(DistributedSampler):
     def __init__(
         self,
         dataset: Dataset,
+        *,
         seed: int,
         shuffle: bool = True,
         pool: Callable[[], list[int]] | None = None,

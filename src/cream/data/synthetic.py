@@ -370,6 +370,7 @@ class SyntheticDepthDataset(torch.utils.data.Dataset):
     def __init__(
         self,
         arrays: dict,
+        *,
         min_depth: float = 1e-3,
         max_depth: float = 10.0,
         hflip: bool = False,

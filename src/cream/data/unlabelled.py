@@ -127,7 +127,9 @@ class TrainingFrames(Dataset):
     without depth; every sample carries what a training step reads: image, depth, valid, its index in this
     dataset and whether it is labelled."""
 
-    def __init__(self, split: Dataset, labelled: int, extra: np.ndarray | None, reveal: bool = False) -> None:
+    def __init__(
+        self, split: Dataset, *, labelled: int, extra: np.ndarray | None, reveal: bool = False
+    ) -> None:
         self.split, self.extra = split, extra
         self.n_split = len(split)
         self.n_labelled = self.n_split if reveal else labelled

@@ -10,4 +10,19 @@ This package root stays light: cream.config imports the hardware schema from it.
 
 from cream.export.profiles import HardwareConfig, check_profile, check_resolutions
 
-__all__ = ["HardwareConfig", "check_profile", "check_resolutions"]
+__all__ = [
+    "HardwareConfig",
+    "check_profile",
+    "check_resolutions",
+    # the modules other packages may import (cream.export.<module>); any other module is the package's own
+    "calibration",
+    "cpu_graph",
+    "fold",
+    "jetson",
+    "onnx_cache",
+    "onnx_checks",
+    "onnx_export",
+    "pipeline",
+    "profiles",
+    "trtexec_log",
+]

@@ -52,4 +52,12 @@ __all__ = [
     "Student",
     "Teacher",
     "build_network",
+    # the modules other packages may import (cream.models.<module>); any other module is the package's own
+    "blocks",
+    "fastdepth",
+    "peers",
+    "pretrained",
+    "pruning",
+    "stats",
+    "student",
 ]

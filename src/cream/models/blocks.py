@@ -144,7 +144,12 @@ class NonBottleneck(nn.Module):
     """
 
     def __init__(
-        self, channels: int, kernels: tuple[int, int] = (3, 3), dropout: float = 0.0, mid: int | None = None
+        self,
+        channels: int,
+        *,
+        kernels: tuple[int, int] = (3, 3),
+        dropout: float = 0.0,
+        mid: int | None = None,
     ) -> None:
         super().__init__()
         if not 0.0 <= dropout < 1.0:

@@ -52,7 +52,7 @@ FIRST, DEC0 = 0, len(FULL_WIDTHS) - 1  # widths[FIRST]: the first convolution; w
 class ConvBNReLU(nn.Module):
     """A convolution without bias, BatchNorm and ReLU (every layer of MobileNet and NNConv5)."""
 
-    def __init__(self, cin: int, cout: int, kernel: int, stride: int = 1, depthwise: bool = False) -> None:
+    def __init__(self, cin: int, cout: int, kernel: int, *, stride: int = 1, depthwise: bool = False) -> None:
         super().__init__()
         groups = cin if depthwise else 1
         self.conv = nn.Conv2d(cin, cout, kernel, stride, kernel // 2, groups=groups, bias=False)
@@ -64,7 +64,9 @@ class ConvBNReLU(nn.Module):
 
 def separable(cin: int, cout: int, kernel: int, stride: int = 1) -> nn.Sequential:
     """A depthwise kernel x kernel convolution, then a pointwise one, each with BN and ReLU."""
-    return nn.Sequential(ConvBNReLU(cin, cin, kernel, stride, depthwise=True), ConvBNReLU(cin, cout, 1))
+    return nn.Sequential(
+        ConvBNReLU(cin, cin, kernel, stride=stride, depthwise=True), ConvBNReLU(cin, cout, 1)
+    )
 
 
 class FastDepth(DepthNet):
@@ -82,6 +84,7 @@ class FastDepth(DepthNet):
 
     def __init__(
         self,
+        *,
         mean: Sequence[float] = IMAGENET_MEAN,
         std: Sequence[float] = IMAGENET_STD,
         adapter: bool = False,
@@ -100,7 +103,7 @@ class FastDepth(DepthNet):
         self.normalize = Normalize(mean, std)
         ins = [widths[FIRST], *enc[:-1]]
         self.encoder = nn.Sequential(
-            ConvBNReLU(3, widths[FIRST], 3, 2),
+            ConvBNReLU(3, widths[FIRST], 3, stride=2),
             *[separable(cin, cout, 3, s) for cin, cout, (_, _, s) in zip(ins, enc, MOBILENET, strict=True)],
         )
         # the decoder's chain: each stage a skip feeds ends at that encoder output's width

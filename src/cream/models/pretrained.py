@@ -143,6 +143,7 @@ class PretrainedTeacher(DepthNet):
 
     def __init__(
         self,
+        *,
         source: nn.Module,
         run: Callable[[nn.Module, Tensor], Any],
         features: str,
@@ -353,15 +354,15 @@ def hf_teacher(
     record = {"source": source_of({"arch": "hf", "path": path}), "source_sha256": source_hash(folder)}
     record["model_type"], record["source_depth"] = kind, depth_kind(config)
     return PretrainedTeacher(
-        model,
-        lambda m, x: m(pixel_values=x),
-        features,
-        mean,
-        std,
-        source_shape(config),
-        input_size,
-        _precision(precision),
-        record,
+        source=model,
+        run=lambda m, x: m(pixel_values=x),
+        features=features,
+        mean=mean,
+        std=std,
+        shape=source_shape(config),
+        input_size=input_size,
+        precision=_precision(precision),
+        record=record,
     )
 
 
@@ -400,13 +401,13 @@ def module_teacher(
     source = source_of({"arch": "module", "target": target, "weights": weights})
     record = {"source": source, "source_sha256": source_hash(weights) if weights else None}
     return PretrainedTeacher(
-        net,
-        lambda m, x: m(x),
-        features,
-        mean,
-        std,
-        SourceShape(int(input_multiple)),
-        input_size,
-        _precision(precision),
-        record,
+        source=net,
+        run=lambda m, x: m(x),
+        features=features,
+        mean=mean,
+        std=std,
+        shape=SourceShape(int(input_multiple)),
+        input_size=input_size,
+        precision=_precision(precision),
+        record=record,
     )

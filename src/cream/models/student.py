@@ -41,6 +41,7 @@ class Student(DepthNet):
 
     def __init__(
         self,
+        *,
         mean: Sequence[float] = IMAGENET_MEAN,
         std: Sequence[float] = IMAGENET_STD,
         dropout: float = 0.0,
@@ -67,15 +68,15 @@ class Student(DepthNet):
         self.encoder = nn.Sequential(
             Downsample(3, 16),
             Downsample(16, c),
-            *[NonBottleneck(c, (3, 3), dropout, next(nb)) for _ in range(4)],
+            *[NonBottleneck(c, kernels=(3, 3), dropout=dropout, mid=next(nb)) for _ in range(4)],
             Downsample(c, 128),
-            *[NonBottleneck(128, (3, k), dropout, next(nb)) for k in nd_kernels],
+            *[NonBottleneck(128, kernels=(3, k), dropout=dropout, mid=next(nb)) for k in nd_kernels],
         )
         self.decoder = nn.Sequential(
             Upsample(128, quarter),
-            NonBottleneck(quarter, (3, 3), dropout, next(nb)),
+            NonBottleneck(quarter, kernels=(3, 3), dropout=dropout, mid=next(nb)),
             Upsample(quarter, half),
-            NonBottleneck(half, (3, 3), dropout, next(nb)),
+            NonBottleneck(half, kernels=(3, 3), dropout=dropout, mid=next(nb)),
             Upsample(half, c),
         )
         self.solver = make_solver()

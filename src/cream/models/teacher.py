@@ -142,6 +142,7 @@ class Teacher(DepthNet):
 
     def __init__(
         self,
+        *,
         layers: Sequence[int] = (3, 4, 6, 3),
         width: int = 64,
         decoder_channels: Sequence[int] | None = None,

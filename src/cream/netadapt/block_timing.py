@@ -117,7 +117,9 @@ def width_macs(net: Prunable, index: int, widths: list[int], height: int, width:
 
 def block_stack(channels: int, kernels: tuple[int, int], mid: int, stack: int) -> nn.Module:
     torch.manual_seed(0)
-    chain = nn.Sequential(*[NonBottleneck(channels, kernels, 0.0, mid) for _ in range(stack)])
+    chain = nn.Sequential(
+        *[NonBottleneck(channels, kernels=kernels, dropout=0.0, mid=mid) for _ in range(stack)]
+    )
     init_weights(chain)
     return chain.eval()
 

@@ -15,4 +15,13 @@ __all__ = [
     "read_trajectory",
     "rgbd_odometry",
     "write_trajectory",
+    # the modules other packages may import (cream.pose.<module>); any other module is the package's own
+    "ate",
+    "odometry",
+    "orbslam",
+    "orbslam3",
+    "slam_backends",
+    "sources",
+    "trajectory",
+    "vocabulary",
 ]

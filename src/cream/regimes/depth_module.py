@@ -49,6 +49,7 @@ class DepthModule(L.LightningModule):
 
     def __init__(
         self,
+        *,
         net: nn.Module,
         depth_loss: nn.Module,
         optim: dict[str, Any],

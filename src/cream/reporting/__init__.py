@@ -2,3 +2,12 @@
 
 Shared by `python report.py` and `python eval.py` (which writes its own one-row table).
 """
+
+__all__ = [
+    # the modules other packages may import (cream.reporting.<module>); any other module is the package's own
+    "curve",
+    "rows",
+    "seeds",
+    "tables",
+    "wandb_online",
+]
