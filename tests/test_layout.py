@@ -4,6 +4,8 @@ imports another task, no two modules share a name, every package says what it ho
 from __future__ import annotations
 
 import ast
+import importlib
+import inspect
 from collections import Counter
 from pathlib import Path
 
@@ -214,3 +216,73 @@ def test_tasks_are_glue():
         p.name: n for p in (SRC / "tasks").glob("*.py") if (n := len(p.read_text().splitlines())) > TASK_LINES
     }
     assert not long, f"tasks over {TASK_LINES} lines: {long}"
+
+
+# ----- public faces: what a package lets others import, and constructors that take keywords ----------------
+PACKAGES = sorted(module_name(p) for p in SRC.glob("*/__init__.py"))
+OUTSIDE = sorted([*SRC.rglob("*.py"), *(ROOT / "benchmarks").glob("*.py"), *ROOT.glob("*.py")])  # not tests/
+
+
+def imported_names(path: Path) -> list[tuple[str, str]]:
+    """(module, name) for each `from cream.x import name`, and (module, "") for each `import cream.x`."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").startswith("cream"):
+            found += [(node.module, a.name) for a in node.names]
+        elif isinstance(node, ast.Import):
+            found += [(a.name, "") for a in node.names if a.name.startswith("cream")]
+    return found
+
+
+def face(package: str) -> set[str]:
+    return set(importlib.import_module(package).__all__)
+
+
+def test_every_package_lists_its_public_face_and_each_entry_exists():
+    for package in PACKAGES:
+        module = importlib.import_module(package)
+        assert isinstance(getattr(module, "__all__", None), list), f"{package}/__init__.py has no __all__"
+        folder = SRC / package.removeprefix("cream.")
+        missing = [n for n in module.__all__ if not hasattr(module, n) and not (folder / f"{n}.py").is_file()]
+        assert not missing, f"{package}.__all__ names what it does not hold: {missing}"
+
+
+def test_other_packages_import_only_a_package_s_public_face_and_no_private_name():
+    """From another package, a benchmark or a root script: `from cream.pkg import name` needs name in
+    cream.pkg.__all__, `from cream.pkg.module import ...` needs module there, and no name (or module) starts
+    with `_` (tests may reach inside: they test the internals)."""
+    outside_face, private = [], []
+    for path in OUTSIDE:
+        where = unit(module_name(path)) if path.is_relative_to(SRC) else str(path.relative_to(ROOT))
+        for module, name in imported_names(path):
+            if any(part.startswith("_") and part != "__main__" for part in [*module.split("."), name]):
+                if unit(module) != where:
+                    private.append(f"{path.relative_to(ROOT)}: {module} {name}")
+            package = unit(module)
+            if package == where or package not in PACKAGES:
+                continue
+            entry = name if module == package else module.split(".")[2]
+            if entry and entry not in face(package):
+                outside_face.append(f"{path.relative_to(ROOT)}: {module} {name}")
+    assert not private, f"make these public under a good name (or use the public function): {private}"
+    assert not outside_face, f"add these to the package's __all__, or import its public face: {outside_face}"
+
+
+MAX_POSITIONAL = 3  # a constructor with more parameters takes the rest by keyword (`*,`)
+
+
+def test_no_constructor_takes_more_than_three_positional_parameters():
+    many = []
+    for path in SRC.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ClassDef):
+                for fn in node.body:
+                    if isinstance(fn, ast.FunctionDef) and fn.name == "__init__":
+                        positional = [*fn.args.posonlyargs, *fn.args.args][1:]  # without self
+                        if len(positional) > MAX_POSITIONAL:
+                            many.append(f"{module_name(path)}.{node.name}: {len(positional)}")
+    assert not many, f"make the parameters after the first {MAX_POSITIONAL} keyword-only: {many}"
+    from cream.runtime.predictor import DepthPredictor
+
+    kinds = {p.kind for p in inspect.signature(DepthPredictor).parameters.values()}
+    assert kinds == {inspect.Parameter.KEYWORD_ONLY}, "DepthPredictor(net=..., min_depth=..., ...)"

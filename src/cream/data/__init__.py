@@ -33,9 +33,10 @@ def build_datamodule(cfg) -> DepthDataModule:
     return datamodule_classes().lookup(cfg.name)(cfg)
 
 
-__all__ = ["DepthDataModule", "build_datamodule", "datamodule_classes"]
-
 __all__ = [
+    "DepthDataModule",
+    "build_datamodule",
+    "datamodule_classes",
     # the modules other packages may import (cream.data.<module>); any other module is the package's own
     "check",
     "datamodule",
