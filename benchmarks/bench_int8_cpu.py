@@ -75,8 +75,14 @@ def ov_int8(onnx: Path, calib: np.ndarray, opts: list[str]) -> Backend:
     )
     if "stream" in opts:
         run, timer, streams, in_flight = openvino_stream(model, "int8", 0)
-        return Backend("ov", "int8", run, f"{streams} streams, {in_flight} in flight", timer)
-    return Backend("ov", "int8", openvino_compile(model, "int8", 0))
+        return Backend(
+            name="ov",
+            precision="int8",
+            run=run,
+            note=f"{streams} streams, {in_flight} in flight",
+            timer=timer,
+        )
+    return Backend(name="ov", precision="int8", run=openvino_compile(model, "int8", 0))
 
 
 def ort_int8(onnx: Path, calib: np.ndarray, opts: list[str], work: Path) -> Backend:
@@ -102,7 +108,7 @@ def ort_int8(onnx: Path, calib: np.ndarray, opts: list[str], work: Path) -> Back
     so = ort.SessionOptions()
     so.intra_op_num_threads, so.log_severity_level = (1 if "t1" in opts else 0), 3
     sess = ort.InferenceSession(str(out), so, providers=["CPUExecutionProvider"])
-    return Backend("ort", "int8", lambda x: sess.run(None, {"image": x})[0])
+    return Backend(name="ort", precision="int8", run=lambda x: sess.run(None, {"image": x})[0])
 
 
 def build(lever: str, net, info, calib: np.ndarray, h: int, w: int, work: Path) -> Backend:

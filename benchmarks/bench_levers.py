@@ -101,7 +101,7 @@ def torch_backend(name: str, fn, precision: str) -> Backend:
         with torch.no_grad():
             return fn(torch.from_numpy(a)).numpy()
 
-    return Backend(name, precision, run)
+    return Backend(name=name, precision=precision, run=run)
 
 
 def accuracy(be: Backend, samples: list, dm) -> float:

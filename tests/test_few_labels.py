@@ -260,7 +260,15 @@ def test_paired_statistics_against_a_hand_computed_case():
 
 def _run(regime: str, seed: int, labelled: int, rel: float) -> Run:
     metrics = {k: rel for k in METRIC_KEYS}
-    return Run(regime, regime, metrics, {}, Path(f"{regime}-{seed}-{labelled}"), seed=seed, labelled=labelled)
+    return Run(
+        name=regime,
+        regime=regime,
+        metrics=metrics,
+        protocol={},
+        path=Path(f"{regime}-{seed}-{labelled}"),
+        seed=seed,
+        labelled=labelled,
+    )
 
 
 def test_label_efficiency_reads_off_the_labels_r_needs():

@@ -242,7 +242,14 @@ def test_export_outputs_record_the_checkpoint_and_settings(tmp_path):
     from cream.export.pipeline import export_all
     from cream.export.profiles import load_profile
 
-    info = ExportInfo("r", "synthetic", "run/best.ckpt", "0123456789abcdef", 0.01, 10.0)
+    info = ExportInfo(
+        regime="r",
+        dataset="synthetic",
+        checkpoint="run/best.ckpt",
+        checkpoint_sha256="0123456789abcdef",
+        min_depth=0.01,
+        max_depth=10.0,
+    )
     summary = export_all(Student().eval(), load_profile("tx2"), tmp_path, info, resolutions=[[H, W]])
     assert summary["checkpoint_sha256"] == "0123456789abcdef" and summary["checkpoint"] == "run/best.ckpt"
     side = json.loads((tmp_path / "student_32x24.json").read_text())

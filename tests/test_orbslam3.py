@@ -157,9 +157,15 @@ def test_vocabulary_in_the_wrong_format_is_one_line(tmp_path, content, match):
 
 # -------------------------------------------------------------------------------- settings and input checks
 def test_orb_extractor_is_orb_slams_at_640x480_and_scaled_below():
-    assert OrbExtractor.scaled(640, 480) == OrbExtractor(1000, 1.2, 8, 20, 7)
-    assert OrbExtractor.scaled(320, 240) == OrbExtractor(1000, 1.2, 8, 10, 4)
-    assert OrbExtractor.scaled(160, 120) == OrbExtractor(1000, 1.2, 4, 8, 3)
+    assert OrbExtractor.scaled(640, 480) == OrbExtractor(
+        features=1000, scale_factor=1.2, levels=8, ini_fast=20, min_fast=7
+    )
+    assert OrbExtractor.scaled(320, 240) == OrbExtractor(
+        features=1000, scale_factor=1.2, levels=8, ini_fast=10, min_fast=4
+    )
+    assert OrbExtractor.scaled(160, 120) == OrbExtractor(
+        features=1000, scale_factor=1.2, levels=4, ini_fast=8, min_fast=3
+    )
     assert OrbExtractor.scaled(1241, 376).features == 1519  # KITTI: more pixels, more features
     assert OrbExtractor.scaled(160, 120, features=600, levels=None).features == 600
 
@@ -241,7 +247,10 @@ def test_tracking_events_from_the_states():
         "NO_IMAGES_YET",
         "OK",
     ]
-    states = [FrameState(i, i / 30, s, 100, i == 2, 1.0) for i, s in enumerate(names)]
+    states = [
+        FrameState(frame=i, timestamp=i / 30, state=s, tracked_points=100, map_changed=i == 2, ms=1.0)
+        for i, s in enumerate(names)
+    ]
     annotate(states)
     events = [s.event for s in states]
     assert events == [

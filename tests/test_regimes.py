@@ -214,7 +214,10 @@ def test_the_config_check_follows_the_table(spec, make_cfg):
 
 
 def test_report_rows_follow_the_table_order_and_labels(tmp_path):
-    runs = [Run("", name, {}, {}, tmp_path / name) for name in reversed(list(REGIMES))]
+    runs = [
+        Run(name="", regime=name, metrics={}, protocol={}, path=tmp_path / name)
+        for name in reversed(list(REGIMES))
+    ]
     ordered = order_and_label(runs)
     assert [r.regime for r in ordered] == list(REGIMES)
     assert [r.name for r in ordered] == [s.label for s in REGIMES.values()]

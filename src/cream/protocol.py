@@ -83,7 +83,7 @@ def scored_mask(
     return mask
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Protocol:
     """How a split is scored; `source` holds what the dataset adds (its ground-truth kind, layout, ...)."""
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from cream.registry import Registry
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RegimeSpec:
     name: str  # the `regime=` option and conf/regime/<name>.yaml
     label: str  # its Table II row label
@@ -60,17 +60,30 @@ REGIMES: Registry[RegimeSpec] = Registry(
     {
         s.name: s
         for s in (
-            RegimeSpec("teacher", "Teacher (baseline)", "teacher", ("depth",)),
+            RegimeSpec(name="teacher", label="Teacher (baseline)", network="teacher", stages=("depth",)),
             # a pretrained teacher (teacher=hf|module): only its CReaM head trains, on the frozen network
-            RegimeSpec("teacher_head", "Teacher (pretrained, fitted head)", "teacher", ("depth",)),
-            RegimeSpec("r", "R", "model", ("depth",)),
-            RegimeSpec("t", "T", "model", ("tensor", "depth")),
-            RegimeSpec("t_tr", "T+TR", "model", ("tensor", "depth"), transplant=True),
-            RegimeSpec("tr", "TR", "model", ("depth",), transplant=True),
+            RegimeSpec(
+                name="teacher_head",
+                label="Teacher (pretrained, fitted head)",
+                network="teacher",
+                stages=("depth",),
+            ),
+            RegimeSpec(name="r", label="R", network="model", stages=("depth",)),
+            RegimeSpec(name="t", label="T", network="model", stages=("tensor", "depth")),
+            RegimeSpec(
+                name="t_tr", label="T+TR", network="model", stages=("tensor", "depth"), transplant=True
+            ),
+            RegimeSpec(name="tr", label="TR", network="model", stages=("depth",), transplant=True),
             # output distillation (Hinton et al. 2015; Hu et al. 2021 for depth): a reviewer's baseline
-            RegimeSpec("kd", "KD", "model", ("distil",)),
+            RegimeSpec(name="kd", label="KD", network="model", stages=("distil",)),
             # R with every frame labelled, dataset.labelled_fraction ignored: a few-labels upper bound
-            RegimeSpec("r_all", "R (all frames labelled)", "model", ("depth",), all_labels=True),
+            RegimeSpec(
+                name="r_all",
+                label="R (all frames labelled)",
+                network="model",
+                stages=("depth",),
+                all_labels=True,
+            ),
         )
     },
 )

@@ -27,7 +27,7 @@ EXPORT_GRAPHS = (*GRAPHS, "avx2")
 EXPORT_KEY_FORMAT = 1  # raise when what export_student writes changes for the same key: old files re-export
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ExportInfo:
     """What the caller knows about the network: goes into the ONNX metadata and the sidecar JSON."""
 

@@ -21,7 +21,7 @@ GRAPHS = ("tensorrt", "cpu")
 PAPER_RESOLUTIONS = [[480, 640], [240, 320], [192, 640], [96, 320]]  # Table V, as [H, W]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class HardwareConfig:
     """Types only: conf/hardware/<name>.yaml holds every value (a profile of your own copies one)."""
 

@@ -116,7 +116,7 @@ class UpProjection(nn.Module):
         return F.relu(main + self.bn_proj(self.proj(x)))
 
 
-@dataclass
+@dataclass(kw_only=True)
 class EncoderLoadReport:
     """What load_encoder_state_dict did: keys copied, model keys left at init, file keys not used."""
 

@@ -29,7 +29,7 @@ def require_evo():
     return metrics, trajectory
 
 
-@dataclass
+@dataclass(kw_only=True)
 class AteResult:
     rmse: float
     mean: float
@@ -87,15 +87,15 @@ def ate(est: Trajectory, ref: Trajectory, alignment: str = "se3", max_dt: float 
     stats = ape.get_all_statistics()
     aligned = Trajectory(e.timestamps, np.asarray(traj_e.poses_se3))
     return AteResult(
-        float(stats["rmse"]),
-        float(stats["mean"]),
-        float(stats["median"]),
-        float(stats["max"]),
-        len(e),
-        float(scale),
-        alignment,
-        aligned,
-        r,
+        rmse=float(stats["rmse"]),
+        mean=float(stats["mean"]),
+        median=float(stats["median"]),
+        max=float(stats["max"]),
+        pairs=len(e),
+        scale=float(scale),
+        alignment=alignment,
+        aligned=aligned,
+        reference=r,
     )
 
 

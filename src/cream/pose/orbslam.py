@@ -38,7 +38,7 @@ def encode_depth_png(depth: np.ndarray, factor: float) -> bytes:
     return buf.tobytes()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class OrbExtractor:
     """ORB-SLAM's ORBextractor.* keys. ORB-SLAM's own settings are tuned for 640x480 (1000 features, 8 levels
     of 1.2, FAST thresholds 20 then 7 where a cell has no corner); `scaled` keeps that at 640x480 and above
@@ -68,7 +68,7 @@ class OrbExtractor:
         return cls(**{k: type(v)(given[k]) if given.get(k) is not None else v for k, v in auto.items()})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class OrbSettings:
     """The camera facts ORB-SLAM2 and ORB-SLAM3 read, derived once (write_orbslam_folder) for both files."""
 
@@ -247,14 +247,14 @@ def write_orbslam_folder(
     # A virtual 8 cm baseline (a Kinect's) unless the sequence has a real stereo one; ThDepth 40 baselines
     # = 3.2 m, as in ORB-SLAM2's TUM settings.
     settings = OrbSettings(
-        np.asarray(K, np.float64),
-        size[1],
-        size[0],
-        float(fps),
-        factor,
-        float(K[0, 0] * (baseline_m or 0.08)),
-        40.0,
-        extractor or OrbExtractor.scaled(size[1], size[0]),
+        K=np.asarray(K, np.float64),
+        width=size[1],
+        height=size[0],
+        fps=float(fps),
+        depth_map_factor=factor,
+        bf=float(K[0, 0] * (baseline_m or 0.08)),
+        th_depth=40.0,
+        extractor=extractor or OrbExtractor.scaled(size[1], size[0]),
     )
     yaml = folder / "orbslam2.yaml"
     atomic_write_bytes(yaml, settings.yaml(2).encode())

@@ -51,7 +51,7 @@ def pyorbslam3_version() -> str | None:
 
 
 # ---------------------------------------------------------------------------------------------- a run
-@dataclass
+@dataclass(kw_only=True)
 class FrameState:
     frame: int
     timestamp: float
@@ -62,7 +62,7 @@ class FrameState:
     event: str = ""  # initialised, lost, relocalised, new map, map changed
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Orbslam3Run:
     trajectory: Trajectory  # every frame of ORB-SLAM3's largest map (camera-to-world)
     keyframes: Trajectory
@@ -139,7 +139,16 @@ def read_progress(path: Path) -> tuple[list[str], list[FrameState]]:
             parts = line.split("\t")
             if len(parts) == 7:
                 i, t, state, _, n, changed, ms = parts
-                states.append(FrameState(int(i), float(t), state, int(n), changed == "1", float(ms)))
+                states.append(
+                    FrameState(
+                        frame=int(i),
+                        timestamp=float(t),
+                        state=state,
+                        tracked_points=int(n),
+                        map_changed=changed == "1",
+                        ms=float(ms),
+                    )
+                )
     return phases, states
 
 
@@ -260,7 +269,15 @@ def run_orbslam3(
         seconds,
         wall,
     )
-    return Orbslam3Run(trajectory, keyframes, states, len(timestamps), lost, seconds, wall)
+    return Orbslam3Run(
+        trajectory=trajectory,
+        keyframes=keyframes,
+        states=states,
+        frames=len(timestamps),
+        lost=lost,
+        seconds=seconds,
+        wall_s=wall,
+    )
 
 
 def _where(phases: list[str], states: list[FrameState], timestamps: np.ndarray) -> str:

@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 AUTO = "auto"
 
 
-@dataclass
+@dataclass(kw_only=True)
 class OrbOverrides:
     """slam.orb: ORBextractor values (OrbExtractor's fields); null keeps the one scaled to the frame size."""
 
@@ -43,7 +43,7 @@ class OrbOverrides:
     min_fast: int | None = None
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SlamConfig:
     """Types of conf/slam.yaml's `slam` node (that file holds the values)."""
 
@@ -55,7 +55,7 @@ class SlamConfig:
     timeout_s: float | None = MISSING  # per ORB-SLAM3 run
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Backend:
     name: str
     title: str  # what runs, in words (Table IV's note)
@@ -109,24 +109,24 @@ BACKENDS: Registry[Backend] = Registry(
     "slam.backend",
     {
         "orbslam3": Backend(
-            "orbslam3",
-            "ORB-SLAM3 (pyorbslam3 {version}), each run in a child process",
-            {
+            name="orbslam3",
+            title="ORB-SLAM3 (pyorbslam3 {version}), each run in a child process",
+            rows={
                 "predicted": ("predicted depth (ORB-SLAM3 RGB-D)", "se3"),
                 "gt_depth": ("ground-truth depth (ORB-SLAM3 RGB-D, upper bound)", "se3"),
                 "mono": ("monocular (ORB-SLAM3 monocular, Sim(3)-aligned)", "sim3"),
             },
-            run_orbslam3_backend,
+            run=run_orbslam3_backend,
         ),
         "odometry": Backend(
-            "odometry",
-            "cream's built-in odometry (OpenCV RGB-D odometry, essential-matrix monocular baseline)",
-            {
+            name="odometry",
+            title="cream's built-in odometry (OpenCV RGB-D odometry, essential-matrix monocular baseline)",
+            rows={
                 "predicted": ("predicted depth (RGB-D odometry: {method})", "se3"),
                 "gt_depth": ("ground-truth depth (RGB-D odometry: {method}, upper bound)", "se3"),
                 "mono": ("monocular baseline (essential matrix, Sim(3)-aligned)", "sim3"),
             },
-            run_odometry,
+            run=run_odometry,
         ),
     },
 )

@@ -32,7 +32,7 @@ HEADER_RANGES = {"k": (2, 20), "L": (1, 10), "scoring": (0, 5), "weighting": (0,
 STANDARD_HINT = "ORBvoc.txt from the ORB-SLAM3 repository's Vocabulary/ORBvoc.txt.tar.gz (extracted)"
 
 
-@dataclass
+@dataclass(kw_only=True)
 class VocabularyParams:
     """What a built vocabulary depends on besides its images (all of it goes into the cache key)."""
 
@@ -47,7 +47,7 @@ class VocabularyParams:
     seed: int = 0
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Vocabulary:
     """A tree in DBoW2's node order: node 0 is the root (not written), parent[n] < n for n >= 1."""
 
@@ -277,12 +277,12 @@ def build_tree(descriptors: np.ndarray, image_of: np.ndarray, params: Vocabulary
         if g is not None:
             weight[n] = math.log(n_images / len(np.unique(image_of[g])))
     return Vocabulary(
-        params.k,
-        params.levels,
-        np.asarray(parent),
-        np.asarray(leaf),
-        np.stack(centre),
-        weight,
+        k=params.k,
+        levels=params.levels,
+        parent=np.asarray(parent),
+        leaf=np.asarray(leaf),
+        descriptor=np.stack(centre),
+        weight=weight,
     )
 
 

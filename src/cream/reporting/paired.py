@@ -15,7 +15,7 @@ from scipy import stats
 CONFIDENCE = 0.95
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Paired:
     """A regime minus the baseline on the same seeds, for one metric."""
 
@@ -43,7 +43,9 @@ def paired(diffs: np.ndarray, higher_is_better: bool) -> Paired:
     else:
         half = float("inf")
     better = int(np.sum(d > 0 if higher_is_better else d < 0))
-    return Paired(mean, std, float(mean - half), float(mean + half), better, n, wilcoxon_p(d))
+    return Paired(
+        mean=mean, std=std, lo=float(mean - half), hi=float(mean + half), better=better, n=n, p=wilcoxon_p(d)
+    )
 
 
 def wilcoxon_p(d: np.ndarray) -> float:

@@ -28,7 +28,7 @@ COLUMNS = (
 )
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Run:
     """One row: a train.py or eval.py result."""
 
@@ -70,11 +70,11 @@ class Run:
         frames = result.get("frames") or {}
         teacher = result.get("teacher") or {}
         return cls(
-            name,
-            str(result.get("regime", "?")),
-            {k: float(metrics[k]) for k in METRIC_KEYS},
-            proto,
-            path,
+            name=name,
+            regime=str(result.get("regime", "?")),
+            metrics={k: float(metrics[k]) for k in METRIC_KEYS},
+            protocol=proto,
+            path=path,
             seed=int(seed) if isinstance(seed, int | float) else None,
             experiment=result.get("experiment"),
             labelled=_int(frames.get("labelled")),

@@ -19,7 +19,7 @@ from cream.reporting.paired import CONFIDENCE, Paired, holm, paired
 from cream.reporting.rows import COLUMNS, Run, cell, protocol_md, table_lines
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Group:
     """One regime's rows over seeds: mean and sample std per metric, and the paired difference against R."""
 
@@ -62,11 +62,11 @@ def group_by_seed(runs: list[Run]) -> list[Group]:
         values = {k: np.array([r.metrics[k] for r in rows]) for k in METRIC_KEYS}
         groups.append(
             Group(
-                regime,
-                label(regime),
-                rows,
-                {k: float(v.mean()) for k, v in values.items()},
-                {k: float(v.std(ddof=1)) if len(v) > 1 else None for k, v in values.items()},
+                regime=regime,
+                name=label(regime),
+                runs=rows,
+                mean={k: float(v.mean()) for k, v in values.items()},
+                std={k: float(v.std(ddof=1)) if len(v) > 1 else None for k, v in values.items()},
             )
         )
     base = next((g for g in groups if g.regime == BASELINE), None)

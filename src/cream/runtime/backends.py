@@ -29,7 +29,7 @@ Runner = Callable[[np.ndarray], np.ndarray]
 Timer = Callable[[np.ndarray, int, int], list[float]]  # (x, warmup, runs) -> ms per frame
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Backend:
     name: str
     precision: str
@@ -220,7 +220,7 @@ def _stream_backend(
     model = openvino_model(onnx_path, "int8", calib, data)
     run, timer, streams, in_flight = openvino_stream(model, "int8", threads)
     note = f"{streams} streams, {in_flight} frames in flight; latency about {in_flight} frame times"
-    return Backend(name, "int8", run, note, timer)
+    return Backend(name=name, precision="int8", run=run, note=note, timer=timer)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -305,6 +305,8 @@ def make_backend(
     )
     try:
         built = kind.build(inputs)
-        return built if isinstance(built, Backend) else Backend(name, kind.precision, built)
+        return (
+            built if isinstance(built, Backend) else Backend(name=name, precision=kind.precision, run=built)
+        )
     except Unavailable as why:
-        return Backend(name, kind.precision, None, f"skipped: {why}")
+        return Backend(name=name, precision=kind.precision, run=None, note=f"skipped: {why}")

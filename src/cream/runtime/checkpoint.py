@@ -31,7 +31,7 @@ NOT_CREAM = "was not written by cream's train.py"
 NET_PREFIX = "net."  # the network's weights inside a train.py checkpoint (DepthModule.net)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class TrainedRun:
     net: nn.Module  # eval mode, on the CPU
     regime: str  # teacher, r, t, tr, t_tr
@@ -154,7 +154,7 @@ def load_trained(path: str | Path) -> TrainedRun:
     except RuntimeError as err:
         first = str(err).strip().splitlines()[0]
         raise CreamError(f"checkpoint {path} does not fit architecture {arch}: {first}") from None
-    return TrainedRun(net.eval(), regime, arch, config, path)
+    return TrainedRun(net=net.eval(), regime=regime, arch=arch, config=config, path=path)
 
 
 def find_latest_checkpoint(log_dir: str | Path) -> Path:

@@ -133,7 +133,7 @@ class DepthPredictor:
 
         if self.backend == "torch":
             run = lambda x: self.batch(torch.from_numpy(x)).cpu().numpy()  # noqa: E731
-            return Backend("torch", self.precision, torch.no_grad()(run))
+            return Backend(name="torch", precision=self.precision, run=torch.no_grad()(run))
 
         calib = None
         if PRECISION[self.backend] == "int8" and self.calib_images > 0:
@@ -207,7 +207,13 @@ def predictor_for(
         ) from None
     if not at_own_size:
         size = (None, None, *size[2:])
-    info = ExportInfo(run.regime, d.get("name"), str(run.path), min_depth=size[2], max_depth=size[3])
+    info = ExportInfo(
+        regime=run.regime,
+        dataset=d.get("name"),
+        checkpoint=str(run.path),
+        min_depth=size[2],
+        max_depth=size[3],
+    )
     height, width, min_depth, max_depth = size
     return DepthPredictor(
         net=run.net, height=height, width=width, min_depth=min_depth, max_depth=max_depth,

@@ -44,7 +44,7 @@ class Bench:
         self.trained = True  # weights from a checkpoint, or the untrained student bench always scored
         if entry in PEERS:
             # cream's own students stay TensorRT-checked; another peer's graph is for the CPU backends only
-            self.info = ExportInfo("random weights", check_tensorrt=entry in STUDENT_ARCHS)
+            self.info = ExportInfo(regime="random weights", check_tensorrt=entry in STUDENT_ARCHS)
             self.net, run_ds = build_peer(entry), None
             self.name, self.trained = entry, False
         else:
@@ -82,7 +82,7 @@ class Bench:
         try:
             return p.backend_for(h, w)
         except CreamError as err:  # e.g. a peer's graph TensorRT cannot take: a row saying why, not a crash
-            return Backend(p.backend, PRECISION[p.backend], None, f"not built: {err}")
+            return Backend(name=p.backend, precision=PRECISION[p.backend], run=None, note=f"not built: {err}")
 
     def timings(self, roofline: dict) -> list[dict[str, Any]]:
         rows = []

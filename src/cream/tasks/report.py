@@ -192,7 +192,12 @@ def report(cfg: DictConfig) -> dict[str, Any]:
     atomic_write_bytes(out / "report.md", (title + table).encode())
     atomic_write_bytes(out / "report.csv", csv_table(runs).encode())
     if groups:
-        bars = [Run(g.name, g.regime, g.mean, g.runs[0].protocol, g.runs[0].path) for g in groups]
+        bars = [
+            Run(
+                name=g.name, regime=g.regime, metrics=g.mean, protocol=g.runs[0].protocol, path=g.runs[0].path
+            )
+            for g in groups
+        ]
         errors = [g.std for g in groups]
         chart = figure(out / "report.png", lambda: encode_png(bar_chart(bars, errors=errors)))
     else:
