@@ -27,7 +27,7 @@ def plane_frame(h: int = 48, w: int = 63) -> Frame:
     rgb = np.random.default_rng(0).integers(0, 255, (h, w, 3), dtype=np.uint8)
     pose = np.eye(4)
     pose[:3, 3] = (1.0, 2.0, 3.0)
-    return Frame(rgb, depth, intrinsics_matrix(50.0, 52.0, 31.5, 23.5), pose)
+    return Frame(rgb=rgb, depth=depth, K=intrinsics_matrix(50.0, 52.0, 31.5, 23.5), pose=pose)
 
 
 def world_points(f: Frame) -> np.ndarray:

@@ -268,19 +268,29 @@ def test_other_packages_import_only_a_package_s_public_face_and_no_private_name(
     assert not outside_face, f"add these to the package's __all__, or import its public face: {outside_face}"
 
 
-MAX_POSITIONAL = 3  # a constructor with more parameters takes the rest by keyword (`*,`)
+MAX_POSITIONAL = 3  # a constructor with more parameters takes the rest by keyword (`*,`, kw_only, KW_ONLY)
+# LatencyTable: latency_table.py runs on the Jetson's own python3 (JetPack 5: 3.8, older than kw_only)
+POSITIONAL_ALLOWED = {"cream.netadapt.latency_table.LatencyTable"}
+
+
+def cream_classes() -> dict[str, type]:
+    """Every class cream defines that has its own __init__ (a dataclass's generated one too), by full name."""
+    found = {}
+    for name in sorted(MODULES):
+        module = importlib.import_module(name)
+        for value in vars(module).values():
+            if inspect.isclass(value) and value.__module__ == name and "__init__" in vars(value):
+                found[f"{name}.{value.__qualname__}"] = value
+    return found
 
 
 def test_no_constructor_takes_more_than_three_positional_parameters():
-    many = []
-    for path in SRC.rglob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.ClassDef):
-                for fn in node.body:
-                    if isinstance(fn, ast.FunctionDef) and fn.name == "__init__":
-                        positional = [*fn.args.posonlyargs, *fn.args.args][1:]  # without self
-                        if len(positional) > MAX_POSITIONAL:
-                            many.append(f"{module_name(path)}.{node.name}: {len(positional)}")
+    many = {}
+    for name, cls in cream_classes().items():
+        params = list(inspect.signature(cls.__init__).parameters.values())[1:]  # without self
+        positional = [p.name for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        if len(positional) > MAX_POSITIONAL and name not in POSITIONAL_ALLOWED:
+            many[name] = len(positional)
     assert not many, f"make the parameters after the first {MAX_POSITIONAL} keyword-only: {many}"
     from cream.runtime.predictor import DepthPredictor
 

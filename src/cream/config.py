@@ -34,7 +34,7 @@ from cream.validate import check_dataset_values, check_regime_values, check_valu
 _TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
 
 
-@dataclass
+@dataclass(kw_only=True)
 class StageOptim:
     """One stage's optimiser (a fresh Adam and StepLR per stage); null keeps the optim group's value."""
 
@@ -44,7 +44,7 @@ class StageOptim:
     lr_gamma: float | None = None
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RegimeConfig:
     """Types only: conf/regime/<name>.yaml holds the values."""
 

@@ -177,7 +177,7 @@ class KittiSource(Source):
                 continue
             date = fields[0].split("/")[0]
             self.calib(date, cam)  # fail now, with the file's name, if the calibration is unusable
-            records.append(Record(str(rgb), str(rgb), str(gt), {"date": date, "cam": cam}))
+            records.append(Record(key=str(rgb), rgb=str(rgb), depth=str(gt), meta={"date": date, "cam": cam}))
         return Inventory(split, records, missing=missing, no_gt=no_gt, source=str(path))
 
     def load(self, record: Record) -> Frame:

@@ -177,7 +177,7 @@ class NyuSource(Source):
             gone = [str(p) for p in (rgb, depth) if not p.is_file()]
             missing += gone
             if not gone:
-                records.append(Record(str(rgb), str(rgb), str(depth), {"focal": focal}))
+                records.append(Record(key=str(rgb), rgb=str(rgb), depth=str(depth), meta={"focal": focal}))
         if which == "train" and self.holds_out():  # the scene is the folder: <scene>/rgb_XXXXX.jpg
             records = self._hold_out(split, records, lambda r: Path(r.rgb).parent.name)
         return Inventory(split, records, missing=missing, source=str(path))

@@ -8,7 +8,7 @@ without ground truth), `load(record)` decodes one frame at its native resolution
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -33,6 +33,7 @@ class Record:
     key: str
     rgb: Any  # a path, or an index into a container file
     depth: Any
+    _: KW_ONLY  # the fields below take keywords
     meta: dict = field(default_factory=dict)
 
 
@@ -41,6 +42,7 @@ class Inventory:
     split: str
     records: list[Record]
     missing: list[str] = field(default_factory=list)  # files a list names that do not exist
+    _: KW_ONLY  # the fields below take keywords
     unpaired: list[str] = field(default_factory=list)  # images without depth (or depth without image)
     no_gt: list[str] = field(default_factory=list)  # frames without ground truth: skipped, reported
     source: str = ""  # what the split was read from (list file, folder, .mat)
@@ -85,7 +87,15 @@ class FrameDataset(Dataset):
                 **{**aug, "scale": tuple(aug.get("scale", (1.0, 1.15)))}, hflip=bool(c["hflip"])
             )
         else:  # deterministic: the whole frame resized to (height, width)
-            self.spec = AugmentSpec((1.0, 1.0), False, 0.0, 0.0, 0.0, 0.0, 0.0)
+            self.spec = AugmentSpec(
+                scale=(1.0, 1.0),
+                hflip=False,
+                rotate_deg=0.0,
+                brightness=0.0,
+                contrast=0.0,
+                saturation=0.0,
+                gamma=0.0,
+            )
         self.skip_corrupt = bool(c.get("skip_corrupt", False)) and train
         self.skipped = 0
 

@@ -7,7 +7,7 @@ by the ray length). Everything is computed in float32 over all pixels of a batch
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 
 import numpy as np
 
@@ -25,6 +25,7 @@ class Material:
     kind: int  # NOISE, CHECKER, TILES or STRIPES
     col_a: tuple[float, float, float]  # linear RGB in [0, 1]
     col_b: tuple[float, float, float]
+    _: KW_ONLY  # the fields below take keywords
     scale: float  # pattern period in metres
     noise: float  # amplitude of the value-noise modulation
     salt: int  # decorrelates the noise of different surfaces
@@ -35,11 +36,12 @@ class Shape:
     kind: str  # "box", "cylinder" or "sphere"
     center: tuple[float, float, float]  # box/cylinder: footprint centre and base z; sphere: its centre
     size: tuple[float, float, float]  # box: half x, half y, height; cylinder: r, r, height; sphere: r, r, r
+    _: KW_ONLY  # the fields below take keywords
     yaw: float  # rotation about world z (boxes only)
     material: Material
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Scene:
     room: tuple[float, float, float]  # width (x), depth (y), height (z) in metres
     surfaces: tuple[Material, ...]  # the 6 room surfaces, indexed by surface id

@@ -23,7 +23,7 @@ class SplitLimit:
     test: int | None = None
 
 
-@dataclass
+@dataclass(kw_only=True)
 class DatasetConfig:
     """Keys every dataset shares; each dataset adds its own in a subclass."""
 
@@ -47,7 +47,7 @@ class DatasetConfig:
     max_image_pixels: int | None = MISSING  # larger images and video frames are refused before decoding
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SyntheticDatasetConfig(DatasetConfig):
     seed: int = MISSING  # world seed: scenes, textures, trajectories
     hfov_deg: float = MISSING
@@ -60,7 +60,7 @@ class SyntheticDatasetConfig(DatasetConfig):
     limit: SplitLimit | None = field(default_factory=SplitLimit)  # frames per split (debug); null: all
 
 
-@dataclass
+@dataclass(kw_only=True)
 class AugmentConfig:
     """Training augmentation of the real datasets (evaluation transforms are deterministic)."""
 
@@ -73,7 +73,7 @@ class AugmentConfig:
     gamma: float = MISSING
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RealDatasetConfig(DatasetConfig):
     """Keys of every file-backed dataset."""
 
@@ -85,7 +85,7 @@ class RealDatasetConfig(DatasetConfig):
     )
 
 
-@dataclass
+@dataclass(kw_only=True)
 class NyuDatasetConfig(RealDatasetConfig):
     name: str = MISSING
     layout: str = MISSING  # labelled: nyu_depth_v2_labeled.mat + splits.mat; sync: list files of PNGs
@@ -98,7 +98,7 @@ class NyuDatasetConfig(RealDatasetConfig):
     val_count: int = MISSING  # N > 0: the last N training frames are the val split instead (no scene split)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class KittiDatasetConfig(RealDatasetConfig):
     name: str = MISSING
     splits: dict[str, str] = MISSING  # split -> monodepth2-format split file
@@ -107,7 +107,7 @@ class KittiDatasetConfig(RealDatasetConfig):
     image_ext: str = MISSING
 
 
-@dataclass
+@dataclass(kw_only=True)
 class TumDatasetConfig(RealDatasetConfig):
     name: str = MISSING
     sequences: dict[str, list[str]] = MISSING  # split -> sequence folders
@@ -117,7 +117,7 @@ class TumDatasetConfig(RealDatasetConfig):
     frame_step: int = MISSING  # keep every n-th associated frame
 
 
-@dataclass
+@dataclass(kw_only=True)
 class FolderDatasetConfig(RealDatasetConfig):
     name: str = MISSING
     splits: dict[str, str] = MISSING  # split -> sub-folder or list file

@@ -33,7 +33,7 @@ _CAMERA_CLEARANCE = 0.45  # metres between the camera path and any object's boun
 _WALL_MARGIN = 0.8  # metres between the camera path and the walls
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class WorldSpec:
     seed: int = 0
     height: int = 120
@@ -173,7 +173,9 @@ def _material(rng: np.random.Generator, kinds: list[int], salt: int, scale: tupl
 
 def _room_materials(rng: np.random.Generator) -> tuple[Material, ...]:
     floor = _material(rng, [CHECKER, TILES], 0, (0.3, 0.8))  # tiles: perspective gradient cue
-    ceiling = Material(NOISE, _colour(rng, 0.75, 0.95), _colour(rng, 0.6, 0.8), 1.5, 0.2, 1)
+    ceiling = Material(
+        kind=NOISE, col_a=_colour(rng, 0.75, 0.95), col_b=_colour(rng, 0.6, 0.8), scale=1.5, noise=0.2, salt=1
+    )
     wall = _material(rng, [NOISE, STRIPES, TILES], 2, (0.2, 1.0))
     # Opposite walls share a material (as painted rooms do); the other pair gets its own.
     wall2 = _material(rng, [NOISE, STRIPES], 3, (0.2, 1.0)) if rng.random() < 0.5 else wall
@@ -199,14 +201,24 @@ def _floor_shape(rng: np.random.Generator, salt: int) -> Shape:
             rng.uniform(0.15, 0.7),
             rng.uniform(1.6, 2.2) if tall else rng.uniform(0.3, 1.1),
         )
-        return Shape("box", (0.0, 0.0, 0.0), tuple(map(float, size)), float(rng.uniform(0, np.pi)), mat)
+        return Shape(
+            kind="box",
+            center=(0.0, 0.0, 0.0),
+            size=tuple(map(float, size)),
+            yaw=float(rng.uniform(0, np.pi)),
+            material=mat,
+        )
     if kind == "cylinder":
         r = rng.uniform(0.1, 0.4)
         return Shape(
-            "cylinder", (0.0, 0.0, 0.0), (float(r), float(r), float(rng.uniform(0.3, 2.0))), 0.0, mat
+            kind="cylinder",
+            center=(0.0, 0.0, 0.0),
+            size=(float(r), float(r), float(rng.uniform(0.3, 2.0))),
+            yaw=0.0,
+            material=mat,
         )
     r = float(rng.uniform(0.15, 0.45))
-    return Shape("sphere", (0.0, 0.0, r), (r, r, r), 0.0, mat)
+    return Shape(kind="sphere", center=(0.0, 0.0, r), size=(r, r, r), yaw=0.0, material=mat)
 
 
 def _footprint_radius(s: Shape) -> float:
@@ -222,8 +234,10 @@ def _on_top(rng: np.random.Generator, box: Shape, salt: int) -> Shape | None:
     x, y = box.center[0], box.center[1]
     mat = _material(rng, [NOISE, STRIPES], salt, (0.05, 0.3))
     if rng.random() < 0.5:
-        return Shape("sphere", (x, y, h + r), (r, r, r), 0.0, mat)
-    return Shape("cylinder", (x, y, h), (r, r, float(rng.uniform(0.1, 0.4))), 0.0, mat)
+        return Shape(kind="sphere", center=(x, y, h + r), size=(r, r, r), yaw=0.0, material=mat)
+    return Shape(
+        kind="cylinder", center=(x, y, h), size=(r, r, float(rng.uniform(0.1, 0.4))), yaw=0.0, material=mat
+    )
 
 
 def _place_shapes(rng: np.random.Generator, room: tuple, path: np.ndarray) -> list[Shape]:
@@ -239,7 +253,7 @@ def _place_shapes(rng: np.random.Generator, room: tuple, path: np.ndarray) -> li
         if not _fits(xy, radius, room, path, placed):
             continue
         centre = (float(xy[0]), float(xy[1]), proto.center[2])
-        shape = Shape(proto.kind, centre, proto.size, proto.yaw, proto.material)
+        shape = Shape(kind=proto.kind, center=centre, size=proto.size, yaw=proto.yaw, material=proto.material)
         shapes.append(shape)
         placed.append((xy, radius))
         if shape.kind == "box" and rng.random() < 0.5:

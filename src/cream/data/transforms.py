@@ -8,7 +8,7 @@ neighbour only: a depth value is always one that was measured, never a blend acr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import KW_ONLY, dataclass, replace
 
 import cv2
 import numpy as np
@@ -21,6 +21,7 @@ class Frame:
     rgb: np.ndarray
     depth: np.ndarray
     K: np.ndarray | None = None  # (3,3) intrinsics of rgb
+    _: KW_ONLY  # the fields below take keywords
     pose: np.ndarray | None = None  # (4,4) camera-to-world
 
 
@@ -29,6 +30,7 @@ class AugmentSpec:
     scale: tuple[float, float] = (1.0, 1.15)  # random zoom before the crop (K updated; depth kept metric)
     hflip: bool = True
     rotate_deg: float = 2.5  # uniform in [-rotate_deg, rotate_deg], about the principal point
+    _: KW_ONLY  # the fields below take keywords
     brightness: float = 0.2  # factors uniform in [1 - x, 1 + x]
     contrast: float = 0.2
     saturation: float = 0.2
@@ -89,7 +91,9 @@ def hflip(f: Frame) -> Frame:
         K[0, 2] = f.rgb.shape[1] - 1 - K[0, 2]
     if f.pose is not None:
         pose = f.pose @ np.diag([-1.0, 1.0, 1.0, 1.0])
-    return Frame(np.ascontiguousarray(f.rgb[:, ::-1]), np.ascontiguousarray(f.depth[:, ::-1]), K, pose)
+    return Frame(
+        rgb=np.ascontiguousarray(f.rgb[:, ::-1]), depth=np.ascontiguousarray(f.depth[:, ::-1]), K=K, pose=pose
+    )
 
 
 def rotate(f: Frame, degrees: float) -> Frame:

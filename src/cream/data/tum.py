@@ -186,7 +186,12 @@ class TumSource(Source):
             if not gone:
                 pose = pose_at(gt_t, gt, float(rgb_t[i]), float(self.cfg["pose_max_gap"]))
                 records.append(
-                    Record(str(rgb), str(rgb), str(depth), {"K": K, "pose": pose, "t": float(rgb_t[i])})
+                    Record(
+                        key=str(rgb),
+                        rgb=str(rgb),
+                        depth=str(depth),
+                        meta={"K": K, "pose": pose, "t": float(rgb_t[i])},
+                    )
                 )
         return Inventory(split, records, missing=missing, unpaired=unpaired, source=str(folder))
 
@@ -211,7 +216,7 @@ class TumSource(Source):
         rgb = read_rgb(record.rgb, cap)
         depth = read_depth(record.depth, float(self.cfg["depth_scale"]), max_pixels=cap)
         check_same_size(rgb, depth, record.rgb, record.depth)
-        return Frame(rgb, depth, record.meta["K"].copy(), record.meta["pose"].copy())
+        return Frame(rgb=rgb, depth=depth, K=record.meta["K"].copy(), pose=record.meta["pose"].copy())
 
 
 class TumDataModule(RealDataModule):

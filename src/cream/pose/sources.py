@@ -7,7 +7,7 @@ one and ground-truth depth where there is one (TUM, synthetic; KITTI odometry ha
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +28,7 @@ class Sequence:
     name: str
     timestamps: np.ndarray  # (N,)
     K: np.ndarray  # (3,3) of the frames as stored
+    _: KW_ONLY  # the fields below take keywords
     rgb: list  # paths or (H,W,3) uint8 arrays
     depth: list | None  # ground-truth depth: paths (TUM PNG / depth_scale) or (H,W) arrays, metres
     gt: Trajectory | None
@@ -70,7 +71,13 @@ def synthetic(cfg: dict) -> Sequence:
     gt = Trajectory(s["timestamps"], s["poses"].astype(np.float64))
     name = f"synthetic_{cfg['split']}{cfg['scene']}"
     return Sequence(
-        name, s["timestamps"], s["K"].astype(np.float64), list(s["rgb"]), list(s["depth"]), gt, spec.fps
+        name=name,
+        timestamps=s["timestamps"],
+        K=s["K"].astype(np.float64),
+        rgb=list(s["rgb"]),
+        depth=list(s["depth"]),
+        gt=gt,
+        fps=spec.fps,
     )
 
 
@@ -112,7 +119,9 @@ def tum(cfg: dict) -> Sequence:
             )
         K = intrinsics_matrix(*FREIBURG[key])
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 30.0
-    return Sequence(folder.name, times, K, rgb, depth, gt, fps, scale)
+    return Sequence(
+        name=folder.name, timestamps=times, K=K, rgb=rgb, depth=depth, gt=gt, fps=fps, depth_scale=scale
+    )
 
 
 def _cam0_to_cam2(calib: Calibration, K: np.ndarray) -> np.ndarray:
@@ -153,7 +162,17 @@ def kitti_odometry(cfg: dict) -> Sequence:
     n = int(cfg["limit"]) if cfg.get("limit") else len(times)
     gt = Trajectory(gt.timestamps[:n], gt.poses[:n]) if gt is not None else None
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 10.0
-    return Sequence(f"kitti_{seq}", times[:n], K, rgb[:n], None, gt, fps, baseline_m=baseline, max_speed=40.0)
+    return Sequence(
+        name=f"kitti_{seq}",
+        timestamps=times[:n],
+        K=K,
+        rgb=rgb[:n],
+        depth=None,
+        gt=gt,
+        fps=fps,
+        baseline_m=baseline,
+        max_speed=40.0,
+    )
 
 
 SOURCES: Registry[Callable[[dict], Sequence]] = Registry(
