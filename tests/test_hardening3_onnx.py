@@ -134,7 +134,10 @@ def test_a_planted_onnx_is_exported_again_never_loaded(ckpts, fresh, rgb, tmp_pa
 
 def _untrained(seed: int, work: Path, **kwargs) -> DepthPredictor:
     torch.manual_seed(seed)
-    return DepthPredictor(Student().eval(), None, None, 0.0, 1e3, "untrained", "ort_fp32", work, **kwargs)
+    return DepthPredictor(
+        net=Student().eval(), min_depth=0.0, max_depth=1e3, label="untrained", backend="ort_fp32",
+        work_dir=work, **kwargs,
+    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -239,7 +242,14 @@ def test_export_outputs_record_the_checkpoint_and_settings(tmp_path):
     from cream.export.pipeline import export_all
     from cream.export.profiles import load_profile
 
-    info = ExportInfo("r", "synthetic", "run/best.ckpt", "0123456789abcdef", 0.01, 10.0)
+    info = ExportInfo(
+        regime="r",
+        dataset="synthetic",
+        checkpoint="run/best.ckpt",
+        checkpoint_sha256="0123456789abcdef",
+        min_depth=0.01,
+        max_depth=10.0,
+    )
     summary = export_all(Student().eval(), load_profile("tx2"), tmp_path, info, resolutions=[[H, W]])
     assert summary["checkpoint_sha256"] == "0123456789abcdef" and summary["checkpoint"] == "run/best.ckpt"
     side = json.loads((tmp_path / "student_32x24.json").read_text())

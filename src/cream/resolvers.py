@@ -16,6 +16,7 @@ from omegaconf import OmegaConf
 
 from cream.config import path_key, sweep_key
 from cream.errors import CreamError
+from cream.registry import Registry
 from cream.runtime.checkpoint import folder_name, peek, resolve_ckpt
 
 
@@ -43,11 +44,9 @@ def eval_label(ckpt: Any, overrides: Any, log_dir: Any = None) -> str:
     return f"{head['regime'] or 'unknown'}_{folder_name(group) or head['dataset'] or 'unknown'}"
 
 
-RESOLVERS: dict[str, Callable[..., Any]] = {
-    "cream_sweep": sweep_key,
-    "cream_key": path_key,
-    "cream_eval_label": eval_label,
-}
+RESOLVERS: Registry[Callable[..., Any]] = Registry(
+    "resolver", {"cream_sweep": sweep_key, "cream_key": path_key, "cream_eval_label": eval_label}
+)
 
 
 def register_resolvers() -> None:

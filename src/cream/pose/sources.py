@@ -6,8 +6,8 @@ one and ground-truth depth where there is one (TUM, synthetic; KITTI odometry ha
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import KW_ONLY, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,9 +19,8 @@ from cream.data.transforms import intrinsics_matrix
 from cream.data.tum import FREIBURG, associate, pose_at, read_poses, read_stamped
 from cream.errors import CreamError
 from cream.pose.trajectory import Trajectory, read_kitti, read_times
+from cream.registry import Registry
 from cream.typed import require_number
-
-SOURCES = ("synthetic", "tum", "kitti_odometry")
 
 
 @dataclass
@@ -29,6 +28,7 @@ class Sequence:
     name: str
     timestamps: np.ndarray  # (N,)
     K: np.ndarray  # (3,3) of the frames as stored
+    _: KW_ONLY  # the fields below take keywords
     rgb: list  # paths or (H,W,3) uint8 arrays
     depth: list | None  # ground-truth depth: paths (TUM PNG / depth_scale) or (H,W) arrays, metres
     gt: Trajectory | None
@@ -71,7 +71,13 @@ def synthetic(cfg: dict) -> Sequence:
     gt = Trajectory(s["timestamps"], s["poses"].astype(np.float64))
     name = f"synthetic_{cfg['split']}{cfg['scene']}"
     return Sequence(
-        name, s["timestamps"], s["K"].astype(np.float64), list(s["rgb"]), list(s["depth"]), gt, spec.fps
+        name=name,
+        timestamps=s["timestamps"],
+        K=s["K"].astype(np.float64),
+        rgb=list(s["rgb"]),
+        depth=list(s["depth"]),
+        gt=gt,
+        fps=spec.fps,
     )
 
 
@@ -113,7 +119,9 @@ def tum(cfg: dict) -> Sequence:
             )
         K = intrinsics_matrix(*FREIBURG[key])
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 30.0
-    return Sequence(folder.name, times, K, rgb, depth, gt, fps, scale)
+    return Sequence(
+        name=folder.name, timestamps=times, K=K, rgb=rgb, depth=depth, gt=gt, fps=fps, depth_scale=scale
+    )
 
 
 def _cam0_to_cam2(calib: Calibration, K: np.ndarray) -> np.ndarray:
@@ -154,13 +162,27 @@ def kitti_odometry(cfg: dict) -> Sequence:
     n = int(cfg["limit"]) if cfg.get("limit") else len(times)
     gt = Trajectory(gt.timestamps[:n], gt.poses[:n]) if gt is not None else None
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 10.0
-    return Sequence(f"kitti_{seq}", times[:n], K, rgb[:n], None, gt, fps, baseline_m=baseline, max_speed=40.0)
+    return Sequence(
+        name=f"kitti_{seq}",
+        timestamps=times[:n],
+        K=K,
+        rgb=rgb[:n],
+        depth=None,
+        gt=gt,
+        fps=fps,
+        baseline_m=baseline,
+        max_speed=40.0,
+    )
+
+
+SOURCES: Registry[Callable[[dict], Sequence]] = Registry(
+    "sequence.source", {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}
+)
 
 
 def load_sequence(cfg: dict) -> Sequence:
     source = cfg.get("source")
-    if source not in SOURCES:
-        raise CreamError(f"unknown sequence.source '{source}' (valid: {', '.join(SOURCES)})")
+    build = SOURCES.lookup(source)
     for key in ("frames", "limit") if source == "synthetic" else ("limit",):
         value = cfg.get(key)
         if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 2):
@@ -168,4 +190,4 @@ def load_sequence(cfg: dict) -> Sequence:
                 f"sequence.{key} must be an integer >= 2 (odometry needs two frames), got {value!r} "
                 f"(e.g. sequence.{key}=60)"
             )
-    return {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}[source](cfg)
+    return build(cfg)
