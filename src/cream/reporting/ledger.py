@@ -286,7 +286,12 @@ def table_block(entries: list[dict[str, Any]], stem: str, key: str) -> str:
 def index_block(entries: list[dict[str, Any]]) -> str:
     """Every result file, newest first: the measurement, when, the machine, where its figures came from."""
     rows = [
-        [f"[{e['measurement']}](results/{e['file']}.json)", when_line(e), machine_line(e), e["source"]]
+        [
+            f"[{e['measurement']}](results/{e['file']}.json)",
+            when_line(e),
+            machine_line(e),
+            e["source"].split(" (")[0],
+        ]
         for e in sorted(entries, key=_when, reverse=True)
     ]
     return markdown_table(["measurement", "date", "machine", "source"], rows)

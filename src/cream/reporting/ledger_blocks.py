@@ -204,3 +204,49 @@ BLOCKS: dict[str, Callable[[Entries], str]] = {
     "readme-int8": readme_int8,
     "readme-suite": readme_suite,
 }
+
+
+def decision_rerun(entries: Entries) -> str:
+    """docs/measured.md: the decision table's fps from its latest bench run, with the ratio to Table I."""
+    e = latest(entries, "decision-table-epyc")
+    rows = [
+        ["Table I student", f"{figure(e, 'table1_fps')} ({figure(e, 'table1_fps_640')})", "1.00"],
+        ["prune.py's shape at FastDepth's fps", figure(e, "pruned_fps"), f"{figure(e, 'pruned_ratio'):.2f}"],
+        ["FastDepth", figure(e, "fastdepth_fps"), f"{figure(e, 'fastdepth_ratio'):.2f}"],
+        [
+            "FastDepth pruned by prune.py",
+            figure(e, "pruned_fastdepth_fps"),
+            f"{figure(e, 'pruned_fastdepth_ratio'):.2f}",
+        ],
+        ["Depth Anything V2 Small (random weights)", figure(e, "dav2_fps"), f"{figure(e, 'dav2_ratio'):.2f}"],
+    ]
+    return (
+        f"The latest run ({when_line(e)}, {machine_line(e)}): fps at 320x240 on each network's best backend "
+        "(640x480 in brackets where recorded) and the ratio to Table I's:\n\n"
+        + markdown_table(["network", "fps 320x240", "× Table I"], rows)
+    )
+
+
+BLOCKS["decision-rerun"] = decision_rerun
+
+
+def readme_peers_prose(entries: Entries) -> str:
+    runs = [e for e in entries if e["measurement"] == "decision-table-epyc"]
+    first, last = runs[0], runs[-1]
+    faster = figure(last, "pruned_fps") / figure(last, "fastdepth_fps")
+    return (
+        "Table I with transfer is the most accurate; pruned by prune.py to FastDepth's speed on the backend "
+        "it was "
+        f"pruned for ({figure(first, 'pruned_avx2_fps')} fps against {figure(first, 'fastdepth_avx2_fps')} "
+        "there, "
+        f"{when_line(first)}, before the avx2 graph's phase-aligned rewrite), Table I is still more "
+        "accurate than "
+        f"FastDepth with a twentieth of its parameters, and {faster:.1f}x faster on its own best backend in "
+        "the "
+        f"latest run ({when_line(last)}); transfer pays for Table I and FastDepth but not for that "
+        "8-channel-trunk "
+        "shape.\nThe figures, commands and why: [Measured](docs/measured.md).\n"
+    )
+
+
+BLOCKS["readme-peers-prose"] = readme_peers_prose
