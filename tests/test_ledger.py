@@ -153,7 +153,7 @@ def test_the_module_runs_as_documented():
 
 
 def test_the_ledger_imports_only_the_standard_library():
-    for name in ("ledger.py", "ledger_blocks.py"):
+    for name in ("ledger.py", "ledger_blocks.py", "ledger_files.py"):
         source = (ROOT / "src" / "cream" / "reporting" / name).read_text()
         imports = [ln for ln in source.splitlines() if ln.startswith(("import ", "from "))]
         assert all(
@@ -162,7 +162,9 @@ def test_the_ledger_imports_only_the_standard_library():
             for ln in imports
         ), imports  # fmt: skip
         assert all(
-            ln.split()[1] in {"cream.reporting", "cream.reporting.ledger"} for ln in imports if "cream" in ln
+            ln.split()[1] in {"cream.reporting", "cream.reporting.ledger_files"}
+            for ln in imports
+            if "cream" in ln
         )
 
 

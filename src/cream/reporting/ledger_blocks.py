@@ -7,7 +7,7 @@ import statistics
 from collections.abc import Callable
 from typing import Any
 
-from cream.reporting.ledger import figure, latest, machine_line, markdown_table, when_line
+from cream.reporting.ledger_files import figure, latest, machine_line, markdown_table, when_line
 
 Entries = list[dict[str, Any]]
 STREAM = "openvino_int8_avx2_stream"
