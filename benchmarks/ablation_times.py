@@ -13,6 +13,8 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
+from cream.reporting.ledger import add_ledger_flag, to_ledger
+
 ORDER = ("teacher", "r", "t", "tr", "t_tr")
 
 
@@ -20,6 +22,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("sweep", type=Path)
     ap.add_argument("--out", type=Path, default=None)
+    add_ledger_flag(ap)
     args = ap.parse_args()
     jobs = []
     for path in sorted(args.sweep.glob("*/metrics.json")):
@@ -49,14 +52,10 @@ def main() -> None:
     total_wall = sum(j["wall_s"] for j in jobs) / 60
     total_cpu = sum(j["cpu_s"] or 0 for j in jobs) / 60
     print(f"\n{len(jobs)} jobs: {total_wall:.1f} min wall, {total_cpu:.1f} min CPU (sum over the jobs)")
+    result = {"jobs": jobs, "regimes": summary, "total_wall_min": total_wall, "total_cpu_min": total_cpu}
     if args.out:
-        args.out.write_text(
-            json.dumps(
-                {"jobs": jobs, "regimes": summary, "total_wall_min": total_wall, "total_cpu_min": total_cpu},
-                indent=2,
-            )
-            + "\n"
-        )
+        args.out.write_text(json.dumps(result, indent=2) + "\n")
+    to_ledger(args.ledger, result)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,8 @@ import sys
 import time
 from pathlib import Path
 
+from cream.reporting.ledger import add_ledger_flag, to_ledger
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
@@ -97,6 +99,7 @@ def main() -> None:
     p.add_argument("--datasets", nargs="+", default=["nyu", "kitti", "tum", "folder"])
     p.add_argument("--out", type=Path)
     p.add_argument("--epoch-child", action="store_true", help=argparse.SUPPRESS)
+    add_ledger_flag(p)
     args = p.parse_args()
     if args.epoch_child:
         return nyu_epoch_peak(args.tmp)
@@ -134,6 +137,7 @@ def main() -> None:
     if args.out:
         with args.out.open("a") as fh:
             fh.write(json.dumps(record) + "\n")
+    to_ledger(args.ledger, record)  # the ledger's machine line: cream.device.describe()
 
 
 if __name__ == "__main__":

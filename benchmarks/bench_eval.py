@@ -27,6 +27,7 @@ from cream.data.synthetic import SyntheticDepthDataset, WorldSpec, load_split
 from cream.evaluation import score
 from cream.metrics import METRIC_KEYS, DepthMetrics
 from cream.models import Student
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 from cream.runtime.checkpoint import load_trained
 from cream.runtime.predictor import torch_predictor
 
@@ -82,6 +83,7 @@ def main() -> None:
     parser.add_argument("--ckpt", default=None, help="a train.py checkpoint (default: an untrained student)")
     parser.add_argument("--cache", default="/tmp/cream_bench_eval")
     parser.add_argument("--out", default=None, help="also write the results as JSON here")
+    add_ledger_flag(parser)
     args = parser.parse_args()
     args.input = tuple(int(v) for v in args.input.split("x")) if args.input else None
     data, net = loader(args), network(args)
@@ -131,6 +133,7 @@ def main() -> None:
     }
     if args.out:
         Path(args.out).write_text(json.dumps(info, indent=2) + "\n")
+    to_ledger(args.ledger, info)
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 from cream.runtime.backends import Backend, _openvino_core, _ov_compile, _ov_stream, make_backend
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.timing import fps_stats, time_backend
@@ -129,6 +130,7 @@ def main() -> None:
     p.add_argument("--calib", type=int, default=64)
     p.add_argument("--accuracy-images", type=int, default=0)
     p.add_argument("--out", default="logs/bench_int8_cpu.json")
+    add_ledger_flag(p)
     args = p.parse_args()
     net, info, dataset = resolve_student(None if args.ckpt == "null" else args.ckpt, "logs")
     dataset = dataset or default_dataset()
@@ -173,6 +175,7 @@ def main() -> None:
     report = {"command": command, "machine": machine, "student": student, "runs": args.runs, "rows": rows}
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(report, indent=2))
+    to_ledger(args.ledger, report)
     print(f"{command}\n{machine['cpu']} ({machine['cores']} cores, {' '.join(machine['isa'])})")
     print(f"{'lever':45s} {'size':8s} fps mean (min, max) over {args.repeats} passes of {args.runs}")
     for r in rows:

@@ -32,6 +32,7 @@ from cream.export.calibration import calibration_batch
 from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
 from cream.metrics import DepthMetrics
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 from cream.runtime.backends import Backend
 from cream.runtime.checkpoint import load_trained, resolve_ckpt
 from cream.runtime.predictor import predictor_for
@@ -122,6 +123,7 @@ def main() -> None:
         "--levers", default="pt2e_x86_int8,inductor_bf16,tvm_llvm,openvino_int8,openvino_int8_stream"
     )
     p.add_argument("--out", default="logs/bench_levers.json")
+    add_ledger_flag(p)
     args = p.parse_args()
     run = load_trained(resolve_ckpt(args.ckpt, "logs", untrained=False))
     dm = build_datamodule(OmegaConf.create(run.config["dataset"]))
@@ -169,6 +171,7 @@ def main() -> None:
     Path(args.out).write_text(
         json.dumps({"ckpt": str(run.path), "threads": torch.get_num_threads(), "rows": rows}, indent=2)
     )
+    to_ledger(args.ledger, {"ckpt": str(run.path), "threads": torch.get_num_threads(), "rows": rows})
 
 
 if __name__ == "__main__":

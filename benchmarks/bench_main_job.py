@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from cream import device
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = {
@@ -52,6 +53,7 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=1)
     ap.add_argument("--threads", type=int, nargs="*", default=[0], help="torch threads (0: torch's default)")
     ap.add_argument("--out", default="logs/bench_main_job.json")
+    add_ledger_flag(ap)
     a = ap.parse_args()
     base = [f"dataset.limit={{train: {a.frames}}}", f"regime.epochs={a.epochs}", "test_after_fit=false"]
     rows = []
@@ -66,6 +68,7 @@ def main() -> None:
     out = {"command": " ".join(sys.argv), "machine": device.describe(), "base": base, "rows": rows}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=1))
+    to_ledger(a.ledger, out)
     print(f"wrote {a.out}")
 
 

@@ -17,6 +17,7 @@ import time
 from dataclasses import replace
 
 from cream.data.synthetic import WorldSpec, render_scene
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 
 
 def cpu_name() -> str:
@@ -62,6 +63,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", nargs="+", default=["160x120", "320x240"], help="WIDTHxHEIGHT")
     parser.add_argument("--full", action="store_true", help="also time the whole default dataset")
     parser.add_argument("--out", help="append the JSON line to this file")
+    add_ledger_flag(parser)
     args = parser.parse_args(argv)
     results = []
     for size in args.sizes:
@@ -83,6 +85,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.out:
         with open(args.out, "a") as f:
             f.write(line + "\n")
+    to_ledger(args.ledger, record)
 
 
 if __name__ == "__main__":

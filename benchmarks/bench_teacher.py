@@ -24,6 +24,7 @@ import torch
 from cream.losses import TensorLoss
 from cream.models import Student
 from cream.models.pretrained import hf_teacher
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 
 
 def save_da_v2_small(folder: Path) -> Path:
@@ -101,6 +102,7 @@ def main() -> None:
     p.add_argument("--warmup", type=int, default=1)
     p.add_argument("--batch", type=int, default=12)
     p.add_argument("--out", default="logs/bench_teacher.json")
+    add_ledger_flag(p)
     args = p.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -124,6 +126,7 @@ def main() -> None:
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))
+    to_ledger(args.ledger, result)
     print(f"written to {args.out}")
 
 

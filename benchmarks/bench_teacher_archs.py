@@ -27,6 +27,7 @@ import torch
 from cream import device
 from cream.io import atomic_write_json
 from cream.models.pretrained import hf_teacher
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 
 
 def build(kind: str, folder: Path) -> tuple[Path, float, str]:
@@ -70,6 +71,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--only", default="", help="model_types to time, comma-separated (default: all)")
     p.add_argument("--out", default="logs/bench_teacher_archs.json")
+    add_ledger_flag(p)
     args = p.parse_args()
     from transformers.models.auto.modeling_auto import MODEL_FOR_DEPTH_ESTIMATION_MAPPING_NAMES as REGISTRY
 
@@ -97,6 +99,7 @@ def main() -> None:
             for f in folder.iterdir():  # free the disk before the next (the largest are 1.3 GB)
                 f.unlink()
     print(f"wrote {args.out}")
+    to_ledger(args.ledger, result)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from cream import device
 from cream.losses import L2Loss
 from cream.models import Student, Teacher
 from cream.regimes import RandomRegime
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 
 OPTIM = {"lr": 1e-4, "weight_decay": 0.0, "lr_step_epochs": 2, "lr_gamma": 0.5}
 
@@ -121,6 +122,7 @@ def main() -> None:
     ap.add_argument("--contention", type=int, nargs="*", default=None, help="busy processes beside, e.g. 1")
     ap.add_argument("--sizes", nargs="*", default=["160x120", "320x240"], help="WxH to time, e.g. 96x72")
     ap.add_argument("--precisions", nargs="*", default=["fp32", "bf16-mixed"], choices=["fp32", "bf16-mixed"])
+    add_ledger_flag(ap)
     args = ap.parse_args()
     if args.contention is not None:
         return contention(args)
@@ -154,6 +156,7 @@ def main() -> None:
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    to_ledger(args.ledger, {"meta": meta, "rows": rows})
     print("| resolution | precision | bare PyTorch img/s | cream (Lightning) img/s | overhead |")
     print("|---|---|---|---|---|")
     for r in rows:

@@ -27,6 +27,7 @@ from cream.data.unlabelled import labelled_count
 from cream.evaluation import score
 from cream.metrics import DepthMetrics
 from cream.regime_table import all_labels
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 from cream.runtime.checkpoint import load_trained
 
 
@@ -62,6 +63,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("sweep", type=Path)
     ap.add_argument("--out", type=Path, default=None)
+    add_ledger_flag(ap)
     args = ap.parse_args()
     torch.set_grad_enabled(False)
     by: dict[str, list] = defaultdict(list)
@@ -87,6 +89,7 @@ def main() -> None:
         )
     if args.out:
         args.out.write_text(json.dumps(summary, indent=2))
+    to_ledger(args.ledger, summary)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import torch
 from cream.models import DepthNet, FastDepth, Student, Teacher
 from cream.models.peers import build_peer
 from cream.models.stats import count_macs, count_parameters
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 
 PRUNED_STUDENT = [64, 24, 24, 24, 16, 16, 8, 24, 8, 8, 8]
 PRUNED_FASTDEPTH = [32, 64, 128, 128, 184, 256, 48, 160, 208, 512, 32, 512, 136, 1024, 512]
@@ -60,6 +61,7 @@ def main() -> None:
     parser.add_argument("--time", action="store_true", help="time forward+backward at batch 12, 160x120")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch default)")
+    add_ledger_flag(parser)
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -90,6 +92,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     meta = {"torch": torch.__version__, "threads": torch.get_num_threads(), "resolutions_wxh": RESOLUTIONS}
     args.out.write_text(json.dumps({"meta": meta, "networks": results}, indent=2) + "\n")
+    to_ledger(args.ledger, {"meta": meta, "networks": results})
     print(f"\nwrote {args.out}")
 
 

@@ -29,6 +29,7 @@ from cream.pose.orbslam3 import run_orbslam3
 from cream.pose.sources import load_sequence
 from cream.pose.trajectory import Trajectory
 from cream.pose.vocabulary import check_vocabulary
+from cream.reporting.ledger import add_ledger_flag, to_ledger
 
 GAP = 10  # blank frames
 
@@ -49,6 +50,7 @@ def main() -> None:
     ap.add_argument("vocabularies", type=Path, nargs="+")
     ap.add_argument("--depth", default="depth_gt", help="depth_gt (the ground truth) or depth (predicted)")
     ap.add_argument("--out", type=Path, default=None)
+    add_ledger_flag(ap)
     args = ap.parse_args()
     args.run = args.run.resolve()  # the worker joins paths onto the frames' folder
     args.vocabularies = [v.resolve() for v in args.vocabularies]
@@ -117,6 +119,7 @@ def main() -> None:
             print(json.dumps(rows[-1]))
     if args.out:
         args.out.write_text(json.dumps(rows, indent=2) + "\n")
+    to_ledger(args.ledger, rows)
 
 
 def _sequence_cfg(run: Path) -> dict:

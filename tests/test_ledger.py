@@ -4,6 +4,7 @@ file, and no page quotes an issue number. The rule for "measured figure" is docs
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -15,6 +16,19 @@ from cream.reporting import ledger
 from helpers.config import ROOT
 
 PAGES = ledger.pages(ROOT)
+STANDARD = {
+    "__future__",
+    "argparse",
+    "collections",
+    "datetime",
+    "json",
+    "pathlib",
+    "re",
+    "shlex",
+    "statistics",
+    "sys",
+}
+STANDARD |= {"typing"}
 
 
 def test_every_result_file_reads_and_carries_its_run():
@@ -156,11 +170,7 @@ def test_the_ledger_imports_only_the_standard_library():
     for name in ("ledger.py", "ledger_blocks.py", "ledger_files.py"):
         source = (ROOT / "src" / "cream" / "reporting" / name).read_text()
         imports = [ln for ln in source.splitlines() if ln.startswith(("import ", "from "))]
-        assert all(
-            ln.split()[1].split(".")[0] in {"__future__", "argparse", "json", "re", "sys", "statistics",
-                                            "collections", "datetime", "pathlib", "typing", "cream"}
-            for ln in imports
-        ), imports  # fmt: skip
+        assert all(ln.split()[1].split(".")[0] in STANDARD | {"cream"} for ln in imports), imports
         assert all(
             ln.split()[1] in {"cream.reporting", "cream.reporting.ledger_files"}
             for ln in imports
@@ -171,3 +181,40 @@ def test_the_ledger_imports_only_the_standard_library():
 def test_results_folder_holds_only_json(tmp_path):
     assert {p.suffix for p in (ROOT / "docs" / "results").iterdir()} == {".json"}
     assert Path(ledger.RESULTS) == Path("docs/results")
+
+
+def _benchmark(name: str):
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_benchmark_writes_straight_into_the_ledger(tmp_path, monkeypatch):
+    sweep = tmp_path / "sweep"
+    for i, regime in enumerate(("r", "t")):
+        (sweep / f"{i}_{regime}").mkdir(parents=True)
+        metrics = {"regime": regime, "seed": 0, "duration_s": 60.0, "cpu_s": 100.0, "epochs": 3}
+        (sweep / f"{i}_{regime}" / "metrics.json").write_text(json.dumps(metrics))
+    monkeypatch.setattr(ledger, "checkout", lambda: tmp_path)
+    machine = {"cpu": "Test CPU", "isa": ["avx2"], "cores": 2}
+    monkeypatch.setattr("cream.device.describe", lambda: machine)
+    script = ROOT / "benchmarks" / "ablation_times.py"
+    monkeypatch.setattr(sys, "argv", [str(script), str(sweep), "--ledger", "ablation-times-test"])
+    _benchmark("ablation_times").main()
+    (path,) = (tmp_path / "docs" / "results").glob("*_ablation-times-test.json")
+    entry = ledger.read(path)
+    assert entry["total_wall_min"] == 2.0 and entry["machine"] == machine and entry["source"] == "measured"
+    assert entry[
+        "command"
+    ] == f"python benchmarks/ablation_times.py {sweep} --ledger ablation-times-test".replace(
+        str(tmp_path) + "/", ""
+    )
+    assert str(tmp_path) not in path.read_text()
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "benchmarks").glob("*.py")), ids=lambda p: p.name)
+def test_every_benchmark_that_writes_json_takes_ledger(path):
+    source = path.read_text()
+    if '"--out"' in source:
+        assert "add_ledger_flag(" in source and "to_ledger(" in source, path.name

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,9 @@ __all__ = [
     "render",
     "stale",
     "write",
+    "add_ledger_flag",
+    "to_ledger",
+    "checkout",
 ]
 
 
@@ -155,6 +159,45 @@ def write(root: Path = Path(".")) -> list[Path]:
             page.write_text(new, encoding="utf-8")
             changed.append(page)
     return changed
+
+
+def checkout() -> Path:
+    """The checkout whose docs/results/ a benchmark writes into: this source tree's, else the current one."""
+    here = Path(__file__).resolve().parents[3]
+    return here if (here / "docs" / "results").is_dir() else Path.cwd()
+
+
+def add_ledger_flag(parser: argparse.ArgumentParser) -> None:
+    """--ledger MEASUREMENT on a benchmark: also write its result into the ledger as a run of MEASUREMENT."""
+    parser.add_argument(
+        "--ledger",
+        metavar="MEASUREMENT",
+        default=None,
+        help="also write the result into docs/results/ as a run of MEASUREMENT (the ledger; paths trimmed)",
+    )
+
+
+def to_ledger(measurement: str | None, result: Any, argv: list[str] | None = None) -> Path | None:
+    """A benchmark's result into docs/results/ with this machine, today and its command line; None without
+    --ledger. What the benchmark measured and wrote is unchanged."""
+    if not measurement:
+        return None
+    body = result if isinstance(result, dict) else {"rows": result}
+    machine = body.get("machine")
+    if not (isinstance(machine, dict) and "cpu" in machine and "isa" in machine):
+        from cream import device  # the machine line (torch's oneDNN check), where the result has none
+
+        machine = device.describe()
+    argv = list(sys.argv if argv is None else argv)
+    root = checkout()
+    script = Path(argv[0]).resolve() if argv else None
+    source = Path(__file__).resolve().parents[3]  # the source tree: benchmarks/ sits at its top
+    if script is not None and script.is_relative_to(source):
+        argv[0] = str(script.relative_to(source))
+    command = shlex.join(["python", *argv])
+    path = record(body, measurement=measurement, command=command, machine=machine, root=root)
+    print(f"ledger: {path} (python -m cream.reporting.ledger rewrites the blocks that quote it)", flush=True)
+    return path
 
 
 def main(argv: list[str] | None = None) -> int:
