@@ -218,3 +218,25 @@ def test_every_benchmark_that_writes_json_takes_ledger(path):
     source = path.read_text()
     if '"--out"' in source:
         assert "add_ledger_flag(" in source and "to_ledger(" in source, path.name
+
+
+def test_add_names_this_machine_where_the_result_has_none(tmp_path, monkeypatch):
+    machine = {"cpu": "This CPU", "isa": ["avx2", "fma"], "cores": 2}
+    monkeypatch.setattr("cream.device.describe", lambda: machine)
+    src = tmp_path / "report.json"
+    src.write_text(json.dumps({"rows": [{"regime": "r", "abs_rel": 0.3}]}))
+    argv = [
+        "--root",
+        str(tmp_path),
+        "add",
+        str(src),
+        "--measurement",
+        "report-test",
+        "--command",
+        "python report.py",
+    ]
+    assert ledger.main([*argv, "--date", "2026-12-30"]) == 0
+    entry = ledger.read(tmp_path / "docs" / "results" / "2026-12-30_report-test.json")
+    assert entry["machine"] == machine and entry["date"] == "2026-12-30"
+    assert ledger.main([*argv, "--date", "2026-12-30"]) == 0  # a second run the same day: its own file
+    assert (tmp_path / "docs" / "results" / "2026-12-30_report-test_2.json").is_file()

@@ -80,6 +80,7 @@ __all__ = [
     "add_ledger_flag",
     "to_ledger",
     "checkout",
+    "machine_of",
 ]
 
 
@@ -177,17 +178,22 @@ def add_ledger_flag(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def machine_of(result: dict[str, Any]) -> dict[str, Any]:
+    """The result's own machine line (bench.json's), else this machine's: cream.device.describe()."""
+    machine = result.get("machine")
+    if isinstance(machine, dict) and "cpu" in machine and "isa" in machine:
+        return machine
+    from cream import device  # torch's oneDNN check: only where a result names no machine
+
+    return device.describe()
+
+
 def to_ledger(measurement: str | None, result: Any, argv: list[str] | None = None) -> Path | None:
     """A benchmark's result into docs/results/ with this machine, today and its command line; None without
     --ledger. What the benchmark measured and wrote is unchanged."""
     if not measurement:
         return None
     body = result if isinstance(result, dict) else {"rows": result}
-    machine = body.get("machine")
-    if not (isinstance(machine, dict) and "cpu" in machine and "isa" in machine):
-        from cream import device  # the machine line (torch's oneDNN check), where the result has none
-
-        machine = device.describe()
     argv = list(sys.argv if argv is None else argv)
     root = checkout()
     script = Path(argv[0]).resolve() if argv else None
@@ -195,7 +201,7 @@ def to_ledger(measurement: str | None, result: Any, argv: list[str] | None = Non
     if script is not None and script.is_relative_to(source):
         argv[0] = str(script.relative_to(source))
     command = shlex.join(["python", *argv])
-    path = record(body, measurement=measurement, command=command, machine=machine, root=root)
+    path = record(body, measurement=measurement, command=command, machine=machine_of(body), root=root)
     print(f"ledger: {path} (python -m cream.reporting.ledger rewrites the blocks that quote it)", flush=True)
     return path
 
@@ -217,7 +223,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.action == "add":
             result = read_any(args.result)
             path = record(
-                result, measurement=args.measurement, command=args.command, root=args.root, when=args.date
+                result,
+                measurement=args.measurement,
+                command=args.command,
+                machine=machine_of(result),
+                root=args.root,
+                when=args.date,
             )
             print(f"{path}: written; run python -m cream.reporting.ledger to update the docs")
             return 0

@@ -186,7 +186,7 @@ def readme_int8(entries: Entries) -> str:
 
 
 def readme_suite(entries: Entries) -> str:
-    e = latest(entries, "suite-times")
+    e = latest(entries, "suite-ci")
     return (
         f"CPU only, offline, on two pytest-xdist workers (`-n 0`: serially): {figure(e, 'tests')} on the "
         f"{machine_line(e)} (2 cores, {e['date']}; {figure(e, 'with_install')} min with the install); "
