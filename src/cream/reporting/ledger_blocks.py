@@ -209,21 +209,30 @@ BLOCKS: dict[str, Callable[[Entries], str]] = {
 def decision_rerun(entries: Entries) -> str:
     """docs/measured.md: the decision table's fps from its latest bench run, with the ratio to Table I."""
     e = latest(entries, "decision-table-epyc")
-    rows = [
-        ["Table I student", f"{figure(e, 'table1_fps')} ({figure(e, 'table1_fps_640')})", "1.00"],
-        ["prune.py's shape at FastDepth's fps", figure(e, "pruned_fps"), f"{figure(e, 'pruned_ratio'):.2f}"],
-        ["FastDepth", figure(e, "fastdepth_fps"), f"{figure(e, 'fastdepth_ratio'):.2f}"],
-        [
-            "FastDepth pruned by prune.py",
-            figure(e, "pruned_fastdepth_fps"),
-            f"{figure(e, 'pruned_fastdepth_ratio'):.2f}",
-        ],
-        ["Depth Anything V2 Small (random weights)", figure(e, "dav2_fps"), f"{figure(e, 'dav2_ratio'):.2f}"],
-    ]
+    rows = []
+    for label, key in (
+        ("Table I student", "table1"),
+        ("prune.py's shape at FastDepth's fps", "pruned"),
+        ("FastDepth", "fastdepth"),
+        ("FastDepth pruned by prune.py", "pruned_fastdepth"),
+        ("Depth Anything V2 Small (random weights)", "dav2"),
+    ):
+        large = e["figures"].get(f"{key}_fps_640")
+        fps = figure(e, f"{key}_fps")
+        ratio = "1.00" if key == "table1" else f"{figure(e, key + '_ratio'):.2f}"
+        rows.append(
+            [
+                label,
+                e["backends"][key],
+                f"{fps} ({large['value']})" if large else f"{fps} (not recorded)",
+                ratio,
+            ]
+        )
     return (
-        f"The latest run ({when_line(e)}, {machine_line(e)}): fps at 320x240 on each network's best backend "
-        "(640x480 in brackets where recorded) and the ratio to Table I's:\n\n"
-        + markdown_table(["network", "fps 320x240", "× Table I"], rows)
+        f"The latest run ({when_line(e)}, {machine_line(e)}): each network's best backend at 320x240, its "
+        "fps "
+        "there (640x480 in brackets) and the ratio to Table I's:\n\n"
+        + markdown_table(["network", "best backend", "fps 320x240 (640x480)", "× Table I"], rows)
     )
 
 
