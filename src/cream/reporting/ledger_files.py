@@ -233,7 +233,12 @@ def record(
     while path.exists():
         n += 1
         path = folder / f"{day}_{measurement}_{n}.json"
-    path.write_text(json.dumps(entry, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+    from cream.io import (
+        atomic_write_bytes,
+        dumps_json,
+    )  # strict JSON, written atomically (cream.io loads torch)
+
+    atomic_write_bytes(path, (dumps_json(entry, indent=1, ensure_ascii=False) + "\n").encode())
     return path
 
 
