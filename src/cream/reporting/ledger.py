@@ -14,7 +14,8 @@ run's own keys (bench.json's `rows`, ...), and `quoted` (the sentences of the do
 transcribed). The latest file of a measurement is the one its date and time put last.
 
 A generated block is `<!-- ledger:NAME -->` ... `<!-- /ledger -->` in a page; NAME is a renderer of
-BLOCKS or `table:FILE:KEY` (the table KEY of the result file FILE, without .json). Standard library only.
+BLOCKS or `table:FILE:KEY` (the table KEY of the result file FILE, without .json). Imports the standard
+library only (cream.io, which loads torch, only to write a result file; cream.device only to name a machine).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The ledger's result files: reading, checking and writing docs/results/*.json, the figures they state,
 and the measured-figure rule of the pages (cream.reporting.ledger writes the pages' blocks).
-Standard library only."""
+Imports the standard library only; writing a result file goes through cream.io (strict JSON, atomic)."""
 
 from __future__ import annotations
 
