@@ -261,6 +261,8 @@ def test_only_hydra_private_imports_hydras_private_modules():
     assert private_imports(PRIVATE_OWNER), (
         "cream.hydra_private imports no private module: is it still needed?"
     )
+
+
 # ----- public faces: what a package lets others import, and constructors that take keywords ----------------
 PACKAGES = sorted(module_name(p) for p in SRC.glob("*/__init__.py"))
 OUTSIDE = sorted([*SRC.rglob("*.py"), *(ROOT / "benchmarks").glob("*.py"), *ROOT.glob("*.py")])  # not tests/

@@ -6,6 +6,7 @@ Shared by `python report.py` and `python eval.py` (which writes its own one-row 
 __all__ = [
     # the modules other packages may import (cream.reporting.<module>); any other module is the package's own
     "curve",
+    "ledger",
     "rows",
     "seeds",
     "tables",
