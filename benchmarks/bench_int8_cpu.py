@@ -34,13 +34,13 @@ from bench_levers import accuracy  # noqa: I001 (the sibling benchmark's delta1 
 from omegaconf import OmegaConf
 
 from cream import device
-from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
 from cream.runtime.backends import Backend, _openvino_core, _ov_compile, _ov_stream, make_backend
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.timing import fps_stats, time_backend
+from cream.settings.nodes import to_dict
 
 DEFAULT_LEVERS = (
     "torch_fp32,ort_fp32,ov:cpu:sync,ov:cpu:stream,ov:tensorrt:sync,ov:tensorrt:stream,ov:avx2:sync,"

@@ -15,8 +15,8 @@ import pytest
 import torch
 from omegaconf import open_dict
 
-from cream.config import validate, validate_dataset
 from cream.errors import CreamError, exit_on_error
+from cream.settings.composed import validate, validate_dataset
 from helpers.cli import run_cli
 from helpers.config import compose_cfg, composition_message, group_options
 
@@ -148,7 +148,7 @@ def test_eval_batch_size_and_export_dataset_values(tmp_path, data_dir):
     ],
 )
 def test_trainer_the_machine_lacks(overrides, cuda, needle, make_cfg, monkeypatch):
-    from cream.validate import check_trainer
+    from cream.settings.checks import check_trainer
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: cuda[0])
     monkeypatch.setattr(torch.cuda, "device_count", lambda: cuda[1])
@@ -170,7 +170,7 @@ def test_a_precision_lightning_does_not_know_stops_train_before_any_work(make_cf
 
 @pytest.mark.slow  # composes and builds a trainer per option (more than 2 s on a 2-core AVX2 CPU)
 def test_trainers_this_machine_has_pass(make_cfg, monkeypatch):
-    from cream.validate import check_trainer
+    from cream.settings.checks import check_trainer
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
@@ -210,7 +210,7 @@ def test_debug_fast_with_the_default_callbacks_builds_a_trainer(make_cfg):
     import lightning as L
     from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
 
-    from cream.config import to_dict
+    from cream.settings.nodes import to_dict
     from cream.tasks.train_parts import resolve_trainer_precision, trainer_callbacks
 
     cfg = make_cfg(["debug=fast", "callbacks=default"])

@@ -6,8 +6,8 @@ import pytest
 from omegaconf import open_dict
 
 from cream import CONF_DIR
-from cream.config import validate
 from cream.errors import CreamError
+from cream.settings.composed import validate
 from helpers.config import compose_cfg, composition_message, group_options
 
 GROUPS = [
@@ -144,7 +144,7 @@ def test_unknown_key_in_a_dataset_file_is_caught(tmp_path):
 
 def test_configs_cannot_build_arbitrary_objects(make_cfg):
 
-    from cream.config import instantiate_group
+    from cream.settings.targets import instantiate_group
 
     cfg = make_cfg(["callbacks=minimal"])
     assert len(instantiate_group(cfg, "callbacks")) == 2  # best/last and step checkpoints
@@ -157,7 +157,7 @@ def test_configs_cannot_build_arbitrary_objects(make_cfg):
 @pytest.mark.slow  # sweeps every shipped option or composes many configs
 @pytest.mark.parametrize("logger", ["csv", "tensorboard", "wandb", "none"])
 def test_every_logger_builds_and_logs_offline(logger, make_cfg, tmp_path, monkeypatch):
-    from cream.config import instantiate_group
+    from cream.settings.targets import instantiate_group
 
     monkeypatch.setenv("WANDB_SILENT", "true")
     loggers = instantiate_group(make_cfg([f"logger={logger}"]), "logger")

@@ -12,7 +12,6 @@ from onnx import TensorProto, helper
 
 from cream import CONF_DIR
 from cream.callbacks import ExportOnTrainEnd
-from cream.config import instantiate_group
 from cream.errors import CreamError
 from cream.export.cpu_graph import cpu_graph
 from cream.export.fold import fold_batchnorm
@@ -21,6 +20,7 @@ from cream.export.onnx_export import ExportInfo, export_student
 from cream.export.profiles import check_profile, load_profile
 from cream.models import Student
 from cream.runtime.checkpoint import resolve_student
+from cream.settings.targets import instantiate_group
 
 H, W = 48, 64
 

@@ -185,7 +185,7 @@ def test_scale_shift_alignment_fits_a_relative_teacher_to_the_student():
 
 # ----- compute matching, the pool teacher, end to end ------------------------------------------------------
 def test_every_few_labels_student_takes_the_same_steps(tmp_path, data_dir):
-    from cream.config import validate
+    from cream.settings.composed import validate
 
     sweep = compose_cfg(["experiment=few_labels"], tmp_path, data_dir, hydra=True).hydra.sweeper.params.regime
     totals = {}

@@ -213,7 +213,7 @@ def test_a_video_s_frame_size_is_checked_before_its_frames_are_decoded(tmp_path)
 
 
 def test_every_dataset_config_sets_the_cap_and_bad_values_are_one_line():
-    from cream.data.ranges import check_dataset_values
+    from cream.settings.ranges import check_dataset_values
 
     for path in sorted((CONF / "dataset").glob("*.yaml")):
         line = [x for x in path.read_text().splitlines() if x.startswith("max_image_pixels:")]

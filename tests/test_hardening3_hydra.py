@@ -19,9 +19,9 @@ import torch
 
 import cream.hydra_guard
 from cream.cli import CheckLauncher, check_flags, run
-from cream.config import check_config
 from cream.errors import CreamError
 from cream.logging_guard import check_log_file, guard_configure_log
+from cream.settings.targets import check_config
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 

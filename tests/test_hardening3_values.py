@@ -17,8 +17,8 @@ import pytest
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from cream.config import validate, validate_dataset
 from cream.errors import CreamError, exit_on_error
+from cream.settings.composed import validate, validate_dataset
 from cream.typed import require_number
 from helpers.cli import run_cli
 from helpers.config import compose_cfg

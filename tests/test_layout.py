@@ -11,7 +11,7 @@ from cream.__main__ import COMMANDS
 from helpers.config import ROOT
 
 SRC = ROOT / "src/cream"
-TOP_LAYER = {"cream.config", "cream.cli", "cream.validate", "cream.lineage"}  # they import the subpackages
+TOP_LAYER = {"cream.cli", "cream.lineage"}  # they import the subpackages
 
 
 def cream_imports(path: Path) -> set[str]:
@@ -72,15 +72,15 @@ FLOORS = (
     # ground: pure data and device facts
     {"cream", "cream.errors", "cream.typed", "cream.io", "cream.device", "cream.colour", "cream.protocol",
      "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks"},
+    # the settings layer (schemas, every check of a key, frozen settings); what Hydra runs
+    {"cream.settings", "cream.hydra_guard", "cream.logging_guard"},
     {"cream.data", "cream.models"},  # datasets; networks
     {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
     {"cream.runtime"},  # reads, writes, runs and times trained networks
     {"cream.transfer"},  # the teacher cache, transplanting
     # the LightningModule; figures; reports; prune.py's search
     {"cream.regimes", "cream.figures", "cream.reporting", "cream.netadapt"},
-    {"cream.callbacks", "cream.lineage", "cream.validate", "cream.runs"},  # run records, resume claims
-    # composed configs; what Hydra runs; bench.py and eval.py settings
-    {"cream.config", "cream.hydra_guard", "cream.logging_guard", "cream.task_settings"},
+    {"cream.callbacks", "cream.lineage", "cream.runs"},  # run records, resume claims
     {"cream.cli"},
     {"cream.tasks"},  # glue: one module per command
     {"cream.__main__"},

@@ -55,10 +55,10 @@ def test_a_wheel_install_runs_a_command_from_any_folder(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("CREAM_ROOT", "PYTHONPATH")}
     env.update(PYTHONPATH=str(tmp_path / "site"), WANDB_SILENT="true")
     where = subprocess.run(
-        [sys.executable, "-c", "import cream.config as c; print(c.__file__); print(c.CONF_DIR)"],
+        [sys.executable, "-c", "import cream.settings.hardware as c; print(c.__file__); print(c.CONF_DIR)"],
         capture_output=True, text=True, cwd=work, env=env, check=True,
     ).stdout.split()  # fmt: skip
-    assert where == [str(tmp_path / "site/cream/config.py"), str(tmp_path / "site/cream/conf")]
+    assert where == [str(tmp_path / "site/cream/settings/hardware.py"), str(tmp_path / "site/cream/conf")]
     args = ["ckpt=null", "hardware=tx2", "resolutions=[[48,64]]", "calib_images=0", "parity_tol=null"]
     done = subprocess.run(
         [sys.executable, "-m", "cream", "export", *args], capture_output=True, text=True, cwd=work, env=env

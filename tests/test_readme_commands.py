@@ -6,7 +6,7 @@ of their fenced code blocks and indented command lines (each command once) is sp
 (quotes removed, `# comments` dropped) and handed to what the script does with its arguments before any work:
 Hydra's argument parser, cream's pre-check (cream.cli.check_flags) and Hydra's composition of the script's
 config, for a multirun every job the basic sweeper would launch, each composed config checked by
-cream.config.check_config as cream.cli does.
+cream.settings.targets.check_config as cream.cli does.
 Nothing is trained or evaluated: placeholders such as `<run>` or `ckpt=...` become a dummy path, since the
 point is that the command line parses and composes, not that the files exist. One cheap command (report.py on
 two fake metrics.json files) really runs, pasted through bash. A link (outside code) may not leave the
@@ -36,8 +36,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from cream.__main__ import COMMANDS as CREAM_COMMANDS
 from cream.cli import check_flags
-from cream.config import check_config
 from cream.metrics import METRIC_KEYS
+from cream.settings.targets import check_config
 from helpers.config import ROOT, hydra_app
 
 README = ROOT / "README.md"

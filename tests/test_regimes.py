@@ -6,13 +6,13 @@ import lightning as L
 import pytest
 import torch
 
-from cream.config import validate
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.models import Student, Teacher
 from cream.regime_table import BASELINE
 from cream.regimes import REGIME_MODULES, REGIMES, regime_spec
 from cream.reporting.rows import Run
+from cream.settings.composed import validate
 from cream.tasks.report import order_and_label
 from cream.tasks.train_parts import build_module
 from cream.transfer.transplant import transplant_solver

@@ -21,8 +21,8 @@ import torch
 from omegaconf import open_dict
 
 from cream import CONF_DIR
-from cream.config import check_config, instantiate_group
 from cream.errors import CreamError, exit_on_error
+from cream.settings.targets import check_config, instantiate_group
 from helpers.cli import run_cli
 from helpers.config import compose_cfg, config_groups, group_options
 

@@ -18,11 +18,11 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from cream import CONF_DIR
-from cream.config import check_config
 from cream.errors import CreamError, cause_of, exit_on_error, one_line
 from cream.hydra_guard import check_launcher, take_shell_flag
 from cream.logging_guard import guard_configure_log
-from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
+from cream.settings.checks import OWNED_TRAINER_KEYS, owned_trainer_key
+from cream.settings.targets import check_config
 
 
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:

@@ -1,8 +1,8 @@
 """Typed config nodes: a node merged into its dataclass schema, with a one-line error naming the key.
 
-The bottom layer of the config checks: cream.config (regime, dataset) and cream.export.profiles (hardware)
-use it, so no subpackage imports cream.config. The number checks (require_int, require_number) live here for
-the same reason: cream.validate uses them for config keys, cream.runtime for what a checkpoint records.
+The bottom layer of the config checks: cream.settings (regime, dataset, hardware) uses it. The number checks
+(require_int, require_number) live here for the same reason: cream.settings.checks uses them for config keys,
+cream.runtime for what a checkpoint records.
 """
 
 from __future__ import annotations

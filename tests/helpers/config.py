@@ -8,7 +8,7 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, open_dict
 
-import cream.config  # noqa: F401  (registers the ConfigStore schemas conf/ names, as the commands do)
+import cream.settings  # noqa: F401  (registers the ConfigStore schemas conf/ names, as the commands do)
 
 ROOT = Path(__file__).resolve().parents[2]
 CONF = ROOT / "conf"

@@ -263,7 +263,7 @@ def tum_sequences(name: str = "rgbd_dataset_freiburg1_xyz") -> list[str]:
 
 def dataset_cfg(name: str, root: Path, *overrides: str):
     """The validated dataset node `python train.py dataset=<name> dataset.root=<root> <overrides>` uses."""
-    from cream.config import validate
+    from cream.settings.composed import validate
 
     args = [f"dataset={name}", f"dataset.root={root}", "dataset.num_workers=0", *overrides]
     cfg = compose_cfg(args, root, root)

@@ -13,10 +13,10 @@ from cream.data.readers import pixel_cap
 from cream.data.resumable import ResumableLoader, ResumableSampler
 from cream.data.unlabelled import TrainingFrames, labelled_count, read_unlabelled
 from cream.protocol import Protocol
+from cream.settings.ranges import SPLITS
 
 log = logging.getLogger(__name__)
 
-SPLITS = ("train", "val", "test")
 GT_SOURCE_KEYS = ("gt", "gt_source", "depth_source")  # how a dataset config may name its ground truth
 NATIVE_KEYS = ("depth", "valid")  # evaluation ground truth stays at its native, possibly varying, size
 

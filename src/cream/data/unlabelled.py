@@ -111,7 +111,7 @@ def read_unlabelled(
 ) -> np.ndarray:
     """Every `step`-th frame of a folder of images (in name order) or a video, (N,H,W,3) uint8 RGB; an image
     or a video frame of more than `max_pixels` (dataset.max_image_pixels) is refused before decoding."""
-    path = Path(path)  # step: checked with the dataset's values (cream.validate)
+    path = Path(path)  # step: checked with the dataset's values (cream.settings.checks)
     if not path.exists():
         raise CreamError(
             f"dataset.unlabelled={path} does not exist: give a folder of images or a video file (or null)"

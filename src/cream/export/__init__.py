@@ -5,7 +5,7 @@ onnx_export (export_student), onnx_checks, calibration (int8 data and Q/DQ), pip
 (write_bundle, write_block_bundle), trtexec_log (stdlib-only Table V parser). prune.py's latency tables
 and block timing are cream.netadapt's; the backends that run an export, and their timing, are cream.runtime's;
 the end-of-training export is cream.callbacks.ExportOnTrainEnd.
-This package root stays light: cream.config imports the hardware schema from it.
+This package root stays light (the hardware schema itself is cream.settings.schemas').
 """
 
 from cream.export.profiles import HardwareConfig, check_profile, check_resolutions

@@ -17,7 +17,6 @@ import inspect
 import json
 import math
 import os
-import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,7 +26,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from cream.device import inference_precision
-from cream.errors import one_line
+from cream.errors import CreamError, one_line
 from cream.io import check_regular, hash_files
 from cream.models.blocks import (
     FEATURE_CHANNELS,
@@ -48,6 +47,7 @@ from cream.models.hf_sources import (
     read_preprocessor,
     source_shape,
 )
+from cream.settings.checks import check_import_path as check_teacher_target
 
 HF_EXTRA = "pip install -e '.[hf]' (transformers)"
 
@@ -62,16 +62,11 @@ def _capture(module: nn.Module, inputs: Any, output: Any) -> None:
 
 
 def check_import_path(target: Any, key: str) -> None:
-    """A module teacher's class path, refused before anything is imported: Python's standard library holds no
-    depth network (`this.X`, `os.system`), and a package that is not installed is named as such."""
-    root = str(target).split(".")[0]
-    if root in sys.stdlib_module_names or root in sys.builtin_module_names:
-        raise NetworkError(
-            f"{key}={target} names Python's standard library ({root}), which holds no depth network: name "
-            "your network's class, e.g. mynets.depth.MyDepthNet"
-        )
-    if root.isidentifier() and root not in sys.modules and importlib.util.find_spec(root) is None:
-        raise NetworkError(f"{key}={target}: no installed package '{root}' (pip install it, or fix {key})")
+    """cream.settings.checks.check_import_path, raising a NetworkError (the teacher's)."""
+    try:
+        check_teacher_target(target, key)
+    except CreamError as err:
+        raise NetworkError(str(err)) from None
 
 
 def teacher_class(target: str) -> type[nn.Module]:

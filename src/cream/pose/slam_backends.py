@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import islice
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omegaconf import MISSING, DictConfig
+from omegaconf import DictConfig
 
 from cream.data.readers import read_depth, text_lines
 from cream.errors import CreamError
@@ -26,32 +26,10 @@ from cream.pose.orbslam3 import INSTALL, pyorbslam3_version, run_orbslam3
 from cream.pose.sources import Sequence
 from cream.pose.vocabulary import STANDARD_HINT, VocabularyParams, check_vocabulary
 from cream.pose.vocabulary_cache import vocabulary_for
+from cream.settings.schemas import OrbOverrides, SlamConfig  # noqa: F401  (the slam node's types)
 
 log = logging.getLogger(__name__)
 AUTO = "auto"
-
-
-@dataclass
-class OrbOverrides:
-    """slam.orb: ORBextractor values (OrbExtractor's fields); null keeps the one scaled to the frame size."""
-
-    features: int | None = None
-    scale_factor: float | None = None
-    levels: int | None = None
-    ini_fast: int | None = None
-    min_fast: int | None = None
-
-
-@dataclass
-class SlamConfig:
-    """Types of conf/slam.yaml's `slam` node (that file holds the values)."""
-
-    backend: str = MISSING  # auto, or a key of BACKENDS
-    vocabulary: str | None = MISSING  # ORBvoc.txt; null: build one
-    vocab_cache: str = MISSING  # folder of the built vocabularies
-    vocab: VocabularyParams = field(default_factory=VocabularyParams)
-    orb: OrbOverrides = field(default_factory=OrbOverrides)
-    timeout_s: float | None = MISSING  # per ORB-SLAM3 run
 
 
 @dataclass(frozen=True)

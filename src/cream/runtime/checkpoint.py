@@ -19,13 +19,13 @@ from typing import Any
 import torch
 from torch import nn
 
-from cream.data.ranges import check_caps
 from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo
 from cream.io import atomic_torch_save, file_hash, safe_load
 from cream.metrics import AVERAGING
 from cream.models import STUDENT_ARCHS, Student, build_network
 from cream.regime_table import is_teacher
+from cream.settings.ranges import check_caps
 
 NOT_CREAM = "was not written by cream's train.py"
 NET_PREFIX = "net."  # the network's weights inside a train.py checkpoint (DepthModule.net)

@@ -10,7 +10,6 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo, resolution_label
@@ -19,13 +18,14 @@ from cream.metrics import DepthMetrics
 from cream.models import STUDENT_ARCHS
 from cream.models.peers import PEERS, build_peer, peer_name
 from cream.models.stats import count_macs, count_parameters
-from cream.runtime.backends import GRAPH, PRECISION, Backend
+from cream.runtime.backends import BACKENDS, GRAPH, PRECISION, Backend
 from cream.runtime.bench_report import peer_table, to_markdown
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.predictor import DepthPredictor
 from cream.runtime.timing import fps_stats, machine, matmul_roofline, time_backend
-from cream.task_settings import check_settings, models_of, sizes_of
-from cream.validate import check_values, check_writable
+from cream.settings.bench_keys import check_settings, models_of, sizes_of
+from cream.settings.checks import check_values, check_writable
+from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
 
@@ -157,10 +157,10 @@ def _faster(a: dict[str, dict], b: dict[str, dict]) -> dict[str, dict]:
 
 
 def bench(cfg: DictConfig) -> dict[str, Any]:
-    check_settings(cfg)
+    check_settings(cfg, backends=BACKENDS)
     if int(cfg.threads) > 0:
         torch.set_num_threads(int(cfg.threads))
-    entries = models_of(cfg)
+    entries = models_of(cfg, peers=PEERS)
     many = len(entries) > 1
     benches = [Bench(cfg, e, sub=f"net{i}" if many else None) for i, e in enumerate(entries)]
     b = benches[0]

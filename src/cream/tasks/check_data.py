@@ -11,12 +11,13 @@ import numpy as np
 from omegaconf import DictConfig
 
 from cream.colour import encode_png
-from cream.config import to_dict, validate_dataset
 from cream.data import build_datamodule
 from cream.data.check import grid, markdown, problems, split_report
 from cream.data.real import RealDataModule
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
+from cream.settings.composed import validate_dataset
+from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
 

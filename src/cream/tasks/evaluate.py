@@ -19,7 +19,6 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
-from cream.config import to_dict, validate
 from cream.data import build_datamodule
 from cream.data.datamodule import SPLITS
 from cream.device import inference_precision
@@ -32,13 +31,16 @@ from cream.models.pretrained import source_facts
 from cream.regime_table import label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
+from cream.reporting.wandb_online import INIT_TIMEOUT_S, check_online
 from cream.runtime.backends import FRAME_BACKENDS
 from cream.runtime.checkpoint import TrainedRun, folder_name, load_trained, peek, resolve_ckpt
 from cream.runtime.predictor import DepthPredictor, predictor_for, torch_predictor
 from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
 from cream.runtime.teachers import load_any_teacher
-from cream.task_settings import check_eval_settings, check_positions
-from cream.validate import check_values
+from cream.settings.checks import check_values
+from cream.settings.composed import validate
+from cream.settings.nodes import to_dict
+from cream.settings.scoring import check_eval_settings, check_positions
 
 log = logging.getLogger(__name__)
 
@@ -156,6 +158,8 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     """
     check_values(cfg)  # batch_size and the dataset.* values given (the dataset used is validated below)
     device = check_eval_settings(cfg)
+    if cfg.wandb.enabled:  # W&B online without a key: one line now, not after scoring
+        check_online(cfg.wandb.offline, cfg.wandb.get("init_timeout", INIT_TIMEOUT_S), "wandb")
     out = Path(cfg.paths.output_dir)
     run = load_checkpoint(resolve_ckpt(cfg.ckpt, cfg.paths.log_dir, untrained=False))
     dataset = resolve_dataset(cfg, run, _task_overrides(overrides))

@@ -7,12 +7,12 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from cream.config import to_dict
 from cream.export.pipeline import export_all
 from cream.export.profiles import load_profile
 from cream.netadapt.block_timing import add_block_bundle, check_block_files
 from cream.runtime.checkpoint import resolve_student
-from cream.validate import check_values, check_writable
+from cream.settings.checks import check_values, check_writable
+from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
 

@@ -26,7 +26,7 @@ from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json, not_regular
 from cream.pose.orbslam import depth_factor, encode_depth_png
 from cream.runtime.predictor import UNTRAINED, DepthPredictor, load_predictor
-from cream.validate import require_int, require_number
+from cream.settings.checks import require_int, require_number
 
 log = logging.getLogger(__name__)
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")

@@ -18,7 +18,6 @@ from typing import Any
 import torch
 from omegaconf import DictConfig
 
-from cream.config import to_dict
 from cream.errors import CreamError
 from cream.export.onnx_export import resolution_label
 from cream.models.pruning import PRUNABLE, Prunable, prune_block
@@ -27,7 +26,8 @@ from cream.netadapt.latency_table import TableError
 from cream.netadapt.pareto_outputs import pareto_point, save_pruned, to_markdown, write_outputs
 from cream.netadapt.search import Search, check_config, load_table, proposals, target_ms
 from cream.runtime.checkpoint import load_trained, resolve_ckpt
-from cream.validate import check_writable
+from cream.settings.checks import check_writable
+from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
 

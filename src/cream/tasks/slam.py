@@ -18,7 +18,6 @@ from typing import Any
 from omegaconf import DictConfig
 from rich.progress import track
 
-from cream.config import to_dict
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.pose.ate import AteResult, ate, require_evo
@@ -27,6 +26,7 @@ from cream.pose.slam_backends import extractor_of, prepare_orbslam3, resolve_bac
 from cream.pose.sources import Sequence, load_sequence
 from cream.pose.trajectory import read_times, read_trajectory, write_trajectory
 from cream.runtime.predictor import UNTRAINED, load_predictor
+from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
 

@@ -21,7 +21,6 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf, open_dict
 from torch import nn
 
-from cream.config import missing_keys, to_dict
 from cream.errors import CreamError, cannot_write
 from cream.io import file_hash
 from cream.locks import heartbeat, holds, read_lock, take_lock, this_process
@@ -29,7 +28,8 @@ from cream.models import PRETRAINED_ARCHS
 from cream.models.pretrained import source_of
 from cream.regime_table import REGIMES
 from cream.runtime.teachers import NON_ARCH_KEYS, load_teacher, make_hint, pool_hint
-from cream.validate import check_writable, require_number
+from cream.settings.checks import check_writable, require_number
+from cream.settings.nodes import missing_keys, to_dict
 
 log = logging.getLogger(__name__)
 POLL_S = 5.0  # a waiting student looks for the teacher file, and at its lock's holder, this often
@@ -144,7 +144,7 @@ def check_teacher_dirs(cfg: DictConfig, cached: bool) -> None:
 
 
 def wait_minutes(cfg: DictConfig) -> float:
-    """teacher.wait_min, a finite number >= 0 (cream.validate checks it first; a bare float() read 'abc')."""
+    """teacher.wait_min, a finite number >= 0 (checked first by cream.settings.checks; float() read 'abc')."""
     return require_number(cfg.teacher.get("wait_min", 0), "teacher.wait_min", ge=0, hint="0: do not wait")
 
 

@@ -11,8 +11,6 @@ import lightning as L
 from omegaconf import DictConfig, open_dict
 
 from cream import device
-from cream.config import instantiate_group, to_dict, validate
-from cream.config import sweep_key as cream_sweep
 from cream.data import build_datamodule
 from cream.data.datamodule import collate
 from cream.errors import CreamError
@@ -26,6 +24,11 @@ from cream.runs import mark_failed, resolve_resume, run_key, write_record
 from cream.runtime.checkpoint import check_resume_fits, load_weights
 from cream.runtime.checkpoint_io import AtomicCheckpointIO
 from cream.runtime.teachers import save_teacher
+from cream.settings.checks import check_trainer
+from cream.settings.composed import validate
+from cream.settings.nodes import to_dict
+from cream.settings.resolvers import sweep_key as cream_sweep
+from cream.settings.targets import instantiate_group
 from cream.tasks.teacher_supply import (
     arch_of,
     check_teacher_choice,
@@ -42,7 +45,6 @@ from cream.tasks.train_parts import (
     trainer_callbacks,
 )
 from cream.transfer.teacher_cache import check_cacheable, teacher_tensors
-from cream.validate import check_trainer
 
 log = logging.getLogger(__name__)
 

@@ -10,12 +10,14 @@ import torch
 from omegaconf import DictConfig, open_dict
 from torch import nn
 
-from cream.config import instantiate_group, stage_optims, to_dict
 from cream.device import training_precision
 from cream.errors import CreamError
 from cream.losses import build_depth_loss
 from cream.regimes import REGIME_MODULES, REGIMES, DepthModule
 from cream.runtime.checkpoint import build_from_files
+from cream.settings.composed import stage_optims
+from cream.settings.nodes import to_dict
+from cream.settings.targets import instantiate_group
 from cream.tasks.teacher_supply import arch_of
 
 log = logging.getLogger(__name__)

@@ -1,212 +1,27 @@
-"""Typed schemas of the risky config groups, registered in Hydra's ConfigStore, and the checks of values.
+"""What a config may build: the `_target_` allow-list, and building the callbacks and loggers it names.
 
-Each file of conf/regime, conf/hardware and conf/dataset names its schema first in its defaults list
-(`/schema@_here_: regime`, `/schema/dataset@_here_: nyu`; conf/slam.yaml its `slam` node's, `/schema@slam`),
-so Hydra itself refuses a misspelt key or a wrongly typed value while it composes (cream.cli turns that into
-one line listing the valid keys); the YAML files hold the values, the schemas only the types. `validate`
-then checks what types cannot say.
+A config names objects to build with `_target_` (Hydra's instantiate, here and in Hydra itself) and logging
+factories (`()`, `class`). Every such name is resolved to the object it means, without calling anything, and
+must be a class cream expects at that place; a YAML file or an override must never be able to run code
+(`_target_: os.system`, `cream.io.torch.load`, `cream.export.jetson.shutil.copyfile`, ...). What Hydra runs
+besides (the environment, the launcher's shell lines, logging handlers and their files): cream.hydra_guard
+and cream.logging_guard, called from check_config.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import inspect
 import sys
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
-from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from cream import CONF_DIR  # noqa: F401  (cream.config.CONF_DIR, as importers and the wheel test use it)
-from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
-from cream.export.profiles import HardwareConfig
-from cream.hydra_guard import ENV_SET_ALLOWED, check_hydra_environment, check_launcher  # noqa: F401
+from cream.hydra_guard import check_hydra_environment, check_launcher
 from cream.logging_guard import STD_STREAMS, check_logging
-from cream.pose.slam_backends import SlamConfig
-from cream.regime_table import REGIMES, regime_spec
-from cream.typed import typed
-from cream.validate import check_dataset_values, check_regime_values, check_values
+from cream.settings.nodes import to_dict
 
-_TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
-
-
-@dataclass
-class StageOptim:
-    """One stage's optimiser (a fresh Adam and StepLR per stage); null keeps the optim group's value."""
-
-    lr: float | None = None
-    weight_decay: float | None = None
-    lr_step_epochs: int | None = None
-    lr_gamma: float | None = None
-
-
-@dataclass
-class RegimeConfig:
-    """Types only: conf/regime/<name>.yaml holds the values."""
-
-    name: str = MISSING  # one of REGIMES
-    epochs: int = MISSING  # epochs with the depth loss (for t and t_tr: the fine-tune stage, N2)
-    tensor_epochs: int = MISSING  # epochs of tensor loss before the depth stage (t and t_tr only, N1)
-    tensor_loss_weight: float = MISSING  # scale of the tensor loss (Eq. 2)
-    distil_weight: float = 1.0  # kd: scale of the loss against the teacher's depth (the depth loss's is 1)
-    distil_align: str = "none"  # kd: none (a metric teacher) or scale_shift (per image, a relative teacher)
-    stage1: StageOptim = dataclasses.field(default_factory=StageOptim)  # the first stage's optimiser
-    # the second stage's (t and t_tr only; a one-stage regime refuses values here); None in older runs
-    stage2: StageOptim | None = dataclasses.field(default_factory=StageOptim)
-
-
-def stage_optims(regime: DictConfig) -> list[dict[str, Any]]:
-    """Per stage, the optimiser keys set in regime.stage1/stage2 (unset keys fall back to `optim`)."""
-    stages = regime_spec(regime.name).stages
-    nodes = [regime.get("stage1"), regime.get("stage2")][: len(stages)]
-    return [{k: v for k, v in (to_dict(n) or {}).items() if v is not None} for n in nodes]
-
-
-SCHEMA_GROUP = "schema"  # ConfigStore group of the schemas (not an option a command line picks)
-
-
-def register_schemas() -> None:
-    """schema/regime, schema/hardware, schema/slam and schema/dataset/<name> in Hydra's ConfigStore."""
-    store = ConfigStore.instance()
-    store.store(group=SCHEMA_GROUP, name="regime", node=RegimeConfig)
-    store.store(group=SCHEMA_GROUP, name="hardware", node=HardwareConfig)
-    store.store(group=SCHEMA_GROUP, name="slam", node=SlamConfig)
-    for name, schema in DATASET_SCHEMAS.items():
-        store.store(group=f"{SCHEMA_GROUP}/dataset", name=name, node=schema)
-
-
-register_schemas()
-
-
-def sweep_key() -> str:
-    """`${cream_sweep:}`: the multirun's folder name (one per sweep), or `single` outside a multirun.
-
-    Teacher files of an ablation are keyed by it, so seeds, parallel sweeps and SLURM students never read a
-    teacher from another sweep.
-    """
-    from hydra.core.hydra_config import HydraConfig
-    from hydra.types import RunMode
-
-    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
-        return "single"
-    return Path(str(HydraConfig.get().sweep.dir)).name
-
-
-def path_key(*parts: Any) -> str:
-    """`${cream_key:${.path}}`: a file-name-safe key of a teacher's source (its folder name and a short hash
-    of the whole path), so heads fitted on different pretrained models never share a file."""
-    import hashlib
-    import re
-
-    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", Path(str(parts[0])).name)[:40] if parts else "none"
-    return f"{name}-{hashlib.sha1(repr(parts).encode()).hexdigest()[:8]}"
-
-
-if not OmegaConf.has_resolver("cream_sweep"):
-    OmegaConf.register_new_resolver("cream_sweep", sweep_key)
-if not OmegaConf.has_resolver("cream_key"):
-    OmegaConf.register_new_resolver("cream_key", path_key)
-
-
-def validate(cfg: DictConfig) -> DictConfig:
-    """Check the regime and dataset nodes against their schemas; returns cfg with typed nodes merged in."""
-    regime = typed(cfg.regime, RegimeConfig, "regime")
-    missing = ", ".join(f"regime.{k}" for k in missing_keys(regime))
-    if missing:
-        raise CreamError(f"regime config sets no value for {missing}: each conf/regime/*.yaml sets every key")
-    if regime.name not in REGIMES:
-        raise CreamError(f"unknown regime.name '{regime.name}' (valid: {', '.join(sorted(REGIMES))})")
-    spec = REGIMES[regime.name]
-    if regime.epochs < 0 or regime.tensor_epochs < 0:
-        raise CreamError("regime.epochs and regime.tensor_epochs must be >= 0")
-    if spec.tensor_stage and regime.tensor_epochs == 0:
-        raise CreamError(f"regime {regime.name} needs regime.tensor_epochs > 0 (its tensor-loss stage)")
-    if not spec.tensor_stage and regime.tensor_epochs:
-        raise CreamError(
-            f"regime.tensor_epochs is only used by {_TWO_STAGES}, not by {regime.name}; set it to 0"
-        )
-    if regime.epochs + regime.tensor_epochs == 0:
-        raise CreamError("regime has no epochs to train: set regime.epochs")
-    if spec.tensor_stage and regime.epochs == 0:
-        raise CreamError(
-            f"regime {regime.name} needs regime.epochs > 0 (its depth stage, N2: the solver is "
-            "trained or transplanted there)"
-        )
-    if regime.distil_align not in ("none", "scale_shift"):
-        raise CreamError(
-            f"regime.distil_align must be none (a metric teacher) or scale_shift (a relative one), "
-            f"got {regime.distil_align!r}"
-        )
-    stage2 = to_dict(regime.stage2) or {}
-    if len(spec.stages) < 2 and any(v is not None for v in stage2.values()):
-        raise CreamError(
-            f"regime {regime.name} has one stage: regime.stage2.* applies to {_TWO_STAGES} only "
-            "(set regime.stage1.* instead)"
-        )
-    check_regime_values(regime)  # the loss weights and the stages' optimisers: finite, in range
-    validate_dataset(cfg)
-    check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
-    OmegaConf.set_struct(cfg, False)
-    cfg.regime = regime
-    OmegaConf.set_struct(cfg, True)
-    return cfg
-
-
-def validate_dataset(cfg: DictConfig) -> DictConfig:
-    """Type `cfg.dataset` against its dataset's schema (in place, so ${paths.*} still resolve); returns it."""
-    schema = DATASET_SCHEMAS.get(cfg.dataset.get("name"))
-    if schema is None:
-        raise CreamError(
-            f"unknown dataset.name '{cfg.dataset.get('name')}' (valid: {', '.join(DATASET_SCHEMAS)})"
-        )
-    dataset = typed(cfg.dataset, schema, f"dataset '{cfg.dataset.name}'")
-    check_dataset_values(dataset)
-    if dataset.height % 8 or dataset.width % 8:
-        raise CreamError(
-            f"dataset.height and dataset.width must be divisible by 8, got {dataset.height}x{dataset.width}"
-        )
-    OmegaConf.set_struct(cfg, False)
-    cfg.dataset = dataset
-    OmegaConf.set_struct(cfg, True)
-    missing = ", ".join(f"dataset.{k}" for k in missing_keys(cfg.dataset))
-    if missing:  # the schema has types only: conf/dataset/<name>.yaml is the one source of values
-        raise CreamError(
-            f"dataset '{dataset.name}' config sets no value for {missing}: "
-            f"conf/dataset/{dataset.name}.yaml must set every key (copy it from the file cream ships)"
-        )
-    return cfg.dataset
-
-
-def missing_keys(node: DictConfig, prefix: str = "") -> list[str]:
-    """Keys left at MISSING (???), without resolving any interpolation."""
-    out = []
-    for key in node:
-        child = node._get_node(key)
-        if OmegaConf.is_missing(node, key):
-            out.append(f"{prefix}{key}")
-        elif isinstance(child, DictConfig) and not OmegaConf.is_interpolation(node, key):
-            out += missing_keys(child, f"{prefix}{key}.")
-    return out
-
-
-def to_dict(node: Any) -> Any:
-    """Plain python containers (safe for weights_only checkpoints and JSON)."""
-    if isinstance(node, DictConfig) or OmegaConf.is_config(node):
-        return OmegaConf.to_container(node, resolve=True)
-    return node
-
-
-# ----- what a config may build ----------------------------------------------------------------------------
-# A config names objects to build with `_target_` (Hydra's instantiate, here and in Hydra itself) and logging
-# factories (`()`, `class`). Every such name is resolved to the object it means, without calling anything, and
-# must be a class cream expects at that place; a YAML file or an override must never be able to run code
-# (`_target_: os.system`, `cream.io.torch.load`, `cream.export.jetson.shutil.copyfile`, ...). What Hydra runs
-# besides (the environment, the launcher's shell lines, logging handlers and their files): cream.hydra_guard
-# and cream.logging_guard, called from check_config.
 BUILT_GROUPS = ("callbacks", "logger")  # cream builds every entry of these (instantiate_group)
 IMPORT_ROOTS = ("cream", "lightning", "hydra", "hydra_plugins", "logging")  # packages a name may import
 LOGGING_TREES = (("hydra", "job_logging"), ("hydra", "hydra_logging"))  # logging.config.dictConfig input

@@ -2,7 +2,7 @@
 
 Each check names the key, the value given and the fix in one line (a CreamError); every number is checked by
 cream.typed's require_number or require_int, so NaN, inf, a bool or a string never passes a range. Used by
-cream.validate for the configs and by cream.runtime for the caps a checkpoint records.
+cream.settings.checks for the configs and by cream.runtime for the caps a checkpoint records.
 """
 
 from __future__ import annotations
@@ -12,9 +12,10 @@ from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from cream.data.datamodule import SPLITS
 from cream.errors import CreamError
 from cream.typed import is_int, require_int, require_number
+
+SPLITS = ("train", "val", "test")  # a dataset's splits
 
 # the numbers of a dataset node, each checked where the dataset has the key: key -> require_number's bounds
 SCALE_HINT = "stored value / depth_scale = metres: 1000 for millimetres, 1 for metres"

@@ -2,7 +2,7 @@
 
 Types only: the values live in conf/dataset/<name>.yaml, the one source of defaults (MISSING here; a
 dataset file that leaves a key out stops with one line naming it). Registered in Hydra's ConfigStore as
-schema/dataset/<name> (cream.config), which each dataset file names first in its defaults list.
+schema/dataset/<name> (cream.settings.schemas), which each dataset file names first in its defaults list.
 """
 
 from __future__ import annotations

@@ -2,16 +2,18 @@
 
 Each check names the key, the value given and the fix in one line (a CreamError). The checks look only at the
 keys a command's config has: `seed`, `steps_per_epoch`, `dataset.*`, `optim.*`, `loss.*`, `teacher.*`,
-`regime.*` (cream.config.validate), `trainer.*`, eval's `batch_size`; the dataset's own numbers are
-cream.data.ranges'. Every number is checked by require_number or require_int (cream.typed, re-exported here
-for the commands): finite, in its range, never a bool or a string.
+`regime.*` (cream.settings.composed.validate), `trainer.*`, eval's `batch_size`; the dataset's own numbers
+are cream.settings.ranges'. Every number is checked by require_number or require_int (cream.typed,
+re-exported here for the commands): finite, in its range, never a bool or a string.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import logging
 import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -19,12 +21,24 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from cream.data.ranges import check_dataset_values
 from cream.errors import CreamError, cannot_write
-from cream.models.pretrained import check_import_path
+from cream.settings.ranges import check_dataset_values
 from cream.typed import is_int, require_int, require_number
 
 log = logging.getLogger(__name__)
+
+
+def check_import_path(target: Any, key: str) -> None:
+    """A module teacher's class path, refused before anything is imported: Python's standard library holds no
+    depth network (`this.X`, `os.system`), and a package that is not installed is named as such."""
+    root = str(target).split(".")[0]
+    if root in sys.stdlib_module_names or root in sys.builtin_module_names:
+        raise CreamError(
+            f"{key}={target} names Python's standard library ({root}), which holds no depth network: name "
+            "your network's class, e.g. mynets.depth.MyDepthNet"
+        )
+    if root.isidentifier() and root not in sys.modules and importlib.util.find_spec(root) is None:
+        raise CreamError(f"{key}={target}: no installed package '{root}' (pip install it, or fix {key})")
 
 
 # ----- run settings ----------------------------------------------------------------------------------------

@@ -1,0 +1,14 @@
+"""The settings layer: every check of a config key, in one place, below everything that is configured.
+
+Modules: schemas (the ConfigStore schemas: regime, hardware, slam; dataset_schemas: the datasets'), nodes
+(reading a node: missing keys, plain containers), ranges (a dataset node's numbers), checks (every other
+key's value: seed, optim, loss, teacher, trainer, output folders), composed (the regime and dataset nodes
+typed and checked across keys), targets (the `_target_` allow-list and building callbacks and loggers),
+resolvers (`${cream_sweep:}`, `${cream_key:...}`), hardware (a hardware profile, resolutions), bench_keys
+and scoring (bench.py's and eval.py's own keys), training (train.py's frozen settings). Importing the package
+registers the schemas in Hydra's ConfigStore and the resolvers with OmegaConf, as the commands need before
+Hydra composes. It imports only the ground floor (cream.errors, cream.typed, cream.regime_table, ...) and
+the Hydra glue (cream.hydra_guard, cream.logging_guard), so every package can import its frozen types.
+"""
+
+from cream.settings import resolvers, schemas  # noqa: F401  (registers the schemas and resolvers)

@@ -1,0 +1,96 @@
+"""The regime and dataset nodes of a composed config, typed against their schemas and checked across keys
+(what a type cannot say: a regime's stages and epochs, the dataset's values); cream.settings.checks holds the
+checks of single values."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from cream.errors import CreamError
+from cream.regime_table import REGIMES, regime_spec
+from cream.settings.checks import check_regime_values, check_values
+from cream.settings.dataset_schemas import DATASET_SCHEMAS
+from cream.settings.nodes import missing_keys, to_dict
+from cream.settings.ranges import check_dataset_values
+from cream.settings.schemas import RegimeConfig
+from cream.typed import typed
+
+_TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
+
+
+def stage_optims(regime: DictConfig) -> list[dict[str, Any]]:
+    """Per stage, the optimiser keys set in regime.stage1/stage2 (unset keys fall back to `optim`)."""
+    stages = regime_spec(regime.name).stages
+    nodes = [regime.get("stage1"), regime.get("stage2")][: len(stages)]
+    return [{k: v for k, v in (to_dict(n) or {}).items() if v is not None} for n in nodes]
+
+
+def validate(cfg: DictConfig) -> DictConfig:
+    """Check the regime and dataset nodes against their schemas; returns cfg with typed nodes merged in."""
+    regime = typed(cfg.regime, RegimeConfig, "regime")
+    missing = ", ".join(f"regime.{k}" for k in missing_keys(regime))
+    if missing:
+        raise CreamError(f"regime config sets no value for {missing}: each conf/regime/*.yaml sets every key")
+    if regime.name not in REGIMES:
+        raise CreamError(f"unknown regime.name '{regime.name}' (valid: {', '.join(sorted(REGIMES))})")
+    spec = REGIMES[regime.name]
+    if regime.epochs < 0 or regime.tensor_epochs < 0:
+        raise CreamError("regime.epochs and regime.tensor_epochs must be >= 0")
+    if spec.tensor_stage and regime.tensor_epochs == 0:
+        raise CreamError(f"regime {regime.name} needs regime.tensor_epochs > 0 (its tensor-loss stage)")
+    if not spec.tensor_stage and regime.tensor_epochs:
+        raise CreamError(
+            f"regime.tensor_epochs is only used by {_TWO_STAGES}, not by {regime.name}; set it to 0"
+        )
+    if regime.epochs + regime.tensor_epochs == 0:
+        raise CreamError("regime has no epochs to train: set regime.epochs")
+    if spec.tensor_stage and regime.epochs == 0:
+        raise CreamError(
+            f"regime {regime.name} needs regime.epochs > 0 (its depth stage, N2: the solver is "
+            "trained or transplanted there)"
+        )
+    if regime.distil_align not in ("none", "scale_shift"):
+        raise CreamError(
+            f"regime.distil_align must be none (a metric teacher) or scale_shift (a relative one), "
+            f"got {regime.distil_align!r}"
+        )
+    stage2 = to_dict(regime.stage2) or {}
+    if len(spec.stages) < 2 and any(v is not None for v in stage2.values()):
+        raise CreamError(
+            f"regime {regime.name} has one stage: regime.stage2.* applies to {_TWO_STAGES} only "
+            "(set regime.stage1.* instead)"
+        )
+    check_regime_values(regime)  # the loss weights and the stages' optimisers: finite, in range
+    validate_dataset(cfg)
+    check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
+    OmegaConf.set_struct(cfg, False)
+    cfg.regime = regime
+    OmegaConf.set_struct(cfg, True)
+    return cfg
+
+
+def validate_dataset(cfg: DictConfig) -> DictConfig:
+    """Type `cfg.dataset` against its dataset's schema (in place, so ${paths.*} still resolve); returns it."""
+    schema = DATASET_SCHEMAS.get(cfg.dataset.get("name"))
+    if schema is None:
+        raise CreamError(
+            f"unknown dataset.name '{cfg.dataset.get('name')}' (valid: {', '.join(DATASET_SCHEMAS)})"
+        )
+    dataset = typed(cfg.dataset, schema, f"dataset '{cfg.dataset.name}'")
+    check_dataset_values(dataset)
+    if dataset.height % 8 or dataset.width % 8:
+        raise CreamError(
+            f"dataset.height and dataset.width must be divisible by 8, got {dataset.height}x{dataset.width}"
+        )
+    OmegaConf.set_struct(cfg, False)
+    cfg.dataset = dataset
+    OmegaConf.set_struct(cfg, True)
+    missing = ", ".join(f"dataset.{k}" for k in missing_keys(cfg.dataset))
+    if missing:  # the schema has types only: conf/dataset/<name>.yaml is the one source of values
+        raise CreamError(
+            f"dataset '{dataset.name}' config sets no value for {missing}: "
+            f"conf/dataset/{dataset.name}.yaml must set every key (copy it from the file cream ships)"
+        )
+    return cfg.dataset
