@@ -40,10 +40,11 @@ def a_file(tmp_path: Path) -> Path:
 # ----- item 3: resume= a checkpoint of another regime or network ------------------------------------------
 def fake_checkpoint(make_cfg, path: Path, overrides: list[str], regime: str | None = None) -> Path:
     """What train.py's last.ckpt holds for these overrides, without training (weights and hparams)."""
-    from cream.tasks.train_parts import build_module
+    from cream.regimes.factory import build_module
+    from cream.settings.training import train_settings
 
     cfg = validate(make_cfg(["debug=fast", *overrides]))
-    module = build_module(cfg, {}, None)
+    module = build_module(train_settings(cfg), metric_kwargs={}, teacher=None)
     hparams = dict(module.hparams)
     if regime is not None:
         hparams["regime"] = regime
@@ -76,12 +77,19 @@ def test_resume_of_another_regime_of_the_same_network(make_cfg, tmp_path):
 
 
 def test_resume_of_a_fitting_checkpoint_passes(make_cfg, tmp_path):
+    from cream.regimes.factory import build_module
     from cream.runtime.checkpoint import check_resume_fits
-    from cream.tasks.train_parts import build_module
+    from cream.settings.training import train_settings
 
     ckpt = fake_checkpoint(make_cfg, tmp_path / "r_last.ckpt", [])
-    check_resume_fits(ckpt, build_module(validate(make_cfg(["debug=fast"])), {}, None))
-    bigger = build_module(validate(make_cfg(["debug=fast", "model.nd_kernels=[5,5,9]"])), {}, None)
+    check_resume_fits(
+        ckpt, build_module(train_settings(validate(make_cfg(["debug=fast"]))), metric_kwargs={}, teacher=None)
+    )
+    bigger = build_module(
+        train_settings(validate(make_cfg(["debug=fast", "model.nd_kernels=[5,5,9]"]))),
+        metric_kwargs={},
+        teacher=None,
+    )
     with pytest.raises(CreamError, match=r"is \S+ there, \S+ here\); set resume=null to start afresh$"):
         check_resume_fits(ckpt, bigger, auto=True)
 
@@ -210,16 +218,15 @@ def test_debug_fast_with_the_default_callbacks_builds_a_trainer(make_cfg):
     import lightning as L
     from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
 
-    from cream.settings.nodes import to_dict
-    from cream.tasks.train_parts import resolve_trainer_precision, trainer_callbacks
+    from cream.runtime.trainer_setup import trainer_callbacks
+    from cream.settings.training import train_settings
 
-    cfg = make_cfg(["debug=fast", "callbacks=default"])
-    resolve_trainer_precision(cfg)  # train() turns precision=auto into Lightning's value first
-    callbacks = trainer_callbacks(cfg, [])
+    s = train_settings(make_cfg(["debug=fast", "callbacks=default"]))  # precision=auto: Lightning's value
+    callbacks = trainer_callbacks(s.callbacks, s.trainer, [])
     names = {type(cb).__name__ for cb in callbacks}
     assert {"ModelCheckpoint", "DepthPanels", "ExportOnTrainEnd"} <= names
     assert not any(isinstance(cb, ProgressBar | LearningRateMonitor) for cb in callbacks)
-    L.Trainer(**to_dict(cfg.trainer), logger=False, callbacks=callbacks)  # Lightning refused it before
+    L.Trainer(**s.trainer, logger=False, callbacks=callbacks)  # Lightning refused it before
 
 
 def test_constant_baseline_never_syncs_across_ranks(make_cfg, monkeypatch):

@@ -8,7 +8,8 @@ import pytest
 
 from cream.data import build_datamodule
 from cream.metrics import METRIC_KEYS
-from cream.tasks.train_parts import build_module
+from cream.regimes.factory import build_module
+from cream.settings.training import train_settings
 from helpers.cli import run_cli
 from helpers.trainer import quiet_trainer
 
@@ -18,7 +19,7 @@ pytestmark = pytest.mark.slow  # two processes (ddp_spawn) or train.py in a chil
 def test_two_processes_score_like_one(make_cfg):
     cfg = make_cfg(["debug=fast"])
     dm = build_datamodule(cfg.dataset)
-    module = build_module(cfg, dm.metric_kwargs, None)
+    module = build_module(train_settings(cfg), metric_kwargs=dm.metric_kwargs, teacher=None)
     one = quiet_trainer(devices=1).test(module, datamodule=dm, verbose=False)[0]
     two = quiet_trainer(devices=2, strategy="ddp_spawn").test(module, datamodule=dm, verbose=False)[0]
     for key in METRIC_KEYS:

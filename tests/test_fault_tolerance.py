@@ -21,9 +21,10 @@ from cream.errors import CreamError
 from cream.export.trtexec_log import _write as write_table
 from cream.io import atomic_torch_save, atomic_write_bytes, atomic_write_json
 from cream.locks import this_process
-from cream.runs import LOCK_FILE, claim, release_claims, resolve_resume, run_key
+from cream.runs import LOCK_FILE, claim, release_claims, resolve_resume
 from cream.runtime.checkpoint_io import AtomicCheckpointIO
 from cream.runtime.teachers import save_teacher
+from cream.settings.training import train_settings
 from helpers.cli import run_cli
 from helpers.config import ROOT
 
@@ -159,7 +160,13 @@ def fake_run(cfg, name: str = "2024-01-01_00-00-00-000000", **record) -> Path:
     run = Path(cfg.paths.log_dir) / cfg.task_name / "runs" / name
     (run / "checkpoints").mkdir(parents=True)
     (run / "checkpoints/last.ckpt").write_bytes(b"weights")
-    rec = {"key": run_key(cfg), "started": 1.0, "status": "running", "wandb_id": "abc123", **record}
+    rec = {
+        "key": train_settings(cfg).key,
+        "started": 1.0,
+        "status": "running",
+        "wandb_id": "abc123",
+        **record,
+    }
     (run / "run.json").write_text(json.dumps(rec))
     return run
 
@@ -177,19 +184,19 @@ def test_a_run_being_resumed_is_not_resumed_twice(make_cfg, tmp_path):
     cfg = make_cfg(["resume=auto"])
     old = fake_run(cfg)
     first, second = tmp_path / "logs/train/runs/a", tmp_path / "logs/train/runs/b"
-    ckpt, record = resolve_resume(cfg, first)
+    ckpt, record = resolve_resume(train_settings(cfg), first)
     assert ckpt == old / "checkpoints/last.ckpt" and record["wandb_id"] == "abc123"
     lock = json.loads((old / LOCK_FILE).read_text())
     assert lock["pid"] == os.getpid() and lock["output_dir"] == str(first)
     with pytest.raises(CreamError) as err:  # started together: the second must not continue the same run
-        resolve_resume(cfg, second)
+        resolve_resume(train_settings(cfg), second)
     assert str(err.value) == (
         f"run {old} is being resumed by pid {os.getpid()} ({first}); "
         "wait for it or start fresh with resume=null"
     )
     release_claims(first)  # what the first does when it finishes (write_record status=finished) or exits
     assert not (old / LOCK_FILE).exists()
-    assert resolve_resume(cfg, second)[0] == ckpt
+    assert resolve_resume(train_settings(cfg), second)[0] == ckpt
     release_claims(second)
 
 
@@ -203,12 +210,12 @@ def test_a_claim_by_a_live_process_holds_and_a_dead_ones_is_taken_over(make_cfg,
         with pytest.raises(
             CreamError, match=f"^run {old} is being resumed by pid {child.pid} \\({other}\\); wait"
         ):
-            resolve_resume(cfg, tmp_path / "mine")
+            resolve_resume(train_settings(cfg), tmp_path / "mine")
     finally:
         child.kill()
         child.wait()
     # SIGKILLed claimant: its pid is dead, so the next resume=auto takes the run over
-    ckpt, _ = resolve_resume(cfg, tmp_path / "mine")
+    ckpt, _ = resolve_resume(train_settings(cfg), tmp_path / "mine")
     assert ckpt == old / "checkpoints/last.ckpt"
     assert json.loads((old / LOCK_FILE).read_text())["pid"] == os.getpid()
     release_claims(tmp_path / "mine")
@@ -217,7 +224,7 @@ def test_a_claim_by_a_live_process_holds_and_a_dead_ones_is_taken_over(make_cfg,
     try:
         lock = json.loads(lock_of(child, other))
         (old / LOCK_FILE).write_text(json.dumps({**lock, "proc_start": lock["proc_start"] - 1}))
-        assert resolve_resume(cfg, tmp_path / "mine")[0] == ckpt
+        assert resolve_resume(train_settings(cfg), tmp_path / "mine")[0] == ckpt
         release_claims(tmp_path / "mine")
     finally:
         child.kill()
@@ -228,7 +235,7 @@ def test_a_live_run_is_not_resumed_under_it(make_cfg, tmp_path):
     cfg = make_cfg(["resume=auto"])
     old = fake_run(cfg, process=this_process())  # its run.json names a live process: it is still training
     with pytest.raises(CreamError, match=f"^run {old} is still running \\(pid {os.getpid()}\\): wait for it"):
-        resolve_resume(cfg, tmp_path / "mine")
+        resolve_resume(train_settings(cfg), tmp_path / "mine")
     assert not (old / LOCK_FILE).exists()
 
 

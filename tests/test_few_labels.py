@@ -340,11 +340,12 @@ def test_paired_students_start_from_the_same_weights(tmp_path, data_dir, monkeyp
 
     import lightning as L
 
-    from cream.tasks.teacher_supply import ensure_pool_teacher
+    from cream.settings.training import teacher_run_config, teacher_settings
     from cream.tasks.train import train
+    from cream.transfer.teacher_supply import ensure_pool_teacher
 
     def train_pool(cfg):
-        ensure_pool_teacher(cfg, train)
+        ensure_pool_teacher(teacher_settings(cfg), lambda run: train(teacher_run_config(cfg, run)))
 
     class Stop(Exception):
         pass

@@ -36,8 +36,8 @@ from cream.data.readers import DEFAULT_MAX_PIXELS, read_depth, read_rgb, text_li
 from cream.data.unlabelled import TrainingFrames, read_unlabelled
 from cream.errors import CreamError, exit_on_error
 from cream.io import file_hash, file_stamps, hash_files, safe_load
-from cream.tasks import teacher_supply
-from cream.transfer import teacher_cache
+from cream.settings.training import teacher_settings
+from cream.transfer import teacher_cache, teacher_supply
 from helpers.config import CONF
 from helpers.data import write_png
 
@@ -376,9 +376,9 @@ def holder():
 
 
 def trainer_of(path: Path, calls: list):
-    def train(cfg) -> dict:
-        assert cfg.regime.name == "teacher"
-        calls.append(cfg)
+    def train(run) -> dict:  # a TeacherRun: how the pool teacher's run differs from the student's
+        assert run.regime["name"] == "teacher"
+        calls.append(run)
         path.write_bytes(b"teacher weights")
         return {}
 
@@ -395,7 +395,7 @@ def test_a_waiting_student_takes_the_lock_of_a_holder_killed_while_it_waits(tmp_
     threading.Timer(0.4, proc.kill).start()  # SIGKILL: the holder never removes its lock
     calls: list = []
     started = time.time()
-    teacher_supply.ensure_pool_teacher(cfg, trainer_of(path, calls))
+    teacher_supply.ensure_pool_teacher(teacher_settings(cfg), trainer_of(path, calls))
     assert time.time() - started < 20 and len(calls) == 1 and path.is_file()  # not teacher.wait_min (60 s)
     assert not lock.exists()
 
@@ -409,7 +409,7 @@ def test_an_empty_or_unparsable_lock_is_stale_after_its_grace(tmp_path, fast_pol
     lock.write_text(content)  # a holder killed between creating and writing it
     calls: list = []
     with caplog.at_level(logging.WARNING, logger="cream.locks"):
-        teacher_supply.ensure_pool_teacher(cfg, trainer_of(path, calls))
+        teacher_supply.ensure_pool_teacher(teacher_settings(cfg), trainer_of(path, calls))
     assert len(calls) == 1 and not lock.exists()
     assert warnings_of(caplog) == [f"{lock}: empty or unreadable (its holder died): taking it over"]
 
@@ -423,7 +423,7 @@ def test_a_live_holder_keeps_the_lock_until_wait_min(tmp_path, fast_polls, holde
     lock.write_text(json.dumps(record))
     calls: list = []
     with pytest.raises(CreamError) as err:
-        teacher_supply.ensure_pool_teacher(cfg, trainer_of(path, calls))
+        teacher_supply.ensure_pool_teacher(teacher_settings(cfg), trainer_of(path, calls))
     assert not calls and lock.is_file()
     assert str(err.value).startswith(
         f"the teacher {path} is being trained by another process (pid {record['pid']} on {record['host']}, "
@@ -449,12 +449,12 @@ def test_a_holder_taken_over_leaves_the_new_holder_s_lock(tmp_path, fast_polls):
     path = Path(cfg.teacher.checkpoint)
     lock = path.with_name(path.name + ".training")
 
-    def train(cfg) -> dict:  # meanwhile another process judged this one gone and took the lock
+    def train(run) -> dict:  # meanwhile another process judged this one gone and took the lock
         lock.write_text(json.dumps({"pid": 1, "host": "another-host"}))
         path.write_bytes(b"w")
         return {}
 
-    teacher_supply.ensure_pool_teacher(cfg, train)
+    teacher_supply.ensure_pool_teacher(teacher_settings(cfg), train)
     assert lock.is_file()
 
 
@@ -476,7 +476,9 @@ def test_an_unwritable_teacher_folder_is_found_before_the_pool_teacher_trains(tm
     cfg.teacher.checkpoint = str(tmp_path / "file" / "teachers" / "pool.pt")
     calls: list = []
     with pytest.raises(CreamError) as err:
-        teacher_supply.ensure_pool_teacher(cfg, trainer_of(Path(cfg.teacher.checkpoint), calls))
+        teacher_supply.ensure_pool_teacher(
+            teacher_settings(cfg), trainer_of(Path(cfg.teacher.checkpoint), calls)
+        )
     assert not calls and "\n" not in str(err.value)
     assert str(err.value).startswith(f"cannot write into {tmp_path / 'file' / 'teachers'}: ")
     assert str(err.value).endswith("(set paths.teacher_dir=<a writable folder>)")
@@ -494,7 +496,7 @@ def test_an_unwritable_teacher_folder_is_found_before_training(tmp_path, regime,
         }
     )
     with pytest.raises(CreamError, match=r"^cannot write into .*\(set paths.teacher_dir"):
-        teacher_supply.check_teacher_dirs(cfg, cached)
+        teacher_supply.check_teacher_dirs(teacher_settings(cfg), cached)
 
 
 def test_a_run_that_fails_is_marked_failed_in_run_json(tmp_path, monkeypatch):

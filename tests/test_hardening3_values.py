@@ -144,9 +144,10 @@ def test_require_number():
 @pytest.fixture(scope="module")
 def header(composed) -> tuple[dict, dict]:
     """The state_dict and hyper_parameters train.py writes for an untrained debug=fast student."""
-    from cream.tasks.train_parts import build_module
+    from cream.regimes.factory import build_module
+    from cream.settings.training import train_settings
 
-    module = build_module(validate(composed()), {}, None)
+    module = build_module(train_settings(validate(composed())), metric_kwargs={}, teacher=None)
     return module.state_dict(), dict(module.hparams)
 
 
@@ -350,7 +351,8 @@ def test_a_misspelt_pool_dataset_key_lists_the_valid_ones(composed):
 
 
 def test_a_truncated_pool_teacher_names_the_pool_not_a_train_command(composed, tmp_path):
-    from cream.tasks.teacher_supply import teacher_for
+    from cream.settings.training import teacher_settings
+    from cream.transfer.teacher_supply import teacher_for
 
     path = tmp_path / "small-pool.pt"
     cfg = validate(composed(*FEW, teacher__checkpoint=str(path)))
@@ -360,7 +362,7 @@ def test_a_truncated_pool_teacher_names_the_pool_not_a_train_command(composed, t
         raise AssertionError("nothing trains: the file is there")
 
     with pytest.raises(CreamError) as err:
-        teacher_for(cfg, train)
+        teacher_for(teacher_settings(cfg), train)
     msg = str(err.value)
     assert msg.startswith(f"teacher checkpoint {path} is corrupt or not a torch file")
     assert msg.endswith(
@@ -371,12 +373,13 @@ def test_a_truncated_pool_teacher_names_the_pool_not_a_train_command(composed, t
 
 
 def test_wait_min_that_is_no_number(composed):
-    from cream.tasks.teacher_supply import wait_minutes
+    from cream.settings.training import teacher_settings
+    from cream.transfer.teacher_supply import wait_minutes
 
     cfg = composed(teacher__wait_min="abc")
     assert refused(cfg) == "teacher.wait_min must be a number >= 0, got 'abc' (0: do not wait)"
     with pytest.raises(CreamError, match="teacher.wait_min must be a number >= 0, got 'abc'"):
-        wait_minutes(cfg)
+        wait_minutes(teacher_settings(cfg))
 
 
 # ----- the same through the root scripts -------------------------------------------------------------------

@@ -213,3 +213,44 @@ def test_tasks_are_glue():
         p.name: n for p in (SRC / "tasks").glob("*.py") if (n := len(p.read_text().splitlines())) > TASK_LINES
     }
     assert not long, f"tasks over {TASK_LINES} lines: {long}"
+
+
+# ----- configs end at the task boundary --------------------------------------------------------------------
+# Only the tasks, the settings layer, cream.cli and the Hydra glue read composed configs; every other module
+# gets frozen settings (cream.settings) in its constructors and functions, so none imports omegaconf. (The
+# module that holds Hydra's private API, where it has one, joins CONFIG_READERS at the merge.)
+CONFIG_READERS = ("cream.tasks", "cream.settings", "cream.cli", "cream.hydra_guard", "cream.logging_guard")
+# Helper "tasks"'s modules, converted on its own branch (issue 38): expected to fail this test until the
+# merge, when the integrator removes this list.
+NOT_YET_CONVERTED = {
+    "src/cream/export/calibration.py",
+    "src/cream/export/jetson.py",
+    "src/cream/netadapt/search.py",
+    "src/cream/pose/slam_backends.py",
+    "src/cream/pose/vocabulary_cache.py",
+    "src/cream/reporting/tables.py",
+}
+
+
+def imports_omegaconf(path: Path) -> bool:
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if (
+            isinstance(node, ast.ImportFrom)
+            and node.level == 0
+            and (node.module or "").split(".")[0] == "omegaconf"
+        ):
+            return True
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "omegaconf" for a in node.names):
+            return True
+    return False
+
+
+def test_only_the_tasks_and_the_settings_layer_import_omegaconf():
+    readers = {
+        str(path.relative_to(ROOT))
+        for name, path in MODULES.items()
+        if not any(name == r or name.startswith(r + ".") for r in CONFIG_READERS) and imports_omegaconf(path)
+    }
+    assert not readers - NOT_YET_CONVERTED, f"hand these frozen settings, not a config: {readers}"
+    done = NOT_YET_CONVERTED - readers
+    assert not done, f"converted: remove them from NOT_YET_CONVERTED: {sorted(done)}"

@@ -12,7 +12,7 @@ from omegaconf import open_dict
 
 from cream import device
 from cream.errors import CreamError
-from cream.tasks.train_parts import resolve_trainer_precision
+from cream.settings.training import train_settings
 
 AMX_FLAGS = frozenset("fpu avx2 fma avx512f avx512_vnni avx512_bf16 amx_bf16 amx_int8 amx_tile".split())
 ZEN3_FLAGS = frozenset("fpu sse4_2 avx avx2 fma f16c bmi2".split())
@@ -80,8 +80,11 @@ def test_train_resolves_auto_and_says_so(make_cfg, native, capsys):
     cfg = make_cfg(["debug=fast"])
     with open_dict(cfg):
         cfg.trainer.precision = "auto"
-    record = resolve_trainer_precision(cfg)
-    assert cfg.trainer.precision == record["trainer"] == ("bf16-mixed" if native else "32-true")
+    s = train_settings(cfg)
+    record = s.precision
+    assert s.trainer["precision"] == record["trainer"] == ("bf16-mixed" if native else "32-true")
+    assert s.run_config["trainer"]["precision"] == record["trainer"]  # as the checkpoint records it
+    assert cfg.trainer.precision == "auto"  # the composed config is not changed
     assert capsys.readouterr().out.startswith(f"precision: {record['trainer']} (auto: this CPU")
 
 

@@ -272,12 +272,15 @@ def test_eval_scores_the_pretrained_teacher_and_its_students_diagnostics(hf, tmp
 
 
 def test_regime_and_teacher_must_agree(make_cfg, hf):
-    from cream.tasks.teacher_supply import check_teacher_choice
+    from cream.settings.training import teacher_settings
+    from cream.transfer.teacher_supply import check_teacher_choice
 
     with pytest.raises(CreamError, match="is pretrained: fit its head with regime=teacher_head"):
-        check_teacher_choice(make_cfg(["regime=teacher", "teacher=hf", f"teacher.path={hf['da']}"]))
+        check_teacher_choice(
+            teacher_settings(make_cfg(["regime=teacher", "teacher=hf", f"teacher.path={hf['da']}"]))
+        )
     with pytest.raises(CreamError, match="regime=teacher_head fits the head of a pretrained teacher"):
-        check_teacher_choice(make_cfg(["regime=teacher_head"]))
+        check_teacher_choice(teacher_settings(make_cfg(["regime=teacher_head"])))
 
 
 @pytest.mark.slow

@@ -92,7 +92,7 @@ def test_a_block_never_reaches_zero_channels():
 
 
 def test_model_widths_is_a_config_key(make_cfg):
-    from cream.tasks.teacher_supply import arch_of
+    from cream.settings.training import arch_of
 
     widths = [48, 64, 64, 64, 96, 128, 128, 64, 32]
     net = build_network(arch_of(make_cfg([f"model.widths=[{','.join(map(str, widths))}]"]).model))

@@ -11,10 +11,11 @@ from cream.errors import CreamError
 from cream.models import Student, Teacher
 from cream.regime_table import BASELINE
 from cream.regimes import REGIME_MODULES, REGIMES, regime_spec
+from cream.regimes.factory import build_module
 from cream.reporting.rows import Run
 from cream.settings.composed import validate
+from cream.settings.training import train_settings
 from cream.tasks.report import order_and_label
-from cream.tasks.train_parts import build_module
 from cream.transfer.transplant import transplant_solver
 from helpers.trainer import quiet_trainer
 
@@ -36,7 +37,7 @@ class Snapshot(L.Callback):
 
 def fit(cfg, teacher=None):
     dm = build_datamodule(cfg.dataset)
-    module = build_module(cfg, dm.metric_kwargs, teacher)
+    module = build_module(train_settings(cfg), metric_kwargs=dm.metric_kwargs, teacher=teacher)
     before = {k: v.detach().clone() for k, v in module.net.state_dict().items()}
     snap = Snapshot()
     trainer = quiet_trainer(max_epochs=module.total_epochs, callbacks=[snap], num_sanity_val_steps=0)
@@ -101,7 +102,9 @@ def test_t_tr_transplants_at_the_start_of_the_depth_stage(make_cfg):
 def test_teacher_is_never_part_of_the_student(make_cfg):
     teacher = small_teacher()
     dm = build_datamodule(make_cfg(["debug=fast"]).dataset)
-    module = build_module(make_cfg(["debug=fast", "regime=tr"]), dm.metric_kwargs, teacher)
+    module = build_module(
+        train_settings(make_cfg(["debug=fast", "regime=tr"])), metric_kwargs=dm.metric_kwargs, teacher=teacher
+    )
     assert all(k.startswith("net.") for k in module.state_dict())
     assert all(not n.startswith("teacher") for n, _ in module.named_modules())
     assert not any(p.requires_grad for p in teacher.parameters()) and not teacher.training
@@ -110,7 +113,7 @@ def test_teacher_is_never_part_of_the_student(make_cfg):
 def test_non_finite_loss_stops_with_step_and_batch(make_cfg):
     cfg = make_cfg(["debug=fast"])
     dm = build_datamodule(cfg.dataset)
-    module = build_module(cfg, dm.metric_kwargs, None)
+    module = build_module(train_settings(cfg), metric_kwargs=dm.metric_kwargs, teacher=None)
 
     class NaNLoss(torch.nn.Module):
         def forward(self, pred, gt, valid):
@@ -132,7 +135,7 @@ def _stage2_first_lr(cfg, teacher, tmp_path, ckpt_after_stage1: bool = False) ->
     from lightning.pytorch.loggers import CSVLogger
 
     dm = build_datamodule(cfg.dataset)
-    module = build_module(cfg, dm.metric_kwargs, teacher)
+    module = build_module(train_settings(cfg), metric_kwargs=dm.metric_kwargs, teacher=teacher)
     n1 = module.stages()[0][1]
     logger = CSVLogger(tmp_path, name="lr")
     trainer = quiet_trainer(max_epochs=module.total_epochs, logger=logger, log_every_n_steps=1)
@@ -142,7 +145,9 @@ def _stage2_first_lr(cfg, teacher, tmp_path, ckpt_after_stage1: bool = False) ->
         first.fit(module, datamodule=dm)
         ckpt = tmp_path / "stage1.ckpt"
         first.save_checkpoint(ckpt)
-        module = build_module(cfg, dm.metric_kwargs, teacher)  # a fresh process would rebuild it
+        module = build_module(
+            train_settings(cfg), metric_kwargs=dm.metric_kwargs, teacher=teacher
+        )  # a fresh process would rebuild it
     trainer.fit(module, datamodule=dm, ckpt_path=ckpt)
     rows = list(csv.DictReader(open(logger.log_dir + "/metrics.csv")))
     lrs = [(int(r["epoch"]), float(r["train/lr"])) for r in rows if r.get("train/lr")]
@@ -190,7 +195,11 @@ def test_each_table_row_builds_its_module_with_its_stages(spec, make_cfg):
     epochs = ["regime.tensor_epochs=2"] if spec.tensor_stage else []
     cfg = make_cfg(["debug=fast", f"regime={spec.name}", "regime.epochs=3", *epochs])
     dm = build_datamodule(cfg.dataset)
-    module = build_module(cfg, dm.metric_kwargs, small_teacher() if spec.needs_teacher else None)
+    module = build_module(
+        train_settings(cfg),
+        metric_kwargs=dm.metric_kwargs,
+        teacher=small_teacher() if spec.needs_teacher else None,
+    )
     assert type(module) is REGIME_MODULES[spec.name] and module.spec is spec
     assert module.stages() == [(s, 2 if s == "tensor" else 3) for s in spec.stages]
     assert type(module.net) is (Teacher if spec.is_teacher else Student)

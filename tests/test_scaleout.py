@@ -13,8 +13,9 @@ from omegaconf import OmegaConf
 
 from cream.data import build_datamodule
 from cream.errors import CreamError, one_line
-from cream.tasks.teacher_supply import wait_for_file
-from cream.tasks.train_parts import build_module
+from cream.regimes.factory import build_module
+from cream.settings.training import train_settings
+from cream.transfer.teacher_supply import wait_for_file
 from helpers.config import hydra_app
 from helpers.trainer import quiet_trainer
 
@@ -80,7 +81,7 @@ class FailOnRankOne(L.Callback):
 def test_one_failing_rank_stops_the_whole_run_with_its_error(make_cfg):
     cfg = make_cfg(["debug=fast"])
     dm = build_datamodule(cfg.dataset)
-    module = build_module(cfg, dm.metric_kwargs, None)
+    module = build_module(train_settings(cfg), metric_kwargs=dm.metric_kwargs, teacher=None)
     trainer = quiet_trainer(devices=2, strategy="ddp_spawn", max_epochs=1, callbacks=[FailOnRankOne()])
     start = time.time()
     with pytest.raises(torch.multiprocessing.ProcessRaisedException) as err:

@@ -52,6 +52,33 @@ class RegimeSpec:
         return self.network == "model"
 
 
+@dataclass(frozen=True)
+class EpochFrames:
+    """Which training frames ("labelled" or "all") each epoch of a regime reads: a pure function of the
+    regime and its epochs, so the DataModule gets it when built (picklable: DDP spawn pickles it)."""
+
+    regime: str
+    epochs: int
+    tensor_epochs: int = 0
+
+    def stages(self) -> list[tuple[str, int]]:
+        """(stage name, epochs) in order, from the regime table."""
+        epochs = {"tensor": self.tensor_epochs, "depth": self.epochs, "distil": self.epochs}
+        return [(s, epochs[s]) for s in REGIMES[self.regime].stages]
+
+    def stage_index(self, epoch: int) -> int:
+        end = 0
+        for i, (_, n) in enumerate(self.stages()):
+            end += n
+            if epoch < end:
+                return i
+        return len(self.stages()) - 1
+
+    def __call__(self, epoch: int) -> str:
+        stages = self.stages()
+        return REGIMES[self.regime].frames(stages[self.stage_index(epoch)][0])
+
+
 BASELINE = "r"  # the student trained alone: every transfer regime is compared with it
 
 # In the paper's Table II row order.

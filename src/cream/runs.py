@@ -22,29 +22,16 @@ import time
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig
-
 from cream.errors import CreamError, one_line
 from cream.io import atomic_write_json
 from cream.locks import alive, holds, take_lock, this_process
-from cream.regime_table import REGIMES
+from cream.settings.training import TrainSettings
 
 log = logging.getLogger(__name__)
 RUN_FILE = "run.json"
 LOCK_FILE = "resume.lock"
 RANK_VARS = ("RANK", "LOCAL_RANK", "NODE_RANK", "GROUP_RANK", "SLURM_PROCID")
 _claims: dict[Path, list[Path]] = {}  # this process's output folder -> the resume.lock files it holds
-
-
-def run_key(cfg: DictConfig) -> dict[str, Any]:
-    network = cfg[REGIMES[cfg.regime.name].network].name
-    return {
-        "experiment": cfg.experiment_name,
-        "dataset": cfg.dataset.name,
-        "regime": cfg.regime.name,
-        "network": network,
-        "seed": int(cfg.seed),
-    }
 
 
 def write_record(out: Path, record: dict[str, Any], **changes: Any) -> dict[str, Any]:
@@ -137,14 +124,14 @@ def find_resumable(log_root: Path, key: dict[str, Any], exclude: Path) -> tuple[
     return None
 
 
-def resolve_resume(cfg: DictConfig, out: Path) -> tuple[Path | None, dict | None]:
-    """The checkpoint to continue from (and the run record it belongs to) for cfg.resume."""
-    if cfg.resume in (None, "", "never"):
+def resolve_resume(s: TrainSettings, out: Path) -> tuple[Path | None, dict | None]:
+    """The checkpoint to continue from (and the run record it belongs to) for the run's `resume`."""
+    if s.resume in (None, "", "never"):
         return None, None
-    if cfg.resume == "auto":
-        found = find_resumable(Path(cfg.paths.log_dir) / cfg.task_name, run_key(cfg), out)
+    if s.resume == "auto":
+        found = find_resumable(Path(s.runs_dir), s.key, out)
         if found is None:
-            log.info("resume=auto: no unfinished run of %s; starting afresh", run_key(cfg))
+            log.info("resume=auto: no unfinished run of %s; starting afresh", s.key)
             return None, None
         run_dir = found[0].parents[1]  # <run>/checkpoints/<name>.ckpt
         if is_rank_zero():
@@ -157,7 +144,7 @@ def resolve_resume(cfg: DictConfig, out: Path) -> tuple[Path | None, dict | None
             claim(run_dir, out)
         log.info("resume=auto: continuing %s", found[0])
         return found
-    path = Path(cfg.resume)
+    path = Path(s.resume)
     if not path.is_file():
         raise CreamError(f"resume checkpoint not found: {path} (use resume=auto or a path to a .ckpt file)")
     return path, None

@@ -1,35 +1,15 @@
-"""Typed config nodes: a node merged into its dataclass schema, with a one-line error naming the key.
+"""The number checks every numeric setting goes through, wherever it is read: require_int, require_number.
 
-The bottom layer of the config checks: cream.settings (regime, dataset, hardware) uses it. The number checks
-(require_int, require_number) live here for the same reason: cream.settings.checks uses them for config keys,
-cream.runtime for what a checkpoint records.
+cream.settings uses them for config keys (a node typed against its schema: cream.settings.nodes.typed),
+cream.runtime and cream.pose for what a checkpoint or a file records; so they sit on the ground floor.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
-
 from cream.errors import CreamError
-
-
-def fields(schema: type) -> list[str]:
-    return [f.name for f in dataclasses.fields(schema)]
-
-
-def typed(node: DictConfig, schema: type, where: str) -> DictConfig:
-    try:
-        return OmegaConf.merge(OmegaConf.structured(schema), node)
-    except OmegaConfBaseException as err:
-        key = getattr(err, "full_key", None) or getattr(err, "key", "")
-        msg = str(err).splitlines()[0]
-        raise CreamError(
-            f"invalid {where} config: {msg} (key '{key}'; valid keys: {', '.join(fields(schema))})"
-        ) from None
 
 
 # ----- numbers: every numeric setting, wherever it is read (config keys, what a checkpoint records) -----

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from cream.data.datamodule import DepthDataModule
 from cream.errors import CreamError
 
@@ -22,8 +24,10 @@ def datamodule_classes() -> dict[str, type[DepthDataModule]]:
     }
 
 
-def build_datamodule(cfg) -> DepthDataModule:
+def build_datamodule(cfg, **run: Any) -> DepthDataModule:
+    """The DataModule of the dataset settings `cfg`; `run`: DepthDataModule's keywords (seed, frames_for,
+    reveal_labels, steps_per_epoch)."""
     modules = datamodule_classes()
     if cfg.name not in modules:
         raise CreamError(f"unknown dataset '{cfg.name}' (valid: {', '.join(modules)})")
-    return modules[cfg.name](cfg)
+    return modules[cfg.name](cfg, **run)

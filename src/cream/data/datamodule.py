@@ -53,16 +53,26 @@ def collate(samples: list[dict]) -> dict:
 class DepthDataModule(L.LightningDataModule):
     """Subclasses implement `make_dataset(split)`; batches are dicts (image, depth, valid, K, ...)."""
 
-    def __init__(self, cfg: Any) -> None:
+    def __init__(
+        self,
+        cfg: Any,
+        *,
+        seed: int = 0,
+        frames_for: Callable[[int], str] = labelled_only,
+        reveal_labels: bool = False,
+        steps_per_epoch: int | None = None,
+    ) -> None:
+        """`cfg`: the dataset's settings. From the run (train.py, from the regime table): the seed (the
+        training order is a function of (seed, epoch)), which frames ("labelled" or "all") epoch e reads
+        (picklable: DDP spawn pickles the module), whether the hidden labels are used (r_all), and a fixed
+        number of steps per epoch (compute matching)."""
         super().__init__()
         self.cfg = cfg
-        self.seed = 0  # the run's seed: the training order is a function of (seed, epoch)
+        self.seed = int(seed)
         self.datasets: dict[str, Dataset] = {}
-        # Set by train.py from the regime table: which frames ("labelled" or "all") epoch e reads, whether
-        # the hidden labels are used (r_all), and a fixed number of steps per epoch (compute matching).
-        self.frames_for: Callable[[int], str] = labelled_only  # picklable (DDP spawn pickles the module)
-        self.reveal_labels = False
-        self.steps_per_epoch: int | None = None
+        self.frames_for = frames_for
+        self.reveal_labels = reveal_labels
+        self.steps_per_epoch = steps_per_epoch
 
     def make_dataset(self, split: str) -> Dataset:
         raise NotImplementedError
@@ -129,7 +139,7 @@ class DepthDataModule(L.LightningDataModule):
         """Caps and crop of this dataset's evaluation protocol (for DepthMetrics)."""
         return self.protocol().metric_kwargs
 
-    def _loader(self, split: str, train: bool) -> DataLoader:
+    def _loader(self, split: str, train: bool, frames_for: Callable[[int], str] | None = None) -> DataLoader:
         workers = int(self.cfg.num_workers)
         kwargs = {"num_workers": workers, "persistent_workers": workers > 0, "collate_fn": collate}
         if not train:
@@ -137,7 +147,8 @@ class DepthDataModule(L.LightningDataModule):
         data = self.datasets[split]
         pool = None
         if isinstance(data, TrainingFrames):
-            pool = lambda: data.pool(self.frames_for(self._progress()[0]))  # noqa: E731
+            frames = frames_for or self.frames_for
+            pool = lambda: data.pool(frames(self._progress()[0]))  # noqa: E731
         steps = self.steps_per_epoch
         sampler = ResumableSampler(
             data,
@@ -164,6 +175,11 @@ class DepthDataModule(L.LightningDataModule):
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", True)
+
+    def labelled_train_dataloader(self) -> DataLoader:
+        """The training loader over the labelled frames alone, whatever the regime reads (the median depth
+        train.py starts the solver's bias at)."""
+        return self._loader("train", True, frames_for=labelled_only)
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", False)

@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from torch.utils.data import Dataset
 
 from cream.data.datamodule import DepthDataModule
@@ -21,6 +20,7 @@ from cream.data.readers import SampleError
 from cream.data.transforms import AugmentSpec, Frame, eval_transform, train_transform
 from cream.errors import CreamError
 from cream.protocol import in_caps
+from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
 SHOW = 3  # paths named in a message
@@ -171,11 +171,9 @@ class RealDataModule(DepthDataModule):
 
     source_cls: type[Source] = Source
 
-    def __init__(self, cfg: Any) -> None:
-        super().__init__(cfg)
-        self.source = self.source_cls(
-            OmegaConf.to_container(cfg, resolve=True) if OmegaConf.is_config(cfg) else cfg
-        )
+    def __init__(self, cfg: Any, **run: Any) -> None:
+        super().__init__(cfg, **run)
+        self.source = self.source_cls(to_dict(cfg))  # plain containers
 
     def source_protocol(self) -> dict[str, Any]:
         return self.source.protocol()

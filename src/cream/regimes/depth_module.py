@@ -16,7 +16,7 @@ from cream.losses import TensorLoss
 from cream.metrics import DepthMetrics
 from cream.models.blocks import set_trainable
 from cream.models.stats import count_parameters
-from cream.regime_table import REGIMES, RegimeSpec
+from cream.regime_table import REGIMES, EpochFrames, RegimeSpec
 from cream.transfer.transplant import transplant_solver
 
 log = logging.getLogger(__name__)
@@ -49,6 +49,7 @@ class DepthModule(L.LightningModule):
 
     def __init__(
         self,
+        *,
         net: nn.Module,
         depth_loss: nn.Module,
         optim: dict[str, Any],
@@ -63,6 +64,8 @@ class DepthModule(L.LightningModule):
         channels_last: bool = True,
         averaging: str = "image",
         run_config: dict[str, Any] | None = None,
+        teacher_tensors: Any = None,
+        teacher_depth: Any = None,
     ) -> None:
         super().__init__()
         # Plain containers only, so checkpoints load with weights_only=True.
@@ -81,8 +84,10 @@ class DepthModule(L.LightningModule):
         if teacher is not None:
             set_trainable(teacher.eval(), False)
         self.__dict__["teacher"] = teacher  # bypass nn.Module registration on purpose
-        self.teacher_tensors = None  # teacher.cache=true: a TeacherTensors giving the targets by frame index
-        self.teacher_depth = None  # the same for kd's targets, the teacher's depth
+        self.teacher_tensors = (
+            teacher_tensors  # teacher.cache=true: a TeacherTensors (targets by frame index)
+        )
+        self.teacher_depth = teacher_depth  # the same for kd's targets, the teacher's depth
         self.val_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.val_history: list[dict[str, float]] = []
@@ -95,26 +100,25 @@ class DepthModule(L.LightningModule):
     def spec(self) -> RegimeSpec:
         return REGIMES[self.regime]
 
+    @property
+    def epoch_frames(self) -> EpochFrames:
+        """The regime's stages and frames per epoch (the function the DataModule was built with)."""
+        return EpochFrames(self.regime, self.epochs, self.tensor_epochs)
+
     def stages(self) -> list[tuple[str, int]]:
         """(stage name, epochs) in order, from the regime table."""
-        epochs = {"tensor": self.tensor_epochs, "depth": self.epochs, "distil": self.epochs}
-        return [(s, epochs[s]) for s in self.spec.stages]
+        return self.epoch_frames.stages()
 
     def frames_for(self, epoch: int) -> str:
         """Which training frames epoch `epoch` reads ("labelled" or "all"), from the regime table."""
-        return self.spec.frames(self.stage_at(epoch))
+        return self.epoch_frames(epoch)
 
     @property
     def total_epochs(self) -> int:
         return sum(n for _, n in self.stages())
 
     def stage_index(self, epoch: int) -> int:
-        end = 0
-        for i, (_, n) in enumerate(self.stages()):
-            end += n
-            if epoch < end:
-                return i
-        return len(self.stages()) - 1
+        return self.epoch_frames.stage_index(epoch)
 
     def stage_at(self, epoch: int) -> str:
         return self.stages()[self.stage_index(epoch)][0]

@@ -11,12 +11,13 @@ from __future__ import annotations
 import logging
 import math
 import os
+from collections.abc import Mapping
 from typing import Any
 
 from lightning.pytorch.loggers import WandbLogger as LightningWandbLogger
-from omegaconf import DictConfig, OmegaConf
 
 from cream.errors import CreamError, one_line
+from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +63,7 @@ def check_online(offline: Any, init_timeout: Any, where: str) -> float:
 
 
 def _settings(settings: Any, timeout: float) -> dict[str, Any]:
-    node = OmegaConf.to_container(settings, resolve=True) if isinstance(settings, DictConfig) else settings
+    node = to_dict(settings)  # a config node (Hydra passes one), or a dict
     return {**dict(node or {}), "init_timeout": timeout}
 
 
@@ -110,7 +111,7 @@ class WandbLogger(LightningWandbLogger):
             return super().experiment
 
 
-def init_run(wcfg: DictConfig, where: str, **kwargs: Any) -> Any:
+def init_run(wcfg: Any, where: str, **kwargs: Any) -> Any:
     """wandb.init for report.py / eval.py (`wcfg`: their `wandb` node), online as WandbLogger is."""
     import wandb
     from wandb.errors import CommError
@@ -126,8 +127,9 @@ def init_run(wcfg: DictConfig, where: str, **kwargs: Any) -> Any:
         return wandb.init(mode="offline", settings=settings, **kwargs)
 
 
-def check_logger(cfg: DictConfig) -> None:
-    """train.py's W&B logger, checked as WandbLogger checks it, before any work (a teacher, the data)."""
-    node = (cfg.get("logger") or {}).get("wandb")
-    if isinstance(node, DictConfig) and "_target_" in node:
+def check_logger(logger: Mapping[str, Any]) -> None:
+    """train.py's W&B logger (`logger`: the logger group), checked as WandbLogger checks it, before any work
+    (a teacher, the data)."""
+    node = (logger or {}).get("wandb")
+    if isinstance(node, Mapping) and "_target_" in node:
         check_online(node.get("offline", False), node.get("init_timeout", INIT_TIMEOUT_S), "logger.wandb")

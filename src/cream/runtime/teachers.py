@@ -23,9 +23,10 @@ from cream.runtime.checkpoint import (
     load_trained,
     peek,
 )
+from cream.settings.training import TEACHER_ONLY_KEYS
 
 # teacher keys that build nothing
-NON_ARCH_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache", "pool")
+NON_ARCH_KEYS = TEACHER_ONLY_KEYS  # a teacher node's keys that are no constructor argument
 
 FORMAT = "cream-teacher-v1"
 # dataset keys that do not change a training input (where and how fast it is read)

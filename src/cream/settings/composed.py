@@ -12,10 +12,9 @@ from cream.errors import CreamError
 from cream.regime_table import REGIMES, regime_spec
 from cream.settings.checks import check_regime_values, check_values
 from cream.settings.dataset_schemas import DATASET_SCHEMAS
-from cream.settings.nodes import missing_keys, to_dict
+from cream.settings.nodes import missing_keys, to_dict, typed
 from cream.settings.ranges import check_dataset_values
 from cream.settings.schemas import RegimeConfig
-from cream.typed import typed
 
 _TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
 

@@ -12,8 +12,8 @@ from omegaconf.errors import MissingMandatoryValue
 
 from cream import CONF_DIR
 from cream.errors import CreamError
+from cream.settings.nodes import typed
 from cream.settings.schemas import HardwareConfig
-from cream.typed import typed
 
 
 def _is_seq(value: Any) -> bool:

@@ -247,9 +247,13 @@ def check_entry(entry: Any, where: str) -> None:
 
 def instantiate_group(cfg: DictConfig, group: str) -> list:
     """Build every entry of a group like `callbacks` or `logger`, each checked by check_entry first."""
+    return instantiate_entries(to_dict(cfg.get(group)) or {}, group)
+
+
+def instantiate_entries(node: dict[str, Any], group: str) -> list:
+    """Build every entry (plain dicts) of the group `group`, each checked by check_entry first."""
     from hydra.utils import instantiate
 
-    node = to_dict(cfg.get(group)) or {}
     built = []
     for name, entry in node.items():
         if isinstance(entry, dict) and "_target_" in entry:

@@ -16,7 +16,7 @@ from cream.data.check import grid, markdown, problems, split_report
 from cream.data.real import RealDataModule
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
-from cream.settings.composed import validate_dataset
+from cream.settings.data_check import data_check_settings
 from cream.settings.nodes import to_dict
 
 log = logging.getLogger(__name__)
@@ -39,8 +39,8 @@ def dump_sample(dm: RealDataModule, split: str, index: int, out: Path) -> dict[s
 def check_data(cfg: DictConfig) -> dict[str, Any]:
     """Report every split of a dataset; writes report.json, report.md and preview_<split>.png; fails (exit 2)
     when a split is empty or files are missing or corrupt."""
-    dataset = validate_dataset(cfg)
-    out = Path(cfg.paths.output_dir)
+    s = data_check_settings(cfg)
+    dataset, out = s.dataset, Path(s.output_dir)
     dm = build_datamodule(dataset)
     if not isinstance(dm, RealDataModule):
         raise CreamError(
@@ -53,15 +53,15 @@ def check_data(cfg: DictConfig) -> dict[str, Any]:
         "config": to_dict(dataset),
         "splits": {},
     }
-    for split in cfg.splits:
+    for split in s.splits:
         inv = dm.source.inventory(split)
-        report["splits"][split], rows = split_report(dm.source, inv, int(cfg.stats_frames), int(cfg.preview))
+        report["splits"][split], rows = split_report(dm.source, inv, s.stats_frames, s.preview)
         if rows:
             path = out / f"preview_{split}.png"
             atomic_write_bytes(path, encode_png(grid(rows)))
             report["splits"][split]["preview"] = str(path)
-    if cfg.dump is not None:
-        report["dump"] = dump_sample(dm, cfg.dump_split, int(cfg.dump), out)
+    if s.dump is not None:
+        report["dump"] = dump_sample(dm, s.dump_split, s.dump, out)
     found = problems(report)
     report["ok"] = not found
     atomic_write_json(out / "report.json", report)

@@ -39,7 +39,7 @@ from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
 from cream.runtime.teachers import load_any_teacher
 from cream.settings.checks import check_values
 from cream.settings.composed import validate
-from cream.settings.nodes import to_dict
+from cream.settings.nodes import FrozenNode, frozen, to_dict
 from cream.settings.scoring import check_eval_settings, check_positions
 
 log = logging.getLogger(__name__)
@@ -109,12 +109,12 @@ def load_checkpoint(path: str | Path) -> TrainedRun:
     return load_trained(path)
 
 
-def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
+def split_loader(dataset_cfg: Any, split: str, batch_size: int | None):
     """The DataModule and the loader of one split; only that split is built (a test set may stand alone)."""
     if split not in SPLITS:
         raise CreamError(f"unknown split '{split}' (valid: {', '.join(SPLITS)})")
-    if batch_size is not None:
-        dataset_cfg = OmegaConf.merge(dataset_cfg, {"eval_batch_size": int(batch_size)})
+    changes = {"eval_batch_size": int(batch_size)} if batch_size is not None else {}
+    dataset_cfg = FrozenNode({**to_dict(dataset_cfg), **changes})  # the DataModule's settings
     dm = build_datamodule(dataset_cfg)
     try:
         dm.datasets[split] = dm.make_dataset(split)
@@ -214,7 +214,7 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         )
     if teacher is not None:
         teacher_predict = torch_predictor(teacher[0], device, precision, bool(cfg.channels_last))
-        diag = diagnose(predictor, teacher_predict, split_set, cfg.diagnostics, dm.metric_kwargs, out)
+        diag = diagnose(predictor, teacher_predict, split_set, frozen(cfg.diagnostics), dm.metric_kwargs, out)
         result["diagnostics"] = {"teacher": teacher[1], **diag["summary"]}
         figures.update(diag["figures"])
     result["figures"] = {k: str(v) for k, v in figures.items()}

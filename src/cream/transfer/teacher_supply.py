@@ -11,14 +11,12 @@ there), reported apart by report.py.
 
 from __future__ import annotations
 
-import copy
 import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf, open_dict
 from torch import nn
 
 from cream.errors import CreamError, cannot_write
@@ -27,9 +25,11 @@ from cream.locks import heartbeat, holds, read_lock, take_lock, this_process
 from cream.models import PRETRAINED_ARCHS
 from cream.models.pretrained import source_of
 from cream.regime_table import REGIMES
-from cream.runtime.teachers import NON_ARCH_KEYS, load_teacher, make_hint, pool_hint
+from cream.runtime.teachers import load_teacher, make_hint, pool_hint
 from cream.settings.checks import check_writable, require_number
-from cream.settings.nodes import missing_keys, to_dict
+from cream.settings.nodes import to_dict
+from cream.settings.training import TeacherRun, TeacherSettings, arch_of
+from cream.transfer.teacher_cache import check_cacheable
 
 log = logging.getLogger(__name__)
 POLL_S = 5.0  # a waiting student looks for the teacher file, and at its lock's holder, this often
@@ -43,32 +43,23 @@ def run_folder(checkpoint: str | Path) -> Path:
     return path.with_name(path.stem + "-run")
 
 
-def pool_config(cfg: DictConfig) -> DictConfig:
-    """The student's config turned into the pool teacher's run."""
-    pool = cfg.teacher.pool
-    overrides = pool.get("dataset") or {}
-    if "train_split" in overrides and cfg.dataset.name != "synthetic":
+def pool_run(t: TeacherSettings) -> TeacherRun:
+    """The student's run turned into the pool teacher's."""
+    pool = t.pool
+    overrides = to_dict(pool.get("dataset")) or {}
+    if "train_split" in overrides and t.dataset != "synthetic":
         raise CreamError(
             f"teacher.pool.dataset.train_split names a split of the synthetic world; for dataset="
-            f"{cfg.dataset.name} set teacher.pool.dataset to the teacher's labelled frames (e.g. "
+            f"{t.dataset} set teacher.pool.dataset to the teacher's labelled frames (e.g. "
             "'teacher.pool.dataset={root: <folder>}'), or name a trained teacher: teacher.checkpoint=<file>"
         )
-    t = copy.deepcopy(cfg)
-    with open_dict(t):
-        t.regime = {
-            "name": "teacher",
-            "epochs": int(pool.epochs),
-            "tensor_epochs": 0,
-            "tensor_loss_weight": 1.0,
-            "stage1": {},
-            "stage2": None,
-        }
-        t.dataset = OmegaConf.merge(cfg.dataset, overrides)
-        t.seed = int(pool.seed)
-        t.steps_per_epoch = pool.get("steps_per_epoch")
-        t.paths.output_dir = str(run_folder(cfg.teacher.checkpoint))
-        t.resume = None
-    return t
+    regime = {"name": "teacher", "epochs": int(pool.epochs), "tensor_epochs": 0, "tensor_loss_weight": 1.0}
+    return TeacherRun(
+        regime={**regime, "stage1": {}, "stage2": None},
+        output_dir=str(run_folder(t.checkpoint)),
+        dataset=overrides,
+        top={"seed": int(pool.seed), "steps_per_epoch": pool.get("steps_per_epoch")},
+    )
 
 
 def _take_lock(lock: Path) -> bool:
@@ -103,132 +94,128 @@ def _wait_for_holder(path: Path, lock: Path, minutes: float) -> bool:
     )
 
 
-def ensure_pool_teacher(cfg: DictConfig, train: Callable[[DictConfig], dict[str, Any]]) -> float:
+def ensure_pool_teacher(t: TeacherSettings, train: Callable[[TeacherRun], Any]) -> float:
     """Train the pool teacher if its file is missing (or wait for the process that trains it, or take over
     from one that died); returns the seconds this process spent training it (0 when it was there or another
     process trained it)."""
-    path = Path(cfg.teacher.checkpoint)
+    path = Path(t.checkpoint)
     if path.exists():
         return 0.0
     check_writable(path.parent, "paths.teacher_dir")  # before a teacher trains for nothing
     lock = path.with_name(path.name + ".training")
-    if not _take_lock(lock) and _wait_for_holder(path, lock, wait_minutes(cfg)):
+    if not _take_lock(lock) and _wait_for_holder(path, lock, wait_minutes(t)):
         return 0.0
     started = time.time()
     try:
         if path.exists():  # published, and its lock released, since the first look
             return 0.0
-        pool = cfg.teacher.pool
+        pool = t.pool
         log.info(
             "no teacher at %s: training it once on its pool (%s, %d epochs, seed %d) for every student",
             path,
-            dict(pool.get("dataset") or {}),
+            to_dict(pool.get("dataset")) or {},
             int(pool.epochs),
             int(pool.seed),
         )
         with heartbeat(lock, LOCK_HEARTBEAT_S):
-            train(pool_config(cfg))
+            train(pool_run(t))
     finally:
         if holds(lock):  # a lock taken over meanwhile is its new holder's
             lock.unlink(missing_ok=True)
     return round(time.time() - started, 1)
 
 
-def check_teacher_dirs(cfg: DictConfig, cached: bool) -> None:
+def check_teacher_supply(t: TeacherSettings, cached: bool, dataset: Any) -> None:
+    """Before a teacher is trained, fitted or loaded: the teacher group's choice, a cacheable dataset where
+    the teacher's tensors are cached (`cached`), and the teacher folders writable."""
+    check_teacher_choice(t)
+    if cached:
+        check_cacheable(to_dict(dataset))
+    check_teacher_dirs(t, cached)  # before a teacher trains only to find it cannot be published
+
+
+def check_teacher_dirs(t: TeacherSettings, cached: bool) -> None:
     """The folders this run writes teacher files into can be written, before anything trains: where a
     teacher regime publishes its file, and the teacher cache (a pool teacher's: ensure_pool_teacher)."""
-    if REGIMES[cfg.regime.name].is_teacher:
-        check_writable(Path(cfg.teacher.checkpoint).parent, "paths.teacher_dir")
+    if REGIMES[t.regime].is_teacher:
+        check_writable(Path(t.checkpoint).parent, "paths.teacher_dir")
     if cached:
-        check_writable(Path(cfg.paths.teacher_dir) / "cache", "paths.teacher_dir")
+        check_writable(Path(t.teacher_dir) / "cache", "paths.teacher_dir")
 
 
-def wait_minutes(cfg: DictConfig) -> float:
+def wait_minutes(t: TeacherSettings) -> float:
     """teacher.wait_min, a finite number >= 0 (checked first by cream.settings.checks; float() read 'abc')."""
-    return require_number(cfg.teacher.get("wait_min", 0), "teacher.wait_min", ge=0, hint="0: do not wait")
+    return require_number(t.wait_min, "teacher.wait_min", ge=0, hint="0: do not wait")
 
 
-def arch_of(node: DictConfig) -> dict[str, Any]:
-    """The constructor arguments of a model or teacher config node (what a teacher file records)."""
-    return {k: v for k, v in to_dict(node).items() if k not in NON_ARCH_KEYS}
-
-
-def teacher_for(cfg: DictConfig, train: Callable[[DictConfig], Any]) -> tuple[nn.Module | None, float]:
+def teacher_for(t: TeacherSettings, train: Callable[[TeacherRun], Any]) -> tuple[nn.Module | None, float]:
     """The frozen teacher a regime reads, and the seconds spent training it here (teacher.pool); a
-    pretrained teacher's head is fitted first where it is missing (by `train`, train.py's task)."""
-    if not REGIMES[cfg.regime.name].needs_teacher:
+    pretrained teacher's head is fitted first where it is missing (by `train`, train.py's task, handed in:
+    this package sits below the tasks)."""
+    if not REGIMES[t.regime].needs_teacher:
         return None, 0.0
-    extra = "".join(
-        f" {k}={cfg[k]}" for k, default in (("experiment_name", "default"), ("seed", 42)) if cfg[k] != default
-    )
-    pretrained = cfg.teacher.arch in PRETRAINED_ARCHS
+    given = (("experiment_name", t.experiment, "default"), ("seed", t.seed, 42))
+    extra = "".join(f" {k}={v}" for k, v, default in given if v != default)
+    pretrained = t.arch in PRETRAINED_ARCHS
     if pretrained:
-        key = "path" if cfg.teacher.arch == "hf" else "target"
-        extra += f" teacher.{key}={cfg.teacher[key]}"
+        key = "path" if t.arch == "hf" else "target"
+        extra += f" teacher.{key}={t.node[key]}"
     regime = "teacher_head" if pretrained else "teacher"
-    hint = make_hint(cfg.dataset.name, cfg.teacher.name, extra, regime)
-    if cfg.teacher.get("pool") and not pretrained:  # the first student that finds no file trains it
-        hint = pool_hint(cfg.teacher.checkpoint)
-    path = Path(cfg.teacher.checkpoint)
-    trained_s = ensure_pool_teacher(cfg, train) if cfg.teacher.get("pool") and not pretrained else 0.0
-    wait_for_file(path, wait_minutes(cfg))
+    hint = make_hint(t.dataset, t.name, extra, regime)
+    if t.pool and not pretrained:  # the first student that finds no file trains it
+        hint = pool_hint(t.checkpoint)
+    path = Path(t.checkpoint)
+    trained_s = ensure_pool_teacher(t, train) if t.pool and not pretrained else 0.0
+    wait_for_file(path, wait_minutes(t))
     if not path.exists() and pretrained:
-        fit_head(cfg, train)
-    return load_teacher(path, hint=hint, expect=teacher_expect(cfg), arch=arch_of(cfg.teacher)), trained_s
+        fit_head(t, train)
+    return load_teacher(path, hint=hint, expect=teacher_expect(t), arch=arch_of(t.node)), trained_s
 
 
-def check_teacher_choice(cfg: DictConfig) -> None:
+def check_teacher_choice(t: TeacherSettings) -> None:
     """The teacher group's required keys are set; regime=teacher trains cream's own teacher, teacher_head
     a pretrained one's head."""
-    unset = missing_keys(cfg.teacher, "teacher.")
+    unset = t.unset
     if unset:
         raise CreamError(
-            f"teacher={cfg.teacher.name} needs {', '.join(f'{k}=<...>' for k in unset)} "
-            f"(conf/teacher/{cfg.teacher.name}.yaml leaves {'it' if len(unset) == 1 else 'them'} unset)"
+            f"teacher={t.name} needs {', '.join(f'{k}=<...>' for k in unset)} "
+            f"(conf/teacher/{t.name}.yaml leaves {'it' if len(unset) == 1 else 'them'} unset)"
         )
-    pretrained = cfg.teacher.arch in PRETRAINED_ARCHS
-    if cfg.regime.name == "teacher" and pretrained:
+    pretrained = t.arch in PRETRAINED_ARCHS
+    if t.regime == "teacher" and pretrained:
         raise CreamError(
-            f"teacher={cfg.teacher.name} is pretrained: fit its head with regime=teacher_head "
+            f"teacher={t.name} is pretrained: fit its head with regime=teacher_head "
             "(regime=teacher trains cream's own teacher, teacher=small or resnet50)"
         )
-    if cfg.regime.name == "teacher_head" and not pretrained:
+    if t.regime == "teacher_head" and not pretrained:
         raise CreamError(
             "regime=teacher_head fits the head of a pretrained teacher: add teacher=hf teacher.path=<folder> "
             "or teacher=module teacher.target=<class> (regime=teacher trains cream's own teacher)"
         )
 
 
-def fit_head(cfg: DictConfig, train: Callable[[DictConfig], Any]) -> None:
+def fit_head(t: TeacherSettings, train: Callable[[TeacherRun], Any]) -> None:
     """regime=teacher_head for teacher.head_epochs in <run>/teacher_head, before the student that needs it."""
-    head = cfg.copy()
-    with open_dict(head):
-        head.regime = {
-            "name": "teacher_head",
-            "epochs": int(cfg.teacher.head_epochs),
-            "tensor_epochs": 0,
-            "tensor_loss_weight": 1.0,
-            "stage1": {},
-        }
-        head.paths.output_dir = str(Path(cfg.paths.output_dir) / "teacher_head")
-        head.resume = None
-    log.info(
-        "no fitted head at %s: fitting it first (%d epochs)", cfg.teacher.checkpoint, cfg.teacher.head_epochs
+    regime = {"name": "teacher_head", "epochs": int(t.head_epochs), "tensor_epochs": 0}
+    head = TeacherRun(
+        regime={**regime, "tensor_loss_weight": 1.0, "stage1": {}},
+        output_dir=str(Path(t.output_dir) / "teacher_head"),
     )
+    log.info("no fitted head at %s: fitting it first (%d epochs)", t.checkpoint, t.head_epochs)
     train(head)
 
 
-def teacher_expect(cfg: DictConfig) -> dict[str, Any]:
+def teacher_expect(t: TeacherSettings) -> dict[str, Any]:
     """What a teacher file records about its training data (and a fitted head about its pretrained source),
     and must share with its students."""
-    out = {"dataset": cfg.dataset.name, "height": int(cfg.dataset.height), "width": int(cfg.dataset.width)}
-    source = source_of(cfg.teacher)
+    out = {"dataset": t.dataset, "height": t.height, "width": t.width}
+    source = source_of(t.node)
     return {**out, "source": source} if source else out
 
 
-def teacher_record(cfg: DictConfig) -> dict[str, str]:
+def teacher_record(t: TeacherSettings) -> dict[str, str]:
     """The teacher file a student used: path and sha256 (metrics.json, run.json)."""
-    return {"path": str(cfg.teacher.checkpoint), "sha256": file_hash(cfg.teacher.checkpoint, digits=64)}
+    return {"path": str(t.checkpoint), "sha256": file_hash(t.checkpoint, digits=64)}
 
 
 def wait_for_file(path: Path, minutes: float, poll_s: float = 30.0) -> None:
