@@ -18,7 +18,7 @@ from cream.models.peers import PEERS
 from cream.netadapt.latency_table import TableError, read_table
 from cream.runtime.backends import BACKENDS
 from cream.settings.bench_keys import check_settings, models_of
-from cream.settings.scoring import check_eval_settings, check_positions
+from cream.settings.scoring import check_eval_settings, check_positions, eval_settings
 from cream.tasks.bench import bench
 from cream.tasks.evaluate import evaluate
 from cream.tasks.predict import folder_images, predict
@@ -148,9 +148,9 @@ def test_eval_figure_positions_inside_the_split(tmp_path, data_dir):
     with pytest.raises(
         CreamError, match=r"figure.indices: position 9 is outside the test split's 4 images \(0..3\)"
     ):
-        check_positions(cfg, 4)
-    check_positions(eval_cfg(tmp_path, data_dir, "figure.indices=[0,3]"), 4)
-    check_positions(eval_cfg(tmp_path, data_dir, "figure.indices=[9]", "figure.indices=[]"), 4)
+        check_positions(eval_settings(cfg), 4)
+    check_positions(eval_settings(eval_cfg(tmp_path, data_dir, "figure.indices=[0,3]")), 4)
+    check_positions(eval_settings(eval_cfg(tmp_path, data_dir, "figure.indices=[9]", "figure.indices=[]")), 4)
 
 
 def test_a_cuda_device_this_machine_lacks_is_one_line(monkeypatch):

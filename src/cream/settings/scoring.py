@@ -3,6 +3,7 @@ mistake is one line naming the key and a valid example (a CreamError)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -10,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from cream.device import resolve_device
 from cream.errors import CreamError
-from cream.settings.nodes import to_dict
+from cream.settings.nodes import FrozenNode, frozen, to_dict
 
 
 # ----- eval.py: checked before the checkpoint is read ------------------------------------------------------
@@ -37,13 +38,60 @@ def check_eval_settings(cfg: DictConfig) -> torch.device:
     return resolve_device(cfg.device)
 
 
-def check_positions(cfg: DictConfig, images: int) -> None:
-    """The figure rows exist in the split: before scoring, not after."""
+@dataclass(frozen=True)
+class EvalSettings:
+    """What one evaluation is: the checkpoint, the split and how it is scored, what is written."""
+
+    ckpt: str
+    log_dir: str
+    output_dir: str
+    split: str
+    batch_size: int | None
+    device: torch.device
+    precision: str
+    backend: str
+    channels_last: bool
+    median_scaling: bool
+    flip_tta: bool
+    metrics_averaging: str | None  # null: the checkpoint's own
+    save_predictions: bool
+    figure_indices: tuple[int, ...]
+    diagnostics: FrozenNode  # teacher, images, indices
+    wandb: FrozenNode  # enabled, offline, init_timeout, project, group
+    positions: dict[str, list[int]]  # figure rows (and diagnostics rows with a teacher) by key
+
+
+def eval_settings(cfg: DictConfig) -> EvalSettings:
+    """Check eval.py's own keys (one line each) and freeze them; the dataset is the task's rule."""
+    device = check_eval_settings(cfg)
     keys = ["figure.indices"] + (["diagnostics.indices"] if cfg.diagnostics.teacher else [])
-    for key in keys:
-        outside = [i for i in image_positions(OmegaConf.select(cfg, key), key) if i >= images]
+    return EvalSettings(
+        ckpt=str(cfg.ckpt),
+        log_dir=str(cfg.paths.log_dir),
+        output_dir=str(cfg.paths.output_dir),
+        split=str(cfg.split),
+        batch_size=cfg.batch_size,
+        device=device,
+        precision=cfg.precision,
+        backend=str(cfg.get("backend", "torch")),
+        channels_last=bool(cfg.channels_last),
+        median_scaling=bool(cfg.get("median_scaling", False)),
+        flip_tta=bool(cfg.flip_tta),
+        metrics_averaging=cfg.metrics_averaging,
+        save_predictions=bool(cfg.save_predictions),
+        figure_indices=tuple(image_positions(cfg.figure.indices, "figure.indices")),
+        diagnostics=frozen(cfg.diagnostics),
+        wandb=frozen(cfg.wandb),
+        positions={key: image_positions(OmegaConf.select(cfg, key), key) for key in keys},
+    )
+
+
+def check_positions(s: EvalSettings, images: int) -> None:
+    """The figure rows exist in the split: before scoring, not after."""
+    for key, positions in s.positions.items():
+        outside = [i for i in positions if i >= images]
         if outside:
             raise CreamError(
-                f"{key}: position {outside[0]} is outside the {cfg.split} split's {images} images "
+                f"{key}: position {outside[0]} is outside the {s.split} split's {images} images "
                 f"(0..{images - 1}); set {key}=[...] within it, or {key}=[] for none"
             )

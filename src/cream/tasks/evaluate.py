@@ -39,8 +39,8 @@ from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
 from cream.runtime.teachers import load_any_teacher
 from cream.settings.checks import check_values
 from cream.settings.composed import validate
-from cream.settings.nodes import FrozenNode, frozen, to_dict
-from cream.settings.scoring import check_eval_settings, check_positions
+from cream.settings.nodes import FrozenNode, to_dict
+from cream.settings.scoring import check_positions, eval_settings
 
 log = logging.getLogger(__name__)
 
@@ -133,11 +133,8 @@ def split_loader(dataset_cfg: Any, split: str, batch_size: int | None):
 # ----- the task ------------------------------------------------------------------------------------------
 
 
-def backend_predict(
-    cfg: DictConfig, run: TrainedRun, backend: str, out: Path, teacher: Any
-) -> DepthPredictor:
+def backend_predict(run: TrainedRun, backend: str, out: Path, teacher: Any) -> DepthPredictor:
     """backend=<a bench.py backend>: the checkpoint exported and run there (its accuracy, not PyTorch's)."""
-
     if backend not in FRAME_BACKENDS:
         raise CreamError(f"unknown backend '{backend}' (valid: torch, {', '.join(FRAME_BACKENDS)})")
     if teacher is not None:
@@ -157,28 +154,28 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     `overrides` are the command-line overrides for the dataset rule (default: Hydra's, when run by eval.py).
     """
     check_values(cfg)  # batch_size and the dataset.* values given (the dataset used is validated below)
-    device = check_eval_settings(cfg)
-    if cfg.wandb.enabled:  # W&B online without a key: one line now, not after scoring
-        check_online(cfg.wandb.offline, cfg.wandb.get("init_timeout", INIT_TIMEOUT_S), "wandb")
-    out = Path(cfg.paths.output_dir)
-    run = load_checkpoint(resolve_ckpt(cfg.ckpt, cfg.paths.log_dir, untrained=False))
+    s = eval_settings(cfg)  # eval's own keys, one line each: before the checkpoint is read
+    if s.wandb.enabled:  # W&B online without a key: one line now, not after scoring
+        check_online(s.wandb.offline, s.wandb.get("init_timeout", INIT_TIMEOUT_S), "wandb")
+    out, device = Path(s.output_dir), s.device
+    run = load_checkpoint(resolve_ckpt(s.ckpt, s.log_dir, untrained=False))
     dataset = resolve_dataset(cfg, run, _task_overrides(overrides))
-    teacher = load_any_teacher(str(cfg.diagnostics.teacher), run) if cfg.diagnostics.teacher else None
-    averaging = cfg.metrics_averaging or run.config.get("metrics_averaging", "image")
-    precision = inference_precision(cfg.precision, device)
-    backend = str(cfg.get("backend", "torch"))
+    teacher = load_any_teacher(str(s.diagnostics.teacher), run) if s.diagnostics.teacher else None
+    averaging = s.metrics_averaging or run.config.get("metrics_averaging", "image")
+    precision = inference_precision(s.precision, device)
+    backend = s.backend
     if backend == "torch":
-        predictor = torch_predictor(run.net, device, precision, bool(cfg.channels_last), str(run.path))
+        predictor = torch_predictor(run.net, device, precision, s.channels_last, str(run.path))
     else:  # the exported network on another runtime, image by image, through cream.runtime
-        predictor = backend_predict(cfg, run, backend, out, teacher)
+        predictor = backend_predict(run, backend, out, teacher)
         precision, device = backend, torch.device("cpu")
-    predict = functools.partial(predictor.batch, flip=bool(cfg.flip_tta))
-    dm, loader = split_loader(dataset, cfg.split, cfg.batch_size)
-    check_positions(cfg, len(dm.datasets[cfg.split]))
-    median_scaling = bool(cfg.get("median_scaling", False))
+    predict = functools.partial(predictor.batch, flip=s.flip_tta)
+    dm, loader = split_loader(dataset, s.split, s.batch_size)
+    check_positions(s, len(dm.datasets[s.split]))
+    median_scaling = s.median_scaling
     metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging, median_scaling=median_scaling).to(device)
-    log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, cfg.split, precision)
-    scored = score(predict, loader, metrics, keep=bool(cfg.save_predictions))
+    log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, s.split, precision)
+    scored = score(predict, loader, metrics, keep=s.save_predictions)
     result: dict[str, Any] = {
         **scored["metrics"],
         "regime": run.regime,
@@ -188,10 +185,10 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         # recorded by train.py since the checkpoint's validation split is stated; older ones: unknown
         "checkpoint_selection": run.config.get("checkpoint_selection") or {"split": "unknown"},
         "protocol": dm.protocol(
-            cfg.split,
+            s.split,
             images=scored["images"],
             averaging=averaging,
-            flip_tta=bool(cfg.flip_tta),
+            flip_tta=s.flip_tta,
             median_scaling=median_scaling,
         ).to_json()
         | ({"pretrained_source": facts} if (facts := source_facts(run.net)) else {}),
@@ -204,17 +201,17 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         "dataset_config": to_dict(dataset),
     }
     figures: dict[str, Path] = {}
-    if cfg.save_predictions:
+    if s.save_predictions:
         atomic_write_bytes(out / "predictions.npz", _npz(pred=scored["pred"], index=scored["index"]))
         result["predictions"] = str(out / "predictions.npz")
-    split_set = dm.datasets[cfg.split]
-    if cfg.figure.indices:
+    split_set = dm.datasets[s.split]
+    if s.figure_indices:
         figures["qualitative"] = qualitative(
-            predict, split_set, list(cfg.figure.indices), dm.metric_kwargs, out
+            predict, split_set, list(s.figure_indices), dm.metric_kwargs, out
         )
     if teacher is not None:
-        teacher_predict = torch_predictor(teacher[0], device, precision, bool(cfg.channels_last))
-        diag = diagnose(predictor, teacher_predict, split_set, frozen(cfg.diagnostics), dm.metric_kwargs, out)
+        teacher_predict = torch_predictor(teacher[0], device, precision, s.channels_last)
+        diag = diagnose(predictor, teacher_predict, split_set, s.diagnostics, dm.metric_kwargs, out)
         result["diagnostics"] = {"teacher": teacher[1], **diag["summary"]}
         figures.update(diag["figures"])
     result["figures"] = {k: str(v) for k, v in figures.items()}
@@ -222,9 +219,9 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     table = markdown_table([Run.from_result(row, result, out)])
     atomic_write_json(out / "metrics.json", result)
     atomic_write_bytes(out / "metrics.md", table.encode())
-    if cfg.wandb.enabled:
+    if s.wandb.enabled:
         diag = {f"diagnostics/{k}": v for k, v in (result.get("diagnostics") or {}).items()}
         name = f"eval-{run.regime}-{dataset.name}"
-        wandb_log(cfg.wandb, out, name, "eval", table, figures, {**scored["metrics"], **diag})
+        wandb_log(s.wandb, out, name, "eval", table, figures, {**scored["metrics"], **diag})
     print(f"\n{table}\n{format_metrics(scored['metrics'])}\nwritten to {out}", flush=True)
     return result
