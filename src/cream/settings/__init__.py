@@ -5,7 +5,8 @@ Modules: schemas (the ConfigStore schemas: regime, hardware, slam; dataset_schem
 key's value: seed, optim, loss, teacher, trainer, output folders), composed (the regime and dataset nodes
 typed and checked across keys), targets (the `_target_` allow-list and building callbacks and loggers),
 resolvers (`${cream_sweep:}`, `${cream_key:...}`), hardware (a hardware profile, resolutions), bench_keys
-and scoring (bench.py's and eval.py's own keys), training (train.py's frozen settings). Importing the package
+(bench.py's own keys), scoring (eval.py's: EvalSettings), data_check (check_data.py's), training (train.py's:
+TrainSettings, TeacherSettings, the teacher's own run inside a student's job). Importing the package
 registers the schemas in Hydra's ConfigStore and the resolvers with OmegaConf, as the commands need before
 Hydra composes. It imports only the ground floor (cream.errors, cream.typed, cream.regime_table, ...) and
 the Hydra glue (cream.hydra_guard, cream.logging_guard), so every package can import its frozen types.
