@@ -34,7 +34,6 @@ from bench_levers import accuracy  # noqa: I001 (the sibling benchmark's delta1 
 from omegaconf import OmegaConf
 
 from cream import device
-from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.export.calibration import calibration_batch
 from cream.export.onnx_export import export_student
@@ -42,6 +41,7 @@ from cream.reporting.ledger import add_ledger_flag, to_ledger
 from cream.runtime.backends import Backend, make_backend, openvino_compile, openvino_core, openvino_stream
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.timing import fps_stats, time_backend
+from cream.settings.nodes import to_dict
 
 DEFAULT_LEVERS = (
     "torch_fp32,ort_fp32,ov:cpu:sync,ov:cpu:stream,ov:tensorrt:sync,ov:tensorrt:stream,ov:avx2:sync,"

@@ -185,7 +185,7 @@ def test_scale_shift_alignment_fits_a_relative_teacher_to_the_student():
 
 # ----- compute matching, the pool teacher, end to end ------------------------------------------------------
 def test_every_few_labels_student_takes_the_same_steps(tmp_path, data_dir):
-    from cream.config import validate
+    from cream.settings.composed import validate
 
     sweep = compose_cfg(["experiment=few_labels"], tmp_path, data_dir, hydra=True).hydra.sweeper.params.regime
     totals = {}
@@ -348,11 +348,12 @@ def test_paired_students_start_from_the_same_weights(tmp_path, data_dir, monkeyp
 
     import lightning as L
 
-    from cream.tasks.teacher_supply import ensure_pool_teacher
+    from cream.settings.training import teacher_run_config, teacher_settings
     from cream.tasks.train import train
+    from cream.transfer.teacher_supply import ensure_pool_teacher
 
     def train_pool(cfg):
-        ensure_pool_teacher(cfg, train)
+        ensure_pool_teacher(teacher_settings(cfg), lambda run: train(teacher_run_config(cfg, run)))
 
     class Stop(Exception):
         pass

@@ -127,7 +127,7 @@ def test_hydras_own_launcher_and_sweeper_live_where_the_allow_list_says(tmp_path
     cfg = compose_cfg([], tmp_path, data_dir, hydra=True)
     for key in ("hydra.launcher._target_", "hydra.sweeper._target_"):
         assert str(OmegaConf.select(cfg, key)).startswith(hydra_private.CORE_PLUGINS + "."), key
-    from cream.config import check_config
+    from cream.settings.targets import check_config
 
     check_config(cfg)  # the `_target_` allow-list lets Hydra's own through by that prefix
 
@@ -155,7 +155,7 @@ def test_registering_twice_changes_nothing():
 def test_no_import_registers_a_resolver():
     """Importing cream's modules (the commands' too) registers nothing: cream.cli.run does, at start-up."""
     code = (
-        "import cream.cli, cream.config, cream.tasks.evaluate, cream.tasks.train\n"
+        "import cream.cli, cream.settings, cream.tasks.evaluate, cream.tasks.train\n"
         "from omegaconf import OmegaConf\nfrom cream.resolvers import RESOLVERS\n"
         "print([n for n in RESOLVERS if OmegaConf.has_resolver(n)])\n"
         "from cream.resolvers import register_resolvers\nregister_resolvers()\n"

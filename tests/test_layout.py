@@ -13,7 +13,7 @@ from cream.__main__ import COMMANDS
 from helpers.config import ROOT
 
 SRC = ROOT / "src/cream"
-TOP_LAYER = {"cream.config", "cream.cli", "cream.validate", "cream.lineage"}  # they import the subpackages
+TOP_LAYER = {"cream.cli", "cream.lineage"}  # they import the subpackages
 
 
 def cream_imports(path: Path) -> set[str]:
@@ -75,15 +75,16 @@ FLOORS = (
     {"cream", "cream.errors", "cream.typed", "cream.io", "cream.device", "cream.colour", "cream.protocol",
      "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks",
      "cream.hydra_private", "cream.registry"},  # Hydra's and OmegaConf's private API; the registry type
+    # the settings layer (schemas, every check of a key, frozen settings); what Hydra runs
+    {"cream.settings", "cream.hydra_guard", "cream.logging_guard"},
     {"cream.data", "cream.models"},  # datasets; networks
     {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
     {"cream.runtime"},  # reads, writes, runs and times trained networks
     {"cream.transfer"},  # the teacher cache, transplanting
     # the LightningModule; figures; reports; prune.py's search
     {"cream.regimes", "cream.figures", "cream.reporting", "cream.netadapt"},
-    {"cream.callbacks", "cream.lineage", "cream.validate", "cream.runs"},  # run records, resume claims
-    # composed configs; what Hydra runs; bench.py and eval.py settings
-    {"cream.config", "cream.hydra_guard", "cream.logging_guard", "cream.task_settings", "cream.resolvers"},
+    # run records, resume claims; the resolvers (eval.py's run folder reads a checkpoint's head)
+    {"cream.callbacks", "cream.lineage", "cream.runs", "cream.resolvers"},
     {"cream.cli"},
     {"cream.tasks"},  # glue: one module per command
     {"cream.__main__"},
@@ -341,3 +342,52 @@ def test_no_constructor_takes_more_than_three_positional_parameters():
 
     kinds = {p.kind for p in inspect.signature(DepthPredictor).parameters.values()}
     assert kinds == {inspect.Parameter.KEYWORD_ONLY}, "DepthPredictor(net=..., min_depth=..., ...)"
+
+
+# ----- configs end at the task boundary --------------------------------------------------------------------
+# Only the tasks, the settings layer, cream.cli and the Hydra glue read composed configs; every other module
+# gets frozen settings (cream.settings) in its constructors and functions, so none imports omegaconf.
+# (With them: the module that holds Hydra's private API, and the resolvers' registration.)
+CONFIG_READERS = (
+    "cream.tasks",
+    "cream.settings",
+    "cream.cli",
+    "cream.hydra_guard",
+    "cream.logging_guard",
+    "cream.hydra_private",
+    "cream.resolvers",
+)
+# Helper "tasks"'s modules, converted on its own branch (issue 38): expected to fail this test until the
+# merge, when the integrator removes this list.
+NOT_YET_CONVERTED = {
+    "src/cream/export/calibration.py",
+    "src/cream/export/jetson.py",
+    "src/cream/netadapt/search.py",
+    "src/cream/pose/slam_backends.py",
+    "src/cream/pose/vocabulary_cache.py",
+    "src/cream/reporting/tables.py",
+}
+
+
+def imports_omegaconf(path: Path) -> bool:
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if (
+            isinstance(node, ast.ImportFrom)
+            and node.level == 0
+            and (node.module or "").split(".")[0] == "omegaconf"
+        ):
+            return True
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "omegaconf" for a in node.names):
+            return True
+    return False
+
+
+def test_only_the_tasks_and_the_settings_layer_import_omegaconf():
+    readers = {
+        str(path.relative_to(ROOT))
+        for name, path in MODULES.items()
+        if not any(name == r or name.startswith(r + ".") for r in CONFIG_READERS) and imports_omegaconf(path)
+    }
+    assert not readers - NOT_YET_CONVERTED, f"hand these frozen settings, not a config: {readers}"
+    done = NOT_YET_CONVERTED - readers
+    assert not done, f"converted: remove them from NOT_YET_CONVERTED: {sorted(done)}"

@@ -10,7 +10,6 @@ import pytest
 
 import cream
 from cream.data import datamodule_classes
-from cream.data.schemas import DATASET_SCHEMAS
 from cream.errors import CreamError
 from cream.losses import DEPTH_LOSSES
 from cream.models import ARCHS, NetworkError
@@ -21,6 +20,7 @@ from cream.regime_table import REGIMES
 from cream.regimes import REGIME_MODULES
 from cream.registry import Registry, UnknownName
 from cream.runtime import backends
+from cream.settings.dataset_schemas import DATASET_SCHEMAS
 
 
 def test_register_directly_and_as_a_decorator_and_read_in_registration_order():

@@ -1,6 +1,6 @@
 # Bring your own data: RGB and depth files paired by name (or listed), with scale, intrinsics and caps here.
 defaults:
-  - /schema/dataset@_here_: folder # types: cream.data.schemas
+  - /schema/dataset@_here_: folder # types: cream.settings.dataset_schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
   - _self_
 name: folder

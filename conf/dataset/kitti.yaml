@@ -1,6 +1,6 @@
 # KITTI raw as it ships (dates, drives, image_02/03, velodyne_points, per-date calibration) + monodepth2 splits.
 defaults:
-  - /schema/dataset@_here_: kitti # types: cream.data.schemas
+  - /schema/dataset@_here_: kitti # types: cream.settings.dataset_schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
   - _self_
 name: kitti

@@ -1,6 +1,6 @@
 # NYU Depth v2 as it ships: the labelled .mat (HDF5, read lazily) + splits.mat, or the "sync" PNG lists.
 defaults:
-  - /schema/dataset@_here_: nyu # types: cream.data.schemas
+  - /schema/dataset@_here_: nyu # types: cream.settings.dataset_schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
   - _self_
 name: nyu

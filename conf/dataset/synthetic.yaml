@@ -1,7 +1,7 @@
 # The embedded synthetic RGB-D world: ray-cast rooms with metric depth and camera poses, made on first use.
 # Its training recipe (Adam 1e-3) is conf/optim_dataset/synthetic.yaml; real datasets keep the paper's 1e-4.
 defaults:
-  - /schema/dataset@_here_: synthetic # types: cream.data.schemas
+  - /schema/dataset@_here_: synthetic # types: cream.settings.dataset_schemas
   - _self_
 name: synthetic
 root: ${paths.data_dir}/synthetic # cache folder; one sub-folder per world spec

@@ -1,6 +1,6 @@
 # TUM RGB-D sequence folders as they ship (rgb/, depth/, rgb.txt, depth.txt, groundtruth.txt).
 defaults:
-  - /schema/dataset@_here_: tum # types: cream.data.schemas
+  - /schema/dataset@_here_: tum # types: cream.settings.dataset_schemas
   - augment: default # dataset.augment.*: conf/dataset/augment/ (default, none)
   - _self_
 name: tum

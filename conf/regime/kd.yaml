@@ -2,7 +2,7 @@
 # student regresses the teacher's depth on every training frame, labelled or not, plus the depth loss on the
 # labelled ones. A relative-depth teacher: distil_align=scale_shift fits it to the student per image.
 defaults:
-  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - /schema@_here_: regime # types: cream.settings.schemas.RegimeConfig
   - _self_
 name: kd
 epochs: 3

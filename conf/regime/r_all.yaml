@@ -1,7 +1,7 @@
 # R with every training frame labelled (dataset.labelled_fraction ignored): the upper bound of a few-labels
 # experiment, what the unlabelled frames would give if someone labelled them.
 defaults:
-  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - /schema@_here_: regime # types: cream.settings.schemas.RegimeConfig
   - _self_
 name: r_all
 epochs: 3

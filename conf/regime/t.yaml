@@ -1,7 +1,7 @@
 # T: stage 1 matches the teacher's penultimate tensor (Eq. 2, solver frozen); stage 2 frees the solver
 # and fine-tunes everything with the depth loss.
 defaults:
-  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - /schema@_here_: regime # types: cream.settings.schemas.RegimeConfig
   - _self_
 name: t
 tensor_epochs: 4 # stage 1, tensor loss

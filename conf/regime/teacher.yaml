@@ -1,6 +1,6 @@
 # Train the large teacher with the depth loss; it is published to teacher.checkpoint for the students.
 defaults:
-  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - /schema@_here_: regime # types: cream.settings.schemas.RegimeConfig
   - _self_
 name: teacher
 epochs: 6 # depth-loss epochs

@@ -1,7 +1,7 @@
 # Fit the CReaM head of a pretrained teacher (teacher=hf or teacher=module) with the depth loss; the source
 # network stays frozen. Students of t, tr and t_tr fit it themselves (teacher.head_epochs) when it is missing.
 defaults:
-  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - /schema@_here_: regime # types: cream.settings.schemas.RegimeConfig
   - _self_
 name: teacher_head
 epochs: 3

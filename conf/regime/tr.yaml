@@ -1,6 +1,6 @@
 # TR: the teacher's solver is transplanted into the student and frozen; the depth loss trains the rest.
 defaults:
-  - /schema@_here_: regime # types: cream.config.RegimeConfig
+  - /schema@_here_: regime # types: cream.settings.schemas.RegimeConfig
   - _self_
 name: tr
 epochs: 6

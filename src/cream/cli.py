@@ -18,13 +18,13 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from cream import CONF_DIR
-from cream.config import check_config
 from cream.errors import CreamError, cause_of, exit_on_error, one_line
 from cream.hydra_guard import check_launcher, take_shell_flag
 from cream.hydra_private import args_parser, is_env_copy_error, wrap_composition
 from cream.logging_guard import guard_configure_log
 from cream.resolvers import register_resolvers
-from cream.validate import OWNED_TRAINER_KEYS, owned_trainer_key
+from cream.settings.checks import OWNED_TRAINER_KEYS, owned_trainer_key
+from cream.settings.targets import check_config
 
 
 def run(task: Callable[[DictConfig], object], config_name: str) -> None:
@@ -105,11 +105,11 @@ def _refuse_pkg_searchpath(yaml_file: Path) -> None:
 
 
 def check_compositions() -> None:
-    """Run cream.config.check_config on every config Hydra composes (the run's or the multirun's, each sweep
-    job's, the one behind --cfg/--help) the moment it is composed: Hydra builds hydra.callbacks, its logging
-    handlers, the launcher and the sweeper from it before cream's task starts, so this is the one place to
-    refuse them (Hydra has no public hook there: cream.hydra_private.wrap_composition). A refusal is one line
-    and exit code 2, before anything is built."""
+    """Run cream.settings.targets.check_config on every config Hydra composes (the run's or the multirun's,
+    each sweep job's, the one behind --cfg/--help) the moment it is composed: Hydra builds hydra.callbacks,
+    its logging handlers, the launcher and the sweeper from it before cream's task starts, so this is the one
+    place to refuse them (Hydra has no public hook there: cream.hydra_private.wrap_composition). A refusal is
+    one line and exit code 2, before anything is built."""
     wrap_composition(_checked)
 
 

@@ -1,7 +1,7 @@
 """What a composed config may make Hydra run before cream's task: the environment and the launcher's shell.
 
-cream.config.check_config calls these on every config Hydra composes (cream.cli's hook), before Hydra builds
-anything from it; each refusal is one CreamError line. Logging configs: cream.logging_guard.
+cream.settings.targets.check_config calls these on every config Hydra composes (cream.cli's hook), before
+Hydra builds anything from it; each refusal is one CreamError line. Logging configs: cream.logging_guard.
 """
 
 from __future__ import annotations

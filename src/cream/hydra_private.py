@@ -23,7 +23,7 @@ CHECKED_HYDRA = ("1.3.8",)
 CHECKED_OMEGACONF = ("2.3.1",)
 
 # Where Hydra defines its own launcher and sweeper (hydra/launcher=basic, hydra/sweeper=basic): a module
-# prefix the `_target_` allow-list names (cream.config's TARGET_RULES, as text), never imported
+# prefix the `_target_` allow-list names (cream.settings.targets' TARGET_RULES, as text), never imported
 CORE_PLUGINS = "hydra._internal.core_plugins"
 
 Wrapper = Callable[[Callable[..., Any]], Callable[..., Any]]

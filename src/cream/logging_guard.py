@@ -3,8 +3,8 @@
 Handlers are an allow-list of Python's local ones (nothing that sends records over the network or on to other
 handlers); a file handler writes only below this run's own folder, to a new file or appending to an existing
 .log file there (Hydra's own job log on a rerun into a fixed hydra.run.dir); every formatter must format a log
-record. cream.config.check_config checks what a composed config already says; the run folder is known only
-when Hydra configures logging, so guard_configure_log checks the files then, before any is opened.
+record. cream.settings.targets.check_config checks what a composed config already says; the run folder is
+known only when Hydra configures logging, so guard_configure_log checks the files then, before any is opened.
 """
 
 from __future__ import annotations

@@ -14,10 +14,10 @@ from typing import Any
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
-from cream.config import path_key, sweep_key
 from cream.errors import CreamError
 from cream.registry import Registry
 from cream.runtime.checkpoint import folder_name, peek, resolve_ckpt
+from cream.settings.run_keys import path_key, sweep_key
 
 
 def dataset_overrides(overrides: list[str]) -> tuple[str | None, list]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 from cream.data.datamodule import DepthDataModule
 from cream.registry import Registry
@@ -29,8 +30,10 @@ def datamodule_classes() -> Registry[type[DepthDataModule]]:
     )
 
 
-def build_datamodule(cfg) -> DepthDataModule:
-    return datamodule_classes().lookup(cfg.name)(cfg)
+def build_datamodule(cfg, **run: Any) -> DepthDataModule:
+    """The DataModule of the dataset settings `cfg`; `run`: DepthDataModule's keywords (seed, frames_for,
+    reveal_labels, steps_per_epoch)."""
+    return datamodule_classes().lookup(cfg.name)(cfg, **run)
 
 
 __all__ = [
@@ -41,10 +44,8 @@ __all__ = [
     "check",
     "datamodule",
     "kitti",
-    "ranges",
     "readers",
     "real",
-    "schemas",
     "synthetic",
     "transforms",
     "tum",

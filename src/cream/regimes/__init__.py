@@ -82,5 +82,6 @@ __all__ = [
     "REGIME_MODULES",
     "RegimeSpec",
     "regime_spec",
+    "factory",  # the module factory: cream.regimes.factory
     *[m.__name__ for m in REGIME_MODULES.values()],
 ]

@@ -12,4 +12,5 @@ __all__ = [
     "predictor",
     "teachers",
     "timing",
+    "trainer_setup",
 ]

@@ -18,7 +18,6 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from cream.config import to_dict, validate
 from cream.data import build_datamodule
 from cream.data.datamodule import SPLITS
 from cream.device import inference_precision
@@ -31,14 +30,17 @@ from cream.models.pretrained import source_facts
 from cream.regime_table import label
 from cream.reporting.rows import Run
 from cream.reporting.tables import markdown_table, wandb_log
+from cream.reporting.wandb_online import INIT_TIMEOUT_S, check_online
 from cream.resolvers import dataset_overrides
 from cream.runtime.backends import FRAME_BACKENDS
 from cream.runtime.checkpoint import TrainedRun, load_trained, peek, resolve_ckpt
 from cream.runtime.predictor import DepthPredictor, predictor_for, torch_predictor
 from cream.runtime.teachers import FORMAT as TEACHER_FORMAT
 from cream.runtime.teachers import load_any_teacher
-from cream.task_settings import check_eval_settings, check_positions
-from cream.validate import check_values
+from cream.settings.checks import check_values
+from cream.settings.composed import validate
+from cream.settings.nodes import FrozenNode, to_dict
+from cream.settings.scoring import check_positions, eval_settings
 
 log = logging.getLogger(__name__)
 
@@ -80,12 +82,12 @@ def load_checkpoint(path: str | Path) -> TrainedRun:
     return load_trained(path)
 
 
-def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
+def split_loader(dataset_cfg: Any, split: str, batch_size: int | None):
     """The DataModule and the loader of one split; only that split is built (a test set may stand alone)."""
     if split not in SPLITS:
         raise CreamError(f"unknown split '{split}' (valid: {', '.join(SPLITS)})")
-    if batch_size is not None:
-        dataset_cfg = OmegaConf.merge(dataset_cfg, {"eval_batch_size": int(batch_size)})
+    changes = {"eval_batch_size": int(batch_size)} if batch_size is not None else {}
+    dataset_cfg = FrozenNode({**to_dict(dataset_cfg), **changes})  # the DataModule's settings
     dm = build_datamodule(dataset_cfg)
     try:
         dm.datasets[split] = dm.make_dataset(split)
@@ -104,11 +106,8 @@ def split_loader(dataset_cfg: DictConfig, split: str, batch_size: int | None):
 # ----- the task ------------------------------------------------------------------------------------------
 
 
-def backend_predict(
-    cfg: DictConfig, run: TrainedRun, backend: str, out: Path, teacher: Any
-) -> DepthPredictor:
+def backend_predict(run: TrainedRun, backend: str, out: Path, teacher: Any) -> DepthPredictor:
     """backend=<a bench.py backend>: the checkpoint exported and run there (its accuracy, not PyTorch's)."""
-
     FRAME_BACKENDS.lookup(backend, also=("torch",))  # torch: eval's own path, not this one
     if teacher is not None:
         raise CreamError("diagnostics.teacher reads the penultimate tensors in PyTorch: use backend=torch")
@@ -127,26 +126,28 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     `overrides` are the command-line overrides for the dataset rule (default: Hydra's, when run by eval.py).
     """
     check_values(cfg)  # batch_size and the dataset.* values given (the dataset used is validated below)
-    device = check_eval_settings(cfg)
-    out = Path(cfg.paths.output_dir)
-    run = load_checkpoint(resolve_ckpt(cfg.ckpt, cfg.paths.log_dir, untrained=False))
+    s = eval_settings(cfg)  # eval's own keys, one line each: before the checkpoint is read
+    if s.wandb.enabled:  # W&B online without a key: one line now, not after scoring
+        check_online(s.wandb.offline, s.wandb.get("init_timeout", INIT_TIMEOUT_S), "wandb")
+    out, device = Path(s.output_dir), s.device
+    run = load_checkpoint(resolve_ckpt(s.ckpt, s.log_dir, untrained=False))
     dataset = resolve_dataset(cfg, run, _task_overrides(overrides))
-    teacher = load_any_teacher(str(cfg.diagnostics.teacher), run) if cfg.diagnostics.teacher else None
-    averaging = cfg.metrics_averaging or run.config.get("metrics_averaging", "image")
-    precision = inference_precision(cfg.precision, device)
-    backend = str(cfg.get("backend", "torch"))
+    teacher = load_any_teacher(str(s.diagnostics.teacher), run) if s.diagnostics.teacher else None
+    averaging = s.metrics_averaging or run.config.get("metrics_averaging", "image")
+    precision = inference_precision(s.precision, device)
+    backend = s.backend
     if backend == "torch":
-        predictor = torch_predictor(run.net, device, precision, bool(cfg.channels_last), str(run.path))
+        predictor = torch_predictor(run.net, device, precision, s.channels_last, str(run.path))
     else:  # the exported network on another runtime, image by image, through cream.runtime
-        predictor = backend_predict(cfg, run, backend, out, teacher)
+        predictor = backend_predict(run, backend, out, teacher)
         precision, device = backend, torch.device("cpu")
-    predict = functools.partial(predictor.batch, flip=bool(cfg.flip_tta))
-    dm, loader = split_loader(dataset, cfg.split, cfg.batch_size)
-    check_positions(cfg, len(dm.datasets[cfg.split]))
-    median_scaling = bool(cfg.get("median_scaling", False))
+    predict = functools.partial(predictor.batch, flip=s.flip_tta)
+    dm, loader = split_loader(dataset, s.split, s.batch_size)
+    check_positions(s, len(dm.datasets[s.split]))
+    median_scaling = s.median_scaling
     metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging, median_scaling=median_scaling).to(device)
-    log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, cfg.split, precision)
-    scored = score(predict, loader, metrics, keep=bool(cfg.save_predictions))
+    log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, s.split, precision)
+    scored = score(predict, loader, metrics, keep=s.save_predictions)
     result: dict[str, Any] = {
         **scored["metrics"],
         "regime": run.regime,
@@ -156,10 +157,10 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         # recorded by train.py since the checkpoint's validation split is stated; older ones: unknown
         "checkpoint_selection": run.config.get("checkpoint_selection") or {"split": "unknown"},
         "protocol": dm.protocol(
-            cfg.split,
+            s.split,
             images=scored["images"],
             averaging=averaging,
-            flip_tta=bool(cfg.flip_tta),
+            flip_tta=s.flip_tta,
             median_scaling=median_scaling,
         ).to_json()
         | ({"pretrained_source": facts} if (facts := source_facts(run.net)) else {}),
@@ -172,17 +173,17 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         "dataset_config": to_dict(dataset),
     }
     figures: dict[str, Path] = {}
-    if cfg.save_predictions:
+    if s.save_predictions:
         atomic_write_bytes(out / "predictions.npz", _npz(pred=scored["pred"], index=scored["index"]))
         result["predictions"] = str(out / "predictions.npz")
-    split_set = dm.datasets[cfg.split]
-    if cfg.figure.indices:
+    split_set = dm.datasets[s.split]
+    if s.figure_indices:
         figures["qualitative"] = qualitative(
-            predict, split_set, list(cfg.figure.indices), dm.metric_kwargs, out
+            predict, split_set, list(s.figure_indices), dm.metric_kwargs, out
         )
     if teacher is not None:
-        teacher_predict = torch_predictor(teacher[0], device, precision, bool(cfg.channels_last))
-        diag = diagnose(predictor, teacher_predict, split_set, cfg.diagnostics, dm.metric_kwargs, out)
+        teacher_predict = torch_predictor(teacher[0], device, precision, s.channels_last)
+        diag = diagnose(predictor, teacher_predict, split_set, s.diagnostics, dm.metric_kwargs, out)
         result["diagnostics"] = {"teacher": teacher[1], **diag["summary"]}
         figures.update(diag["figures"])
     result["figures"] = {k: str(v) for k, v in figures.items()}
@@ -190,9 +191,9 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     table = markdown_table([Run.from_result(row, result, out)])
     atomic_write_json(out / "metrics.json", result)
     atomic_write_bytes(out / "metrics.md", table.encode())
-    if cfg.wandb.enabled:
+    if s.wandb.enabled:
         diag = {f"diagnostics/{k}": v for k, v in (result.get("diagnostics") or {}).items()}
         name = f"eval-{run.regime}-{dataset.name}"
-        wandb_log(cfg.wandb, out, name, "eval", table, figures, {**scored["metrics"], **diag})
+        wandb_log(s.wandb, out, name, "eval", table, figures, {**scored["metrics"], **diag})
     print(f"\n{table}\n{format_metrics(scored['metrics'])}\nwritten to {out}", flush=True)
     return result

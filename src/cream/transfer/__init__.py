@@ -3,5 +3,6 @@
 __all__ = [
     # the modules other packages may import (cream.transfer.<module>); any other module is the package's own
     "teacher_cache",
+    "teacher_supply",
     "transplant",
 ]
