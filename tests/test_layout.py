@@ -72,6 +72,7 @@ FLOORS = (
     # ground: pure data and device facts
     {"cream", "cream.errors", "cream.typed", "cream.io", "cream.device", "cream.colour", "cream.protocol",
      "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks"},
+    {"cream.settings"},  # each command's settings, checked and frozen (imports only the ground floor)
     {"cream.data", "cream.models"},  # datasets; networks
     {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
     {"cream.runtime"},  # reads, writes, runs and times trained networks

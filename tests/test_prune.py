@@ -394,7 +394,7 @@ def test_the_bundle_times_every_block_and_writes_the_table_prune_reads(runs, dat
 def test_a_target_that_is_no_positive_number_is_one_line(key, value):
     from omegaconf import OmegaConf
 
-    from cream.netadapt.search import target_ms
+    from cream.settings.prune_keys import target_ms
 
     cfg = OmegaConf.create({"target_fps": None, "target_ms": None, key: value})
     with pytest.raises(CreamError, match=rf"{key} must be a positive number, got .*\(e.g. {key}=30\)"):

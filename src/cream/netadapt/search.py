@@ -7,7 +7,6 @@ import contextlib
 import copy
 import itertools
 import logging
-import math
 import tempfile
 import warnings
 from collections.abc import Callable, Iterator
@@ -16,7 +15,7 @@ from typing import Any
 
 import lightning as L
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 from torch import nn
 from torch.utils.data import DataLoader, IterableDataset, Subset
 
@@ -33,14 +32,13 @@ from cream.models.student import Student
 from cream.netadapt.block_timing import measure_in_network
 from cream.netadapt.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.regimes import REGIME_MODULES
-from cream.runtime.backends import BACKENDS
 from cream.runtime.checkpoint import TrainedRun
 from cream.runtime.predictor import DepthPredictor
 from cream.runtime.teachers import load_any_teacher
 from cream.runtime.timing import fps_stats, machine, time_backend
+from cream.settings.prune_keys import PruneSettings
 
 log = logging.getLogger(__name__)
-LOSSES = ("depth", "tensor")
 SCORED = ("delta1", "abs_rel", "rmse")
 
 
@@ -68,71 +66,34 @@ def quiet_lightning() -> Iterator[None]:
         logger.setLevel(level)
 
 
-def target_ms(cfg: DictConfig) -> float:
-    """The latency target in ms from exactly one of target_fps / target_ms."""
-    fps, ms = cfg.target_fps, cfg.target_ms
-    if (fps is None) == (ms is None):
-        raise CreamError("give exactly one of target_fps=<frames/s> or target_ms=<milliseconds per frame>")
-    key = "target_fps" if ms is None else "target_ms"
-    try:
-        value = float(fps if ms is None else ms)
-    except (TypeError, ValueError):
-        raise CreamError(
-            f"{key} must be a positive number, got {fps if ms is None else ms!r} (e.g. {key}=30)"
-        ) from None
-    if not value > 0 or math.isinf(value):
-        raise CreamError(f"{key} must be a positive number, got {value} (e.g. {key}=30)")
-    return 1000.0 / value if ms is None else value
-
-
-def check_config(cfg: DictConfig) -> tuple[int, int]:
-    if cfg.latency_table is None and cfg.backend not in BACKENDS:
-        raise CreamError(f"unknown backend '{cfg.backend}' (valid: {', '.join(BACKENDS)})")
-    res = cfg.resolution
-    res = OmegaConf.to_container(res, resolve=True) if OmegaConf.is_config(res) else res
-    if not (isinstance(res, list) and len(res) == 2 and all(isinstance(v, int) and v >= 8 for v in res)):
-        raise CreamError(f"resolution must be [H, W] in pixels (e.g. [240, 320]), got {res}")
-    if res[0] % 8 or res[1] % 8:
-        raise CreamError(f"resolution {res}: H and W must be multiples of 8 (the encoder's stride)")
-    p = cfg.prune
-    if p.loss not in LOSSES:
-        raise CreamError(f"unknown prune.loss '{p.loss}' (valid: {', '.join(LOSSES)})")
-    if not 0 < float(p.step_fraction) < 1:
-        raise CreamError(f"prune.step_fraction must be in (0, 1), got {p.step_fraction}")
-    if int(p.granularity) < 1:
-        raise CreamError(f"prune.granularity must be at least 1 channel, got {p.granularity}")
-    if int(p.table_points) < 2:
-        raise CreamError(f"prune.table_points must be at least 2 widths per shape, got {p.table_points}")
-    return int(res[0]), int(res[1])
-
-
 class Search:
     """One checkpoint's data, losses and timing, shared by every step of the search."""
 
-    def __init__(self, cfg: DictConfig, run: TrainedRun, out: Path) -> None:
-        self.cfg, self.run, self.out = cfg, run, out
-        self.h, self.w = check_config(cfg)
+    def __init__(self, settings: PruneSettings, run: TrainedRun, out: Path) -> None:
+        self.settings, self.run, self.out = settings, run, out
+        self.h, self.w = settings.resolution
+        p = settings.search
         self.dataset = dict(run.config["dataset"])
         self.dm = build_datamodule(OmegaConf.create(self.dataset))
-        self.dm.seed = int(cfg.prune.seed)
+        self.dm.seed = p.seed
         self.dm.prepare_data()
         self.dm.setup()
         self.batches = itertools.cycle(self.dm.train_dataloader())  # the fine-tune stream, never reset
         val = self.dm.datasets["val"]
-        n = len(val) if cfg.prune.val_images is None else min(len(val), int(cfg.prune.val_images))
+        n = len(val) if p.val_images is None else min(len(val), p.val_images)
         self.quick_val = DataLoader(
             Subset(val, range(n)), batch_size=int(self.dataset["eval_batch_size"]), collate_fn=collate
         )
         loss = dict(run.config.get("loss") or {"name": "l1"})
         self.depth_loss = build_depth_loss(loss.pop("name"), **loss)
         self.teacher = None
-        if cfg.prune.loss == "tensor":
+        if p.loss == "tensor":
             self.teacher, _ = load_any_teacher(
                 "auto", run, "prune.loss=tensor", "prune with prune.loss=depth (the default)"
             )
             self.teacher.eval()
         self.calib: dict = {}  # int8 calibration batches, shared by every network timed
-        self.precision, why = training_precision(cfg.prune.precision, "cpu")
+        self.precision, why = training_precision(p.precision, "cpu")
         log.info("fine-tunes in %s (%s)", self.precision, why)
 
     # ----- accuracy ---------------------------------------------------------------------------------
@@ -147,7 +108,7 @@ class Search:
         checkpoint's teacher. The batches are the next `steps` of one training stream that is never reset."""
         if steps <= 0:
             return net
-        lr = float(self.cfg.prune.lr)
+        lr = self.settings.search.lr
         module = REGIME_MODULES["r" if self.teacher is None else "t"](
             net=net, depth_loss=self.depth_loss, metric_kwargs=self.dm.metric_kwargs,
             epochs=1, tensor_epochs=1,
@@ -175,46 +136,47 @@ class Search:
     def timer(self, net: Prunable) -> Callable[[], float]:
         """The whole network built on the backend once; each call times it at batch 1 as bench.py does
         (warmup, then runs frames) and returns the mean ms per frame."""
-        d = self.dataset
+        d, s = self.dataset, self.settings
         with tempfile.TemporaryDirectory(prefix="cream_prune_") as tmp:  # ONNX read at build time only
             predictor = DepthPredictor(
                 copy.deepcopy(net).eval(), None, None, float(d["min_depth"]), float(d["max_depth"]),
-                "pruning candidate", self.cfg.backend, work_dir=Path(tmp), dataset=d,
-                calib_images=int(self.cfg.calib_images), threads=int(self.cfg.threads),
+                "pruning candidate", s.backend, work_dir=Path(tmp), dataset=d,
+                calib_images=s.calib_images, threads=s.threads,
                 calib_cache=self.calib,
             )  # fmt: skip
             be = predictor.backend_for(self.h, self.w)
         if be.run is None:
-            raise CreamError(f"backend={self.cfg.backend}: {be.note.removeprefix('skipped: ')}")
+            raise CreamError(f"backend={s.backend}: {be.note.removeprefix('skipped: ')}")
         x = np.random.default_rng(0).random((1, 3, self.h, self.w), dtype=np.float32)
-        return lambda: fps_stats(time_backend(be, x, int(self.cfg.warmup), int(self.cfg.runs)))["mean_ms"]
+        return lambda: fps_stats(time_backend(be, x, s.warmup, s.runs))["mean_ms"]
 
     def measure(self, net: Prunable) -> dict[str, Any]:
         """prune.repeats timings of the network: fps of their median, with the spread (min, max)."""
         time_once = self.timer(net)
-        ms = sorted(time_once() for _ in range(int(self.cfg.prune.repeats)))
+        ms = sorted(time_once() for _ in range(self.settings.search.repeats))
         mid = float(np.median(ms))
         return {"mean": 1000.0 / mid, "min": 1000.0 / ms[-1], "max": 1000.0 / ms[0], "mean_ms": mid, "ms": ms}
 
 
-def load_table(cfg: DictConfig, search: Search, net: Prunable, shapes: list[str]) -> LatencyTable:
+def load_table(search: Search, net: Prunable, shapes: list[str]) -> LatencyTable:
     """latency_table=<file>, checked against the resolution; else every needed entry timed on the backend."""
-    if cfg.latency_table is not None:
+    s = search.settings
+    if s.latency_table is not None:
         try:
-            table = read_table(str(cfg.latency_table))
+            table = read_table(s.latency_table)
         except TableError as err:
             raise CreamError(str(err)) from None
         if table.resolution != (search.h, search.w):
             th, tw = table.resolution
             raise CreamError(
-                f"latency table {cfg.latency_table} is for {resolution_label(th, tw)}, not resolution="
+                f"latency table {s.latency_table} is for {resolution_label(th, tw)}, not resolution="
                 f"[{search.h},{search.w}]: pass resolution=[{th},{tw}] or time the blocks at this size"
             )
         return table
     table = measure_in_network(
-        net, shapes, int(cfg.prune.granularity),
-        search.timer, int(cfg.prune.repeats), (search.h, search.w), cfg.backend, _cpu_name(),
-        int(cfg.prune.table_points),
+        net, shapes, s.search.granularity,
+        search.timer, s.search.repeats, (search.h, search.w), s.backend, _cpu_name(),
+        s.search.table_points,
     )  # fmt: skip
     write_table(str(search.out / "latency_table.csv"), table)
     return table
