@@ -29,6 +29,7 @@ from cream.pose.orbslam3 import run_orbslam3
 from cream.pose.sources import load_sequence
 from cream.pose.trajectory import Trajectory
 from cream.pose.vocabulary import check_vocabulary
+from cream.settings.slam_keys import sequence_settings
 
 GAP = 10  # blank frames
 
@@ -58,7 +59,7 @@ def main() -> None:
     n_frames = report["frames"]
     frames = [(p[1], p[3]) for _, p in text_lines(folder / "associations.txt")]
     frames = [(rgb, depth.replace("depth/", f"{args.depth}/", 1)) for rgb, depth in frames]
-    seq = load_sequence(_sequence_cfg(args.run))
+    seq = load_sequence(sequence_settings(_sequence_cfg(args.run)))
     assert len(seq) == n_frames == len(frames), "the run's sequence settings do not match its frames"
     probe_dir = args.run / "vocabulary_probe"
     probe_dir.mkdir(exist_ok=True)

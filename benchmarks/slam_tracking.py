@@ -15,6 +15,7 @@ import numpy as np
 from cream.pose.ate import ate
 from cream.pose.odometry import rgbd_odometry
 from cream.pose.sources import synthetic
+from cream.settings.slam_keys import sequence_settings
 
 
 def main() -> None:
@@ -27,7 +28,7 @@ def main() -> None:
         cfg = dict(
             seed=0, height=120, width=160, frames=frames, fps=30.0, split="test", scene=room, gaze=gaze
         )
-        seq = synthetic(cfg)
+        seq = synthetic(sequence_settings({"source": "synthetic", **cfg}))
         run = rgbd_odometry(seq.frames(), seq.gt_depths(), seq.K, seq.timestamps, seq.gt.poses[0], method)
         walked = float(np.linalg.norm(np.diff(seq.gt.poses[:, :3, 3], axis=0), axis=1).sum())
         errors.append(ate(run.trajectory, seq.gt).rmse)

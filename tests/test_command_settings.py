@@ -7,9 +7,11 @@ import dataclasses
 
 import pytest
 
+from cream.data.synthetic import GAZES as synthetic_gazes
 from cream.errors import CreamError
 from cream.runtime.backends import BACKENDS
 from cream.settings.prune_keys import prune_settings
+from cream.settings.slam_keys import GAZES, VocabularyParams, sequence_settings, slam_settings
 from helpers.config import compose_cfg
 
 
@@ -60,3 +62,41 @@ def test_a_latency_table_needs_no_known_backend(tmp_path, data_dir):
     )
     s = prune_settings(cfg, backends=tuple(BACKENDS))
     assert s.latency_table == "t.csv" and not s.local and s.goal_ms == 5.0
+
+
+# ----- slam.py ----------------------------------------------------------------------------------------------
+def test_slam_settings_are_frozen_and_typed(tmp_path, data_dir):
+    cfg = compose_cfg(["slam.vocab.k=4", "odometry.max_depth=8"], tmp_path, data_dir, name="slam")
+    s = slam_settings(cfg)
+    frozen(s)
+    assert s.vocab == VocabularyParams(k=4) and s.odometry.max_depth == 8.0 and s.odometry.max_speed is None
+    assert s.sequence.source == "synthetic" and s.sequence.gaze == "objects" and s.sequence.frames == 60
+    assert dict(s.orb) == dict.fromkeys(("features", "scale_factor", "levels", "ini_fast", "min_fast"))
+    with pytest.raises(TypeError):
+        s.orb["features"] = 500  # type: ignore[index]
+
+
+def test_the_gazes_are_the_synthetic_world_s():
+    assert GAZES == synthetic_gazes
+
+
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("sequence.source=euroc", "unknown sequence.source 'euroc' (valid: synthetic, tum, kitti_odometry)"),
+        ("sequence.frames=1", "sequence.frames must be an integer >= 2 (odometry needs two frames), got 1"),
+        ("sequence.gaze=up", "unknown sequence.gaze 'up' (valid: sweep, objects)"),
+    ],
+)
+def test_bad_slam_settings_are_one_line(override, needle, tmp_path, data_dir):
+    with pytest.raises(CreamError) as err:
+        slam_settings(compose_cfg([override], tmp_path, data_dir, name="slam"))
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_tum_sequence_checks_its_depth_scale():
+    node = {"source": "tum", "root": "/data", "name": "x", "depth_scale": -1, "max_dt": 0.02}
+    with pytest.raises(CreamError, match=r"^sequence.depth_scale must be a number > 0, got -1"):
+        sequence_settings(node)
+    s = sequence_settings(node | {"depth_scale": 5000, "intrinsics": [1, 2, 3, 4]})
+    assert s.depth_scale == 5000.0 and s.intrinsics == (1.0, 2.0, 3.0, 4.0) and s.limit is None

@@ -214,11 +214,13 @@ def test_predict_depth_scale_zero_is_refused_before_any_work(tmp_path, data_dir,
 
 @pytest.mark.parametrize("scale", [0, NAN])
 def test_slam_sequence_depth_scale_must_be_a_finite_number_above_zero(scale, tmp_path):
-    from cream.pose.sources import tum
+    from cream.settings.slam_keys import sequence_settings
 
     needle = r"^sequence.depth_scale must be a (finite )?number > 0, got (0|nan)"
     with pytest.raises(CreamError, match=needle):
-        tum({"depth_scale": scale, "root": str(tmp_path), "name": "seq", "max_dt": 0.02})
+        sequence_settings(
+            {"source": "tum", "depth_scale": scale, "root": str(tmp_path), "name": "seq", "max_dt": 0.02}
+        )
 
 
 def test_check_data_fails_a_split_without_one_valid_depth_pixel():

@@ -31,6 +31,7 @@ from cream.pose.vocabulary import (
     majority,
 )
 from cream.pose.vocabulary_cache import vocabulary_for
+from cream.settings.slam_keys import sequence_settings
 from cream.tasks.slam import slam
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
@@ -48,8 +49,12 @@ def needs_orbslam3():
 
 def walk(frames: int = 30, height: int = 240, width: int = 320):
     return load_sequence(
-        dict(source="synthetic", seed=0, height=height, width=width, frames=frames, fps=30.0, split="test")
-        | {"scene": 0, "gaze": "objects"}
+        sequence_settings(
+            dict(
+                source="synthetic", seed=0, height=height, width=width, frames=frames, fps=30.0, split="test"
+            )
+            | {"scene": 0, "gaze": "objects"}
+        )
     )
 
 

@@ -12,6 +12,7 @@ from cream.pose import Trajectory, ate, mono_odometry, read_trajectory, rgbd_odo
 from cream.pose.orbslam import write_orbslam_folder
 from cream.pose.sources import load_sequence
 from cream.pose.trajectory import matrix_to_quat
+from cream.settings.slam_keys import sequence_settings
 from helpers.cli import run_cli
 from helpers.data import kitti_odometry_of_scene, tum_folder_of_scene
 
@@ -21,7 +22,7 @@ SYN = dict(source="synthetic", seed=0, height=96, width=128, frames=24, fps=30.0
 
 @pytest.fixture(scope="module")
 def seq():
-    return load_sequence(SYN)
+    return load_sequence(sequence_settings(SYN))
 
 
 def random_traj(n: int = 20, seed: int = 0) -> Trajectory:
@@ -163,7 +164,7 @@ def test_lost_track_is_reported_and_the_run_goes_on(seq):
 
 def test_unknown_gaze_is_one_line():
     with pytest.raises(CreamError, match="unknown sequence.gaze 'up'"):
-        load_sequence({**SYN, "gaze": "up"})
+        load_sequence(sequence_settings({**SYN, "gaze": "up"}))
 
 
 def test_a_step_faster_than_max_speed_counts_as_lost(seq):
@@ -180,7 +181,7 @@ def test_a_step_faster_than_max_speed_counts_as_lost(seq):
 def test_ground_truth_depth_tracks_a_ten_second_walk():
     """300 frames of a SLAM sequence (test room 2, where the training heading sweep faced a bare wall and
     every odometry drifted by metres): with ground-truth depth the RGB-D odometry never loses track."""
-    long = load_sequence({**SYN, "frames": 300, "scene": 2})
+    long = load_sequence(sequence_settings({**SYN, "frames": 300, "scene": 2}))
     run = rgbd_odometry(long.frames(), long.gt_depths(), long.K, long.timestamps, long.gt.poses[0])
     assert run.lost == [] and ate(run.trajectory, long.gt).rmse < 0.02  # metres, over ~3.7 m walked
 
@@ -222,15 +223,17 @@ def test_tum_source_reads_pairs_poses_and_intrinsics(tmp_path):
     )
     folder = tum_folder_of_scene(tmp_path, s)
     seq = load_sequence(
-        {
-            "source": "tum",
-            "root": str(tmp_path),
-            "name": folder.name,
-            "intrinsics": None,
-            "depth_scale": 5000.0,
-            "max_dt": 0.02,
-            "limit": None,
-        }
+        sequence_settings(
+            {
+                "source": "tum",
+                "root": str(tmp_path),
+                "name": folder.name,
+                "intrinsics": None,
+                "depth_scale": 5000.0,
+                "max_dt": 0.02,
+                "limit": None,
+            }
+        )
     )
     assert len(seq) == 6 and np.isclose(seq.K[0, 0], 517.306408)
     assert np.allclose(seq.gt.poses, s["poses"], atol=1e-6)
@@ -238,27 +241,31 @@ def test_tum_source_reads_pairs_poses_and_intrinsics(tmp_path):
     broken = tum_folder_of_scene(tmp_path / "b", s, drop=3)
     with pytest.raises(CreamError, match="missing"):
         load_sequence(
-            {
-                "source": "tum",
-                "root": str(tmp_path / "b"),
-                "name": broken.name,
-                "intrinsics": None,
-                "depth_scale": 5000.0,
-                "max_dt": 0.02,
-                "limit": None,
-            }
+            sequence_settings(
+                {
+                    "source": "tum",
+                    "root": str(tmp_path / "b"),
+                    "name": broken.name,
+                    "intrinsics": None,
+                    "depth_scale": 5000.0,
+                    "max_dt": 0.02,
+                    "limit": None,
+                }
+            )
         )
     with pytest.raises(CreamError, match="within 0.001 s"):
         load_sequence(
-            {
-                "source": "tum",
-                "root": str(tmp_path),
-                "name": folder.name,
-                "intrinsics": None,
-                "depth_scale": 5000.0,
-                "max_dt": 0.001,
-                "limit": None,
-            }
+            sequence_settings(
+                {
+                    "source": "tum",
+                    "root": str(tmp_path),
+                    "name": folder.name,
+                    "intrinsics": None,
+                    "depth_scale": 5000.0,
+                    "max_dt": 0.001,
+                    "limit": None,
+                }
+            )
         )
 
 
@@ -272,7 +279,9 @@ def test_kitti_odometry_source(tmp_path):
     offset = np.eye(4)
     offset[:3, 3] = np.linalg.solve(s["K"].astype(np.float64), P2[:, 3])
     cam0 = Trajectory(s["timestamps"], s["poses"] @ offset)
-    seq = load_sequence({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})
+    seq = load_sequence(
+        sequence_settings({"source": "kitti_odometry", "root": str(tmp_path), "name": "05", "limit": None})
+    )
     assert len(seq) == 4 and np.allclose(seq.K, s["K"], atol=1e-4) and np.isclose(seq.baseline_m, 0.54)
     assert np.allclose(seq.gt.poses, s["poses"], atol=1e-5) and seq.depth is None
     assert not np.allclose(cam0.poses, s["poses"], atol=1e-2)  # the lever arm is really there
@@ -282,23 +291,23 @@ def test_kitti_odometry_source(tmp_path):
         "\n".join([*good[:2], good[2].replace(good[2].split()[4], "nan"), good[3]])
     )
     with pytest.raises(CreamError, match="calib.txt:3: field 4 is nan: every calibration value"):
-        load_sequence(odo)
+        load_sequence(sequence_settings(odo))
     (folder / "calib.txt").write_text("\n".join(good[1:]))
     with pytest.raises(CreamError, match="calib.txt: no 'P0:' line with 12 numbers \\(the camera the poses"):
-        load_sequence(odo)
+        load_sequence(sequence_settings(odo))
     (folder / "calib.txt").write_text(calib)
     times = (folder / "times.txt").read_text()
     (folder / "times.txt").write_text(times.replace(times.split()[2], "0.2s"))
     with pytest.raises(CreamError, match="times.txt:3: field 1 '0.2s' is not a number"):
-        load_sequence(odo)
+        load_sequence(sequence_settings(odo))
     (folder / "times.txt").write_text(times)
     (folder / "image_2" / "000002.png").unlink()
     with pytest.raises(CreamError, match="000002.png"):
-        load_sequence(odo)
+        load_sequence(sequence_settings(odo))
 
 
 @pytest.mark.parametrize(("key", "value"), [("frames", 0), ("frames", 1), ("frames", "many"), ("limit", 0)])
 def test_a_sequence_of_fewer_than_two_frames_is_one_line(key, value):
     source = {**SYN, key: value} if key == "frames" else {"source": "tum", "root": "/nowhere", "limit": value}
     with pytest.raises(CreamError, match=rf"sequence.{key} must be an integer >= 2 .*got {value!r}"):
-        load_sequence(source)
+        load_sequence(sequence_settings(source))

@@ -1,4 +1,4 @@
-"""The SLAM backends of slam.py, in one table, and the typed schema of conf/slam.yaml's `slam` node.
+"""The SLAM backends of slam.py, in one table, and what one slam.py run hands them (SlamJob).
 
 orbslam3: ORB-SLAM3 through pyorbslam3 (the `orbslam3` extra), each run in a child process: RGB-D on the
 predicted depth, RGB-D on the ground-truth depth where the sequence has it, monocular on the same frames.
@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import islice
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from omegaconf import MISSING, DictConfig
 
 from cream.data.readers import read_depth, text_lines
 from cream.errors import CreamError
@@ -24,34 +23,12 @@ from cream.pose.odometry import mono_odometry, rgbd_odometry
 from cream.pose.orbslam import PROBE_FRAMES, OrbExtractor, check_input
 from cream.pose.orbslam3 import INSTALL, pyorbslam3_version, run_orbslam3
 from cream.pose.sources import Sequence
-from cream.pose.vocabulary import STANDARD_HINT, VocabularyParams, check_vocabulary
+from cream.pose.vocabulary import STANDARD_HINT, check_vocabulary
 from cream.pose.vocabulary_cache import vocabulary_for
+from cream.settings.slam_keys import SlamConfig, SlamSettings  # noqa: F401  (cream.config registers SlamConfig)
 
 log = logging.getLogger(__name__)
 AUTO = "auto"
-
-
-@dataclass
-class OrbOverrides:
-    """slam.orb: ORBextractor values (OrbExtractor's fields); null keeps the one scaled to the frame size."""
-
-    features: int | None = None
-    scale_factor: float | None = None
-    levels: int | None = None
-    ini_fast: int | None = None
-    min_fast: int | None = None
-
-
-@dataclass
-class SlamConfig:
-    """Types of conf/slam.yaml's `slam` node (that file holds the values)."""
-
-    backend: str = MISSING  # auto, or a key of BACKENDS
-    vocabulary: str | None = MISSING  # ORBvoc.txt; null: build one
-    vocab_cache: str = MISSING  # folder of the built vocabularies
-    vocab: VocabularyParams = field(default_factory=VocabularyParams)
-    orb: OrbOverrides = field(default_factory=OrbOverrides)
-    timeout_s: float | None = MISSING  # per ORB-SLAM3 run
 
 
 @dataclass(frozen=True)
@@ -59,47 +36,60 @@ class Backend:
     name: str
     title: str  # what runs, in words (Table IV's note)
     rows: dict[str, tuple[str, str]]  # run key -> (Table IV label, alignment)
-    run: Callable[..., dict[str, Any]]  # (seq, folder summary, cfg, context) -> {run key: run}
+    run: Callable[[Sequence, dict, SlamJob], dict[str, Any]]  # (seq, folder summary, job) -> {run key: run}
 
 
-def run_odometry(seq: Sequence, orb: dict, cfg: DictConfig, ctx: dict) -> dict[str, Any]:
+@dataclass(frozen=True)
+class SlamJob:
+    """One slam.py run as its backend sees it: the settings, the run folder, the backend and its line, the
+    depth cap and (ORB-SLAM3) the vocabulary."""
+
+    settings: SlamSettings
+    out: Path
+    backend: Backend
+    line: str  # which backend runs and why, as printed
+    max_depth: float  # the odometry's depth cap (odometry.max_depth, or the network's)
+    vocabulary: dict[str, Any] | None = None  # prepare_orbslam3's {'path', 'label', 'meta', 'keypoints'}
+
+
+def run_odometry(seq: Sequence, orb: dict, job: SlamJob) -> dict[str, Any]:
     """RGB-D odometry on the predicted depth (exactly as written to the PNGs) and on the ground truth, and
     the monocular baseline."""
     start = seq.gt.poses[0] if seq.gt is not None and np.isfinite(seq.gt.poses[0]).all() else np.eye(4)
-    o = cfg.odometry
+    s, o = job.settings, job.settings.odometry
     kw = dict(
         method=o.method,
-        min_depth=float(o.min_depth),
-        max_depth=ctx["max_depth"],
+        min_depth=o.min_depth,
+        max_depth=job.max_depth,
         max_speed=float(o.max_speed or seq.max_speed),
-        max_depth_diff=float(o.max_depth_diff),
+        max_depth_diff=o.max_depth_diff,
     )
     folder, factor = Path(orb["folder"]), orb["depth_map_factor"]
     names = [line[1] for _, line in text_lines(folder / "depth.txt")]
     predicted = (read_depth(folder / n, factor) for n in names)
     runs = {"predicted": rgbd_odometry(seq.frames(), predicted, seq.K, seq.timestamps, start, **kw)}
-    if cfg.gt_depth and seq.depth is not None:
+    if s.gt_depth and seq.depth is not None:
         runs["gt_depth"] = rgbd_odometry(seq.frames(), seq.gt_depths(), seq.K, seq.timestamps, start, **kw)
-    if cfg.mono:
+    if s.mono:
         runs["mono"] = mono_odometry(seq.frames(), seq.K, seq.timestamps, start)
     return runs
 
 
-def run_orbslam3_backend(seq: Sequence, orb: dict, cfg: DictConfig, ctx: dict) -> dict[str, Any]:
+def run_orbslam3_backend(seq: Sequence, orb: dict, job: SlamJob) -> dict[str, Any]:
     """ORB-SLAM3 RGB-D on the predicted and the ground-truth depth, and monocular, one child process each."""
-    folder, out = Path(orb["folder"]), ctx["out"]
+    s = job.settings
     kw = dict(
-        folder=folder,
-        vocabulary=ctx["vocabulary"]["path"],
-        out=out,
+        folder=Path(orb["folder"]),
+        vocabulary=job.vocabulary["path"],
+        out=job.out,
         sequence=seq.name,
         timestamps=seq.timestamps,
-        timeout_s=cfg.slam.timeout_s,
+        timeout_s=s.timeout_s,
     )
     runs = {"predicted": run_orbslam3("predicted", "rgbd", associations="associations.txt", **kw)}
-    if cfg.gt_depth and orb.get("associations_gt"):
+    if s.gt_depth and orb.get("associations_gt"):
         runs["gt_depth"] = run_orbslam3("gt_depth", "rgbd", associations="associations_gt.txt", **kw)
-    if cfg.mono:
+    if s.mono:
         runs["mono"] = run_orbslam3("mono", "mono", associations="associations.txt", **kw)
     return runs
 
@@ -153,21 +143,21 @@ def resolve_backend(name: str) -> tuple[Backend, str]:
     return backend, f"SLAM backend: {title} [{why}]"
 
 
-def extractor_of(cfg: DictConfig, width: int, height: int) -> OrbExtractor:
-    return OrbExtractor.scaled(width, height, **dict(cfg.slam.orb))
+def extractor_of(settings: SlamSettings, width: int, height: int) -> OrbExtractor:
+    return OrbExtractor.scaled(width, height, **settings.orb)
 
 
 def prepare_orbslam3(
-    seq: Sequence, cfg: DictConfig, dataset: dict[str, Any] | None, extractor: OrbExtractor
+    seq: Sequence, settings: SlamSettings, dataset: dict[str, Any] | None, extractor: OrbExtractor
 ) -> dict[str, Any]:
     """Before any depth is predicted: the input checks, then the vocabulary (checked, or built and cached).
     Returns {'path', 'label', 'meta', 'keypoints'}."""
-    sensors = ["rgbd", "mono"] if cfg.mono else ["rgbd"]
+    sensors = ["rgbd", "mono"] if settings.mono else ["rgbd"]
     first = list(islice(seq.frames(), PROBE_FRAMES))
     counts = check_input(seq.name, first, len(seq), seq.K, extractor, sensors)
     h, w = first[0].shape[:2]
-    if cfg.slam.vocabulary:
-        path = Path(str(cfg.slam.vocabulary)).expanduser()
+    if settings.vocabulary:
+        path = Path(settings.vocabulary).expanduser()
         head = check_vocabulary(path)
         label = f"given {path.name} (k={head['k']}, L={head['L']})"
         meta: dict[str, Any] = {"file": str(path), **head}
@@ -176,8 +166,8 @@ def prepare_orbslam3(
             raise CreamError(
                 f"no training images for an ORB vocabulary: give slam.vocabulary=<{STANDARD_HINT}>"
             )
-        params = VocabularyParams(**dict(cfg.slam.vocab))
-        path, meta = vocabulary_for(dataset, h, w, params, str(cfg.slam.vocab_cache))
+        params = settings.vocab
+        path, meta = vocabulary_for(dataset, h, w, params, settings.vocab_cache)
         check_vocabulary(path)
         label = (
             f"built from {meta['images']} {dataset.get('name')} training images at {w}x{h} "

@@ -14,14 +14,12 @@ import numpy as np
 
 from cream.data.kitti import Calibration, read_calib
 from cream.data.readers import read_depth, read_rgb, require_file
-from cream.data.synthetic import GAZES, WorldSpec, render_scene
+from cream.data.synthetic import WorldSpec, render_scene
 from cream.data.transforms import intrinsics_matrix
 from cream.data.tum import FREIBURG, associate, pose_at, read_poses, read_stamped
 from cream.errors import CreamError
 from cream.pose.trajectory import Trajectory, read_kitti, read_times
-from cream.typed import require_number
-
-SOURCES = ("synthetic", "tum", "kitti_odometry")
+from cream.settings.slam_keys import SequenceSettings
 
 
 @dataclass
@@ -54,22 +52,19 @@ class Sequence:
             yield d if isinstance(d, np.ndarray) else read_depth(d, self.depth_scale)
 
 
-def synthetic(cfg: dict) -> Sequence:
-    gaze = str(cfg.get("gaze", "objects"))
-    if gaze not in GAZES:
-        raise CreamError(f"unknown sequence.gaze '{gaze}' (valid: {', '.join(GAZES)})")
+def synthetic(cfg: SequenceSettings) -> Sequence:
     spec = WorldSpec(
-        seed=int(cfg["seed"]),
-        height=int(cfg["height"]),
-        width=int(cfg["width"]),
-        frames_per_scene=int(cfg["frames"]),
-        fps=float(cfg["fps"]),
-        scenes=((str(cfg["split"]), int(cfg["scene"]) + 1),),
-        gaze=gaze,
+        seed=cfg.seed,
+        height=cfg.height,
+        width=cfg.width,
+        frames_per_scene=cfg.frames,
+        fps=cfg.fps,
+        scenes=((cfg.split, cfg.scene + 1),),
+        gaze=cfg.gaze,
     )
-    s = render_scene(spec, str(cfg["split"]), int(cfg["scene"]))
+    s = render_scene(spec, cfg.split, cfg.scene)
     gt = Trajectory(s["timestamps"], s["poses"].astype(np.float64))
-    name = f"synthetic_{cfg['split']}{cfg['scene']}"
+    name = f"synthetic_{cfg.split}{cfg.scene}"
     return Sequence(
         name, s["timestamps"], s["K"].astype(np.float64), list(s["rgb"]), list(s["depth"]), gt, spec.fps
     )
@@ -82,19 +77,18 @@ def _check_files(paths: list[Path], folder: Path) -> None:
         raise CreamError(f"sequence {folder}: {len(gone)} listed frame(s) missing, first {gone[0]}{more}")
 
 
-def tum(cfg: dict) -> Sequence:
-    scale = require_number(cfg["depth_scale"], "sequence.depth_scale", gt=0, hint="PNG value / it = metres")
-    folder = Path(cfg["root"]) / str(cfg["name"] or "")
+def tum(cfg: SequenceSettings) -> Sequence:
+    folder = Path(cfg.root) / cfg.name
     if not (folder / "rgb.txt").is_file():
         raise CreamError(
             f"no TUM sequence at {folder}: expected rgb/, depth/, rgb.txt, depth.txt, groundtruth.txt"
         )
     rgb_t, rgb_f = read_stamped(folder / "rgb.txt", 2, "1305031102.175304 rgb/1305031102.175304.png")
     dep_t, dep_f = read_stamped(folder / "depth.txt", 2, "1305031102.160407 depth/1305031102.160407.png")
-    pairs = associate(rgb_t, dep_t, float(cfg["max_dt"]))
+    pairs = associate(rgb_t, dep_t, cfg.max_dt)
     if not pairs:
-        raise CreamError(f"{folder}: no rgb.txt timestamp is within {cfg['max_dt']} s of a depth.txt one")
-    pairs = pairs[: int(cfg["limit"])] if cfg.get("limit") else pairs
+        raise CreamError(f"{folder}: no rgb.txt timestamp is within {cfg.max_dt} s of a depth.txt one")
+    pairs = pairs[: cfg.limit] if cfg.limit else pairs
     rgb = [folder / rgb_f[i][0] for i, _ in pairs]
     depth = [folder / dep_f[j][0] for _, j in pairs]
     _check_files(rgb + depth, folder)
@@ -103,8 +97,8 @@ def tum(cfg: dict) -> Sequence:
     if (folder / "groundtruth.txt").is_file():
         gt_t, values = read_poses(folder / "groundtruth.txt")
         gt = Trajectory(times, np.stack([pose_at(gt_t, values, float(t), 0.1) for t in times]))
-    if cfg.get("intrinsics"):
-        K = intrinsics_matrix(*cfg["intrinsics"])
+    if cfg.intrinsics:
+        K = intrinsics_matrix(*cfg.intrinsics)
     else:
         key = next((k for k in FREIBURG if k in folder.name), None)
         if key is None:
@@ -113,7 +107,7 @@ def tum(cfg: dict) -> Sequence:
             )
         K = intrinsics_matrix(*FREIBURG[key])
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 30.0
-    return Sequence(folder.name, times, K, rgb, depth, gt, fps, scale)
+    return Sequence(folder.name, times, K, rgb, depth, gt, fps, cfg.depth_scale)
 
 
 def _cam0_to_cam2(calib: Calibration, K: np.ndarray) -> np.ndarray:
@@ -129,9 +123,9 @@ def _cam0_to_cam2(calib: Calibration, K: np.ndarray) -> np.ndarray:
     return T
 
 
-def kitti_odometry(cfg: dict) -> Sequence:
+def kitti_odometry(cfg: SequenceSettings) -> Sequence:
     """<root>/sequences/<seq>/{image_2/*.png, times.txt, calib.txt}, <root>/poses/<seq>.txt (00-10 only)."""
-    root, seq = Path(cfg["root"]), str(cfg["name"] or "")
+    root, seq = Path(cfg.root), cfg.name
     folder = root / "sequences" / seq
     times_file = require_file(
         folder / "times.txt", "KITTI odometry times.txt", "expected sequences/<seq>/times.txt"
@@ -151,21 +145,12 @@ def kitti_odometry(cfg: dict) -> Sequence:
     if pose_file.is_file():
         cam0 = read_kitti(pose_file, times)
         gt = Trajectory(cam0.timestamps, cam0.poses @ _cam0_to_cam2(calib, K))
-    n = int(cfg["limit"]) if cfg.get("limit") else len(times)
+    n = cfg.limit or len(times)
     gt = Trajectory(gt.timestamps[:n], gt.poses[:n]) if gt is not None else None
     fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 10.0
     return Sequence(f"kitti_{seq}", times[:n], K, rgb[:n], None, gt, fps, baseline_m=baseline, max_speed=40.0)
 
 
-def load_sequence(cfg: dict) -> Sequence:
-    source = cfg.get("source")
-    if source not in SOURCES:
-        raise CreamError(f"unknown sequence.source '{source}' (valid: {', '.join(SOURCES)})")
-    for key in ("frames", "limit") if source == "synthetic" else ("limit",):
-        value = cfg.get(key)
-        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 2):
-            raise CreamError(
-                f"sequence.{key} must be an integer >= 2 (odometry needs two frames), got {value!r} "
-                f"(e.g. sequence.{key}=60)"
-            )
-    return {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}[source](cfg)
+def load_sequence(cfg: SequenceSettings) -> Sequence:
+    """The frames, timestamps, intrinsics and ground truth of a (checked) `sequence` node."""
+    return {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}[cfg.source](cfg)

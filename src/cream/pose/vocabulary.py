@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from cream.errors import CreamError
+from cream.settings.slam_keys import VocabularyParams
 
 DESCRIPTOR_BYTES = 32  # ORB: 256 bits
 L1_NORM, TF_IDF = 0, 0  # DBoW2's ScoringType and WeightingType codes ORB-SLAM's ORBvoc.txt uses
@@ -30,21 +31,6 @@ VERSION = 1  # bump when the builder's output changes, so cached vocabularies ar
 # What DBoW2's text loader accepts on the first line (it refuses anything else with a message, not an error)
 HEADER_RANGES = {"k": (2, 20), "L": (1, 10), "scoring": (0, 5), "weighting": (0, 3)}
 STANDARD_HINT = "ORBvoc.txt from the ORB-SLAM3 repository's Vocabulary/ORBvoc.txt.tar.gz (extracted)"
-
-
-@dataclass
-class VocabularyParams:
-    """What a built vocabulary depends on besides its images (all of it goes into the cache key)."""
-
-    k: int = 10  # branching factor
-    levels: int = 5  # depth L (ORB-SLAM's standard one: k=10, L=6, about 1M words)
-    images: int = 300  # training images sampled evenly from the split
-    features: int = 1000  # ORB keypoints per image
-    scale_factor: float = 1.2  # ORB pyramid, as ORB-SLAM's extractor
-    pyramid: int = 8  # ORB pyramid levels
-    fast: int = 7  # FAST threshold (ORB-SLAM's minThFAST: it keeps weak corners where strong ones are few)
-    iterations: int = 20  # k-majority iterations per node, at most
-    seed: int = 0
 
 
 @dataclass

@@ -18,15 +18,15 @@ from typing import Any
 from omegaconf import DictConfig
 from rich.progress import track
 
-from cream.config import to_dict
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.pose.ate import AteResult, ate, require_evo
 from cream.pose.orbslam import write_orbslam_folder
-from cream.pose.slam_backends import extractor_of, prepare_orbslam3, resolve_backend
+from cream.pose.slam_backends import SlamJob, extractor_of, prepare_orbslam3, resolve_backend
 from cream.pose.sources import Sequence, load_sequence
 from cream.pose.trajectory import read_times, read_trajectory, write_trajectory
 from cream.runtime.predictor import UNTRAINED, load_predictor
+from cream.settings.slam_keys import slam_settings
 
 log = logging.getLogger(__name__)
 
@@ -49,20 +49,28 @@ def _rmse_text(r: dict[str, Any]) -> str:
 
 
 def slam(cfg: DictConfig) -> dict[str, Any]:
-    out = Path(cfg.paths.output_dir)
-    seq = load_sequence(to_dict(cfg.sequence))
+    s = slam_settings(cfg)
+    out = Path(s.output_dir)
+    seq = load_sequence(s.sequence)
     if len(seq) < 2:
         raise CreamError(f"sequence {seq.name} has {len(seq)} frame(s): odometry needs at least 2")
-    backend, backend_line = resolve_backend(str(cfg.slam.backend))
+    backend, backend_line = resolve_backend(s.backend)
     print(backend_line)
     log.info("%s", backend_line)
-    predictor = load_predictor(cfg.ckpt, log_dir=cfg.paths.log_dir)
-    ctx: dict[str, Any] = {"out": out, "backend": backend, "line": backend_line}
-    ctx["max_depth"] = float(cfg.odometry.max_depth or predictor.max_depth)
+    predictor = load_predictor(s.ckpt, log_dir=s.log_dir)
     h, w = seq.frame(0).shape[:2]
-    extractor = extractor_of(cfg, w, h)
+    extractor = extractor_of(s, w, h)
+    vocabulary = None
     if backend.name == "orbslam3":  # checks and vocabulary before minutes of depth prediction
-        ctx["vocabulary"] = prepare_orbslam3(seq, cfg, predictor.dataset or to_dict(cfg.dataset), extractor)
+        vocabulary = prepare_orbslam3(seq, s, predictor.dataset or dict(s.dataset), extractor)
+    job = SlamJob(
+        settings=s,
+        out=out,
+        backend=backend,
+        line=backend_line,
+        max_depth=float(s.odometry.max_depth or predictor.max_depth),
+        vocabulary=vocabulary,
+    )
     spent = [0.0]
 
     def rgbd():
@@ -72,7 +80,7 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
             spent[0] += time.perf_counter() - tic
             yield rgb, depth
 
-    gt_depths = seq.gt_depths() if cfg.gt_depth and seq.depth is not None else None
+    gt_depths = seq.gt_depths() if s.gt_depth and seq.depth is not None else None
     orb = write_orbslam_folder(
         out / "orbslam2",
         rgbd(),
@@ -84,12 +92,12 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
         gt_depths=gt_depths,
         extractor=extractor,
     )
-    runs = backend.run(seq, orb, cfg, ctx)
+    runs = backend.run(seq, orb, job)
     for key, run in runs.items():
         write_trajectory(out / f"traj_{key}.txt", run.trajectory, "tum")
         if hasattr(run, "keyframes"):
             write_trajectory(out / f"traj_{key}_keyframes.txt", run.keyframes, "tum")
-        if cfg.sequence.source == "kitti_odometry":
+        if s.sequence.source == "kitti_odometry":
             write_trajectory(out / f"traj_{key}_kitti.txt", run.trajectory, "kitti")
     report = {
         "sequence": seq.name,
@@ -99,12 +107,12 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
         "prediction_fps": len(seq) / spent[0] if spent[0] else None,
         "backend": backend.name,
         "backend_line": backend_line,
-        "vocabulary": ctx.get("vocabulary"),
+        "vocabulary": vocabulary,
         "orbslam2": orb,
         "runs": {k: r.summary() for k, r in runs.items()},
     }
     if seq.gt is not None:
-        report["table4"] = score_runs(seq, runs, cfg, predictor.label, ctx)
+        report["table4"] = score_runs(seq, runs, job, predictor.label)
     else:
         log.warning("sequence %s has no ground-truth trajectory: no ATE, no plots", seq.name)
     atomic_write_json(out / "report.json", report)
@@ -113,8 +121,8 @@ def slam(cfg: DictConfig) -> dict[str, Any]:
     return report
 
 
-def score_runs(seq: Sequence, runs: dict[str, Any], cfg: DictConfig, label: str, ctx: dict[str, Any]) -> list:
-    """Table IV and Figs. 9-10; ctx: the run folder (out), the backend, its line and the vocabulary used."""
+def score_runs(seq: Sequence, runs: dict[str, Any], job: SlamJob, label: str) -> list:
+    """Table IV and Figs. 9-10, written to the job's run folder."""
     require_evo()  # before the rows: a missing extra is one line, not n/a everywhere
     from cream.figures.trajectories import (  # matplotlib comes with the slam extra
         plot_scale,
@@ -123,10 +131,10 @@ def score_runs(seq: Sequence, runs: dict[str, Any], cfg: DictConfig, label: str,
 
     results: dict[str, AteResult] = {}
     rows = []
-    out, backend, backend_line, vocabulary = ctx["out"], ctx["backend"], ctx["line"], ctx.get("vocabulary")
+    s, out, backend, backend_line, vocabulary = job.settings, job.out, job.backend, job.line, job.vocabulary
     for key, run in runs.items():
         name, alignment = backend.rows[key]
-        name = name.format(method=cfg.odometry.method)
+        name = name.format(method=s.odometry.method)
         row = {
             "key": key,
             "label": name,
@@ -137,7 +145,7 @@ def score_runs(seq: Sequence, runs: dict[str, Any], cfg: DictConfig, label: str,
             "vocabulary": vocabulary["label"] if vocabulary else None,
         }
         try:
-            results[name] = ate(run.trajectory, seq.gt, alignment, float(cfg.ate_max_dt))
+            results[name] = ate(run.trajectory, seq.gt, alignment, s.ate_max_dt)
             rows.append(row | results[name].to_dict())
         except CreamError as err:  # e.g. an odometry that never moved: that row has no ATE, the others do
             log.warning("no ATE for %s: %s", name, err)
@@ -160,7 +168,7 @@ def score_runs(seq: Sequence, runs: dict[str, Any], cfg: DictConfig, label: str,
         plot_trajectories(
             results, out / "fig9_trajectories.png", f"{seq.name}: trajectories (top-down), {by}"
         )
-        window = int(cfg.scale_window)
+        window = s.scale_window
         plot_scale(results, out / "fig10_scale.png", window, f"{seq.name}: scale along the trajectory, {by}")
     for r in rows:
         log.info("ATE %s: %s m (%s, %d lost)", r["label"], _rmse_text(r), r["alignment"], r["lost"])

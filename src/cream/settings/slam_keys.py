@@ -1,0 +1,180 @@
+"""slam.py's settings: the `sequence`, `slam`, `odometry` nodes and the run switches, checked once (one
+line each, a CreamError) and frozen; the typed schema of conf/slam.yaml's `slam` node."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from cream.errors import CreamError
+from cream.typed import require_number
+
+SOURCES = ("synthetic", "tum", "kitti_odometry")
+GAZES = ("sweep", "objects")  # synthetic: the camera gazes of cream.data.synthetic (WorldSpec.gaze)
+
+
+@dataclass(frozen=True)
+class VocabularyParams:
+    """What a built vocabulary depends on besides its images (all of it goes into the cache key)."""
+
+    k: int = 10  # branching factor
+    levels: int = 5  # depth L (ORB-SLAM's standard one: k=10, L=6, about 1M words)
+    images: int = 300  # training images sampled evenly from the split
+    features: int = 1000  # ORB keypoints per image
+    scale_factor: float = 1.2  # ORB pyramid, as ORB-SLAM's extractor
+    pyramid: int = 8  # ORB pyramid levels
+    fast: int = 7  # FAST threshold (ORB-SLAM's minThFAST: it keeps weak corners where strong ones are few)
+    iterations: int = 20  # k-majority iterations per node, at most
+    seed: int = 0
+
+
+# The schema of slam.vocab: VocabularyParams' fields, in a class Hydra may merge overrides into (a frozen
+# dataclass gives a read-only node).
+VocabularySchema = dataclasses.make_dataclass(
+    "VocabularySchema",
+    [(f.name, f.type, field(default=f.default)) for f in dataclasses.fields(VocabularyParams)],
+)
+
+
+@dataclass
+class OrbOverrides:
+    """slam.orb: ORBextractor values (OrbExtractor's fields); null keeps the one scaled to the frame size."""
+
+    features: int | None = None
+    scale_factor: float | None = None
+    levels: int | None = None
+    ini_fast: int | None = None
+    min_fast: int | None = None
+
+
+@dataclass
+class SlamConfig:
+    """Types of conf/slam.yaml's `slam` node (that file holds the values)."""
+
+    backend: str = MISSING  # auto, or a key of cream.pose.slam_backends.BACKENDS
+    vocabulary: str | None = MISSING  # ORBvoc.txt; null: build one
+    vocab_cache: str = MISSING  # folder of the built vocabularies
+    vocab: VocabularySchema = field(default_factory=VocabularySchema)  # type: ignore[valid-type]
+    orb: OrbOverrides = field(default_factory=OrbOverrides)
+    timeout_s: float | None = MISSING  # per ORB-SLAM3 run
+
+
+@dataclass(frozen=True)
+class SequenceSettings:
+    """The `sequence` node: which source and, per source, where its frames are (conf/slam.yaml)."""
+
+    source: str
+    root: str | None = None  # tum, kitti_odometry
+    name: str | None = None
+    intrinsics: tuple[float, ...] | None = None  # tum: [fx, fy, cx, cy]
+    depth_scale: float = 5000.0  # tum
+    max_dt: float = 0.02  # tum
+    limit: int | None = None
+    seed: int = 0  # synthetic
+    split: str = "test"
+    scene: int = 0
+    height: int = 120
+    width: int = 160
+    frames: int = 60
+    fps: float = 30.0
+    gaze: str = "objects"
+
+
+@dataclass(frozen=True)
+class OdometrySettings:
+    """The `odometry` node (slam.backend=odometry); None: the network's depth cap, the source's speed."""
+
+    method: str
+    min_depth: float
+    max_depth: float | None
+    max_depth_diff: float
+    max_speed: float | None
+
+
+@dataclass(frozen=True)
+class SlamSettings:
+    ckpt: str | None
+    log_dir: str
+    output_dir: str
+    sequence: SequenceSettings
+    backend: str  # slam.backend: auto or a backend name
+    vocabulary: str | None  # slam.vocabulary: a given ORBvoc.txt
+    vocab_cache: str
+    vocab: VocabularyParams
+    orb: Mapping[str, Any]  # slam.orb: OrbExtractor values given (None: scaled)
+    timeout_s: float | None
+    odometry: OdometrySettings
+    mono: bool
+    gt_depth: bool
+    ate_max_dt: float
+    scale_window: int
+    dataset: Mapping[str, Any]  # the built vocabulary's training images when the checkpoint has none
+
+
+def _plain(node: Any) -> Any:
+    return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+
+
+def sequence_settings(node: Mapping[str, Any]) -> SequenceSettings:
+    """A `sequence` node (a config node or a dict; keys a source does not read may be left out), checked."""
+    cfg = dict(_plain(node))
+    source = cfg.get("source")
+    if source not in SOURCES:
+        raise CreamError(f"unknown sequence.source '{source}' (valid: {', '.join(SOURCES)})")
+    for key in ("frames", "limit") if source == "synthetic" else ("limit",):
+        value = cfg.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 2):
+            raise CreamError(
+                f"sequence.{key} must be an integer >= 2 (odometry needs two frames), got {value!r} "
+                f"(e.g. sequence.{key}=60)"
+            )
+    given: dict[str, Any] = {"source": source, "limit": cfg.get("limit") or None}
+    if source == "synthetic":
+        gaze = str(cfg.get("gaze", "objects"))
+        if gaze not in GAZES:
+            raise CreamError(f"unknown sequence.gaze '{gaze}' (valid: {', '.join(GAZES)})")
+        given |= {k: int(cfg[k]) for k in ("seed", "height", "width", "frames", "scene")}
+        given |= {"fps": float(cfg["fps"]), "split": str(cfg["split"]), "gaze": gaze}
+    else:
+        given |= {"root": str(cfg["root"]), "name": str(cfg["name"] or "")}
+    if source == "tum":
+        scale = require_number(
+            cfg["depth_scale"], "sequence.depth_scale", gt=0, hint="PNG value / it = metres"
+        )
+        intrinsics = tuple(float(v) for v in cfg["intrinsics"]) if cfg.get("intrinsics") else None
+        given |= {"depth_scale": float(scale), "max_dt": float(cfg["max_dt"]), "intrinsics": intrinsics}
+    return SequenceSettings(**given)
+
+
+def slam_settings(cfg: DictConfig) -> SlamSettings:
+    """The whole of slam.py's config, checked."""
+    o, s = cfg.odometry, cfg.slam
+    return SlamSettings(
+        ckpt=cfg.ckpt,
+        log_dir=str(cfg.paths.log_dir),
+        output_dir=str(cfg.paths.output_dir),
+        sequence=sequence_settings(cfg.sequence),
+        backend=str(s.backend),
+        vocabulary=None if not s.vocabulary else str(s.vocabulary),
+        vocab_cache=str(s.vocab_cache),
+        vocab=VocabularyParams(**_plain(s.vocab)),
+        orb=MappingProxyType(dict(_plain(s.orb))),
+        timeout_s=s.timeout_s,
+        odometry=OdometrySettings(
+            method=o.method,
+            min_depth=float(o.min_depth),
+            max_depth=None if not o.max_depth else float(o.max_depth),
+            max_depth_diff=float(o.max_depth_diff),
+            max_speed=None if not o.max_speed else float(o.max_speed),
+        ),
+        mono=bool(cfg.mono),
+        gt_depth=bool(cfg.gt_depth),
+        ate_max_dt=float(cfg.ate_max_dt),
+        scale_window=int(cfg.scale_window),
+        dataset=MappingProxyType(_plain(cfg.dataset)),
+    )
