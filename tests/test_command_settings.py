@@ -6,12 +6,15 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+from omegaconf import OmegaConf
 
 from cream.data.synthetic import GAZES as synthetic_gazes
 from cream.errors import CreamError
 from cream.runtime.backends import BACKENDS
+from cream.settings.deploy import export_settings, models_of, predict_settings
 from cream.settings.prune_keys import prune_settings
 from cream.settings.slam_keys import GAZES, VocabularyParams, sequence_settings, slam_settings
+from cream.tasks.bench import settings_of
 from helpers.config import compose_cfg
 
 
@@ -100,3 +103,50 @@ def test_a_tum_sequence_checks_its_depth_scale():
         sequence_settings(node)
     s = sequence_settings(node | {"depth_scale": 5000, "intrinsics": [1, 2, 3, 4]})
     assert s.depth_scale == 5000.0 and s.intrinsics == (1.0, 2.0, 3.0, 4.0) and s.limit is None
+
+
+# ----- predict.py, bench.py, export.py ----------------------------------------------------------------------
+def test_predict_settings_are_frozen_and_keep_each_default(tmp_path, data_dir):
+    cfg = compose_cfg(["input=0", "video_fps=25", "max_frames=9"], tmp_path, data_dir, name="predict")
+    s = predict_settings(cfg)
+    frozen(s)
+    assert s.input == "0" and s.video_fps == 25.0 and s.max_frames == 9 and s.depth_scale is None
+    assert s.out == str(tmp_path / "run") and s.max_image_pixels == 50_000_000 and s.pixel_cap_given
+
+
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("depth_scale=0", "depth_scale must be a number > 0, got 0"),
+        ("max_frames=1.5", "max_frames must be an integer >= 1, got 1.5"),
+    ],
+)
+def test_bad_predict_settings_are_one_line(override, needle, tmp_path, data_dir):
+    with pytest.raises(CreamError) as err:
+        predict_settings(compose_cfg(["input=0", override], tmp_path, data_dir, name="predict"))
+    assert str(err.value).startswith(needle) and "\n" not in str(err.value)
+
+
+def test_bench_settings_are_frozen_and_name_the_sizes(tmp_path, data_dir):
+    cfg = compose_cfg(
+        ["ckpt=null", "resolutions=[[48,64]]", "models=[student]"], tmp_path, data_dir, name="bench"
+    )
+    s = settings_of(cfg)
+    frozen(s)
+    assert s.sizes == ((48, 64),) and s.models == ("student",) and s.out_key == "paths.log_dir"
+    assert s.backends == tuple(cfg.backends) and s.config["ckpt"] is None
+    with pytest.raises(TypeError):
+        s.dataset["name"] = "nyu"  # type: ignore[index]
+
+
+def test_bench_settings_check_the_names_they_are_given():
+    cfg = OmegaConf.create({"models": ["student", "nope"]})
+    with pytest.raises(CreamError, match=r"^unknown peer 'nope' in models \(valid: student, or a train.py"):
+        models_of(cfg, peers=("student",))
+
+
+def test_export_settings_are_frozen(tmp_path, data_dir):
+    cfg = compose_cfg(["ckpt=null", "resolutions=[[48,64]]", "out_dir=x"], tmp_path, data_dir, name="export")
+    s = export_settings(cfg)
+    frozen(s)
+    assert s.resolutions == ((48, 64),) and (s.out, s.out_key) == ("x", "out_dir") and s.opset is None

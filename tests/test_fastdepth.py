@@ -19,7 +19,7 @@ from cream.models import STUDENT_ARCHS, FastDepth, NetworkError, Student, Teache
 from cream.models.peers import PEERS, build_peer, peer_name
 from cream.models.stats import count_macs, count_parameters
 from cream.runtime.bench_report import peer_table, to_markdown
-from cream.task_settings import models_of
+from cream.settings.deploy import models_of
 from cream.tasks.bench import bench
 from cream.tasks.train_parts import check_distillation_point
 from cream.transfer.transplant import transplant_solver
@@ -122,11 +122,14 @@ def test_depth_anything_v2_small_is_its_published_size():
 
 
 def test_models_key_is_checked():
-    assert models_of(OmegaConf.create({"models": None})) == [None]
-    assert models_of(OmegaConf.create({"models": ["student", "x/best.ckpt"]})) == ["student", "x/best.ckpt"]
+    assert models_of(OmegaConf.create({"models": None}), peers=PEERS) == [None]
+    assert models_of(OmegaConf.create({"models": ["student", "x/best.ckpt"]}), peers=PEERS) == [
+        "student",
+        "x/best.ckpt",
+    ]
     for bad, match in ((["nope"], "unknown peer 'nope'"), (3, "models must be a list"), ([], "a list")):
         with pytest.raises((CreamError, NetworkError), match=match):
-            models_of(OmegaConf.create({"models": bad}))
+            models_of(OmegaConf.create({"models": bad}), peers=PEERS)
 
 
 def test_peer_table_ratios_are_to_table_i_on_the_same_backend():

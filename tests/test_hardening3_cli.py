@@ -14,9 +14,11 @@ from omegaconf import OmegaConf
 from cream.device import resolve_device
 from cream.errors import CreamError, exit_on_error
 from cream.export.profiles import check_resolutions
+from cream.models.peers import PEERS
 from cream.netadapt.latency_table import TableError, read_table
-from cream.task_settings import check_eval_settings, check_positions, check_settings, models_of
-from cream.tasks.bench import bench
+from cream.settings.deploy import models_of
+from cream.task_settings import check_eval_settings, check_positions
+from cream.tasks.bench import bench, settings_of
 from cream.tasks.evaluate import evaluate
 from cream.tasks.predict import folder_images, predict
 from helpers.cli import run_cli
@@ -74,7 +76,7 @@ def child_line(proc) -> str:
 def test_bench_settings_are_one_line(override, needle, tmp_path, data_dir):
     cfg = compose_cfg(["ckpt=null", override], tmp_path, data_dir, name="bench")
     with pytest.raises(CreamError) as err:
-        check_settings(cfg)
+        settings_of(cfg)
     assert needle in str(err.value) and "\n" not in str(err.value)
     assert "0x0;" not in str(err.value)  # never a hint that is itself invalid
 
@@ -88,18 +90,21 @@ def test_bench_refuses_before_anything_is_built(tmp_path, data_dir, capsys):
 
 
 def test_the_shipped_bench_settings_pass(tmp_path, data_dir):
-    check_settings(compose_cfg(["ckpt=null"], tmp_path, data_dir, name="bench"))  # hardware.resolutions too
+    settings_of(compose_cfg(["ckpt=null"], tmp_path, data_dir, name="bench"))  # hardware.resolutions too
     assert check_resolutions([[np.int64(48), 64]], "x") == [(48, 64)]  # numpy sizes are sizes
 
 
 def test_bench_models_each_once():
     with pytest.raises(CreamError, match=r"models lists student twice: name each network once"):
-        models_of(OmegaConf.create({"models": ["student", "student"]}))
+        models_of(OmegaConf.create({"models": ["student", "student"]}), peers=PEERS)
     with pytest.raises(
         CreamError, match=r"models lists x/best.ckpt and ./x/best.ckpt \(the same file\) twice"
     ):
-        models_of(OmegaConf.create({"models": ["x/best.ckpt", "./x/best.ckpt"]}))
-    assert models_of(OmegaConf.create({"models": ["student", "fastdepth"]})) == ["student", "fastdepth"]
+        models_of(OmegaConf.create({"models": ["x/best.ckpt", "./x/best.ckpt"]}), peers=PEERS)
+    assert models_of(OmegaConf.create({"models": ["student", "fastdepth"]}), peers=PEERS) == [
+        "student",
+        "fastdepth",
+    ]
 
 
 # ----- eval.py's settings ----------------------------------------------------------------------------------

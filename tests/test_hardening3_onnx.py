@@ -240,7 +240,9 @@ def test_export_outputs_record_the_checkpoint_and_settings(tmp_path):
     from cream.export.profiles import load_profile
 
     info = ExportInfo("r", "synthetic", "run/best.ckpt", "0123456789abcdef", 0.01, 10.0)
-    summary = export_all(Student().eval(), load_profile("tx2"), tmp_path, info, resolutions=[[H, W]])
+    summary = export_all(
+        Student().eval(), profile=load_profile("tx2"), out_dir=tmp_path, info=info, resolutions=[[H, W]]
+    )
     assert summary["checkpoint_sha256"] == "0123456789abcdef" and summary["checkpoint"] == "run/best.ckpt"
     side = json.loads((tmp_path / "student_32x24.json").read_text())
     key = side["export_key"]

@@ -140,9 +140,9 @@ class ExportOnTrainEnd(L.Callback):
         out = Path(trainer.default_root_dir) / "export" / self.profile.name
         self.result = export_all(
             net,
-            self.profile,
-            out,
-            info,
+            profile=self.profile,
+            out_dir=out,
+            info=info,
             resolutions=self.resolutions,
             parity_tol=self.parity_tol,
             bundle=self.bundle,

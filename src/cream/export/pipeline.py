@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ SIDECAR_KEYS = ("export_key", "onnx_sha256")  # what bundle.json repeats of each
 
 def export_all(
     net: nn.Module,
+    *,
     profile: HardwareConfig,
     out_dir: str | Path,
     info: ExportInfo,
@@ -39,7 +41,7 @@ def export_all(
     opset = check_profile(profile, opset)
     sizes = check_resolutions(resolutions if resolutions is not None else profile.resolutions)
     out = Path(out_dir)
-    info.hardware, info.tensorrt = profile.name, profile.tensorrt
+    info = dataclasses.replace(info, hardware=profile.name, tensorrt=profile.tensorrt)
     models = []
     for h, w in sizes:
         label = resolution_label(h, w)

@@ -10,21 +10,21 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from cream.config import to_dict
 from cream.data import build_datamodule
 from cream.errors import CreamError
 from cream.export.onnx_export import ExportInfo, resolution_label
+from cream.export.profiles import check_resolutions, load_profile
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.metrics import DepthMetrics
 from cream.models import STUDENT_ARCHS
 from cream.models.peers import PEERS, build_peer, peer_name
 from cream.models.stats import count_macs, count_parameters
-from cream.runtime.backends import GRAPH, PRECISION, Backend
+from cream.runtime.backends import BACKENDS, GRAPH, PRECISION, Backend
 from cream.runtime.bench_report import peer_table, to_markdown
 from cream.runtime.checkpoint import resolve_student
 from cream.runtime.predictor import DepthPredictor
 from cream.runtime.timing import fps_stats, machine, matmul_roofline, time_backend
-from cream.task_settings import check_settings, models_of, sizes_of
+from cream.settings.deploy import BenchSettings, bench_settings
 from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)
@@ -33,13 +33,11 @@ log = logging.getLogger(__name__)
 class Bench:
     """Everything one `python bench.py` measures, backend by backend and resolution by resolution."""
 
-    def __init__(self, cfg: DictConfig, entry: str | None = None, sub: str | None = None) -> None:
-        """entry: one of `models` (a peer name or a checkpoint; None: `ckpt`); sub: its own work folder."""
-        self.cfg = cfg
-        check_values(cfg)  # the dataset.* keys give the accuracy split of an untrained student (ckpt=null)
-        self.out = check_writable(
-            cfg.out_dir or cfg.paths.output_dir, "out_dir" if cfg.out_dir else "paths.log_dir"
-        )
+    def __init__(self, settings: BenchSettings, *, entry: str | None, out: Path, sub: str | None) -> None:
+        """entry: one of `models` (a peer name or a checkpoint; None: `ckpt`); out: the checked run folder;
+        sub: the entry's own work folder in it."""
+        s = self.settings = settings
+        self.out = out
         work = self.out / sub if sub else self.out
         self.trained = True  # weights from a checkpoint, or the untrained student bench always scored
         if entry in PEERS:
@@ -48,9 +46,9 @@ class Bench:
             self.net, run_ds = build_peer(entry), None
             self.name, self.trained = entry, False
         else:
-            self.net, self.info, run_ds = resolve_student(entry or cfg.ckpt, cfg.paths.log_dir)
+            self.net, self.info, run_ds = resolve_student(entry or s.ckpt, s.log_dir)
             self.name = peer_name(self.net)
-        self.dataset = run_ds or to_dict(cfg.dataset)
+        self.dataset = run_ds or dict(s.dataset)
         d = self.dataset
         one = DepthPredictor(
             self.net,
@@ -61,12 +59,12 @@ class Bench:
             self.info.checkpoint or "untrained",
             work_dir=work,
             dataset=self.dataset,
-            calib_images=int(cfg.calib_images),
-            opset=int(cfg.opset),
-            threads=int(cfg.threads),
+            calib_images=s.calib_images,
+            opset=s.opset,
+            threads=s.threads,
             info=self.info,
         )
-        self.predictors = [one.on(name) for name in cfg.backends]  # one int8 calibration batch per size
+        self.predictors = [one.on(name) for name in s.backends]  # one int8 calibration batch per size
 
     @property
     def label(self) -> str:
@@ -88,7 +86,8 @@ class Bench:
 
     def timings(self, roofline: dict) -> list[dict[str, Any]]:
         rows = []
-        for h, w in sizes_of(self.cfg):
+        s = self.settings
+        for h, w in s.sizes:
             gmacs = count_macs(self.net, h, w) / 1e9
             x = np.random.default_rng(0).random((1, 3, h, w), dtype=np.float32)
             for be in self.backends(h, w):
@@ -102,7 +101,7 @@ class Bench:
                     "note": be.note,
                 }
                 if be.run is not None:
-                    ms = time_backend(be, x, int(self.cfg.warmup), int(self.cfg.runs))
+                    ms = time_backend(be, x, s.warmup, s.runs)
                     fps = fps_stats(ms)
                     gflops = 2 * gmacs / (fps["mean_ms"] / 1000.0)
                     peak = roofline.get(be.precision, {}).get("gflops")
@@ -124,7 +123,7 @@ class Bench:
         dm.prepare_data()
         dm.setup()
         ds = dm.datasets["test"]
-        n = len(ds) if self.cfg.accuracy_images is None else min(len(ds), int(self.cfg.accuracy_images))
+        n = len(ds) if self.settings.accuracy_images is None else min(len(ds), self.settings.accuracy_images)
         samples = [ds[i] for i in range(n)]
         h, w = samples[0]["image"].shape[-2:]
         result: dict[str, Any] = {
@@ -156,20 +155,33 @@ def _faster(a: dict[str, dict], b: dict[str, dict]) -> dict[str, dict]:
     return {k: max((a[k], b.get(k, a[k])), key=lambda v: v.get("gflops") or 0.0) for k in a}
 
 
+def sizes_of(cfg: DictConfig) -> list[tuple[int, int]]:
+    """The (H, W) sizes to time: `resolutions`, or the hardware profile's when it is null."""
+    if cfg.get("resolutions") is None:
+        return check_resolutions(load_profile(cfg.hardware).resolutions, "hardware.resolutions")
+    return check_resolutions(OmegaConf.to_container(cfg.resolutions, resolve=True), "resolutions")
+
+
+def settings_of(cfg: DictConfig) -> BenchSettings:
+    """bench.py's settings, checked: the backends and peers it may time, the sizes (cream.export's rule)."""
+    return bench_settings(cfg, backends=tuple(BACKENDS), peers=tuple(PEERS), sizes=lambda: sizes_of(cfg))
+
+
 def bench(cfg: DictConfig) -> dict[str, Any]:
-    check_settings(cfg)
-    if int(cfg.threads) > 0:
-        torch.set_num_threads(int(cfg.threads))
-    entries = models_of(cfg)
-    many = len(entries) > 1
-    benches = [Bench(cfg, e, sub=f"net{i}" if many else None) for i, e in enumerate(entries)]
+    s = settings_of(cfg)
+    check_values(cfg)  # the dataset.* keys give the accuracy split of an untrained student (ckpt=null)
+    if s.threads > 0:
+        torch.set_num_threads(s.threads)
+    out = check_writable(s.out, s.out_key)
+    many = len(s.models) > 1
+    benches = [Bench(s, entry=e, out=out, sub=f"net{i}" if many else None) for i, e in enumerate(s.models)]
     b = benches[0]
-    roofline = matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats))
+    roofline = matmul_roofline(s.roofline_size, s.roofline_repeats)
     rows = []
     for i, one in enumerate(benches):
         rows += [{**r, "network_index": i} for r in one.timings(roofline)]
     # measured again after the rows, the faster kept: a burst of load elsewhere skews one measurement less
-    roofline = _faster(roofline, matmul_roofline(int(cfg.roofline_size), int(cfg.roofline_repeats)))
+    roofline = _faster(roofline, matmul_roofline(s.roofline_size, s.roofline_repeats))
     for row in rows:
         peak = roofline.get(row["precision"], {}).get("gflops")
         if "gflops" in row:
@@ -183,34 +195,34 @@ def bench(cfg: DictConfig) -> dict[str, Any]:
             "gmacs": {
                 r["resolution"]: r["gmacs"] * 1e9 for r in rows if r["network_index"] == i and "gmacs" in r
             },
-            "accuracy": one.accuracy() if cfg.accuracy and one.trained else None,
+            "accuracy": one.accuracy() if s.accuracy and one.trained else None,
         }
         for i, one in enumerate(benches)
     ]
     report: dict[str, Any] = {
         "machine": machine(),
         "student": f"{b.info.regime} ({b.info.checkpoint or 'untrained'})",
-        "runs": int(cfg.runs),
-        "warmup": int(cfg.warmup),
+        "runs": s.runs,
+        "warmup": s.warmup,
         "roofline": roofline,
         "rows": rows,
         "accuracy": networks[0]["accuracy"],
         "networks": networks,
         "peers": peer_table(rows, networks) if many else None,
     }
-    atomic_write_json(b.out / "bench.json", report)
+    atomic_write_json(out / "bench.json", report)
     md = to_markdown(report)
-    atomic_write_bytes(b.out / "bench.md", md.encode())
-    if cfg.wandb:
-        _to_wandb(report, b.out, cfg)
-    print(md + f"\nfolder: {b.out} (bench.json, bench.md)", flush=True)
+    atomic_write_bytes(out / "bench.md", md.encode())
+    if s.wandb:
+        _to_wandb(report, out, dict(s.config))
+    print(md + f"\nfolder: {out} (bench.json, bench.md)", flush=True)
     return report
 
 
-def _to_wandb(report: dict[str, Any], out: Path, cfg: DictConfig) -> None:
+def _to_wandb(report: dict[str, Any], out: Path, config: dict[str, Any]) -> None:
     import wandb
 
-    run = wandb.init(project="cream", job_type="bench", dir=str(out), mode="offline", config=to_dict(cfg))
+    run = wandb.init(project="cream", job_type="bench", dir=str(out), mode="offline", config=config)
     cols = ["network", "resolution", "backend", "precision", "fps_mean", "fps_min", "fps_max", "gflops",
             "roofline_fraction"]  # fmt: skip
     table = wandb.Table(columns=cols)

@@ -2,47 +2,51 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from typing import Any
 
 from omegaconf import DictConfig
 
-from cream.config import to_dict
 from cream.export.pipeline import export_all
 from cream.export.profiles import load_profile
 from cream.netadapt.block_timing import add_block_bundle, check_block_files
 from cream.runtime.checkpoint import resolve_student
+from cream.settings.deploy import export_settings
 from cream.validate import check_values, check_writable
 
 log = logging.getLogger(__name__)
 
 
 def export(cfg: DictConfig) -> dict[str, Any]:
+    s = export_settings(cfg)
     check_values(cfg)  # the dataset.* keys calibrate an untrained student (ckpt=null)
-    out = check_writable(cfg.out_dir or cfg.paths.output_dir, "out_dir" if cfg.out_dir else "paths.log_dir")
+    out = check_writable(s.out, s.out_key)
     profile = load_profile(cfg.hardware)
-    net, info, run_dataset = resolve_student(cfg.ckpt, cfg.paths.log_dir)
-    dataset = run_dataset or to_dict(cfg.dataset)  # calibrate on the data the student was trained on
+    net, info, run_dataset = resolve_student(s.ckpt, s.log_dir)
+    dataset = run_dataset or dict(s.dataset)  # calibrate on the data the student was trained on
     if info.min_depth is None:
-        info.min_depth, info.max_depth = dataset.get("min_depth"), dataset.get("max_depth")
-    blocks = bool(cfg.latency_table and cfg.bundle) and profile.kind in ("jetson", "gpu")
+        info = dataclasses.replace(
+            info, min_depth=dataset.get("min_depth"), max_depth=dataset.get("max_depth")
+        )
+    blocks = s.latency_table and s.bundle and profile.kind in ("jetson", "gpu")
     if blocks:
         check_block_files(net)  # before anything is written
     summary = export_all(
         net,
-        profile,
-        out,
-        info,
-        resolutions=to_dict(cfg.resolutions),
-        opset=cfg.opset,
-        dynamo=bool(cfg.dynamo),
-        parity_tol=cfg.parity_tol,
+        profile=profile,
+        out_dir=out,
+        info=info,
+        resolutions=s.resolutions,
+        opset=s.opset,
+        dynamo=s.dynamo,
+        parity_tol=s.parity_tol,
         dataset_cfg=dataset,
-        calib_images=int(cfg.calib_images),
-        bundle=bool(cfg.bundle),
+        calib_images=s.calib_images,
+        bundle=s.bundle,
     )
     if blocks:  # prune.py's block files and run_blocks.sh beside the bundle
-        summary = add_block_bundle(net, profile, summary, int(cfg.latency_granularity))
+        summary = add_block_bundle(net, profile, summary, s.latency_granularity)
     lines = [f"exported {info.regime} student ({info.checkpoint or 'untrained'}) for {profile.name}:"]
     for m in summary["models"]:
         side = m["sidecar"]

@@ -26,7 +26,7 @@ from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json, not_regular
 from cream.pose.orbslam import depth_factor, encode_depth_png
 from cream.runtime.predictor import UNTRAINED, DepthPredictor, load_predictor
-from cream.validate import require_int, require_number
+from cream.settings.deploy import PredictSettings, predict_settings
 
 log = logging.getLogger(__name__)
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
@@ -106,6 +106,7 @@ def folder_images(folder: Path) -> list[Path]:
 
 def predict_images(
     paths: list[Path],
+    *,
     out: Path,
     predictor: DepthPredictor,
     scale: float,
@@ -130,12 +131,12 @@ def side_by_side(rgb: np.ndarray, depth: np.ndarray, jet_max: float, fps: float)
 
 
 def predict_video(
-    cap: cv2.VideoCapture, cfg: DictConfig, out: Path, predictor: DepthPredictor, jet_max: float
+    cap: cv2.VideoCapture, *, settings: PredictSettings, out: Path, predictor: DepthPredictor, jet_max: float
 ) -> dict:
     total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) or None
-    limit = int(cfg.max_frames) if cfg.max_frames else None
+    limit = settings.max_frames
     total = min(total, limit) if total and limit else (total or limit)
-    fps_in = float(cfg.video_fps or cap.get(cv2.CAP_PROP_FPS) or 30.0)
+    fps_in = float(settings.video_fps or cap.get(cv2.CAP_PROP_FPS) or 30.0)
     target = out / "depth.mp4"
     partial = out / f".depth.partial{os.getpid()}.mp4"  # renamed when complete: never a half-written video
     writer, n, spent = None, 0, 0.0
@@ -163,50 +164,38 @@ def predict_video(
             writer.release()
     if n == 0:
         partial.unlink(missing_ok=True)
-        raise CreamError(f"input {cfg.input} gave no frames")
+        raise CreamError(f"input {settings.input} gave no frames")
     os.replace(partial, target)
     return {"video": str(target), "frames": n, "network_fps": n / spent, "video_fps": fps_in}
 
 
-def check_settings(cfg: DictConfig) -> None:
-    """predict's own numbers, before any input is opened or a network loaded; null keeps each default."""
-    if cfg.depth_scale is not None:  # 0 is not "choose one" (null is): a scale is a finite number > 0
-        fix = "PNG value / depth_scale = metres; null: the largest of 5000, 2000, ... that fits the depth cap"
-        require_number(cfg.depth_scale, "depth_scale", gt=0, hint=fix)
-    for key, example in (("jet_max", "jet_max=10"), ("video_fps", "video_fps=30")):
-        if cfg.get(key) is not None:
-            require_number(cfg[key], key, gt=0, example=example)
-    if cfg.get("max_frames") is not None:
-        require_int(cfg.max_frames, "max_frames", 1, "300")
-    if cfg.get("max_image_pixels") is not None:
-        require_int(cfg.max_image_pixels, "max_image_pixels", 1, "50000000")
-
-
 def predict(cfg: DictConfig) -> dict[str, Any]:
-    check_settings(cfg)
-    kind = input_kind(cfg.input)
-    out = Path(cfg.output or cfg.paths.output_dir)
-    cap = open_capture(cfg.input, kind) if kind in ("camera", "video") else None  # fail before loading
-    paths = folder_images(Path(cfg.input)) if kind == "folder" else [Path(cfg.input)]
-    predictor = load_predictor(cfg.ckpt, backend=str(cfg.backend), work_dir=out, log_dir=cfg.paths.log_dir)
-    scale = depth_factor(predictor.max_depth) if cfg.depth_scale is None else float(cfg.depth_scale)
+    s = predict_settings(cfg)
+    kind = input_kind(s.input)
+    out = Path(s.out)
+    cap = open_capture(s.input, kind) if kind in ("camera", "video") else None  # fail before loading
+    paths = folder_images(Path(s.input)) if kind == "folder" else [Path(s.input)]
+    predictor = load_predictor(s.ckpt, backend=s.backend, work_dir=out, log_dir=s.log_dir)
+    scale = depth_factor(predictor.max_depth) if s.depth_scale is None else s.depth_scale
     if predictor.max_depth * scale > 65535:
         raise CreamError(
             f"depth_scale={scale:g} overflows 16 bits at the depth cap {predictor.max_depth:g} m: "
             f"use at most {65535 / predictor.max_depth:.0f}"
         )
-    jet_max = float(cfg.jet_max or predictor.max_depth)
+    jet_max = float(s.jet_max or predictor.max_depth)
     info: dict[str, Any] = {
-        "input": str(cfg.input),
+        "input": s.input,
         "kind": kind,
         "network": predictor.label,
         "backend": predictor.backend,
     }
     if cap is not None:
-        info |= predict_video(cap, cfg, out, predictor, jet_max)
+        info |= predict_video(cap, settings=s, out=out, predictor=predictor, jet_max=jet_max)
     else:
-        max_pixels = cfg.get("max_image_pixels", DEFAULT_MAX_PIXELS)
-        info["images"] = predict_images(paths, out, predictor, scale, jet_max, max_pixels)
+        max_pixels = s.max_image_pixels if s.pixel_cap_given else DEFAULT_MAX_PIXELS
+        info["images"] = predict_images(
+            paths, out=out, predictor=predictor, scale=scale, jet_max=jet_max, max_pixels=max_pixels
+        )
         info["depth_scale"] = scale
         atomic_write_json(
             out / "depth_scale.json",
