@@ -13,6 +13,7 @@ from cream.errors import CreamError
 from cream.runtime.backends import BACKENDS
 from cream.settings.deploy import export_settings, models_of, predict_settings
 from cream.settings.prune_keys import prune_settings
+from cream.settings.report_keys import report_settings
 from cream.settings.slam_keys import GAZES, VocabularyParams, sequence_settings, slam_settings
 from cream.tasks.bench import settings_of
 from helpers.config import compose_cfg
@@ -150,3 +151,14 @@ def test_export_settings_are_frozen(tmp_path, data_dir):
     s = export_settings(cfg)
     frozen(s)
     assert s.resolutions == ((48, 64),) and (s.out, s.out_key) == ("x", "out_dir") and s.opset is None
+
+
+# ----- report.py --------------------------------------------------------------------------------------------
+def test_report_settings_are_frozen(tmp_path, data_dir):
+    cfg = compose_cfg(["runs=a", "title=T"], tmp_path, data_dir, name="report")
+    s = report_settings(cfg)
+    frozen(s)
+    assert s.runs == ("a",) and s.title == "T" and not s.allow_mixed and s.wandb.group is None
+    assert s.wandb.init_timeout == 30 and s.wandb.project == "cream"
+    many = report_settings(compose_cfg(["runs=[a,b]", "wandb.group=g"], tmp_path, data_dir, name="report"))
+    assert many.runs == ("a", "b") and many.wandb.group == "g"

@@ -11,13 +11,13 @@ from typing import Any
 
 import cv2
 import numpy as np
-from omegaconf import DictConfig
 
 from cream.metrics import METRIC_KEYS
 from cream.regime_table import is_teacher
 from cream.reporting.rows import COLUMNS, PROTOCOL_KEYS, Run, cell, protocol_md, table_lines
 from cream.reporting.seeds import Group
 from cream.reporting.wandb_online import init_run
+from cream.settings.report_keys import WandbSettings
 
 
 def markdown_table(runs: list[Run], per_row_protocol: bool = False) -> str:
@@ -108,7 +108,7 @@ def bar_chart(
 
 
 def wandb_log(
-    wcfg: DictConfig,
+    wcfg: WandbSettings | Any,
     out: Path,
     name: str,
     job_type: str,
@@ -117,14 +117,15 @@ def wandb_log(
     summary: dict,
     markdown: str | None = None,
 ) -> None:
-    """Log a table (Markdown text or report rows), images and a summary to W&B (offline: into `out`)."""
+    """Log a table (Markdown text or report rows), images and a summary to W&B (offline: into `out`);
+    `wcfg`: the command's wandb settings (eval.py still hands its `wandb` node, read the same way)."""
     import wandb
 
     run = init_run(
         wcfg,
         "wandb",
         project=wcfg.project,
-        group=wcfg.get("group"),
+        group=getattr(wcfg, "group", None),
         name=name,
         job_type=job_type,
         dir=str(out),

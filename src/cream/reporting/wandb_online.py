@@ -17,10 +17,10 @@ from lightning.pytorch.loggers import WandbLogger as LightningWandbLogger
 from omegaconf import DictConfig, OmegaConf
 
 from cream.errors import CreamError, one_line
+from cream.settings.report_keys import INIT_TIMEOUT_S  # noqa: F401  (the commands' default, re-exported)
 
 log = logging.getLogger(__name__)
 
-INIT_TIMEOUT_S = 30.0  # wandb's own default is 90 s (then a CommError): a dead network costs this once
 OFFLINE_MODES = ("offline", "dryrun", "disabled")  # WANDB_MODE values that keep wandb off the network
 
 
@@ -110,12 +110,12 @@ class WandbLogger(LightningWandbLogger):
             return super().experiment
 
 
-def init_run(wcfg: DictConfig, where: str, **kwargs: Any) -> Any:
-    """wandb.init for report.py / eval.py (`wcfg`: their `wandb` node), online as WandbLogger is."""
+def init_run(wcfg: Any, where: str, **kwargs: Any) -> Any:
+    """wandb.init for report.py / eval.py (`wcfg`: their wandb settings or node), online as WandbLogger is."""
     import wandb
     from wandb.errors import CommError
 
-    timeout = check_online(wcfg.offline, wcfg.get("init_timeout", INIT_TIMEOUT_S), where)
+    timeout = check_online(wcfg.offline, getattr(wcfg, "init_timeout", INIT_TIMEOUT_S), where)
     settings = {"init_timeout": timeout}
     if not online(wcfg.offline):
         return wandb.init(mode="offline", settings=settings, **kwargs)

@@ -8,6 +8,7 @@ numbers of labelled frames (experiment=few_labels) also give the label-efficienc
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from collections import Counter
@@ -15,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from cream.colour import encode_png
 from cream.errors import CreamError, one_line
@@ -25,8 +26,9 @@ from cream.reporting.curve import curve_png, curve_table, labelled_counts, point
 from cream.reporting.rows import PROTOCOL_KEYS, Run, md_text, plain_text, read_result
 from cream.reporting.seeds import aggregate_json, group_by_seed, seed_table, seeded
 from cream.reporting.tables import bar_chart, csv_table, markdown_table, wandb_log
-from cream.reporting.wandb_online import INIT_TIMEOUT_S, check_online
+from cream.reporting.wandb_online import check_online
 from cream.runtime.teachers import teacher_info
+from cream.settings.report_keys import report_settings
 
 log = logging.getLogger(__name__)
 
@@ -145,15 +147,15 @@ def figure(path: Path, render: Callable[[], bytes]) -> Path | None:
 
 def report(cfg: DictConfig) -> dict[str, Any]:
     """Read the rows, check the protocol, write report.md, report.csv, report.png and report.json."""
-    out = Path(cfg.paths.output_dir)
-    if cfg.wandb.enabled:  # an online run without a key: one line before anything is read or written
-        check_online(cfg.wandb.offline, cfg.wandb.get("init_timeout", INIT_TIMEOUT_S), "wandb")
-    paths = [cfg.runs] if isinstance(cfg.runs, str) else list(cfg.runs or [])
-    found = shared_teacher(find_runs(paths))
+    s = report_settings(cfg)
+    out = Path(s.out)
+    if s.wandb.enabled:  # an online run without a key: one line before anything is read or written
+        check_online(s.wandb.offline, s.wandb.init_timeout, "wandb")
+    found = shared_teacher(find_runs(list(s.runs)))
     curves = points(found) if len(labelled_counts(found)) > 1 else None
     runs = order_and_label(main_rows(found))
     conflicts = protocol_conflicts(runs)
-    if conflicts and not cfg.allow_mixed:
+    if conflicts and not s.allow_mixed:
         key, values = next(iter(conflicts.items()))
         seen = ", ".join(f"{n}: {plain_text(v)}" for n, v in values)
         raise CreamError(
@@ -188,7 +190,7 @@ def report(cfg: DictConfig) -> dict[str, Any]:
         }
         summary["label_efficiency"] = said
         written += ["curve.png"] if curve else []
-    title = f"# {cfg.title}\n\n" if cfg.title else ""
+    title = f"# {s.title}\n\n" if s.title else ""
     atomic_write_bytes(out / "report.md", (title + table).encode())
     atomic_write_bytes(out / "report.csv", csv_table(runs).encode())
     if groups:
@@ -214,11 +216,11 @@ def report(cfg: DictConfig) -> dict[str, Any]:
         summary["seeds"] = [aggregate_json(g) for g in groups]
     atomic_write_json(out / "report.json", summary)
     written.append("report.json")
-    if cfg.wandb.enabled:
-        wcfg = cfg.wandb
-        if wcfg.get("group") is None:  # the W&B group of the runs' experiment, where they record one
-            wcfg = OmegaConf.merge(wcfg, {"group": next((r.experiment for r in runs if r.experiment), None)})
+    if s.wandb.enabled:
+        wandb = s.wandb
+        if wandb.group is None:  # the W&B group of the runs' experiment, where they record one
+            wandb = dataclasses.replace(wandb, group=next((r.experiment for r in runs if r.experiment), None))
         images = {"chart": chart} if chart else {}
-        wandb_log(wcfg, out, cfg.title or "report", "report", groups or runs, images, {}, table)
+        wandb_log(wandb, out, s.title or "report", "report", groups or runs, images, {}, table)
     print(f"\n{title}{table}\nwritten to {out} ({', '.join(written)})", flush=True)
     return {"rows": rows, "table": table, "out": str(out)}
