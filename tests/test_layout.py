@@ -214,3 +214,40 @@ def test_tasks_are_glue():
         p.name: n for p in (SRC / "tasks").glob("*.py") if (n := len(p.read_text().splitlines())) > TASK_LINES
     }
     assert not long, f"tasks over {TASK_LINES} lines: {long}"
+
+
+# ----- the settings layer: a composed config stops at the tasks ---------------------------------------------
+CONFIG_READERS = {
+    "cream.cli",
+    "cream.hydra_guard",
+    "cream.logging_guard",
+}  # besides cream.tasks, cream.settings
+NOT_YET = {  # still read a config node below the tasks: each leaves this list as its settings arrive
+    "cream.config", "cream.validate", "cream.task_settings", "cream.typed", "cream.runs",  # -> cream.settings
+    "cream.data.ranges", "cream.data.schemas", "cream.data.real",  # the dataset settings
+    "cream.reporting.wandb_online",  # train.py's logger node (check_logger)
+    "cream.export.profiles", "cream.export.jetson",  # the hardware profiles (a typed node, read from conf/)
+    # a dataset dict wrapped for build_datamodule, until the DataModule takes its dataset settings
+    "cream.export.calibration", "cream.netadapt.search", "cream.pose.vocabulary_cache",
+}  # fmt: skip
+
+
+def imports_omegaconf(path: Path) -> bool:
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "omegaconf":
+            return True
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "omegaconf" for a in node.names):
+            return True
+    return False
+
+
+def test_no_config_below_the_tasks():
+    """Only the tasks, the settings layer and the Hydra glue read a composed config (omegaconf): everything
+    below gets frozen settings."""
+    readers = {
+        name
+        for name, path in MODULES.items()
+        if imports_omegaconf(path) and unit(name) not in ("cream.tasks", "cream.settings")
+    }
+    assert readers - CONFIG_READERS - NOT_YET == set(), "hand these frozen settings instead of a config"
+    assert NOT_YET - readers == set(), "these read no config any more: take them off NOT_YET"
