@@ -6,7 +6,7 @@ defaults:
   - paths: default
   - hydra: default
   - dataset: synthetic # the built vocabulary's training images when ckpt=null (otherwise the checkpoint's own dataset)
-  - /schema@slam: slam # types of the slam node (cream.pose.backends.SlamConfig)
+  - /schema@slam: slam # types of the slam node (cream.settings.slam_keys.SlamConfig)
   - _self_ # last, so the output folder below replaces the training one
 
 task_name: slam # top folder under logs/
