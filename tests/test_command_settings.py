@@ -162,3 +162,20 @@ def test_report_settings_are_frozen(tmp_path, data_dir):
     assert s.wandb.init_timeout == 30 and s.wandb.project == "cream"
     many = report_settings(compose_cfg(["runs=[a,b]", "wandb.group=g"], tmp_path, data_dir, name="report"))
     assert many.runs == ("a", "b") and many.wandb.group == "g"
+
+
+def test_settings_and_the_slam_job_take_keywords_only(tmp_path, data_dir):
+    from pathlib import Path
+
+    from cream.pose.slam_backends import BACKENDS as SLAM_BACKENDS
+    from cream.pose.slam_backends import SlamJob
+
+    s = slam_settings(compose_cfg([], tmp_path, data_dir, name="slam"))
+    backend = SLAM_BACKENDS["odometry"]
+    with pytest.raises(TypeError):
+        SlamJob(s, Path("out"), backend, "line", 10.0)  # type: ignore[misc]
+    job = SlamJob(settings=s, out=Path("out"), backend=backend, line="line", max_depth=10.0)
+    frozen(job)
+    assert job.vocabulary is None
+    with pytest.raises(TypeError):
+        VocabularyParams(10)  # type: ignore[misc]

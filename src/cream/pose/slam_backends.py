@@ -39,7 +39,7 @@ class Backend:
     run: Callable[[Sequence, dict, SlamJob], dict[str, Any]]  # (seq, folder summary, job) -> {run key: run}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SlamJob:
     """One slam.py run as its backend sees it: the settings, the run folder, the backend and its line, the
     depth cap and (ORB-SLAM3) the vocabulary."""

@@ -35,7 +35,7 @@ def _out(cfg: DictConfig) -> tuple[str, str]:
 
 
 # ----- predict.py -------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PredictSettings:
     ckpt: str | None
     log_dir: str
@@ -78,7 +78,7 @@ def predict_settings(cfg: DictConfig) -> PredictSettings:
 
 
 # ----- bench.py ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class BenchSettings:
     ckpt: str | None
     log_dir: str
@@ -187,7 +187,7 @@ def bench_settings(
 
 
 # ----- export.py --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ExportSettings:
     ckpt: str | None
     log_dir: str

@@ -16,7 +16,7 @@ from cream.errors import CreamError
 LOSSES = ("depth", "tensor")  # prune.loss: the checkpoint's depth loss, or the tensor loss to its teacher
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SearchSettings:
     """The `prune.*` keys: how each step is proposed, fine-tuned, scored and timed."""
 
@@ -35,9 +35,9 @@ class SearchSettings:
     seed: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PruneSettings:
-    ckpt: str
+    ckpt: str | None  # a checkpoint, latest
     log_dir: str
     output_dir: str
     backend: str

@@ -10,7 +10,7 @@ from omegaconf import DictConfig, OmegaConf
 INIT_TIMEOUT_S = 30.0  # wandb's own default is 90 s (then a CommError): a dead network costs this once
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class WandbSettings:
     """A command's `wandb` node (report.py, eval.py): whether and where its tables are logged."""
 
@@ -21,7 +21,7 @@ class WandbSettings:
     group: str | None  # None: the experiment of the runs, where they record one
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ReportSettings:
     out: str
     runs: tuple[Any, ...]  # run folders, eval folders or multirun folders

@@ -18,7 +18,7 @@ SOURCES = ("synthetic", "tum", "kitti_odometry")
 GAZES = ("sweep", "objects")  # synthetic: the camera gazes of cream.data.synthetic (WorldSpec.gaze)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class VocabularyParams:
     """What a built vocabulary depends on besides its images (all of it goes into the cache key)."""
 
@@ -64,7 +64,7 @@ class SlamConfig:
     timeout_s: float | None = MISSING  # per ORB-SLAM3 run
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SequenceSettings:
     """The `sequence` node: which source and, per source, where its frames are (conf/slam.yaml)."""
 
@@ -85,7 +85,7 @@ class SequenceSettings:
     gaze: str = "objects"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class OdometrySettings:
     """The `odometry` node (slam.backend=odometry); None: the network's depth cap, the source's speed."""
 
@@ -96,7 +96,7 @@ class OdometrySettings:
     max_speed: float | None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SlamSettings:
     ckpt: str | None
     log_dir: str
