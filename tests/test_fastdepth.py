@@ -20,7 +20,7 @@ from cream.models.peers import PEERS, build_peer, peer_name
 from cream.models.stats import count_macs, count_parameters
 from cream.regimes.factory import check_distillation_point
 from cream.runtime.bench_report import peer_table, to_markdown
-from cream.settings.bench_keys import models_of
+from cream.settings.deploy import models_of
 from cream.tasks.bench import bench
 from cream.transfer.transplant import transplant_solver
 from helpers.cli import run_cli

@@ -16,10 +16,9 @@ from cream.errors import CreamError, exit_on_error
 from cream.export.profiles import check_resolutions
 from cream.models.peers import PEERS
 from cream.netadapt.latency_table import TableError, read_table
-from cream.runtime.backends import BACKENDS
-from cream.settings.bench_keys import check_settings, models_of
+from cream.settings.deploy import models_of
 from cream.settings.scoring import check_eval_settings, check_positions, eval_settings
-from cream.tasks.bench import bench
+from cream.tasks.bench import bench, settings_of
 from cream.tasks.evaluate import evaluate
 from cream.tasks.predict import folder_images, predict
 from helpers.cli import run_cli
@@ -48,7 +47,7 @@ def child_line(proc) -> str:
 @pytest.mark.parametrize(
     "override, needle",
     [
-        ("backends=[]", "backends must be a non-empty list of backends, got [] (valid: torch_fp32,"),
+        ("backends=[]", "backends must be a non-empty list of backends, got [] (valid: cuda_fp16,"),
         ("backends=torch_fp32", "backends must be a non-empty list of backends, got 'torch_fp32'"),
         ("backends=[ort_fp32,ort_fp32]", "backends lists ort_fp32 twice"),
         ("backends=[torch_fp33]", f"unknown backend 'torch_fp33' in backends (valid: {ALL_BACKENDS})"),
@@ -82,7 +81,7 @@ def child_line(proc) -> str:
 def test_bench_settings_are_one_line(override, needle, tmp_path, data_dir):
     cfg = compose_cfg(["ckpt=null", override], tmp_path, data_dir, name="bench")
     with pytest.raises(CreamError) as err:
-        check_settings(cfg, backends=BACKENDS)
+        settings_of(cfg)
     assert needle in str(err.value) and "\n" not in str(err.value)
     assert "0x0;" not in str(err.value)  # never a hint that is itself invalid
 
@@ -96,9 +95,7 @@ def test_bench_refuses_before_anything_is_built(tmp_path, data_dir, capsys):
 
 
 def test_the_shipped_bench_settings_pass(tmp_path, data_dir):
-    check_settings(
-        compose_cfg(["ckpt=null"], tmp_path, data_dir, name="bench"), backends=BACKENDS
-    )  # hardware.resolutions too
+    settings_of(compose_cfg(["ckpt=null"], tmp_path, data_dir, name="bench"))  # hardware.resolutions too
     assert check_resolutions([[np.int64(48), 64]], "x") == [(48, 64)]  # numpy sizes are sizes
 
 

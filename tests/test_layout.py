@@ -357,16 +357,6 @@ CONFIG_READERS = (
     "cream.hydra_private",
     "cream.resolvers",
 )
-# Helper "tasks"'s modules, converted on its own branch (issue 38): expected to fail this test until the
-# merge, when the integrator removes this list.
-NOT_YET_CONVERTED = {
-    "src/cream/export/calibration.py",
-    "src/cream/export/jetson.py",
-    "src/cream/netadapt/search.py",
-    "src/cream/pose/slam_backends.py",
-    "src/cream/pose/vocabulary_cache.py",
-    "src/cream/reporting/tables.py",
-}
 
 
 def imports_omegaconf(path: Path) -> bool:
@@ -388,6 +378,4 @@ def test_only_the_tasks_and_the_settings_layer_import_omegaconf():
         for name, path in MODULES.items()
         if not any(name == r or name.startswith(r + ".") for r in CONFIG_READERS) and imports_omegaconf(path)
     }
-    assert not readers - NOT_YET_CONVERTED, f"hand these frozen settings, not a config: {readers}"
-    done = NOT_YET_CONVERTED - readers
-    assert not done, f"converted: remove them from NOT_YET_CONVERTED: {sorted(done)}"
+    assert not readers, f"hand these frozen settings, not a config: {sorted(readers)}"

@@ -8,14 +8,14 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
-from omegaconf import OmegaConf
 
 from cream.data import build_datamodule
 from cream.errors import CreamError
+from cream.settings.nodes import frozen
 
 
 def _images(dataset_cfg: Any, split: str, n: int) -> torch.Tensor:
-    cfg = OmegaConf.create(dataset_cfg) if isinstance(dataset_cfg, dict) else dataset_cfg
+    cfg = frozen(dataset_cfg)
     dm = build_datamodule(cfg)
     dm.prepare_data()
     dm.setup()

@@ -14,6 +14,7 @@ from typing import Any
 from cream.export import trtexec_log
 from cream.export.profiles import parse_version
 from cream.io import atomic_write_bytes, atomic_write_json
+from cream.settings.nodes import to_dict
 
 PARSER_NAME = "parse_trtexec.py"
 
@@ -131,8 +132,4 @@ def write_block_bundle(
 def _plain(profile: Any) -> dict[str, Any]:
     from dataclasses import asdict, is_dataclass
 
-    from omegaconf import OmegaConf
-
-    if is_dataclass(profile):
-        return asdict(profile)
-    return OmegaConf.to_container(profile, resolve=True) if OmegaConf.is_config(profile) else dict(profile)
+    return asdict(profile) if is_dataclass(profile) else dict(to_dict(profile))

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from cream.errors import CreamError
-from cream.settings.schemas import VocabularyParams  # noqa: F401  (the slam.vocab node's type)
+from cream.settings.slam_keys import VocabularyParams
 
 DESCRIPTOR_BYTES = 32  # ORB: 256 bits
 L1_NORM, TF_IDF = 0, 0  # DBoW2's ScoringType and WeightingType codes ORB-SLAM's ORBvoc.txt uses

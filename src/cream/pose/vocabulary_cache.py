@@ -17,6 +17,7 @@ import numpy as np
 
 from cream.io import atomic_file, dumps_json
 from cream.pose.vocabulary import VERSION, VocabularyParams, build_vocabulary
+from cream.settings.nodes import frozen
 
 log = logging.getLogger(__name__)
 # Dataset keys that change how a network trains, not which training images there are (not in the cache key)
@@ -66,11 +67,9 @@ def training_images(source: dict[str, Any], n: int) -> Iterator[np.ndarray]:
             yield from render_scene(spec, "train", int(room))["rgb"][: max(0, n)]
             n -= spec.frames_per_scene
         return
-    from omegaconf import OmegaConf
-
     from cream.data import build_datamodule
 
-    dm = build_datamodule(OmegaConf.create(source))
+    dm = build_datamodule(frozen(source))
     ds = dm.make_dataset("train")
     for i in np.unique(np.linspace(0, len(ds) - 1, min(n, len(ds))).round().astype(int)) if len(ds) else []:
         image = ds[int(i)]["image"]  # (3,H,W) float in [0, 1] at height x width

@@ -16,6 +16,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from cream.settings.dataset_schemas import DATASET_SCHEMAS
+from cream.settings.slam_keys import VocabularyParams
 
 
 @dataclass(kw_only=True)
@@ -65,19 +66,13 @@ class HardwareConfig:
     workspace_mib: int = MISSING  # trtexec --memPoolSize=workspace:<MiB>
 
 
-@dataclass(kw_only=True)
-class VocabularyParams:
-    """What a built vocabulary depends on besides its images (all of it goes into the cache key)."""
-
-    k: int = 10  # branching factor
-    levels: int = 5  # depth L (ORB-SLAM's standard one: k=10, L=6, about 1M words)
-    images: int = 300  # training images sampled evenly from the split
-    features: int = 1000  # ORB keypoints per image
-    scale_factor: float = 1.2  # ORB pyramid, as ORB-SLAM's extractor
-    pyramid: int = 8  # ORB pyramid levels
-    fast: int = 7  # FAST threshold (ORB-SLAM's minThFAST: it keeps weak corners where strong ones are few)
-    iterations: int = 20  # k-majority iterations per node, at most
-    seed: int = 0
+# The schema of slam.vocab: the frozen VocabularyParams' fields, in a class Hydra may merge overrides into (a
+# frozen dataclass gives a read-only node).
+VocabularySchema = dataclasses.make_dataclass(
+    "VocabularySchema",
+    [(f.name, f.type, field(default=f.default)) for f in dataclasses.fields(VocabularyParams)],
+    kw_only=True,
+)
 
 
 @dataclass(kw_only=True)
@@ -98,7 +93,7 @@ class SlamConfig:
     backend: str = MISSING  # auto, or a key of BACKENDS
     vocabulary: str | None = MISSING  # ORBvoc.txt; null: build one
     vocab_cache: str = MISSING  # folder of the built vocabularies
-    vocab: VocabularyParams = field(default_factory=VocabularyParams)
+    vocab: VocabularySchema = field(default_factory=VocabularySchema)  # type: ignore[valid-type]
     orb: OrbOverrides = field(default_factory=OrbOverrides)
     timeout_s: float | None = MISSING  # per ORB-SLAM3 run
 
