@@ -74,6 +74,7 @@ FLOORS = (
      "cream.regime_table", "cream.metrics", "cream.losses", "cream.evaluation", "cream.locks"},
     {"cream.data", "cream.models"},  # datasets; networks
     {"cream.export", "cream.pose"},  # ONNX, folding, profiles, Jetson bundles; trajectories and SLAM
+    {"cream.video"},  # self-supervision from video: warping, photometric loss, pose network, given poses
     {"cream.runtime"},  # reads, writes, runs and times trained networks
     {"cream.transfer"},  # the teacher cache, transplanting
     # the LightningModule; figures; reports; prune.py's search
