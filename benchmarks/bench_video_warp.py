@@ -1,5 +1,6 @@
 """CPU time of the view-synthesis warp (cream.video.geometry): kornia's geometry pieces against the folded
-K R K^-1 path, at 320x240, batch 8, float32, forward alone and forward + backward through depth and pose.
+K R K^-1 path, at 320x240, batch 8, float32, forward alone and forward + backward through depth and pose;
+and of the pose network (cream.video.pose_net) on as many pairs.
 
     python benchmarks/bench_video_warp.py [--threads 2] [--repeats 20]
 
@@ -16,6 +17,7 @@ import time
 import torch
 
 from cream.video.geometry import pose_vec_to_matrix, warp_fast, warp_kornia
+from cream.video.pose_net import PoseNet
 
 
 def cpu_model() -> str:
@@ -77,6 +79,22 @@ def main() -> None:
         fwd = median_ms(run(fn, False), args.repeats)
         both = median_ms(run(fn, True), args.repeats)
         print(f"  {name:10s} forward {fwd:7.2f} ms   forward+backward {both:7.2f} ms")
+    net = PoseNet()
+    target = torch.rand_like(source)
+
+    def pose_fwd():
+        with torch.no_grad():
+            net(target, source)
+
+    def pose_both():
+        net.zero_grad()
+        net(target, source)["T_target_to_source"].sum().backward()
+
+    fwd, both = median_ms(pose_fwd, args.repeats), median_ms(pose_both, args.repeats)
+    params = sum(p.numel() for p in net.parameters())
+    print(
+        f"  {'pose net':10s} forward {fwd:7.2f} ms   forward+backward {both:7.2f} ms   ({params} parameters)"
+    )
 
 
 if __name__ == "__main__":

@@ -79,14 +79,18 @@ def test_a_wrong_depth_scale_raises_the_error():
 
 
 def test_the_pose_convention_is_pinned():
-    """T_target_to_source = inv(T_wc_source) @ T_wc_target; its inverse (source to target), and the product
-    that reads T_wc as world-to-camera (T_wc_source @ inv(T_wc_target)), are far worse."""
+    """T_target_to_source = inv(T_wc_source) @ T_wc_target; its inverse (source to target), the product
+    that reads T_wc as world-to-camera (T_wc_source @ inv(T_wc_target)) and a transposed rotation are far
+    worse."""
     p = pair()
     gt = error(true_pose())
     inverted = relative_pose(p["T_wc"][1], p["T_wc"][0])[None]
     as_world_to_camera = (p["T_wc"][1] @ torch.linalg.inv(p["T_wc"][0]))[None]
+    transposed = true_pose().clone()
+    transposed[:, :3, :3] = transposed[:, :3, :3].transpose(1, 2)  # the rotation read column for row
     assert error(inverted) > 4 * gt
     assert error(as_world_to_camera) > 4 * gt
+    assert error(transposed) > 3 * gt
     assert torch.allclose(inverted @ true_pose(), torch.eye(4)[None], atol=1e-5)
 
 

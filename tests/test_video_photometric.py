@@ -119,3 +119,24 @@ def test_smoothness_is_edge_aware_and_of_the_mean_normalised_inverse_depth():
     assert float(smoothness(2 * depth, image)) == pytest.approx(float(smoothness(depth, image)), rel=1e-5)
     plain = torch.zeros_like(image)  # no image edges: the full penalty; edges everywhere lower it
     assert float(smoothness(depth, plain)) > float(smoothness(depth, image))
+
+
+def test_a_batch_is_its_samples_side_by_side():
+    """Sample 0 the true pair, sample 1 a static pair: the batch's shares are the mean of the two alone, so
+    depth, pose and K line up with their own sample and source."""
+    p = pair()
+    T = relative_pose(p["T_wc"][0], p["T_wc"][1])[None, None]
+    target, depth = p["image"][:1], p["depth"][:1]
+    moving = dict(target=target, sources=p["image"][None, 1:], depth=depth, T_target_to_source=T)
+    static = dict(
+        target=target, sources=target[None], depth=depth, T_target_to_source=torch.eye(4)[None, None]
+    )
+    alone = [video_loss(**x, K=p["K"], generator=torch.Generator().manual_seed(0)) for x in (moving, static)]
+    both = video_loss(
+        **{k: torch.cat([moving[k], static[k]]) for k in moving},
+        K=p["K"].repeat(2, 1, 1),
+        generator=torch.Generator().manual_seed(0),
+    )
+    for key in ("photometric", "automask_share", "out_of_view_share"):
+        assert float(both[key]) == pytest.approx((float(alone[0][key]) + float(alone[1][key])) / 2, abs=1e-4)
+    assert float(alone[1]["automask_share"]) == 1.0 and float(alone[0]["automask_share"]) < 0.3

@@ -14,16 +14,18 @@ Conventions (pinned by tests/test_video_geometry.py on the synthetic world's gro
   lands: bilinear, align_corners=True (so pixel centres are exact), border padding as monodepth2, and a
   validity mask of the target pixels that land in front of the source camera and inside its image's area.
 
-Implementation: kornia 0.9.2's `kornia.geometry` pieces (depth_to_3d_v2, transform_points, project_points,
-normalize_pixel_coordinates) give the same grid as `warp_fast` below (tested to 1e-4 px), but
+Implementation: kornia 0.9.2's `kornia.geometry` pieces (depth_to_3d_v2, transform_points, project_points)
+give the same grid as `warp_fast` below (`warp_kornia`, tested to agree), but
 `kornia.geometry.depth.warp_frame_depth` pads with zeros and returns no mask, so both paths here sample with
-torch's grid_sample themselves. `warp` uses `warp_fast`, which folds K R K^-1 and K t into one 3x3 matrix and
-one vector per pair, so a pixel costs one batched matrix product instead of back-projection, transform and
-projection as separate passes. Measured by benchmarks/bench_video_warp.py (320x240, batch 8, float32, forward
-+ backward through depth and pose, median of 20, 2 threads) on an AMD EPYC (this machine, shared with other
-jobs): kornia 33.0 ms, warp_fast 20.9 ms per warp (forward alone: kornia 12.3 ms, warp_fast 7.3 ms).
-Axis-angle to rotation matrix is kornia's `axis_angle_to_rotation_matrix` (Rodrigues, with its Taylor
-branch near zero, so a zero rotation has finite gradients).
+torch's grid_sample themselves (border padding, align_corners=True). `warp` uses our own `warp_fast`, which
+folds K R K^-1 and K t into one 3x3 matrix and one vector per pair, so a pixel costs one batched matrix
+product instead of back-projection, transform and projection as separate passes over (B, H, W, 3) tensors.
+Measured by benchmarks/bench_video_warp.py (320x240, batch 8, float32, median of 20, 2 threads, torch 2.13
+CPU) on this machine's AMD EPYC while shared (load average 10-13 on its 2 cores, so absolute times are
+inflated): forward kornia 532 ms, warp_fast 88 ms; forward + backward through depth and pose kornia
+1057 ms, warp_fast 381 ms (four runs: kornia 3.5-7x slower forward, 2.4-3.7x with the backward).
+Axis-angle to rotation matrix is kornia's `axis_angle_to_rotation_matrix` (Rodrigues, with a Taylor branch
+near zero, so a zero rotation has finite gradients).
 """
 
 from __future__ import annotations

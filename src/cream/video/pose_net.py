@@ -1,5 +1,6 @@
 """A small pose network for self-supervised training (monodepth2's pose branch, written from the paper and
-made cheap for a CPU): a few strided convolutions on the stacked pair, a 1x1 convolution to 6 numbers per
+made cheap for a CPU): five 3x3 stride-2 convolutions with ReLU on the stacked pair (16, 32, 64, 128, 128
+channels; about 0.25 M parameters, instead of monodepth2's ResNet-18), a 1x1 convolution to 6 numbers per
 location, the global average, scaled by 0.01 as monodepth2 does (small motions at the start).
 
 Input: the target frame and one source frame, each (B, 3, H, W) in [0, 1], stacked target first (6 channels).
@@ -7,6 +8,9 @@ Output: `axis_angle` (B, 3) and `translation` (B, 3) of T_target_to_source, the 
 point in the target camera's frame into the source camera's frame, X_s = R(axis_angle) X_t + translation
 (OpenCV axes; the convention of cream.video.geometry.warp). Its translation is in the units of the depth it
 is trained with (up to scale without metric labels or poses).
+
+Cost (benchmarks/bench_video_warp.py, same machine and load as the warp's figures in geometry.py): 8 pairs
+at 320x240, forward 264 ms, forward + backward 873 ms; about 95 M multiply-adds a pair at that size.
 
 It is its own nn.Module, held by the training regime beside the student and never part of a student's
 checkpoint export: deploying a student needs no pose network.
@@ -29,9 +33,8 @@ class PoseNet(nn.Module):
         super().__init__()
         layers: list[nn.Module] = []
         c = 6
-        for k, width in enumerate(widths):
-            kernel = 7 if k == 0 else 3
-            layers += [nn.Conv2d(c, width, kernel, stride=2, padding=kernel // 2), nn.ReLU(inplace=True)]
+        for width in widths:  # each halves the resolution
+            layers += [nn.Conv2d(c, width, 3, stride=2, padding=1), nn.ReLU(inplace=True)]
             c = width
         self.encoder = nn.Sequential(*layers)
         self.head = nn.Conv2d(c, 6, 1)
