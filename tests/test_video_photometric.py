@@ -4,12 +4,15 @@ smoothness term, and the whole loss on the synthetic world: finite, with gradien
 
 from __future__ import annotations
 
+from functools import cache
+
 import pytest
 import torch
 from kornia.filters import filter2d_separable, get_gaussian_kernel1d
 from kornia.losses import ssim_loss
-from test_video_geometry import pair
 
+from cream.data.render import render_frames
+from cream.data.synthetic import WorldSpec, build_scene, intrinsics
 from cream.video.geometry import pose_vec_to_matrix, relative_pose
 from cream.video.photometric import (
     min_reprojection,
@@ -18,6 +21,22 @@ from cream.video.photometric import (
     ssim_dissimilarity,
     video_loss,
 )
+
+SPEC = WorldSpec(height=96, width=128, fps=10.0)  # the pair of tests/test_video_geometry.py
+
+
+@cache
+def pair() -> dict[str, torch.Tensor]:
+    """Frames 10 (target) and 11 (source) of train scene 0: images, depths, K, T_wc."""
+    world, poses, _ = build_scene(SPEC, "train", 0)
+    K = intrinsics(SPEC)
+    rgb, depth, _ = render_frames(world, K, poses[10:12], SPEC.height, SPEC.width)
+    return {
+        "image": torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 255,
+        "depth": torch.from_numpy(depth)[:, None],
+        "K": torch.from_numpy(K)[None],
+        "T_wc": torch.from_numpy(poses[10:12]).float(),
+    }
 
 
 def images(n: int = 2, h: int = 12, w: int = 16, seed: int = 0) -> torch.Tensor:
