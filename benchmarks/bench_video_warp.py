@@ -5,6 +5,7 @@ and of the pose network (cream.video.pose_net) on as many pairs.
     python benchmarks/bench_video_warp.py [--threads 2] [--repeats 20]
 
 Prints the CPU model (lscpu) and the median time of each; the two paths' grids are checked to agree first.
+On a machine shared with other jobs, --threads 1 gives steadier figures.
 """
 
 from __future__ import annotations

@@ -20,10 +20,11 @@ give the same grid as `warp_fast` below (`warp_kornia`, tested to agree), but
 torch's grid_sample themselves (border padding, align_corners=True). `warp` uses our own `warp_fast`, which
 folds K R K^-1 and K t into one 3x3 matrix and one vector per pair, so a pixel costs one batched matrix
 product instead of back-projection, transform and projection as separate passes over (B, H, W, 3) tensors.
-Measured by benchmarks/bench_video_warp.py (320x240, batch 8, float32, median of 20, 2 threads, torch 2.13
-CPU) on this machine's AMD EPYC while shared (load average 10-13 on its 2 cores, so absolute times are
-inflated): forward kornia 532 ms, warp_fast 88 ms; forward + backward through depth and pose kornia
-1057 ms, warp_fast 381 ms (four runs: kornia 3.5-7x slower forward, 2.4-3.7x with the backward).
+Measured by benchmarks/bench_video_warp.py (320x240, batch 8, float32, median of 20, torch 2.13 CPU) on
+this machine's AMD EPYC while other jobs shared its 2 cores (load average 7-13): one thread, forward kornia
+91 ms, warp_fast 24 ms; forward + backward through depth and pose kornia 221 ms, warp_fast 121 ms. With two
+threads the contention inflated both (kornia 532 / 1057 ms, warp_fast 88 / 381 ms), the order held in all
+five runs (kornia 3.5-7x slower forward, 1.8-3.7x with the backward).
 Axis-angle to rotation matrix is kornia's `axis_angle_to_rotation_matrix` (Rodrigues, with a Taylor branch
 near zero, so a zero rotation has finite gradients).
 """

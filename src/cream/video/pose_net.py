@@ -9,8 +9,8 @@ point in the target camera's frame into the source camera's frame, X_s = R(axis_
 (OpenCV axes; the convention of cream.video.geometry.warp). Its translation is in the units of the depth it
 is trained with (up to scale without metric labels or poses).
 
-Cost (benchmarks/bench_video_warp.py, same machine and load as the warp's figures in geometry.py): 8 pairs
-at 320x240, forward 264 ms, forward + backward 873 ms; about 95 M multiply-adds a pair at that size.
+Cost (benchmarks/bench_video_warp.py, the machine of the warp's figures in geometry.py, one thread): 8 pairs
+at 320x240, forward 45 ms, forward + backward 150 ms; about 95 M multiply-adds a pair at that size.
 
 It is its own nn.Module, held by the training regime beside the student and never part of a student's
 checkpoint export: deploying a student needs no pose network.
