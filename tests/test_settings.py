@@ -13,6 +13,7 @@ from omegaconf import OmegaConf
 from cream.data import build_datamodule
 from cream.regime_table import REGIMES, EpochFrames
 from cream.regimes.factory import build_module
+from cream.settings.composed import validate_dataset
 from cream.settings.nodes import FrozenNode, frozen, to_dict
 from cream.settings.training import TeacherRun, teacher_run_config, teacher_settings, train_settings
 
@@ -29,11 +30,19 @@ def test_a_frozen_node_reads_like_the_node_and_cannot_be_changed():
     assert to_dict(pickle.loads(pickle.dumps(node))) == to_dict(node)  # DDP spawn pickles the DataModule
 
 
+def test_typing_the_dataset_leaves_the_config_as_composed(make_cfg):
+    cfg = make_cfg(["debug=fast"])
+    before = copy.deepcopy(OmegaConf.to_container(cfg))
+    dataset = validate_dataset(cfg)
+    assert dataset.name == cfg.dataset.name and OmegaConf.to_container(cfg) == before
+    assert dataset is not cfg.dataset
+
+
 def test_train_settings_change_nothing_in_the_config(make_cfg):
     cfg = make_cfg(["debug=fast", "trainer.precision=auto"])
     before = copy.deepcopy(OmegaConf.to_container(cfg))
     s = train_settings(cfg)
-    assert OmegaConf.to_container(cfg)["trainer"] == before["trainer"]  # precision stays auto there
+    assert OmegaConf.to_container(cfg) == before  # precision stays auto there; no node typed in place
     assert s.trainer["precision"] == s.precision["trainer"] != "auto"
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.seed = 1  # type: ignore[misc]

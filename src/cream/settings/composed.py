@@ -4,6 +4,7 @@ checks of single values."""
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -27,7 +28,9 @@ def stage_optims(regime: DictConfig) -> list[dict[str, Any]]:
 
 
 def validate(cfg: DictConfig) -> DictConfig:
-    """Check the regime and dataset nodes against their schemas; returns cfg with typed nodes merged in."""
+    """Check the regime and dataset nodes against their schemas; returns a copy of cfg with the typed nodes
+    merged in (the composed config itself is left as Hydra made it)."""
+    cfg = copy.deepcopy(cfg)
     regime = typed(cfg.regime, RegimeConfig, "regime")
     missing = ", ".join(f"regime.{k}" for k in missing_keys(regime))
     if missing:
@@ -60,7 +63,7 @@ def validate(cfg: DictConfig) -> DictConfig:
             "(set regime.stage1.* instead)"
         )
     check_regime_values(regime)  # the loss weights and the stages' optimisers: finite, in range
-    validate_dataset(cfg)
+    _type_dataset(cfg)
     check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
     OmegaConf.set_struct(cfg, False)
     cfg.regime = regime
@@ -69,7 +72,13 @@ def validate(cfg: DictConfig) -> DictConfig:
 
 
 def validate_dataset(cfg: DictConfig) -> DictConfig:
-    """Type `cfg.dataset` against its dataset's schema (in place, so ${paths.*} still resolve); returns it."""
+    """`cfg.dataset` typed against its dataset's schema and checked (in a copy of cfg, so ${paths.*} still
+    resolve); cfg is left as it is."""
+    return _type_dataset(copy.deepcopy(cfg))
+
+
+def _type_dataset(cfg: DictConfig) -> DictConfig:
+    """Type the dataset node of `cfg` (a copy validate or validate_dataset made) in place; returns it."""
     schema = DATASET_SCHEMAS.lookup(cfg.dataset.get("name"), where="in dataset.name")
     dataset = typed(cfg.dataset, schema, f"dataset '{cfg.dataset.name}'")
     check_dataset_values(dataset)
