@@ -17,6 +17,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from cream.device import training_precision
+from cream.errors import CreamError
 from cream.regime_table import REGIMES, EpochFrames, RegimeSpec
 from cream.settings.checks import check_trainer
 from cream.settings.composed import stage_optims, validate
@@ -45,7 +46,6 @@ class TeacherSettings:
     arch: str | None
     checkpoint: str | None
     node: dict[str, Any]  # the teacher group, plain: its arch keywords (arch_of) and pretrained source
-    unset: tuple[str, ...]  # teacher.* keys left at ???
     wait_min: Any  # checked (teacher.wait_min >= 0) where it is read
     head_epochs: Any
     pool: FrozenNode | None  # teacher.pool: a teacher trained once on its own pool of frames
@@ -71,15 +71,22 @@ class TeacherRun:
 
 
 def teacher_settings(cfg: DictConfig) -> TeacherSettings:
-    """The teacher supply's settings (each key read where the config has it)."""
+    """The teacher supply's settings (each key read where the config has it); a teacher group key left at
+    ??? is one line naming it, before anything that interpolates it is read."""
     teacher, dataset, paths = cfg.get("teacher") or {}, cfg.get("dataset") or {}, cfg.get("paths") or {}
+    unset = missing_keys(teacher, "teacher.") if isinstance(teacher, DictConfig) else []
+    if unset:
+        name = teacher.get("name")
+        raise CreamError(
+            f"teacher={name} needs {', '.join(f'{k}=<...>' for k in unset)} "
+            f"(conf/teacher/{name}.yaml leaves {'it' if len(unset) == 1 else 'them'} unset)"
+        )
     pool = teacher.get("pool")
     return TeacherSettings(
         name=teacher.get("name"),
         arch=teacher.get("arch"),
         checkpoint=str(teacher.checkpoint) if teacher.get("checkpoint") is not None else None,
         node=dict(to_dict(teacher) or {}),
-        unset=tuple(missing_keys(teacher, "teacher.")) if isinstance(teacher, DictConfig) else (),
         wait_min=teacher.get("wait_min", 0),
         head_epochs=teacher.get("head_epochs"),
         pool=frozen(pool) if pool else None,

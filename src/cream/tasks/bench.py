@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from cream.data import build_datamodule
 from cream.errors import CreamError
@@ -25,6 +25,7 @@ from cream.runtime.predictor import DepthPredictor
 from cream.runtime.timing import fps_stats, machine, matmul_roofline, time_backend
 from cream.settings.checks import check_values, check_writable
 from cream.settings.deploy import BenchSettings, bench_settings
+from cream.settings.nodes import frozen
 
 log = logging.getLogger(__name__)
 
@@ -116,7 +117,7 @@ class Bench:
 
     def accuracy(self) -> dict[str, Any]:
         """delta1 and rmse of every backend on the test split, at the dataset's resolution."""
-        dm = build_datamodule(OmegaConf.create(self.dataset))
+        dm = build_datamodule(frozen(self.dataset))
         dm.prepare_data()
         dm.setup()
         ds = dm.datasets["test"]

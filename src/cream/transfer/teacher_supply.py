@@ -173,14 +173,8 @@ def teacher_for(t: TeacherSettings, train: Callable[[TeacherRun], Any]) -> tuple
 
 
 def check_teacher_choice(t: TeacherSettings) -> None:
-    """The teacher group's required keys are set; regime=teacher trains cream's own teacher, teacher_head
-    a pretrained one's head."""
-    unset = t.unset
-    if unset:
-        raise CreamError(
-            f"teacher={t.name} needs {', '.join(f'{k}=<...>' for k in unset)} "
-            f"(conf/teacher/{t.name}.yaml leaves {'it' if len(unset) == 1 else 'them'} unset)"
-        )
+    """regime=teacher trains cream's own teacher, teacher_head a pretrained one's head (the teacher group's
+    required keys: cream.settings.training.teacher_settings)."""
     pretrained = t.arch in PRETRAINED_ARCHS
     if t.regime == "teacher" and pretrained:
         raise CreamError(
