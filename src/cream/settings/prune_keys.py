@@ -114,7 +114,7 @@ def prune_settings(cfg: DictConfig, *, backends: Collection[str]) -> PruneSettin
     """The whole of prune.py's config, checked; `backends` are the names bench.py times on."""
     goal = target_ms(cfg)
     if cfg.latency_table is None and cfg.backend not in backends:
-        raise CreamError(f"unknown backend '{cfg.backend}' (valid: {', '.join(backends)})")
+        raise CreamError(f"unknown backend '{cfg.backend}' (valid: {', '.join(sorted(backends))})")
     resolution = check_resolution(cfg.resolution)
     search = search_settings(cfg.prune)
     return PruneSettings(

@@ -12,9 +12,11 @@ per frame) or a real dataset with `dataset.augment=none`; otherwise the run stop
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
+import random
 from pathlib import Path
 from typing import Any
 
@@ -157,6 +159,17 @@ class TeacherTensors:
         return out
 
 
+@contextlib.contextmanager
+def _same_random_stream():
+    """Run a block without moving the global random streams (torch's CPU one, numpy's, Python's): its loaders
+    draw their seeds there."""
+    numpy_state, python_state = np.random.get_state(), random.getstate()
+    with torch.random.fork_rng(devices=[]):
+        yield
+    np.random.set_state(numpy_state)
+    random.setstate(python_state)
+
+
 def teacher_tensors(
     teacher: nn.Module,
     teacher_file: str | Path,
@@ -183,7 +196,8 @@ def teacher_tensors(
             log.info("teacher tensors from the cache %s (%s)", path, _size(path))
     if array is None:
         log.info("computing the teacher %s of %d training frames into %s", kind, len(dataset), path)
-        array = build_cache(teacher.eval(), dataset, path, batch_size, collate, kind)
+        with _same_random_stream():  # a student starts from the same weights whether the cache was there
+            array = build_cache(teacher.eval(), dataset, path, batch_size, collate, kind)
         write_key(path, key, stamps)
         log.info("teacher cache written: %s (%s)", path, _size(path))
     if tuple(array.shape) != shape:
