@@ -12,6 +12,7 @@ from cream.registry import Registry
 @functools.cache
 def datamodule_classes() -> Registry[type[DepthDataModule]]:
     """dataset.name -> its DataModule (imported on first use: NYU's readers bring h5py and scipy)."""
+    from cream.data.bag import BagDataModule
     from cream.data.folder import FolderDataModule
     from cream.data.kitti import KittiDataModule
     from cream.data.nyu import NyuDataModule
@@ -26,6 +27,7 @@ def datamodule_classes() -> Registry[type[DepthDataModule]]:
             "kitti": KittiDataModule,
             "tum": TumDataModule,
             "folder": FolderDataModule,
+            "bag": BagDataModule,
         },
     )
 
@@ -41,6 +43,8 @@ __all__ = [
     "build_datamodule",
     "datamodule_classes",
     # the modules other packages may import (cream.data.<module>); any other module is the package's own
+    "bag",
+    "bag_decode",
     "check",
     "datamodule",
     "kitti",

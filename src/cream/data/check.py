@@ -3,6 +3,7 @@ the protocol in force, and a preview grid; all from the native frames, before an
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import cv2
@@ -55,12 +56,15 @@ def split_report(
     """The report of one split and its preview rows."""
     depths, corrupt, rows, sizes = [], [], [], set()
     chosen = set(spread(len(inv.records), preview))
+    spent = 0.0  # seconds reading and decoding the frames read (source.load: files or bag messages)
     for i in spread(len(inv.records), max(stats_frames, preview)):
+        tic = time.perf_counter()
         try:
             frame = source.load(inv.records[i])
         except CreamError as err:
             corrupt.append(str(err))
             continue
+        spent += time.perf_counter() - tic
         depths.append(frame.depth)
         sizes.add(f"{frame.depth.shape[1]}x{frame.depth.shape[0]}")
         if i in chosen:
@@ -79,6 +83,7 @@ def split_report(
         "corrupt_count": len(corrupt),
         "native_sizes": sorted(sizes),
         "depth": depth_stats(depths),
+        "decode_ms_per_frame": round(1000 * spent / len(depths), 3) if depths else None,
     }
     return report, rows
 
@@ -118,8 +123,8 @@ def markdown(report: dict) -> str:
         f"- evaluation crop: {crop}; caps {p['min_depth']:g} .. {p['max_depth']:g} m",
         "",
         "| split | samples | missing | unpaired | no GT | corrupt | native size | valid | min m | median m "
-        "| max m |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| max m | decode ms/frame |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for split, r in report["splits"].items():
         d = r["depth"]
@@ -128,7 +133,7 @@ def markdown(report: dict) -> str:
             f"| {split} | {r['samples']} | {r['missing']} | {r['unpaired']} | {r['without_gt']} "
             f"| {r['corrupt_count']} "
             f"| {', '.join(r['native_sizes']) or '-'} | "
-            + " | ".join("-" if c is None else f"{c:g}" for c in cells)
+            + " | ".join("-" if c is None else f"{c:g}" for c in [*cells, r["decode_ms_per_frame"]])
             + " |"
         )
     for split, r in report["splits"].items():

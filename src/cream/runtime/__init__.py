@@ -6,6 +6,7 @@ frames on any backend; backends: PyTorch, ONNX Runtime, OpenVINO) and timing the
 __all__ = [
     # the modules other packages may import (cream.runtime.<module>); any other module is the package's own
     "backends",
+    "bag_writer",
     "bench_report",
     "checkpoint",
     "checkpoint_io",

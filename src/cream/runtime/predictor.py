@@ -73,15 +73,21 @@ class DepthPredictor:
             if self.channels_last:
                 self.net.to(memory_format=torch.channels_last)
 
+    def network_size(self, h: int, w: int) -> tuple[int, int]:
+        """(H, W) the network runs at for a frame of h x w."""
+        return self.height or max(8, h // 8 * 8), self.width or max(8, w // 8 * 8)
+
     @torch.no_grad()
-    def __call__(self, rgb: np.ndarray) -> np.ndarray:
-        """(H,W,3) uint8 RGB -> (H,W) float32 metres, clipped to the training dataset's caps."""
+    def __call__(self, rgb: np.ndarray, *, at_network: bool = False) -> np.ndarray:
+        """(H,W,3) uint8 RGB -> (H,W) float32 metres, clipped to the training dataset's caps; `at_network`:
+        at the network's resolution (network_size) instead of the frame's."""
         h, w = rgb.shape[:2]
-        size = (self.width or max(8, w // 8 * 8), self.height or max(8, h // 8 * 8))
+        size = self.network_size(h, w)[::-1]
         small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
         x = np.ascontiguousarray(small.transpose(2, 0, 1), np.float32)[None] / np.float32(255.0)
-        pred = self.runner(size[1], size[0])(x)[0, 0]
-        pred = cv2.resize(np.asarray(pred, np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+        pred = np.asarray(self.runner(size[1], size[0])(x)[0, 0], np.float32)
+        if not at_network:
+            pred = cv2.resize(pred, (w, h), interpolation=cv2.INTER_LINEAR)
         return np.clip(pred, self.min_depth, self.max_depth).astype(np.float32)
 
     def _input(self, image: torch.Tensor) -> torch.Tensor:

@@ -127,6 +127,25 @@ class FolderDatasetConfig(RealDatasetConfig):
     invalid_value: float | None = MISSING  # stored value that means "no depth"
 
 
+@dataclass(kw_only=True)
+class BagTopics:
+    """The topics a bag dataset reads; null: found by message type (one of each kind in the bag)."""
+
+    colour: str | None = MISSING  # sensor_msgs/Image (rgb8, bgr8, mono8) or CompressedImage (jpeg, png)
+    depth: str | None = MISSING  # sensor_msgs/Image (16UC1 mm, 32FC1 m) or CompressedImage compressedDepth
+    camera_info: str | None = MISSING  # sensor_msgs/CameraInfo of the colour camera
+
+
+@dataclass(kw_only=True)
+class BagDatasetConfig(RealDatasetConfig):
+    name: str = MISSING
+    path: str = MISSING  # a .bag, a ROS 2 bag folder, a .db3 or .mcap file; relative: under root
+    topics: BagTopics = MISSING
+    max_dt: float = MISSING  # colour/depth pairing tolerance, seconds
+    splits: dict[str, list[float | None]] = MISSING  # split -> [start, end] seconds from the bag start
+    frame_step: int = MISSING  # keep every n-th paired frame
+
+
 DATASET_SCHEMAS: Registry[type[DatasetConfig]] = Registry(
     "dataset",
     {
@@ -135,5 +154,6 @@ DATASET_SCHEMAS: Registry[type[DatasetConfig]] = Registry(
         "kitti": KittiDatasetConfig,
         "tum": TumDatasetConfig,
         "folder": FolderDatasetConfig,
+        "bag": BagDatasetConfig,
     },
 )

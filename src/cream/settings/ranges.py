@@ -125,6 +125,44 @@ def check_augment(augment: Any, key: str) -> None:
             raise CreamError(f"{key}.scale must be [min, max] with min <= max, got {scale}")
 
 
+TOPIC_KEYS = ("colour", "depth", "camera_info")  # dataset.topics of a bag
+
+
+def check_bag_keys(dataset: Any, where: str = "dataset") -> None:
+    """A bag dataset's path, topics and time-range splits ([start, end) seconds from the bag start)."""
+    path = dataset.get("path")
+    if not isinstance(path, str) or not path.strip():
+        raise CreamError(
+            f"{where}.path must name a bag (file.bag, a ROS 2 bag folder, file.mcap), got {path!r}"
+        )
+    topics = dataset.get("topics") or {}
+    for name in TOPIC_KEYS:
+        topic = topics.get(name)
+        if topic is not None and (not isinstance(topic, str) or not topic.startswith("/")):
+            raise CreamError(
+                f"{where}.topics.{name} must be a topic name starting with '/', e.g. "
+                f"/camera/color/image_raw, got {topic!r} (null: found by message type)"
+            )
+    splits = dataset.get("splits")
+    if not isinstance(splits, Mapping | DictConfig) or not splits:
+        raise CreamError(
+            f"{where}.splits must map split names to [start, end] seconds, e.g. {{train: [0, 60]}}"
+        )
+    for split, window in splits.items():
+        key = f"{where}.splits.{split}"
+        if split not in SPLITS:
+            raise CreamError(f"unknown split '{split}' in {where}.splits (valid: {', '.join(SPLITS)})")
+        values = _listed(window)
+        if values is None or len(values) != 2:
+            raise CreamError(
+                f"{key} must be [start, end] in seconds from the bag start (end null: to the end), "
+                f"got {window!r}"
+            )
+        start = require_number(values[0], f"{key}[0]", ge=0, hint=f"{key}: start seconds >= 0")
+        if values[1] is not None:
+            require_number(values[1], f"{key}[1]", gt=start, hint=f"{key}: end seconds after the start")
+
+
 def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
     """Loader sizes, resolution, depth caps, crop, intrinsics, augmentation, the dataset's own numbers and
     limit of a (typed) dataset node."""
@@ -154,6 +192,8 @@ def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
     if dataset.get("max_image_pixels") is not None:  # null: no cap (cream.data.readers)
         require_int(dataset["max_image_pixels"], f"{where}.max_image_pixels", 1, "50000000")
     check_limit(dataset.get("limit"), f"{where}.limit")
+    if dataset.get("name") == "bag":
+        check_bag_keys(dataset, where)
     if dataset.get("labelled_fraction") is not None:
         require_number(dataset["labelled_fraction"], f"{where}.labelled_fraction", gt=0, le=1, example="0.1")
     if "unlabelled_step" in dataset:

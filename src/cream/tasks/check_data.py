@@ -44,7 +44,7 @@ def check_data(cfg: DictConfig) -> dict[str, Any]:
     dm = build_datamodule(dataset)
     if not isinstance(dm, RealDataModule):
         raise CreamError(
-            f"check_data checks file-backed datasets (nyu, kitti, tum, folder), not '{dataset.name}'"
+            f"check_data checks file-backed datasets (nyu, kitti, tum, folder, bag), not '{dataset.name}'"
         )
     report: dict[str, Any] = {
         "dataset": dataset.name,

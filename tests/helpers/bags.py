@@ -1,0 +1,165 @@
+"""ROS bags written with rosbags from a rendered synthetic scene, in each storage (ROS 1 .bag, ROS 2 sqlite3
+folder, MCAP) and encoding, for the bag dataset's and predict.py's tests."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import cv2
+import numpy as np
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
+from rosbags.typesys import Stores, get_typestore
+
+from cream.data.synthetic import WorldSpec, render_scene
+
+T0 = 1_700_000_000  # the scene's first stamp, whole seconds
+STORAGES = ("ros1", "sqlite3", "mcap")
+COLOUR = ("rgb8", "bgr8", "mono8", "jpeg", "png")
+DEPTH = ("16UC1", "32FC1", "compressedDepth")
+
+
+def tiny_scene(frames: int = 4, size: tuple[int, int] = (48, 64)) -> dict[str, np.ndarray]:
+    spec = WorldSpec(height=size[0], width=size[1], frames_per_scene=frames, fps=10.0, scenes=(("test", 1),))
+    s = render_scene(spec, "test", 0)
+    s["depth"] = np.round(s["depth"] * 1000) / 1000  # whole millimetres: 16UC1 keeps them exactly
+    return s
+
+
+def bag_path(folder: Path, storage: str, name: str = "rec") -> Path:
+    return folder / {"ros1": f"{name}.bag", "sqlite3": name, "mcap": f"{name}.mcap"}[storage]
+
+
+def _store(storage: str):
+    return get_typestore(Stores.ROS1_NOETIC if storage == "ros1" else Stores.ROS2_HUMBLE)
+
+
+def _header(ts, ns: int, frame: str):
+    Header, Time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+    return (
+        Header(seq=0, stamp=stamp, frame_id=frame)
+        if "seq" in Header.__dataclass_fields__
+        else Header(stamp=stamp, frame_id=frame)
+    )
+
+
+def _image(ts, ns: int, frame: str, array: np.ndarray, encoding: str):
+    Image = ts.types["sensor_msgs/msg/Image"]
+    h, w = array.shape[:2]
+    data = np.ascontiguousarray(array).view(np.uint8).ravel()
+    return Image(
+        header=_header(ts, ns, frame), height=h, width=w, encoding=encoding, is_bigendian=0,
+        step=data.size // h, data=data,
+    )  # fmt: skip
+
+
+def colour_message(ts, ns: int, rgb: np.ndarray, encoding: str):
+    if encoding in ("jpeg", "png"):
+        ok, buf = cv2.imencode(f".{'jpg' if encoding == 'jpeg' else 'png'}", rgb[..., ::-1])
+        assert ok
+        Compressed = ts.types["sensor_msgs/msg/CompressedImage"]
+        return Compressed(header=_header(ts, ns, "camera"), format=encoding, data=buf.ravel())
+    array = {"rgb8": rgb, "bgr8": rgb[..., ::-1], "mono8": rgb[..., 0], "yuv422": rgb[..., :2]}[encoding]
+    return _image(ts, ns, "camera", array, encoding)
+
+
+def depth_message(ts, ns: int, depth: np.ndarray, encoding: str):
+    if encoding == "compressedDepth":
+        ok, buf = cv2.imencode(".png", np.round(depth * 1000).astype(np.uint16))
+        assert ok
+        data = np.frombuffer(struct.pack("<iff", 0, 0.0, 0.0) + buf.tobytes(), np.uint8)
+        Compressed = ts.types["sensor_msgs/msg/CompressedImage"]
+        return Compressed(header=_header(ts, ns, "camera"), format="16UC1; compressedDepth png", data=data)
+    if encoding == "16UC1":
+        return _image(ts, ns, "camera", np.round(depth * 1000).astype(np.uint16), encoding)
+    return _image(ts, ns, "camera", depth.astype(np.float32), encoding)
+
+
+def camera_info(ts, ns: int, K: np.ndarray, size: tuple[int, int], model: str = "plumb_bob", dist=None):
+    Info, Roi = ts.types["sensor_msgs/msg/CameraInfo"], ts.types["sensor_msgs/msg/RegionOfInterest"]
+    names = Info.__dataclass_fields__
+    up = "K" in names  # ROS 1 field names
+    P = np.c_[K, np.zeros(3)]
+    d = np.zeros(5) if dist is None else np.asarray(dist, np.float64)
+    fields = {
+        ("K" if up else "k"): K.astype(np.float64).ravel(),
+        ("D" if up else "d"): d,
+        ("R" if up else "r"): np.eye(3).ravel(),
+        ("P" if up else "p"): P.astype(np.float64).ravel(),
+    }
+    roi = Roi(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    return Info(
+        header=_header(ts, ns, "camera"), height=size[0], width=size[1], distortion_model=model,
+        binning_x=0, binning_y=0, roi=roi, **fields,
+    )  # fmt: skip
+
+
+def write_bag(
+    path: Path,
+    scene: dict,
+    *,
+    storage: str,
+    colour: str = "rgb8",
+    depth: str | None = "32FC1",
+    info: bool = True,
+    jitter: np.ndarray | None = None,
+    model: str = "plumb_bob",
+    dist=None,
+    topics: tuple[str, str, str] = (
+        "/camera/color/image",
+        "/camera/depth/image",
+        "/camera/color/camera_info",
+    ),
+) -> list[int]:
+    """A bag of the scene's frames at 10 Hz from T0; depth stamped `jitter[i]` seconds after its colour
+    frame (0 where None). Returns the colour stamps (ns)."""
+    ts = _store(storage)
+    n = len(scene["rgb"])
+    jitter = np.zeros(n) if jitter is None else jitter
+    size = scene["rgb"].shape[1:3]
+    messages = []  # (log ns, topic, msgtype, message)
+    stamps = []
+    for i in range(n):
+        ns = T0 * 10**9 + i * 100_000_000
+        stamps.append(ns)
+        c = colour_message(ts, ns, scene["rgb"][i], colour)
+        messages.append((ns, topics[0], c.__msgtype__, c))
+        if depth is not None:
+            dns = ns + int(round(jitter[i] * 1e9))
+            messages.append(
+                (
+                    dns,
+                    topics[1],
+                    "sensor_msgs/msg/" + ("CompressedImage" if depth == "compressedDepth" else "Image"),
+                    depth_message(ts, dns, scene["depth"][i], depth),
+                )
+            )
+        if info:
+            m = camera_info(ts, ns, scene["K"], size, model, dist)
+            messages.append((ns, topics[2], m.__msgtype__, m))
+    messages.sort(key=lambda m: m[0])
+    if storage == "ros1":
+        with Writer1(path) as w:
+            conns = {}
+            for ns, topic, msgtype, msg in messages:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+                w.write(conns[topic], ns, ts.serialize_ros1(msg, msgtype))
+    else:
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        folder = path.parent / f".{path.name}.writing" if storage == "mcap" else path
+        with Writer2(folder, version=9, storage_plugin=plugin) as w:
+            conns = {}
+            for ns, topic, msgtype, msg in messages:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+                w.write(conns[topic], ns, ts.serialize_cdr(msg, msgtype))
+        if storage == "mcap":  # the bare .mcap file, as Foxglove and `ros2 bag record -s mcap` hand it over
+            next(folder.glob("*.mcap")).rename(path)
+            for leftover in folder.iterdir():
+                leftover.unlink()
+            folder.rmdir()
+    return stamps

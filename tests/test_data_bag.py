@@ -1,0 +1,201 @@
+"""dataset=bag: ROS 1 .bag, ROS 2 sqlite3 folders and MCAP files written with rosbags from a rendered scene
+read back to the same arrays, intrinsics and stamps; pairing, splits, undistortion, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from cream.data.bag_decode import MM
+from cream.errors import CreamError
+from cream.tasks.check_data import check_data
+from helpers.bags import STORAGES, bag_path, tiny_scene, write_bag
+from helpers.config import compose_cfg
+from helpers.data import datamodule
+
+
+@pytest.fixture(scope="module")
+def scene() -> dict:
+    return tiny_scene(frames=4)
+
+
+def bag_dm(path: Path, *overrides: str):
+    return datamodule("bag", path.parent, f"dataset.path={path.name}", *overrides)
+
+
+def frames_of(dm, split: str = "train") -> tuple[list, list]:
+    records = dm.source.inventory(split).records
+    return records, [dm.source.load(r) for r in records]
+
+
+CASES = [(s, c, "32FC1") for s in STORAGES for c in ("rgb8", "bgr8", "mono8", "png")] + [
+    (s, "rgb8", d) for s in STORAGES for d in ("16UC1", "compressedDepth")
+]
+
+
+@pytest.mark.parametrize(("storage", "colour", "depth"), CASES)
+def test_every_storage_and_encoding_reads_back_the_same_frames(storage, colour, depth, scene, tmp_path):
+    path = bag_path(tmp_path, storage)
+    stamps = write_bag(path, scene, storage=storage, colour=colour, depth=depth)
+    records, frames = frames_of(bag_dm(path))
+    assert [r.meta["stamps"][0] for r in records] == stamps
+    for i, f in enumerate(frames):
+        want = scene["rgb"][i]
+        want = np.repeat(want[..., :1], 3, axis=2) if colour == "mono8" else want
+        assert f.rgb.dtype == np.uint8 and np.array_equal(f.rgb, want)
+        assert f.depth.dtype == np.float32
+        if depth == "32FC1":
+            assert np.array_equal(f.depth, scene["depth"][i])
+        else:  # whole millimetres
+            np.testing.assert_array_equal(f.depth, np.round(scene["depth"][i] * 1000).astype(np.float32) / MM)
+        np.testing.assert_allclose(f.K, scene["K"], rtol=0, atol=1e-6)
+
+
+def test_jpeg_colour_decodes_close(scene, tmp_path):
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, scene, storage="mcap", colour="jpeg")
+    _, frames = frames_of(bag_dm(path))
+    assert np.abs(frames[0].rgb.astype(int) - scene["rgb"][0]).mean() < 8
+
+
+def test_jittered_stamps_pair_to_the_nearest_and_the_rest_are_dropped(scene, tmp_path, caplog):
+    path = bag_path(tmp_path, "sqlite3")
+    jitter = np.array([0.004, -0.012, 0.05, 0.019])  # frame 2's depth is 50 ms late: no partner
+    stamps = write_bag(path, scene, storage="sqlite3", jitter=jitter)
+    dm = bag_dm(path)
+    inv = dm.source.inventory("train")
+    assert [r.meta["stamps"][0] for r in inv.records] == [stamps[i] for i in (0, 1, 3)]
+    assert [r.meta["stamps"][1] - r.meta["stamps"][0] for r in inv.records] == [
+        round(jitter[i] * 1e9) for i in (0, 1, 3)
+    ]
+    assert len(inv.unpaired) == 1 and inv.unpaired[0].endswith(f"{stamps[2] / 1e9:.6f}")
+    frame = dm.source.load(inv.records[2])
+    assert np.array_equal(frame.depth, scene["depth"][3])
+    wide = bag_dm(path, "dataset.max_dt=0.1").source.inventory("train")
+    assert len(wide.records) == 4
+
+
+def test_splits_are_time_ranges_from_the_bag_start(scene, tmp_path):
+    path = bag_path(tmp_path, "ros1")
+    stamps = write_bag(path, scene, storage="ros1")
+    dm = bag_dm(path, "dataset.splits.train=[0,0.25]", "dataset.splits.test=[0.25,null]")
+    train, test = (dm.source.inventory(s).records for s in ("train", "test"))
+    assert [r.meta["stamps"][0] for r in train] == stamps[:3]
+    assert [r.meta["stamps"][0] for r in test] == stamps[3:]
+    dm.setup()
+    batch = dm.datasets["test"][0]
+    assert batch["image"].shape == (3, 240, 320) and batch["K"].shape == (3, 3)
+    assert batch["path"] == f"rec.bag@{stamps[3] / 1e9:.6f}"
+
+
+def test_topics_by_name_and_intrinsics_override(scene, tmp_path):
+    path = bag_path(tmp_path, "mcap")
+    topics = ("/cam/rgb", "/cam/depth", "/cam/info")
+    write_bag(path, scene, storage="mcap", topics=topics)
+    named = [f"dataset.topics.colour={topics[0]}", f"dataset.topics.depth={topics[1]}"]
+    _, frames = frames_of(bag_dm(path, *named, "dataset.intrinsics=[100,101,30,20]"))
+    assert frames[0].K[0, 0] == 100 and frames[0].K[1, 2] == 20
+
+
+def test_plumb_bob_distortion_is_undone(scene, tmp_path):
+    path = bag_path(tmp_path, "sqlite3")
+    dist = [0.1, -0.05, 0.001, 0.002, 0.0]
+    write_bag(path, scene, storage="sqlite3", dist=dist)
+    _, frames = frames_of(bag_dm(path))
+    want = cv2.undistort(scene["rgb"][0], scene["K"].astype(np.float64), np.array(dist))
+    assert np.abs(frames[0].rgb.astype(int) - want).mean() < 1  # OpenCV: fixed-point vs float maps
+    assert not np.array_equal(frames[0].rgb, scene["rgb"][0])
+
+
+def test_check_data_reports_a_bag_with_its_decode_cost(scene, tmp_path):
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, scene, storage="mcap")
+    cfg = compose_cfg(
+        ["dataset=bag", f"dataset.root={tmp_path}", f"dataset.path={path.name}", "dataset.num_workers=0"],
+        tmp_path,
+        tmp_path / "data",
+        name="check_data",
+    )
+    check_data(cfg)
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    test = report["splits"]["test"]
+    assert report["ok"] and test["samples"] == 4 and test["native_sizes"] == ["64x48"]
+    assert test["decode_ms_per_frame"] > 0 and report["protocol"]["gt"].startswith("bag depth topic")
+
+
+# ----- bad input: one line each --------------------------------------------------------------------------
+def test_not_a_bag_and_a_truncated_bag_are_one_line(scene, tmp_path):
+    fake = tmp_path / "notes.bag"
+    fake.write_text("this is not a bag\n")
+    with pytest.raises(CreamError, match=r"cannot read bag .*notes.bag: .*truncated"):
+        frames_of(bag_dm(fake))
+    other = tmp_path / "video.mp4"
+    other.write_bytes(b"\0" * 10)
+    with pytest.raises(CreamError, match=r"video.mp4 is not a bag: '.mp4'"):
+        frames_of(bag_dm(other))
+    for storage in ("ros1", "mcap"):
+        whole = bag_path(tmp_path, storage, "whole")
+        write_bag(whole, scene, storage=storage)
+        cut = tmp_path / f"cut{whole.suffix}"
+        cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+        with pytest.raises(CreamError, match=r"cannot read bag .*cut"):
+            frames_of(bag_dm(cut))
+
+
+def test_missing_topic_and_ambiguous_defaults_list_the_topics(scene, tmp_path):
+    path = bag_path(tmp_path, "ros1")
+    write_bag(path, scene, storage="ros1")
+    with pytest.raises(
+        CreamError, match=r"has no topic /nope \(dataset.topics.depth\); topics present: /camera/color/image"
+    ):
+        frames_of(bag_dm(path, "dataset.topics.depth=/nope"))
+    with pytest.raises(CreamError, match=r"dataset.topics.colour must be a topic name starting with '/'"):
+        bag_dm(path, "dataset.topics.colour=camera")
+
+
+def test_an_encoding_cream_does_not_read_is_named(scene, tmp_path):
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, scene, storage="mcap", colour="yuv422")
+    with pytest.raises(CreamError, match=r"no colour image topics.*/camera/color/image: encoding 'yuv422'"):
+        frames_of(bag_dm(path))
+    with pytest.raises(
+        CreamError, match=r"/camera/color/image: encoding 'yuv422' is not a colour image cream"
+    ):
+        frames_of(bag_dm(path, "dataset.topics.colour=/camera/color/image"))
+
+
+def test_no_camera_info_and_no_intrinsics_is_one_line(scene, tmp_path):
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, scene, storage="mcap", info=False)
+    with pytest.raises(
+        CreamError, match=r"no CameraInfo topic, so the intrinsics are unknown: .*dataset.intrinsics"
+    ):
+        frames_of(bag_dm(path))
+    _, frames = frames_of(bag_dm(path, "dataset.intrinsics=[50,50,32,24]"))
+    assert frames[0].K[0, 0] == 50
+
+
+def test_unknown_distortion_model_is_refused(scene, tmp_path):
+    path = bag_path(tmp_path, "ros1")
+    write_bag(path, scene, storage="ros1", model="equidistant", dist=[0.1, 0.0, 0.0, 0.0])
+    with pytest.raises(CreamError, match=r"distortion model 'equidistant' is not one cream undistorts"):
+        frames_of(bag_dm(path))
+
+
+def test_stamps_that_never_pair_are_one_line(scene, tmp_path):
+    path = bag_path(tmp_path, "sqlite3")
+    write_bag(path, scene, storage="sqlite3", jitter=np.full(4, 0.05))
+    never = r"pairs with one of /camera/depth/image within dataset.max_dt=0.02 s \(the nearest are 0.050 s"
+    with pytest.raises(CreamError, match=never):
+        frames_of(bag_dm(path))
+
+
+def test_bad_split_ranges_are_one_line(tmp_path):
+    with pytest.raises(CreamError, match=r"dataset.splits.train\[1\] must be"):
+        datamodule("bag", tmp_path, "dataset.splits.train=[5,2]")
+    with pytest.raises(CreamError, match=r"dataset.splits.val must be \[start, end\]"):
+        datamodule("bag", tmp_path, "dataset.splits.val=[1]")
