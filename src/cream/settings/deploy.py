@@ -36,8 +36,13 @@ def _out(cfg: DictConfig) -> tuple[str, str]:
 class PredictSettings:
     ckpt: str | None
     log_dir: str
-    input: str  # an image, a folder, a video file or a camera index
+    input: str  # an image, a folder, a video file, a camera index or a bag
     out: str  # output, or this run's folder
+    output: str | None  # as given (a bag input: the bag to write; None: depth.mcap in this run's folder)
+    run_dir: str  # this run's folder (predict.json of a bag input)
+    bag_topic: str | None  # a bag input's colour topic; None: the bag's one colour topic
+    depth_topic: str  # a bag output's topics
+    camera_info_topic: str
     backend: str
     depth_scale: float | None  # None: the largest of 5000, 2000, ... that fits the depth cap
     max_frames: int | None
@@ -59,11 +64,23 @@ def predict_settings(cfg: DictConfig) -> PredictSettings:
         require_int(cfg.max_frames, "max_frames", 1, "300")
     if cfg.get("max_image_pixels") is not None:
         require_int(cfg.max_image_pixels, "max_image_pixels", 1, "50000000")
+    for key in ("bag_topic", "depth_topic", "camera_info_topic"):
+        topic = cfg.get(key)
+        if (topic is not None or key != "bag_topic") and (not isinstance(topic, str) or topic[:1] != "/"):
+            null = " (null: the bag's one colour topic)" if key == "bag_topic" else ""
+            raise CreamError(f"{key} must be a topic name starting with '/', got {topic!r}{null}")
+    if cfg.depth_topic == cfg.camera_info_topic:
+        raise CreamError(f"depth_topic and camera_info_topic are both {cfg.depth_topic}: give them two names")
     return PredictSettings(
         ckpt=cfg.ckpt,
         log_dir=str(cfg.paths.log_dir),
         input=str(cfg.input),
         out=str(cfg.output or cfg.paths.output_dir),
+        output=None if cfg.output is None else str(cfg.output),
+        run_dir=str(cfg.paths.output_dir),
+        bag_topic=cfg.get("bag_topic"),
+        depth_topic=str(cfg.depth_topic),
+        camera_info_topic=str(cfg.camera_info_topic),
         backend=str(cfg.backend),
         depth_scale=None if cfg.depth_scale is None else float(cfg.depth_scale),
         max_frames=int(cfg.max_frames) if cfg.get("max_frames") else None,

@@ -1,9 +1,10 @@
-"""The depth demo: `python predict.py ckpt=PATH input=IMAGE|FOLDER|VIDEO|CAMERA_INDEX`.
+"""The depth demo: `python predict.py ckpt=PATH input=IMAGE|FOLDER|VIDEO|CAMERA_INDEX|BAG`.
 
 Images (one, or a folder's) -> <stem>_depth.png (16-bit, metres x depth_scale; the scale is in
 depth_scale.json) and <stem>_jet.png; a folder holding a.png and a.jpg is refused (one output name for
 both). A video file or camera -> depth.mp4: RGB | jet depth side by side, with the network's frame rate
-drawn on each frame (Fig. 1). Headless: nothing is shown on screen.
+drawn on each frame (Fig. 1). A ROS bag (.bag, a ROS 2 bag folder, .db3, .mcap) -> a bag (output=file.mcap,
+file.bag or a folder) of 32FC1 depth in metres and its CameraInfo (cream.runtime.bag_writer). Headless.
 """
 
 from __future__ import annotations
@@ -25,11 +26,13 @@ from cream.data.readers import DEFAULT_MAX_PIXELS, IMAGE_EXTS, read_rgb
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes, atomic_write_json, not_regular
 from cream.pose.orbslam import depth_factor, encode_depth_png
+from cream.runtime.bag_writer import predict_bag
 from cream.runtime.predictor import UNTRAINED, DepthPredictor, load_predictor
 from cream.settings.deploy import PredictSettings, predict_settings
 
 log = logging.getLogger(__name__)
 VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg")
+BAG_EXTS = (".bag", ".db3", ".mcap")
 
 
 def input_kind(value: Any) -> str:
@@ -42,7 +45,7 @@ def input_kind(value: Any) -> str:
     if problem and not path.is_dir():
         raise CreamError(problem)
     if path.is_dir():
-        return "folder"
+        return "bag" if (path / "metadata.yaml").is_file() else "folder"
     if not path.is_file():
         raise CreamError(
             f"input not found: {path} (give an image, a folder of images, a video file or a camera index)"
@@ -51,9 +54,11 @@ def input_kind(value: Any) -> str:
         return "video"
     if path.suffix.lower() in IMAGE_EXTS:
         return "image"
+    if path.suffix in BAG_EXTS:
+        return "bag"
     raise CreamError(
         f"input {path}: unknown file type '{path.suffix}' "
-        f"(images: {', '.join(IMAGE_EXTS)}; videos: {', '.join(VIDEO_EXTS)})"
+        f"(images: {', '.join(IMAGE_EXTS)}; videos: {', '.join(VIDEO_EXTS)}; bags: {', '.join(BAG_EXTS)})"
     )
 
 
@@ -172,9 +177,14 @@ def predict_video(
 def predict(cfg: DictConfig) -> dict[str, Any]:
     s = predict_settings(cfg)
     kind = input_kind(s.input)
-    out = Path(s.out)
+    out = Path(s.run_dir if kind == "bag" else s.out)  # a bag input: output names the bag, not a folder
     cap = open_capture(s.input, kind) if kind in ("camera", "video") else None  # fail before loading
     paths = folder_images(Path(s.input)) if kind == "folder" else [Path(s.input)]
+    target = Path(s.output) if s.output else out / "depth.mcap"  # a bag input's output bag
+    if kind == "bag" and target.exists():  # before the network loads
+        raise CreamError(
+            f"output {target} exists: remove it or name another output (bags are not overwritten)"
+        )
     predictor = load_predictor(s.ckpt, backend=s.backend, work_dir=out, log_dir=s.log_dir)
     scale = depth_factor(predictor.max_depth) if s.depth_scale is None else s.depth_scale
     if predictor.max_depth * scale > 65535:
@@ -189,7 +199,12 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
         "network": predictor.label,
         "backend": predictor.backend,
     }
-    if cap is not None:
+    if kind == "bag":
+        topics = (s.bag_topic, s.depth_topic, s.camera_info_topic)
+        info |= predict_bag(
+            source=s.input, target=target, predictor=predictor, topics=topics, max_frames=s.max_frames
+        )
+    elif cap is not None:
         info |= predict_video(cap, settings=s, out=out, predictor=predictor, jet_max=jet_max)
     else:
         max_pixels = s.max_image_pixels if s.pixel_cap_given else DEFAULT_MAX_PIXELS
@@ -208,5 +223,8 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
     if predictor.label == UNTRAINED:
         info["warning"] = UNTRAINED
     atomic_write_json(out / "predict.json", info)
-    print(f"wrote {out}" + (f" ({UNTRAINED})" if predictor.label == UNTRAINED else ""))
+    print(
+        f"wrote {target if kind == 'bag' else out}"
+        + (f" ({UNTRAINED})" if predictor.label == UNTRAINED else "")
+    )
     return info
