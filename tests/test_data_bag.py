@@ -4,6 +4,7 @@ read back to the same arrays, intrinsics and stamps; pairing, splits, undistorti
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import cv2
@@ -12,8 +13,11 @@ import pytest
 
 from cream.data.bag_decode import MM
 from cream.errors import CreamError
+from cream.metrics import METRIC_KEYS
 from cream.tasks.check_data import check_data
+from cream.tasks.train import train
 from helpers.bags import STORAGES, bag_path, tiny_scene, write_bag
+from helpers.cli import run_cli
 from helpers.config import compose_cfg
 from helpers.data import datamodule
 
@@ -199,3 +203,55 @@ def test_bad_split_ranges_are_one_line(tmp_path):
         datamodule("bag", tmp_path, "dataset.splits.train=[5,2]")
     with pytest.raises(CreamError, match=r"dataset.splits.val must be \[start, end\]"):
         datamodule("bag", tmp_path, "dataset.splits.val=[1]")
+
+
+def test_the_source_travels_to_loader_workers_without_its_open_bag(scene, tmp_path):
+    path = bag_path(tmp_path, "sqlite3")
+    write_bag(path, scene, storage="sqlite3")
+    dm = bag_dm(path)
+    records, frames = frames_of(dm)
+    copy = pickle.loads(pickle.dumps(dm.source))
+    assert copy._reader is None and np.array_equal(copy.load(records[2]).depth, frames[2].depth)
+
+
+@pytest.mark.slow  # trains
+def test_train_on_a_bag_end_to_end(scene, tmp_path):
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, scene, storage="mcap", colour="jpeg", depth="16UC1")
+    cfg = compose_cfg(
+        [
+            "debug=fast",
+            "dataset=bag",
+            f"dataset.root={tmp_path}",
+            f"dataset.path={path.name}",
+            "dataset.splits.train=[0,0.15]",
+            "dataset.splits.val=[0.15,null]",
+            "dataset.splits.test=[0.15,null]",
+            "dataset.height=48",
+            "dataset.width=64",
+            "dataset.batch_size=2",
+            "dataset.eval_batch_size=2",
+            "dataset.num_workers=0",
+        ],
+        tmp_path,
+        tmp_path / "data",
+    )
+    result = train(cfg)
+    written = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert written["dataset"] == "bag" and set(written["test"]) == set(METRIC_KEYS)
+    assert written["protocol"]["gt"].startswith("bag depth topic") and result["test"]["abs_rel"] >= 0
+
+
+@pytest.mark.slow  # train.py in a child process
+def test_a_bad_bag_is_one_line_and_exit_2(tmp_path):
+    fake = tmp_path / "notes.mcap"
+    fake.write_text("this is not a bag\n")
+    proc = run_cli(
+        ["train.py", "debug=fast", "dataset=bag", f"dataset.root={tmp_path}", "dataset.path=notes.mcap",
+         "dataset.num_workers=0"],
+        tmp_path,
+        tmp_path / "data",
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    last = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()][-1]
+    assert "cannot read bag" in last and "notes.mcap" in last
