@@ -48,6 +48,8 @@ def test_the_output_bag_holds_the_predicted_depth_bit_exact(name, source, tmp_pa
     )
     assert info["frames"] == 3 and info["depth_size"] == "64x48" and info["ms_per_frame"]["decode"] >= 0
     assert target.exists() and not list(tmp_path.glob(".*partial*"))
+    if target.is_dir():  # a ROS 2 folder: its .db3 is named after the target, not the temporary name
+        assert sorted(p.name for p in target.iterdir()) == ["depth_bag.db3", "metadata.yaml"]
     messages = read_back(target)
     depth = [m for m in messages if m[0] == "/cream/depth"]
     infos = [m for m in messages if m[0] == "/cream/camera_info"]

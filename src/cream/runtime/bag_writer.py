@@ -59,24 +59,31 @@ class DepthBagWriter:
         self.ros1 = self.storage == "ros1"
         self.ts = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
         self.topics = (depth_topic, info_topic)
-        self.partial = self.path.parent / f".{self.path.name}.partial{os.getpid()}"
+        # a hidden folder beside the target: the bag inside it has the target's own name (a ROS 2 folder's
+        # .db3 is named after its folder, and metadata.yaml records that name)
+        self.scratch = self.path.parent / f".{self.path.name}.partial{os.getpid()}"
+        self.partial = self.scratch / self.path.name
         self.writer: Any = None
         self.conns: tuple[Any, Any] | None = None
         self.count = 0
 
     def __enter__(self) -> DepthBagWriter:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        _remove(self.partial)
-        if self.ros1:
-            self.writer = Writer1(self.partial)
-        else:
-            plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
-            self.writer = Writer2(self.partial, version=9, storage_plugin=plugin)
-        self.writer.open()
-        self.conns = tuple(
-            self.writer.add_connection(topic, kind, typestore=self.ts)
-            for topic, kind in zip(self.topics, (IMAGE, CAMERA_INFO), strict=True)
-        )
+        _remove(self.scratch)
+        self.scratch.mkdir(parents=True)
+        try:
+            if self.ros1:
+                self.writer = Writer1(self.partial)
+            else:
+                plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
+                self.writer = Writer2(self.partial, version=9, storage_plugin=plugin)
+            self.writer.open()
+            self.conns = tuple(
+                self.writer.add_connection(topic, kind, typestore=self.ts)
+                for topic, kind in zip(self.topics, (IMAGE, CAMERA_INFO), strict=True)
+            )
+        except BaseException:
+            _remove(self.scratch)
+            raise
         return self
 
     def _header(self, ns: int, frame_id: str) -> Any:
@@ -126,18 +133,12 @@ class DepthBagWriter:
     def __exit__(self, kind: Any, err: Any, tb: Any) -> None:
         try:
             self.writer.close()
-        except Exception:
-            _remove(self.partial)
-            raise
-        if kind is not None or self.count == 0:
-            _remove(self.partial)
-            return
-        if self.storage == "mcap":  # rosbag2 writes a folder: the .mcap inside it is the whole recording
-            inner = next(self.partial.glob("*.mcap"))
-            os.replace(inner, self.path)
-            _remove(self.partial)
-        else:
-            os.replace(self.partial, self.path)
+            if kind is None and self.count:
+                # rosbag2 writes an MCAP bag as a folder: the .mcap inside it is the whole recording
+                whole = next(self.partial.glob("*.mcap")) if self.storage == "mcap" else self.partial
+                os.replace(whole, self.path)
+        finally:
+            _remove(self.scratch)
 
 
 def predict_bag(
@@ -153,7 +154,7 @@ def predict_bag(
     Returns the frame count and the per-frame cost of decoding, the network and writing, in milliseconds."""
     frames = colour_frames(source, topics[0], max_frames)
     spent = {"decode": 0.0, "network": 0.0, "write": 0.0}
-    n, size, tic = 0, None, time.perf_counter()
+    n, size, tic, warm = 0, None, time.perf_counter(), 0.0
     with DepthBagWriter(target, depth_topic=topics[1], info_topic=topics[2]) as writer:
         while True:
             t0 = time.perf_counter()
@@ -161,10 +162,11 @@ def predict_bag(
             if item is None:
                 break
             rgb, stamp, frame_id, camera = item
-            t1 = time.perf_counter()
+            decode = time.perf_counter() - t0
             if n == 0:
                 predictor(rgb, at_network=True)  # builds the backend for this size outside the timing
-                t1 = time.perf_counter()
+                warm = time.perf_counter() - t0 - decode
+            t1 = time.perf_counter()
             depth = predictor(rgb, at_network=True)
             t2 = time.perf_counter()
             h, w = rgb.shape[:2]
@@ -172,12 +174,12 @@ def predict_bag(
             K = None if camera is None else scale_K(camera.K, size[1] / w, size[0] / h)
             writer.write(depth, stamp_ns=stamp, frame_id=frame_id, K=K)
             t3 = time.perf_counter()
-            for key, dt in zip(spent, (t1 - t0, t2 - t1, t3 - t2), strict=True):
+            for key, dt in zip(spent, (decode, t2 - t1, t3 - t2), strict=True):
                 spent[key] += dt
             n += 1
         if n == 0:
             raise CreamError(f"input {source} has no colour frame to predict from")
-    wall = time.perf_counter() - tic
+    wall = time.perf_counter() - tic - warm  # camera to depth written, without the backend's build
     return {
         "bag": str(target),
         "frames": n,
