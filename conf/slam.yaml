@@ -1,4 +1,4 @@
-# cream SLAM: `python slam.py ckpt=PATH [sequence.source=synthetic|tum|kitti_odometry] [slam.backend=...] [KEY=VALUE ...]`
+# cream SLAM: `python slam.py ckpt=PATH [sequence.source=synthetic|tum|kitti_odometry|bag] [slam.backend=...] [KEY=VALUE ...]`
 # Predicts depth for every frame, writes an ORB-SLAM2/3 RGB-D sequence, runs SLAM (ORB-SLAM3, or the built-in
 # odometry) RGB-D on predicted and ground-truth depth and monocular, scores them (ATE, Table IV) and plots
 # Figs. 9 and 10.
@@ -12,13 +12,14 @@ defaults:
 task_name: slam # top folder under logs/
 ckpt: null # a train.py checkpoint (best-*.ckpt); latest = the best of the newest run in logs/train; null: an untrained Student, for smoke tests only
 sequence:
-  source: synthetic # synthetic (built-in world), tum (a TUM RGB-D folder) or kitti_odometry
-  root: ${paths.data_dir}/tum # tum: the folder holding sequence folders; kitti_odometry: the folder with sequences/ and poses/
-  name: null # tum: the sequence folder (e.g. rgbd_dataset_freiburg1_xyz); kitti_odometry: e.g. "00"
-  intrinsics: null # [fx, fy, cx, cy] of the stored frames; null: tum from the freiburg name, kitti from calib.txt
+  source: synthetic # synthetic (built-in world), tum (a TUM RGB-D folder), kitti_odometry or bag (a ROS bag)
+  root: ${paths.data_dir}/tum # tum: the folder holding sequence folders; kitti_odometry: the folder with sequences/ and poses/; bag: the folder holding the bag
+  name: null # tum: the sequence folder (e.g. rgbd_dataset_freiburg1_xyz); kitti_odometry: e.g. "00"; bag: file.bag, a ROS 2 bag folder or file.mcap (an absolute path too)
+  intrinsics: null # [fx, fy, cx, cy] of the stored frames; null: tum from the freiburg name, kitti from calib.txt, bag from its CameraInfo
+  topics: {colour: null, depth: null, camera_info: null} # bag: the topics, as dataset=bag's (null: found by message type)
   depth_scale: 5000.0 # tum: stored depth value / depth_scale = metres
-  max_dt: 0.02 # tum: rgb/depth pairing tolerance in seconds
-  limit: null # use only the first N frames (tum, kitti_odometry)
+  max_dt: 0.02 # tum, bag: rgb/depth pairing tolerance in seconds
+  limit: null # use only the first N frames (tum, kitti_odometry, bag)
   seed: 0 # synthetic: world seed
   split: test # synthetic: which split's rooms
   scene: 0 # synthetic: room index within the split

@@ -87,7 +87,10 @@ def test_the_gazes_are_the_synthetic_world_s():
 @pytest.mark.parametrize(
     "override, needle",
     [
-        ("sequence.source=euroc", "unknown sequence.source 'euroc' (valid: kitti_odometry, synthetic, tum)"),
+        (
+            "sequence.source=euroc",
+            "unknown sequence.source 'euroc' (valid: bag, kitti_odometry, synthetic, tum)",
+        ),
         ("sequence.frames=1", "sequence.frames must be an integer >= 2 (odometry needs two frames), got 1"),
         ("sequence.gaze=up", "unknown sequence.gaze 'up' (valid: sweep, objects)"),
     ],

@@ -95,3 +95,24 @@ def test_ate_cli_scores_two_files_and_rejects_bad_ones(tmp_path, data_dir):
     with pytest.raises(CreamError, match="neither TUM") as err:
         score(compose_cfg(bad, tmp_path, data_dir, name="ate"))
     assert "\n" not in str(err.value)
+
+
+def test_slam_on_a_ros_bag(tmp_path, data_dir):
+    from cream.data.synthetic import WorldSpec, render_scene
+    from helpers.bags import bag_path, write_bag
+
+    s = render_scene(
+        WorldSpec(height=48, width=64, frames_per_scene=8, fps=30.0, scenes=(("test", 1),)), "test", 0
+    )
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, s, storage="mcap", depth="16UC1")
+    overrides = [
+        "sequence.source=bag",
+        f"sequence.root={tmp_path}",
+        f"sequence.name={path.name}",
+        "mono=false",
+        "slam.backend=odometry",
+    ]
+    report = slam(compose_cfg(overrides, tmp_path, data_dir, name="slam"))
+    assert report["frames"] == 8 and report["backend"] == "odometry"
+    assert set(report["runs"]) == {"predicted", "gt_depth"}

@@ -1,4 +1,5 @@
-"""Sequences for the SLAM task: a TUM RGB-D folder, a KITTI odometry sequence, or the synthetic world.
+"""Sequences for the SLAM task: a TUM RGB-D folder, a KITTI odometry sequence, a ROS bag, or the synthetic
+world.
 
 A Sequence holds frame paths (or arrays), timestamps, intrinsics, the ground-truth trajectory where there is
 one and ground-truth depth where there is one (TUM, synthetic; KITTI odometry has none).
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cream.data.bag import BagSource
 from cream.data.kitti import Calibration, read_calib
 from cream.data.readers import read_depth, read_rgb, require_file
 from cream.data.synthetic import WorldSpec, render_scene
@@ -178,8 +180,55 @@ def kitti_odometry(cfg: SequenceSettings) -> Sequence:
     )
 
 
+class BagFrames:
+    """The colour (or depth) of a bag's paired frames, decoded when asked for (a long recording is never held
+    in memory); the last frame is kept, so colour and depth of one frame decode once."""
+
+    def __init__(self, source: BagSource, records: list, *, part: str, last: list) -> None:
+        self.source, self.records, self.part, self.last = source, records, part, last
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        if self.last[0] != i:
+            self.last[:] = [i, self.source.load(self.records[i])]
+        return getattr(self.last[1], self.part)
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return (self[i] for i in range(len(self)))
+
+
+def bag(cfg: SequenceSettings) -> Sequence:
+    """A ROS bag's paired colour and depth frames (cream.data.bag: topics, encodings, undistortion, pairing);
+    no ground-truth trajectory (a bag's tf or odometry topics are not read yet)."""
+    path = Path(cfg.root or ".") / str(cfg.name)
+    topics = dict(zip(("colour", "depth", "camera_info"), cfg.topics, strict=True))
+    source = BagSource(
+        {"path": str(path), "root": str(path.parent), "topics": topics, "max_dt": cfg.max_dt,
+         "splits": {"test": [0.0, None]}, "frame_step": 1, "intrinsics": cfg.intrinsics}
+    )  # fmt: skip
+    records = source.inventory("test").records
+    records = records[: cfg.limit] if cfg.limit else records
+    if len(records) < 2:
+        raise CreamError(f"bag {path}: {len(records)} paired frame(s), odometry needs two")
+    times = np.asarray([r.meta["t"] for r in records], np.float64)
+    K, _ = source.camera()
+    fps = 1.0 / float(np.median(np.diff(times)))
+    last: list = [None, None]  # the frame both lists last decoded: (index, Frame)
+    return Sequence(
+        name=path.stem,
+        timestamps=times,
+        K=K,
+        rgb=BagFrames(source, records, part="rgb", last=last),  # type: ignore[arg-type]
+        depth=BagFrames(source, records, part="depth", last=last),  # type: ignore[arg-type]
+        gt=None,
+        fps=fps,
+    )
+
+
 SOURCES: Registry[Callable[[SequenceSettings], Sequence]] = Registry(
-    "sequence.source", {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry}
+    "sequence.source", {"synthetic": synthetic, "tum": tum, "kitti_odometry": kitti_odometry, "bag": bag}
 )
 
 

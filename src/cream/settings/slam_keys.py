@@ -14,7 +14,8 @@ from cream.errors import CreamError
 from cream.settings.nodes import to_dict
 from cream.typed import require_number
 
-SOURCES = ("synthetic", "tum", "kitti_odometry")
+SOURCES = ("synthetic", "tum", "kitti_odometry", "bag")
+TOPICS = ("colour", "depth", "camera_info")  # bag: sequence.topics
 GAZES = ("sweep", "objects")  # synthetic: the camera gazes of cream.data.synthetic (WorldSpec.gaze)
 
 
@@ -38,11 +39,12 @@ class SequenceSettings:
     """The `sequence` node: which source and, per source, where its frames are (conf/slam.yaml)."""
 
     source: str
-    root: str | None = None  # tum, kitti_odometry
+    root: str | None = None  # tum, kitti_odometry, bag
     name: str | None = None
-    intrinsics: tuple[float, ...] | None = None  # tum: [fx, fy, cx, cy]
+    intrinsics: tuple[float, ...] | None = None  # tum, bag: [fx, fy, cx, cy]
     depth_scale: float = 5000.0  # tum
-    max_dt: float = 0.02  # tum
+    max_dt: float = 0.02  # tum, bag
+    topics: tuple[str | None, ...] = (None, None, None)  # bag: colour, depth, camera_info (None: by type)
     limit: int | None = None
     seed: int = 0  # synthetic
     split: str = "test"
@@ -113,6 +115,22 @@ def sequence_settings(node: Mapping[str, Any]) -> SequenceSettings:
         )
         intrinsics = tuple(float(v) for v in cfg["intrinsics"]) if cfg.get("intrinsics") else None
         given |= {"depth_scale": float(scale), "max_dt": float(cfg["max_dt"]), "intrinsics": intrinsics}
+    if source == "bag":
+        topics = dict(cfg.get("topics") or {})
+        for key in TOPICS:
+            topic = topics.get(key)
+            if topic is not None and (not isinstance(topic, str) or topic[:1] != "/"):
+                raise CreamError(
+                    f"sequence.topics.{key} must be a topic name starting with '/', got {topic!r} "
+                    "(null: found by message type)"
+                )
+        if not given["name"]:
+            raise CreamError(
+                "sequence.name must name the bag under sequence.root (file.bag, a folder, file.mcap)"
+            )
+        max_dt = require_number(cfg["max_dt"], "sequence.max_dt", gt=0, hint="seconds")
+        intrinsics = tuple(float(v) for v in cfg["intrinsics"]) if cfg.get("intrinsics") else None
+        given |= {"max_dt": max_dt, "intrinsics": intrinsics, "topics": tuple(topics.get(k) for k in TOPICS)}
     return SequenceSettings(**given)
 
 
