@@ -59,6 +59,15 @@ def test_every_storage_and_encoding_reads_back_the_same_frames(storage, colour, 
         np.testing.assert_allclose(f.K, scene["K"], rtol=0, atol=1e-6)
 
 
+def test_compressed_depth_of_32fc1_is_its_quantised_inverse_depth(scene, tmp_path):
+    path = bag_path(tmp_path, "sqlite3")
+    write_bag(path, scene, storage="sqlite3", depth="compressedDepth32")
+    _, frames = frames_of(bag_dm(path))
+    want = scene["depth"][1]
+    step = want**2 / (100.0 * 101.0)  # one quantisation step of inverse depth, in metres
+    assert np.all(np.abs(frames[1].depth - want) <= step + 1e-4)
+
+
 def test_jpeg_colour_decodes_close(scene, tmp_path):
     path = bag_path(tmp_path, "mcap")
     write_bag(path, scene, storage="mcap", colour="jpeg")

@@ -67,12 +67,19 @@ def colour_message(ts, ns: int, rgb: np.ndarray, encoding: str):
 
 
 def depth_message(ts, ns: int, depth: np.ndarray, encoding: str):
-    if encoding == "compressedDepth":
-        ok, buf = cv2.imencode(".png", np.round(depth * 1000).astype(np.uint16))
+    if encoding in ("compressedDepth", "compressedDepth32"):
+        a = b = 0.0
+        if encoding == "compressedDepth":
+            png, fmt = np.round(depth * 1000).astype(np.uint16), "16UC1; compressedDepth png"
+        else:  # compressed_depth_image_transport's quantised inverse depth (quantization 100, max 10 m)
+            a, fmt = 100.0 * 101.0, "32FC1; compressedDepth png"
+            b = 1.0 - a / 10.0
+            png = np.where(depth > 0, np.round(a / np.maximum(depth, 1e-6) + b), 0).astype(np.uint16)
+        ok, buf = cv2.imencode(".png", png)
         assert ok
-        data = np.frombuffer(struct.pack("<iff", 0, 0.0, 0.0) + buf.tobytes(), np.uint8)
+        data = np.frombuffer(struct.pack("<iff", 0, a, b) + buf.tobytes(), np.uint8)
         Compressed = ts.types["sensor_msgs/msg/CompressedImage"]
-        return Compressed(header=_header(ts, ns, "camera"), format="16UC1; compressedDepth png", data=data)
+        return Compressed(header=_header(ts, ns, "camera"), format=fmt, data=data)
     if encoding == "16UC1":
         return _image(ts, ns, "camera", np.round(depth * 1000).astype(np.uint16), encoding)
     return _image(ts, ns, "camera", depth.astype(np.float32), encoding)
@@ -133,7 +140,7 @@ def write_bag(
                 (
                     dns,
                     topics[1],
-                    "sensor_msgs/msg/" + ("CompressedImage" if depth == "compressedDepth" else "Image"),
+                    "sensor_msgs/msg/" + ("CompressedImage" if depth.startswith("compressed") else "Image"),
                     depth_message(ts, dns, scene["depth"][i], depth),
                 )
             )
