@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from cream.data.tum import FREIBURG, associate, quat_to_matrix
 from cream.errors import CreamError
@@ -131,3 +132,25 @@ def test_groundtruth_with_bytes_that_are_not_utf8(tmp_path):
     with pytest.raises(CreamError, match="groundtruth.txt:2: byte 0xe9 is not UTF-8 text.*UTF-8") as err:
         datamodule("tum", tmp_path, *tum_sequences(SEQ)).setup()
     assert "\n" not in str(err.value)
+
+
+def test_a_tum_bag_loads_to_the_same_tensors_as_its_folder(tmp_path):
+    from helpers.bags import tum_bag_of_folder
+
+    seq = make_tum(tmp_path, SEQ, frames=5, size=(48, 64))
+    (tmp_path / "bags").mkdir()
+    bag = tum_bag_of_folder(seq, tmp_path / "bags" / f"{SEQ}.bag")
+    folder_dm = datamodule("tum", tmp_path, *tum_sequences(SEQ))
+    bag_dm = datamodule("tum", tmp_path, *tum_sequences(SEQ), f"dataset.bag={bag}")
+    for dm in (folder_dm, bag_dm):
+        dm.setup()
+    a, b = folder_dm.datasets["test"], bag_dm.datasets["test"]
+    assert len(a) == len(b) == 4  # frame 2 has no depth partner in either
+    for i in range(len(a)):
+        x, y = a[i], b[i]
+        for key in ("image", "depth", "valid", "K", "pose"):
+            assert torch.equal(x[key], y[key]), (i, key)
+    folder_of_bags = datamodule("tum", tmp_path, *tum_sequences(SEQ), "dataset.bag=bags")
+    assert len(folder_of_bags.source.inventory("val").records) == 4
+    with pytest.raises(CreamError, match=r"no TUM bag .*absent.bag for sequence absent \(dataset.bag=bags\)"):
+        datamodule("tum", tmp_path, *tum_sequences("absent"), "dataset.bag=bags").source.inventory("test")

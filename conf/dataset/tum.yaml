@@ -13,6 +13,7 @@ max_dt: 0.02 # greedy nearest-timestamp rgb/depth pairing within this many secon
 pose_max_gap: 0.1 # poses are interpolated between groundtruth entries at most this far apart (else NaN)
 depth_scale: 5000.0 # PNG value / depth_scale = metres
 frame_step: 1 # keep every n-th paired frame (consecutive frames at 30 Hz are near duplicates)
+bag: null # TUM's own bags: a sequence's .bag (the sequence of that name reads it) or a folder of <sequence>.bag; relative: under root; null: the sequence folders
 intrinsics: null # [fx, fy, cx, cy]; null: freiburg1/2/3 calibration picked from the sequence name
 height: 240 # network input, 320x240 as for NYU (divisible by 8)
 width: 320

@@ -147,6 +147,13 @@ def write_bag(
         if info:
             m = camera_info(ts, ns, scene["K"], size, model, dist)
             messages.append((ns, topics[2], m.__msgtype__, m))
+    write_messages(path, storage, messages)
+    return stamps
+
+
+def write_messages(path: Path, storage: str, messages: list) -> None:
+    """(log ns, topic, msgtype, message) tuples, in time order, into a bag of `storage`."""
+    ts = _store(storage)
     messages.sort(key=lambda m: m[0])
     if storage == "ros1":
         with Writer1(path) as w:
@@ -169,4 +176,28 @@ def write_bag(
             for leftover in folder.iterdir():
                 leftover.unlink()
             folder.rmdir()
-    return stamps
+
+
+def tum_bag_of_folder(folder: Path, path: Path) -> Path:
+    """A TUM-style ROS 1 bag of a TUM sequence folder (cream's tests' make_tum): rgb8 colour on
+    /camera/rgb/image_color and 32FC1 depth (the PNG / 5000, in float32 as cream reads the PNG) on
+    /camera/depth/image at the rgb.txt / depth.txt stamps; groundtruth.txt beside it as TUM ships it."""
+    from cream.data.readers import read_depth, read_rgb
+
+    ts = _store("ros1")
+    messages = []
+    for list_file, topic in (("rgb.txt", "/camera/rgb/image_color"), ("depth.txt", "/camera/depth/image")):
+        for line in (folder / list_file).read_text().splitlines():
+            if line.startswith("#") or not line.strip():
+                continue
+            stamp, name = line.split()
+            ns = round(float(stamp) * 1e9)
+            if topic.endswith("color"):
+                msg = _image(ts, ns, "/openni_rgb_optical_frame", read_rgb(folder / name), "rgb8")
+            else:
+                msg = _image(ts, ns, "/openni_rgb_optical_frame", read_depth(folder / name, 5000.0), "32FC1")
+            messages.append((ns, topic, "sensor_msgs/msg/Image", msg))
+    messages.sort(key=lambda m: m[0])
+    write_messages(path, "ros1", messages)
+    (path.parent / f"{path.stem}-groundtruth.txt").write_bytes((folder / "groundtruth.txt").read_bytes())
+    return path

@@ -48,6 +48,7 @@ __all__ = [
     "check",
     "datamodule",
     "kitti",
+    "pairing",
     "readers",
     "real",
     "synthetic",

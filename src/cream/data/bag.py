@@ -34,10 +34,10 @@ from cream.data.bag_decode import (
     stamp_ns,
     undistort,
 )
+from cream.data.pairing import associate
 from cream.data.readers import SampleError, check_same_size
 from cream.data.real import Inventory, RealDataModule, Record, Source
 from cream.data.transforms import Frame, intrinsics_matrix
-from cream.data.tum import associate
 from cream.errors import CreamError
 
 log = logging.getLogger(__name__)
@@ -48,6 +48,12 @@ IMAGE_TYPES = (IMAGE, COMPRESSED)
 TOPIC_KEYS = ("colour", "depth", "camera_info")
 LAYOUT = "a ROS 1 .bag, a ROS 2 bag folder (metadata.yaml with .db3 or .mcap), or a .db3 / .mcap file"
 NS = 1e-9
+
+
+def seconds(ns: Any) -> Any:
+    """Nanoseconds (an int or an int64 array) as float seconds, whole seconds and the rest apart: the float a
+    text file's 'sec.nsec' parses to (ns * 1e-9 can land one ulp away)."""
+    return ns // 1_000_000_000 + (ns % 1_000_000_000) / 1e9
 
 
 def bag_error(path: Path, err: BaseException) -> CreamError:
@@ -268,7 +274,7 @@ class BagSource(Source):
         K, _ = self.camera()
         max_dt = float(self.cfg["max_dt"])
         source = f"{self.path} {idx.topics['colour']} + {idx.topics['depth']}"
-        pairs = associate(idx.colour[:, 1] * NS, idx.depth[:, 1] * NS, max_dt)
+        pairs = associate(seconds(idx.colour[:, 1]), seconds(idx.depth[:, 1]), max_dt)
         if not pairs and len(idx.colour) and len(idx.depth):
             gap = nearest_gap(idx.colour[:, 1], idx.depth[:, 1]) * NS
             raise CreamError(
@@ -281,7 +287,7 @@ class BagSource(Source):
         rel = (idx.colour[:, 1] - idx.start_ns) * NS
         paired = {i for i, _ in pairs}
         inside = [(i, j) for i, j in pairs if t0 <= rel[i] < t1][:: max(1, int(self.cfg["frame_step"]))]
-        unpaired = [f"{idx.topics['colour']}@{idx.colour[i, 1] * NS:.6f}" for i in range(len(rel))
+        unpaired = [f"{idx.topics['colour']}@{seconds(idx.colour[i, 1]):.6f}" for i in range(len(rel))
                     if i not in paired and t0 <= rel[i] < t1]  # fmt: skip
         if unpaired:
             log.info(
@@ -289,12 +295,12 @@ class BagSource(Source):
             )
         records = [
             Record(
-                f"{self.path.name}@{idx.colour[i, 1] * NS:.6f}",
+                f"{self.path.name}@{seconds(idx.colour[i, 1]):.6f}",
                 int(idx.colour[i, 0]),
                 int(idx.depth[j, 0]),
                 meta={
                     "K": K,
-                    "t": float(idx.colour[i, 1] * NS),
+                    "t": float(seconds(idx.colour[i, 1])),
                     "stamps": (int(idx.colour[i, 1]), int(idx.depth[j, 1])),
                 },
             )

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from cream.data.bag import BagSource
+from cream.data.pairing import associate
 from cream.data.readers import (
     check_same_size,
     list_error,
@@ -78,22 +80,6 @@ def read_poses(path: Path, example: str = GT_LINE) -> tuple[np.ndarray, np.ndarr
     return np.asarray(times, np.float64), np.asarray(values, np.float64).reshape(-1, 7)
 
 
-def associate(a: np.ndarray, b: np.ndarray, max_dt: float) -> list[tuple[int, int]]:
-    """Greedy one-to-one pairing by nearest timestamps (TUM's associate.py): all pairs closer than max_dt,
-    closest first, each timestamp used once. Returned in the order of `a`."""
-    cands = []
-    for i, t in enumerate(a):
-        lo, hi = np.searchsorted(b, t - max_dt), np.searchsorted(b, t + max_dt, side="right")
-        cands += [(abs(t - b[j]), i, j) for j in range(lo, hi) if abs(t - b[j]) < max_dt]
-    used_a, used_b, pairs = set(), set(), []
-    for _, i, j in sorted(cands):
-        if i not in used_a and j not in used_b:
-            used_a.add(i)
-            used_b.add(j)
-            pairs.append((i, j))
-    return sorted(pairs)
-
-
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     x, y, z, w = q / np.linalg.norm(q)
     return np.array(
@@ -141,6 +127,43 @@ class TumSource(Source):
     def __init__(self, cfg: dict) -> None:
         super().__init__(cfg)
         self.root = Path(cfg["root"])
+        self.bags: dict[str, BagSource] = {}  # sequence name -> its .bag (dataset.bag)
+
+    def bag_of(self, name: str) -> Path | None:
+        """The .bag dataset.bag gives sequence `name`: the file itself where its stem is the name, or
+        <folder>/<name>.bag for a folder; None: the sequence folder is read."""
+        given = self.cfg.get("bag")
+        if not given:
+            return None
+        path = Path(given) if Path(given).is_absolute() else self.root / given
+        if path.is_dir():
+            path = path / f"{name}.bag"
+            if not path.is_file():
+                raise CreamError(f"no TUM bag {path} for sequence {name} (dataset.bag={given})")
+            return path
+        return path if path.stem == name else None
+
+    def bag_sequence(self, bag: Path, name: str, split: str) -> Inventory:
+        """A TUM sequence from its .bag: the same frames, depth (32FC1 metres) and intrinsics (the freiburg
+        calibration, as the tgz layout) as its folder; poses from <name>-groundtruth.txt beside the bag."""
+        K = self.camera(name)
+        source = BagSource(
+            {"path": str(bag), "root": str(bag.parent), "topics": {}, "max_dt": self.cfg["max_dt"],
+             "splits": {split: [0.0, None]}, "frame_step": self.cfg["frame_step"],
+             "intrinsics": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]]}
+        )  # fmt: skip
+        self.bags[name] = source
+        inv = source.inventory(split)
+        gt_file = bag.parent / f"{name}-groundtruth.txt"
+        if gt_file.is_file():
+            gt_t, gt = read_poses(gt_file)
+        else:
+            log.warning("%s has no %s beside it (the bag's /tf is not read): NaN poses", bag, gt_file.name)
+            gt_t, gt = np.zeros(0), np.zeros((0, 7))
+        for r in inv.records:
+            pose = pose_at(gt_t, gt, r.meta["t"], float(self.cfg["pose_max_gap"]))
+            r.meta |= {"pose": pose, "bag": name}
+        return inv
 
     def protocol(self) -> dict[str, Any]:
         return {
@@ -161,6 +184,9 @@ class TumSource(Source):
         return intrinsics_matrix(*FREIBURG[f"freiburg{found.group(1)}"])
 
     def sequence(self, name: str, split: str) -> Inventory:
+        bag = self.bag_of(name)
+        if bag is not None:
+            return self.bag_sequence(bag, name, split)
         folder = self.root / name
         if not folder.is_dir():
             raise CreamError(
@@ -212,6 +238,10 @@ class TumSource(Source):
         )
 
     def load(self, record: Record) -> Frame:
+        if "bag" in record.meta:
+            frame = self.bags[record.meta["bag"]].load(record)
+            frame.pose = record.meta["pose"].copy()
+            return frame
         cap = pixel_cap(self.cfg)
         rgb = read_rgb(record.rgb, cap)
         depth = read_depth(record.depth, float(self.cfg["depth_scale"]), max_pixels=cap)

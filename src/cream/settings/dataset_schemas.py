@@ -115,6 +115,7 @@ class TumDatasetConfig(RealDatasetConfig):
     pose_max_gap: float = MISSING  # longest groundtruth gap to interpolate a pose across, seconds
     depth_scale: float = MISSING
     frame_step: int = MISSING  # keep every n-th associated frame
+    bag: str | None = MISSING  # a sequence's .bag, or a folder of <sequence>.bag files; null: the folders
 
 
 @dataclass(kw_only=True)
