@@ -85,7 +85,10 @@ def test_default_teacher_location_per_dataset_experiment_and_seed(make_cfg, tmp_
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["regime=trr"], "unknown regime 'trr' (valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr)"),
+        (
+            ["regime=trr"],
+            "unknown regime 'trr' (valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr, video, video_kd)",
+        ),
         (["dataset=nyuu"], "unknown dataset 'nyuu' (valid: "),
         (["loss=l3"], "unknown loss 'l3' (valid: berhu, l1, l2, silog)"),
         (["regime.epohcs=3"], "unknown key 'regime.epohcs' (valid regime keys: name, epochs"),

@@ -134,6 +134,13 @@ def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConf
             return load(*args, **kwargs)
         except (HydraException, OmegaConfBaseException) as err:
             raise CreamError(composition_error(err)) from None
+        except AssertionError as err:  # OmegaConf's own, for an override below a null node
+            if "Unexpected type for root: NoneType" not in str(err):
+                raise
+            raise CreamError(
+                "an override sets a key below a node this config leaves null (regime.video.* is set by "
+                "regime=video and regime=video_kd alone): choose the regime or group that has the key"
+            ) from None
         except KeyError as err:  # hydra.job.env_copy names a variable this environment does not set
             if not is_env_copy_error(err):
                 raise

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 from cream.registry import Registry
 
+VIDEO_STAGES = ("video", "video_kd")  # the stages of view synthesis (regime.video.*)
+
 
 @dataclass(frozen=True, kw_only=True)
 class RegimeSpec:
@@ -18,7 +20,9 @@ class RegimeSpec:
     label: str  # its Table II row label
     network: str  # the config node it trains: "teacher" or "model" (the student)
     # in order: "tensor" (Eq. 2, regime.tensor_epochs), "depth" (regime.epochs), "distil" (output
-    # distillation: the teacher's depth on every frame plus the depth loss on labelled ones, regime.epochs)
+    # distillation: the teacher's depth on every frame plus the depth loss on labelled ones, regime.epochs),
+    # "video" (monodepth2's photometric loss on ordered frames, plus the depth loss on labelled ones,
+    # regime.epochs), "video_kd" (video's loss plus the teacher's depth on the same frames, regime.epochs)
     stages: tuple[str, ...]
     transplant: bool = False  # the teacher's solver is copied in and frozen when the depth stage starts
     all_labels: bool = False  # the depth stage reads every training frame with its label (the upper bound)
@@ -30,7 +34,17 @@ class RegimeSpec:
     @property
     def needs_teacher(self) -> bool:
         """Reads a trained teacher file (the tensor or distillation target, or the transplanted solver)."""
-        return self.tensor_stage or self.transplant or "distil" in self.stages
+        return self.tensor_stage or self.transplant or self.reads_teacher_depth
+
+    @property
+    def reads_teacher_depth(self) -> bool:
+        """Regresses the teacher's depth (kd's distillation, video_kd): teacher.cache holds its depth."""
+        return "distil" in self.stages or "video_kd" in self.stages
+
+    @property
+    def self_supervised(self) -> bool:
+        """Trains on ordered frames by view synthesis (cream.video); also scored median-scaled."""
+        return any(s in VIDEO_STAGES for s in self.stages)
 
     @property
     def reads_teacher_tensor(self) -> bool:
@@ -40,7 +54,7 @@ class RegimeSpec:
 
     def frames(self, stage: str) -> str:
         """Which training frames a stage reads: "all" (labelled and unlabelled) or "labelled"."""
-        return "all" if stage in ("tensor", "distil") or self.all_labels else "labelled"
+        return "all" if stage in ("tensor", "distil", *VIDEO_STAGES) or self.all_labels else "labelled"
 
     @property
     def is_teacher(self) -> bool:
@@ -64,6 +78,7 @@ class EpochFrames:
     def stages(self) -> list[tuple[str, int]]:
         """(stage name, epochs) in order, from the regime table."""
         epochs = {"tensor": self.tensor_epochs, "depth": self.epochs, "distil": self.epochs}
+        epochs |= {s: self.epochs for s in VIDEO_STAGES}
         return [(s, epochs[s]) for s in REGIMES[self.regime].stages]
 
     def stage_index(self, epoch: int) -> int:
@@ -111,6 +126,10 @@ REGIMES: Registry[RegimeSpec] = Registry(
                 stages=("depth",),
                 all_labels=True,
             ),
+            # self-supervision from video (monodepth2), the depth loss on labelled frames beside it
+            RegimeSpec(name="video", label="Video", network="model", stages=("video",)),
+            # video's loss plus the teacher's depth on the same frames (NimbleD's recipe)
+            RegimeSpec(name="video_kd", label="Video+KD", network="model", stages=("video_kd",)),
         )
     },
 )

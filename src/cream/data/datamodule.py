@@ -12,6 +12,7 @@ from torch.utils.data import DataLoader, Dataset, default_collate
 from cream.data.readers import pixel_cap
 from cream.data.resumable import ResumableLoader, ResumableSampler
 from cream.data.unlabelled import TrainingFrames, labelled_count, read_unlabelled
+from cream.data.windows import VideoFrames
 from cream.protocol import Protocol
 from cream.settings.ranges import SPLITS
 
@@ -61,11 +62,13 @@ class DepthDataModule(L.LightningDataModule):
         frames_for: Callable[[int], str] = labelled_only,
         reveal_labels: bool = False,
         steps_per_epoch: int | None = None,
+        windows: tuple[int, ...] | None = None,
     ) -> None:
         """`cfg`: the dataset's settings. From the run (train.py, from the regime table): the seed (the
         training order is a function of (seed, epoch)), which frames ("labelled" or "all") epoch e reads
         (picklable: DDP spawn pickles the module), whether the hidden labels are used (r_all), and a fixed
-        number of steps per epoch (compute matching)."""
+        number of steps per epoch (compute matching); the video regimes' window offsets (regime.video.offsets:
+        each target frame comes with its source frames, cream.data.windows)."""
         super().__init__()
         self.cfg = cfg
         self.seed = int(seed)
@@ -73,6 +76,7 @@ class DepthDataModule(L.LightningDataModule):
         self.frames_for = frames_for
         self.reveal_labels = reveal_labels
         self.steps_per_epoch = steps_per_epoch
+        self.windows = tuple(windows) if windows else None
 
     def make_dataset(self, split: str) -> Dataset:
         raise NotImplementedError
@@ -99,6 +103,11 @@ class DepthDataModule(L.LightningDataModule):
             self.datasets["train"] = TrainingFrames(
                 train, labelled=labelled, extra=extra, reveal=self.reveal_labels
             )
+        train = self.datasets["train"]
+        if self.windows and not isinstance(train, VideoFrames):
+            if not isinstance(train, TrainingFrames):  # every frame labelled
+                train = TrainingFrames(train, labelled=len(train), extra=None)
+            self.datasets["train"] = VideoFrames(train, offsets=self.windows)
 
     @property
     def has_unlabelled(self) -> bool:
@@ -114,7 +123,8 @@ class DepthDataModule(L.LightningDataModule):
         train = self.datasets["train"]
         if not isinstance(train, TrainingFrames):
             return {"labelled": len(train), "unlabelled": 0}
-        return {"labelled": train.n_labelled, "unlabelled": len(train) - train.n_labelled}
+        counts = {"labelled": train.n_labelled, "unlabelled": len(train) - train.n_labelled}
+        return counts | ({"windows": train.n_windows} if isinstance(train, VideoFrames) else {})
 
     def source_protocol(self) -> dict[str, Any]:
         """What the dataset adds to the protocol (its ground-truth kind, layout, ...)."""

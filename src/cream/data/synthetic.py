@@ -394,15 +394,29 @@ class SyntheticDepthDataset(torch.utils.data.Dataset):
         self.K = np.asarray(arrays["K"], np.float32)
         self.min_depth, self.max_depth = min_depth, max_depth
         self.hflip, self.seed = hflip, seed
+        self.scene_id = arrays.get("scene_id")  # absent in arrays made by hand: one scene
 
     def __len__(self) -> int:
         return len(self.rgb)
 
+    def flipped(self, i: int) -> bool:
+        """Whether frame i is served mirrored (a per-frame draw from (seed, i): the same every epoch)."""
+        return bool(self.hflip and np.random.default_rng([self.seed, i]).random() < 0.5)
+
+    def scenes(self) -> np.ndarray:
+        """The scene (camera walk) of each frame (N,): frames of a scene are consecutive, in walk order."""
+        if self.scene_id is None:
+            return np.zeros(len(self), np.int64)
+        return np.asarray(self.scene_id)
+
     def __getitem__(self, i: int) -> dict:
+        return self.frame(i, self.flipped(i))
+
+    def frame(self, i: int, flip: bool) -> dict:
+        """Frame i as a cream batch, mirrored (and its intrinsics with it) if `flip`."""
         rgb, depth = self.rgb[i], self.depth[i]
         K = (self.K[i] if self.K.ndim == 3 else self.K).copy()
-        # Per-sample RNG from (seed, i): the same flip in every worker and epoch, whatever the ordering.
-        if self.hflip and np.random.default_rng([self.seed, i]).random() < 0.5:
+        if flip:
             rgb, depth = rgb[:, ::-1], depth[:, ::-1]
             K[0, 2] = rgb.shape[1] - 1 - K[0, 2]
         depth_t = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))[None]

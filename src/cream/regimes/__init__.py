@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from cream.regime_table import REGIMES, RegimeSpec, regime_spec
 from cream.regimes.depth_module import DepthModule
+from cream.regimes.video_module import VideoDistilRegime, VideoRegime
 from cream.registry import Registry
 
 
@@ -72,6 +73,8 @@ REGIME_MODULES: Registry[type[DepthModule]] = Registry(
             TensorTransplantRegime,
             DistilRegime,
             AllLabelsRegime,
+            VideoRegime,
+            VideoDistilRegime,
         )
     },
 )
@@ -83,5 +86,6 @@ __all__ = [
     "RegimeSpec",
     "regime_spec",
     "factory",  # the module factory: cream.regimes.factory
+    "video_module",  # the video regimes: cream.regimes.video_module
     *[m.__name__ for m in REGIME_MODULES.values()],
 ]

@@ -46,6 +46,7 @@ class DepthModule(L.LightningModule):
     """
 
     regime = "base"
+    median_scored = False  # the test split is also scored median-scaled (metrics.json test_median_scaled)
 
     def __init__(
         self,
@@ -90,6 +91,14 @@ class DepthModule(L.LightningModule):
         self.teacher_depth = teacher_depth  # the same for kd's targets, the teacher's depth
         self.val_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
         self.test_metrics = DepthMetrics(**metric_kwargs, averaging=averaging)
+        # the video regimes' depth is up to scale where nothing gives it one: their test split is also scored
+        # median-scaled per image (as the self-supervised literature reports), beside the metric scores
+        self.median_test_metrics = (
+            DepthMetrics(**metric_kwargs, averaging=averaging, median_scaling=True)
+            if self.median_scored
+            else None
+        )
+        self.median_scaled_test: dict[str, float] | None = None
         self.val_history: list[dict[str, float]] = []
         self._stage: str | None = None
         self._opt_stage = 0  # index of the stage the current optimiser was built for
@@ -212,17 +221,22 @@ class DepthModule(L.LightningModule):
         with torch.no_grad():
             return self.teacher(image).float()
 
-    def _distil_loss(self, batch: dict) -> torch.Tensor:
-        """kd: the depth loss against the teacher's depth on every frame (aligned per image for a relative
-        teacher) plus the depth loss against the ground truth, which only labelled frames have."""
-        image = self._image(batch)
-        pred = self.net(image).float()
+    def teacher_term(self, batch: dict, image: torch.Tensor, pred: torch.Tensor) -> torch.Tensor:
+        """The depth loss of `pred` against the teacher's depth of `image` (the cache's, where teacher.cache),
+        aligned per image for a relative teacher (distil_align=scale_shift): kd's and video_kd's."""
         target = self._teacher_depth(batch, image)
         if target.shape != pred.shape:
             target = F.interpolate(target, size=pred.shape[-2:], mode="bilinear", align_corners=False)
         if self.distil_align == "scale_shift":
             target = align_scale_shift(target, pred.detach())
-        teacher = self.depth_loss(pred, target, None)
+        return self.depth_loss(pred, target, None)
+
+    def _distil_loss(self, batch: dict) -> torch.Tensor:
+        """kd: the depth loss against the teacher's depth on every frame (aligned per image for a relative
+        teacher) plus the depth loss against the ground truth, which only labelled frames have."""
+        image = self._image(batch)
+        pred = self.net(image).float()
+        teacher = self.teacher_term(batch, image, pred)
         truth = self.depth_loss(pred, batch["depth"], batch["valid"])  # zero where no frame has depth
         n = len(pred)
         self.log("train/distil_teacher_loss", teacher, on_step=False, on_epoch=True, batch_size=n)
@@ -262,6 +276,8 @@ class DepthModule(L.LightningModule):
                 p = F.interpolate(p, size=g.shape[-2:], mode="bilinear", align_corners=False)
             loss = loss + self.depth_loss(p, g, v) * len(p) / len(pred)
             metrics.update(p, g, v)
+            if prefix == "test" and self.median_test_metrics is not None:
+                self.median_test_metrics.update(p, g, v)
         self.log(f"{prefix}/loss", loss, on_epoch=True, sync_dist=True, batch_size=len(pred))
         return pred
 
@@ -287,13 +303,33 @@ class DepthModule(L.LightningModule):
 
     def on_test_epoch_end(self) -> None:
         self._log_metrics(self.test_metrics, "test")
+        if self.median_test_metrics is not None:  # kept for metrics.json, not logged as test/*
+            self.median_scaled_test = {k: float(v) for k, v in self.median_test_metrics.compute().items()}
+            self.median_test_metrics.reset()
+
+    def record(self) -> dict[str, Any]:
+        """What the regime adds to metrics.json after the fit (and the test, where one ran)."""
+        out: dict[str, Any] = {}
+        if "distil" in self.spec.stages:
+            out["distillation"] = {
+                "target": "the teacher's depth on every training frame, plus the depth loss on labelled ones",
+                "align": self.distil_align,
+                "weight": self.distil_weight,
+            }
+        if self.median_scaled_test is not None:
+            out["test_median_scaled"] = self.median_scaled_test
+        return out
 
     # ----- optimiser and checkpoint state ---------------------------------------------------------
+    def trained_parameters(self) -> Any:
+        """What the optimiser trains: the network (the video regimes add their pose network)."""
+        return self.net.parameters()
+
     def configure_optimizers(self) -> dict:
         """The optimiser of the current stage (`_opt_stage`); called again at each stage's first epoch."""
         cfg = self.optim_for(self._opt_stage)
         # All parameters: frozen ones have no gradient and Adam skips them, so unfreezing later just works.
-        opt = torch.optim.Adam(self.net.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
+        opt = torch.optim.Adam(self.trained_parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
         sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg["lr_step_epochs"], gamma=cfg["lr_gamma"])
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
 

@@ -58,6 +58,7 @@ def build_module(
         run_config={"arch": arch, **s.run_config, "checkpoint_selection": selection},
         teacher_tensors=teacher_tensors,
         teacher_depth=teacher_depth,
+        **({"video": s.video} if s.video is not None else {}),
     )
 
 

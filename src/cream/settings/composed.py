@@ -15,6 +15,7 @@ from cream.settings.dataset_schemas import DATASET_SCHEMAS
 from cream.settings.nodes import missing_keys, to_dict, typed
 from cream.settings.ranges import check_dataset_values
 from cream.settings.schemas import RegimeConfig
+from cream.settings.video_keys import check_video
 
 _TWO_STAGES = " and ".join(n for n, s in REGIMES.items() if len(s.stages) > 1)  # "t and t_tr"
 
@@ -61,6 +62,7 @@ def validate(cfg: DictConfig) -> DictConfig:
         )
     check_regime_values(regime)  # the loss weights and the stages' optimisers: finite, in range
     validate_dataset(cfg)
+    check_video(regime, cfg.dataset)  # regime.video.*: its regime, values and a dataset of sequences
     check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
     OmegaConf.set_struct(cfg, False)
     cfg.regime = regime

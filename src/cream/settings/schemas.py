@@ -30,6 +30,16 @@ class StageOptim:
 
 
 @dataclass(kw_only=True)
+class VideoConfig:
+    """regime.video (video and video_kd): the windows of ordered frames and the self-supervised loss."""
+
+    offsets: list[int] = field(default_factory=lambda: [-1, 1])  # source frames, relative to the target
+    smoothness: float = 1e-3  # weight of the edge-aware smoothness of mean-normalised inverse depth
+    poses: str = "net"  # net: a pose network trained with the student; given: the dataset's camera poses
+    teacher_weight: float = 0.1  # video_kd: weight of the loss against the teacher's depth
+
+
+@dataclass(kw_only=True)
 class RegimeConfig:
     """Types only: conf/regime/<name>.yaml holds the values."""
 
@@ -42,6 +52,7 @@ class RegimeConfig:
     stage1: StageOptim = dataclasses.field(default_factory=StageOptim)  # the first stage's optimiser
     # the second stage's (t and t_tr only; a one-stage regime refuses values here); None in older runs
     stage2: StageOptim | None = dataclasses.field(default_factory=StageOptim)
+    video: VideoConfig | None = None  # video and video_kd only (conf/regime/video.yaml sets it)
 
 
 @dataclass(kw_only=True)

@@ -21,6 +21,7 @@ from cream.regime_table import REGIMES, EpochFrames, RegimeSpec
 from cream.settings.checks import check_trainer
 from cream.settings.composed import stage_optims, validate
 from cream.settings.nodes import FrozenNode, frozen, missing_keys, to_dict
+from cream.settings.video_keys import VideoSettings, check_video
 
 TEACHER_ONLY_KEYS = ("name", "checkpoint", "wait_min", "head_epochs", "cache", "pool")  # not arch kwargs
 
@@ -144,6 +145,7 @@ class TrainSettings:
     teacher: TeacherSettings
     dataset: FrozenNode = field(repr=False)  # the typed dataset node, frozen (the DataModule's settings)
     run_config: dict[str, Any] = field(repr=False, default_factory=dict)  # the whole config, plain
+    video: VideoSettings | None = None  # regime.video (video and video_kd)
 
     @property
     def spec(self) -> RegimeSpec:
@@ -188,7 +190,7 @@ def train_settings(cfg: DictConfig) -> TrainSettings:
         experiment=cfg.experiment_name,
         output_dir=str(cfg.paths.output_dir),
         teacher_dir=str(cfg.paths.teacher_dir),
-        cache_teacher=bool(cfg.teacher.get("cache")) and (spec.tensor_stage or "distil" in spec.stages),
+        cache_teacher=bool(cfg.teacher.get("cache")) and (spec.tensor_stage or spec.reads_teacher_depth),
         resume=cfg.resume,
         runs_dir=str(Path(cfg.paths.log_dir) / cfg.task_name),
         key={
@@ -201,4 +203,5 @@ def train_settings(cfg: DictConfig) -> TrainSettings:
         teacher=teacher_settings(cfg),
         dataset=frozen(cfg.dataset),
         run_config={**to_dict(cfg), "trainer": trainer},
+        video=check_video(regime, cfg.dataset),
     )

@@ -121,6 +121,7 @@ def _datamodule(s: TrainSettings) -> tuple[DepthDataModule, float]:
         frames_for=s.epoch_frames,
         reveal_labels=s.spec.all_labels,
         steps_per_epoch=s.steps_per_epoch,
+        windows=s.video.offsets if s.video else None,
     )
     dm.prepare_data()
     dm.setup("fit")
@@ -183,19 +184,13 @@ def _result(
         result["pretrained_source"] = facts
     if teacher is not None:
         result["teacher"] = teacher_record(s.teacher)
-    if "distil" in s.spec.stages:
-        result["distillation"] = {
-            "target": "the teacher's depth on every training frame, plus the depth loss on labelled ones",
-            "align": s.distil_align,
-            "weight": s.distil_weight,
-        }
     if s.test_after_fit:
         tested = trainer.test(module, datamodule=dm, verbose=False)
         result["test"] = {k.removeprefix("test/"): v for k, v in tested[0].items() if k != "test/loss"}
         if trainer.is_global_zero:
             baseline = constant_baseline(dm.test_dataloader(), prior, dm.metric_kwargs, s.averaging)
             result["constant_baseline"] = {"depth_m": prior, "test": baseline}
-    return result
+    return result | module.record()  # the regime's own: kd's distillation, the video regimes' scale
 
 
 def _write(s: TrainSettings, out: Path, result: dict[str, Any], loggers: list, record: dict) -> None:
@@ -236,6 +231,11 @@ def print_summary(result: dict[str, Any], out: Path) -> None:
         )
     if "test" in result:
         lines.append("test: " + ", ".join(f"{k}={v:.4f}" for k, v in result["test"].items()))
+    if "test_median_scaled" in result:  # the video regimes (scale from: result["scale_source"])
+        lines.append(
+            "test, median-scaled: "
+            + ", ".join(f"{k}={v:.4f}" for k, v in result["test_median_scaled"].items())
+        )
     if "constant_baseline" in result:
         base = result["constant_baseline"]
         lines.append(
