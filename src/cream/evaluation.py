@@ -11,6 +11,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from cream.metrics import METRIC_KEYS, DepthMetrics
+from cream.regime_table import REGIMES
 
 
 def gt_pairs(batch: dict) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -65,10 +66,21 @@ def metrics_table(rows: dict[str, dict[str, float]]) -> str:
     return head + "\n".join(lines) + "\n"
 
 
+def median_scored(regime: str) -> bool:
+    """Whether a regime's scores also come median-scaled per image (pred *= median(gt) / median(pred) on the
+    scored pixels, cream.metrics' median_scaling): the video regimes', whose depth may lack a metric scale."""
+    return regime in REGIMES and REGIMES[regime].self_supervised
+
+
 def score(
-    predict: Callable[[torch.Tensor], torch.Tensor], loader, metrics: DepthMetrics, keep: bool = False
+    predict: Callable[[torch.Tensor], torch.Tensor],
+    loader,
+    metrics: DepthMetrics,
+    keep: bool = False,
+    also: DepthMetrics | None = None,
 ) -> dict[str, Any]:
-    """Stream a loader through the network and the metrics; optionally keep the raw predictions."""
+    """Stream a loader through the network and the metrics; optionally keep the raw predictions. `also`:
+    a second set of metrics of the same predictions (the median-scaled scores), returned under "also"."""
     preds, indices, n = [], [], 0
     started = time.perf_counter()
     with torch.inference_mode():
@@ -76,6 +88,8 @@ def score(
             pred = predict(batch["image"])
             for p, g, v in split_by_gt(pred, batch):
                 metrics.update(p, g.to(p.device), v.to(p.device))
+                if also is not None:
+                    also.update(p, g.to(p.device), v.to(p.device))
             if keep:
                 preds.append(pred[:, 0].cpu().numpy())
                 index = batch.get("index")
@@ -83,6 +97,8 @@ def score(
             n += len(pred)
     seconds = time.perf_counter() - started
     out = {"metrics": {k: float(v) for k, v in metrics.compute().items()}, "images": n, "seconds": seconds}
+    if also is not None:
+        out["also"] = {k: float(v) for k, v in also.compute().items()}
     if keep:
         out["pred"], out["index"] = np.concatenate(preds), np.asarray(indices)
     return out

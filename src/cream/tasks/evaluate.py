@@ -22,7 +22,7 @@ from cream.data import build_datamodule
 from cream.data.datamodule import SPLITS
 from cream.device import inference_precision
 from cream.errors import CreamError
-from cream.evaluation import score
+from cream.evaluation import median_scored, score
 from cream.figures.eval_panels import diagnose, qualitative
 from cream.io import atomic_write_bytes, atomic_write_json, file_hash
 from cream.metrics import DepthMetrics, format_metrics
@@ -147,7 +147,10 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
     median_scaling = s.median_scaling
     metrics = DepthMetrics(**dm.metric_kwargs, averaging=averaging, median_scaling=median_scaling).to(device)
     log.info("scoring %s (%s) on %s/%s in %s", run.path, run.regime, dataset.name, s.split, precision)
-    scored = score(predict, loader, metrics, keep=s.save_predictions)
+    also = None  # a video regime's scores median-scaled too (its depth may have no metric scale)
+    if median_scored(run.regime) and not median_scaling:
+        also = DepthMetrics(**dm.metric_kwargs, averaging=averaging, median_scaling=True).to(device)
+    scored = score(predict, loader, metrics, keep=s.save_predictions, also=also)
     result: dict[str, Any] = {
         **scored["metrics"],
         "regime": run.regime,
@@ -172,6 +175,8 @@ def evaluate(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, A
         "images_per_s": round(scored["images"] / max(scored["seconds"], 1e-9), 2),
         "dataset_config": to_dict(dataset),
     }
+    if also is not None:  # beside the metric scores, never instead of them
+        result["median_scaled"] = scored["also"]
     figures: dict[str, Path] = {}
     if s.save_predictions:
         atomic_write_bytes(out / "predictions.npz", _npz(pred=scored["pred"], index=scored["index"]))

@@ -1,0 +1,203 @@
+"""The video regimes (video, video_kd): windows of ordered frames that never span two scenes, mirrored windows
+that keep the pose convention, the auto-mask warning, regime.video.* refused in one line, and tiny runs end to
+end whose checkpoint is a plain student."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import open_dict
+
+from cream.data.synthetic import SyntheticDepthDataset, WorldSpec, render_scene
+from cream.data.unlabelled import TrainingFrames
+from cream.data.windows import VideoFrames, windows
+from cream.errors import CreamError
+from cream.losses import L2Loss
+from cream.metrics import METRIC_KEYS
+from cream.models import Student
+from cream.regimes import REGIME_MODULES, REGIMES
+from cream.settings.video_keys import VideoSettings
+from cream.video.geometry import relative_pose, warp
+from cream.video.photometric import photometric_error
+from helpers.cli import run_cli
+from helpers.config import compose_cfg, composition_message
+
+TINY = ["debug=fast", "dataset.labelled_fraction=0.5", "steps_per_epoch=2", "regime.epochs=2"]
+FEW = ["experiment=few_labels", "debug=fast", "dataset.scenes.pool=2", "dataset.scenes.train=4"]
+FEW += ["dataset.labelled_fraction=0.25", "steps_per_epoch=2", "teacher.pool.epochs=1"]
+
+
+# ----- windows ---------------------------------------------------------------------------------------------
+def test_a_window_never_spans_two_scenes():
+    scenes = np.array([0, 0, 0, 1, 1, 1, 1])
+    assert windows(scenes, (-1, 1)).tolist() == [False, True, False, False, True, True, False]
+    assert windows(scenes, (2,)).tolist() == [True, False, False, True, True, False, False]
+    assert windows(scenes, (-3, 3)).tolist() == [False] * 7  # longer than any scene
+
+
+def _world(n_scenes: int = 2, frames: int = 4, hflip: bool = True) -> SyntheticDepthDataset:
+    spec = WorldSpec(height=24, width=32, frames_per_scene=frames, fps=4.0)
+    parts = [render_scene(spec, "train", i) for i in range(n_scenes)]
+    arrays = {k: np.concatenate([p[k] for p in parts]) for k in ("rgb", "depth", "poses")}
+    arrays |= {"K": parts[0]["K"], "scene_id": np.repeat(np.arange(n_scenes), frames)}
+    return SyntheticDepthDataset(arrays, hflip=hflip, seed=0)
+
+
+def test_the_pool_holds_only_whole_windows_and_a_mirrored_window_keeps_the_pose_convention():
+    split = _world()
+    frames = VideoFrames(TrainingFrames(split, labelled=4, extra=None), offsets=(-1, 1))
+    assert frames.pool("all") == [1, 2, 5, 6] and frames.n_windows == 4
+    assert frames.pool("labelled") == [1, 2]  # the labelled scene's targets
+    flips = {split.flipped(i) for i in frames.pool("all")}
+    assert flips == {True, False}, "seed 0 gives mirrored and plain targets"
+    for i in frames.pool("all"):
+        s = frames[i]
+        assert s["sources"].shape == (2, 3, 24, 32) and s["window"]
+        assert torch.equal(s["image"], split[i]["image"])  # the target as every other regime sees it
+        assert torch.equal(s["sources"][1], split.frame(i + 1, split.flipped(i))["image"])
+        # the ground-truth depth and the window's poses warp each source onto the target, mirrored or not
+        T = relative_pose(s["T_wc"][None, None].double(), s["T_wc_sources"][None].double()).float()[0]
+        depth = split.frame(i, split.flipped(i))["depth"][None].expand(2, 1, 24, 32)
+        warped, valid = warp(s["sources"], depth, T, s["K"][None].expand(2, 3, 3))
+        err = photometric_error(warped, s["image"][None].expand(2, 3, 24, 32))
+        wrong = photometric_error(s["sources"], s["image"][None].expand(2, 3, 24, 32))
+        assert err[valid].mean() < 0.6 * wrong.mean(), (i, split.flipped(i))
+
+
+# ----- the module: the static pair, compute ----------------------------------------------------------------
+def _module(poses: str = "given", regime: str = "video"):
+    video = VideoSettings(offsets=(-1, 1), smoothness=1e-3, poses=poses, teacher_weight=0.1)
+    net = Student()
+    with torch.no_grad():
+        net.solver.bias.fill_(3.0)  # as train.py starts it, at a median depth (metres)
+    return REGIME_MODULES[regime](
+        net=net,
+        depth_loss=L2Loss(),
+        optim={"lr": 1e-3, "weight_decay": 0.0, "lr_step_epochs": 10, "lr_gamma": 1.0},
+        metric_kwargs={"min_depth": 1e-3, "max_depth": 10.0},
+        epochs=1,
+        channels_last=False,
+        video=video,
+    )
+
+
+def _static_batch(n: int = 2) -> dict:
+    image = torch.rand(n, 3, 16, 24)
+    eye = torch.eye(4).expand(n, 4, 4)
+    K = torch.tensor([[20.0, 0, 11.5], [0, 20.0, 7.5], [0, 0, 1]]).expand(n, 3, 3)
+    return {
+        "image": image,
+        "sources": image[:, None].expand(n, 2, 3, 16, 24).clone(),
+        "depth": torch.zeros(n, 1, 16, 24),
+        "valid": torch.zeros(n, 1, 16, 24, dtype=torch.bool),
+        "K": K,
+        "T_wc": eye,
+        "T_wc_sources": eye[:, None].expand(n, 2, 4, 4),
+        "index": torch.arange(n),
+    }
+
+
+def test_a_static_pair_is_auto_masked_and_said_once(caplog, monkeypatch):
+    module = _module()
+    monkeypatch.setattr(module, "log", lambda *a, **k: None)  # no trainer to log to
+    with caplog.at_level(logging.WARNING, logger="cream.regimes.video_module"):
+        for _ in range(2):  # two epochs, one warning
+            loss = module.stage_loss("video", _static_batch())
+            assert torch.isfinite(loss)
+            module.on_train_epoch_end()
+    said = [m for m in caplog.messages if "auto-masked" in m]
+    assert len(said) == 1 and "100% of the target pixels" in said[0], said
+    assert module.automask_history == [1.0, 1.0]
+
+
+def test_the_pose_network_trains_with_the_student_and_stays_out_of_it():
+    module = _module(poses="net")
+    opt = module.configure_optimizers()["optimizer"]
+    trained = {id(p) for g in opt.param_groups for p in g["params"]}
+    assert all(id(p) in trained for p in module.pose_net.parameters())
+    assert all(id(p) in trained for p in module.net.parameters())
+    assert not any(k.startswith("pose_net.") for k in module.net.state_dict())
+    assert _module(poses="given").pose_net is None
+    assert REGIMES["video"].frames("video") == "all" and REGIMES["video_kd"].needs_teacher
+    assert not REGIMES["video"].needs_teacher
+
+
+# ----- bad input --------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        (["regime.video.offsets=[0]"], r"regime.video.offsets must be a non-empty list of distinct non-zero"),
+        (["regime.video.offsets=[]"], r"regime.video.offsets must be a non-empty list"),
+        (["regime.video.poses=foo"], r"regime.video.poses must be net .* or given .*, got 'foo'"),
+        (["regime.video.smoothness=-1"], r"regime.video.smoothness must be"),
+        (["dataset=nyu"], r"regime=video learns from ordered frames .* dataset 'nyu' does not have"),
+        (["regime.video.offsets=[-4,4]"], r"need windows of 9 frames, but .* dataset.frames_per_scene=6"),
+    ],
+    ids=["zero", "empty", "poses", "smoothness", "nyu", "longer-than-a-scene"],
+)
+def test_bad_video_keys_are_one_line(tmp_path, data_dir, overrides, match):
+    from cream.settings.composed import validate
+
+    cfg = compose_cfg(["debug=fast", "regime=video", *overrides], tmp_path, data_dir)
+    with pytest.raises(CreamError, match=match) as err:
+        validate(cfg)
+    assert "\n" not in str(err.value)
+
+
+def test_offsets_that_are_not_integers_are_refused_while_composing():
+    line = composition_message(["regime=video", "regime.video.offsets=[a]"])
+    assert line.startswith("regime.video.offsets[0]:") and "\n" not in line
+
+
+# ----- end to end -------------------------------------------------------------------------------------------
+def _train(overrides: list[str], root: Path, data_dir: Path, out: str) -> dict:
+    from cream.tasks.train import train
+
+    cfg = compose_cfg(overrides, root, data_dir)
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(root / out)
+    return train(cfg)
+
+
+@pytest.mark.slow
+def test_video_trains_end_to_end_and_its_checkpoint_is_a_plain_student(tmp_path, data_dir):
+    from cream.runtime.checkpoint import load_trained
+
+    r = _train([*TINY, "regime=r"], tmp_path, data_dir, "r")
+    video = _train([*TINY, "regime=video"], tmp_path, data_dir, "video")
+    given = _train([*TINY, "regime=video", "regime.video.poses=given"], tmp_path, data_dir, "given")
+    assert video["global_step"] == given["global_step"] == r["global_step"] == 4  # compute-matched
+    assert video["frames"] == {"labelled": 6, "unlabelled": 6, "windows": 8, "steps_per_epoch": 2}
+    assert video["scale_source"] == ["labels"] and given["scale_source"] == ["labels", "given_poses"]
+    assert "test_median_scaled" not in r and "scale_source" not in r
+    for run in (video, given):
+        assert set(run["test_median_scaled"]) == set(run["test"]) and run["test_median_scaled"] != run["test"]
+        assert len(run["video"]["automask_share"]) == 2
+    assert video["video"]["pose_network"] and given["video"]["pose_network"] is None
+    ckpt = next((tmp_path / "video" / "checkpoints").glob("best-*.ckpt"))
+    assert any(k.startswith("pose_net.") for k in torch.load(ckpt, weights_only=True)["state_dict"])
+    trained = load_trained(ckpt)
+    assert trained.regime == "video" and type(trained.net) is Student
+    proc = run_cli(["eval.py", f"ckpt={ckpt}", f"paths.output_dir={tmp_path / 'eval'}"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    scored = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert scored["regime"] == "video" and scored["abs_rel"] == pytest.approx(video["test"]["abs_rel"], 1e-4)
+    assert scored["median_scaled"]["abs_rel"] == pytest.approx(video["test_median_scaled"]["abs_rel"], 1e-4)
+    proc = run_cli(["train.py", "debug=fast", "regime=r", "regime.video.offsets=[1]"], tmp_path, data_dir)
+    assert proc.returncode == 2 and "regime.video.* is set by regime=video" in proc.stderr
+
+
+@pytest.mark.slow
+def test_video_kd_reads_kd_s_teacher_and_matches_its_steps(tmp_path, data_dir):
+    kd = _train([*FEW, "regime=kd", "regime.epochs=2"], tmp_path, data_dir, "kd")
+    vkd = _train([*FEW, "regime=video_kd", "regime.epochs=2"], tmp_path, data_dir, "video_kd")
+    assert vkd["global_step"] == kd["global_step"] == 4
+    assert vkd["teacher"]["sha256"] == kd["teacher"]["sha256"]  # the one pool teacher (and its cache)
+    assert vkd["scale_source"] == ["labels", "teacher"] and vkd["video"]["teacher_weight"] == 0.1
+    assert vkd["frames"]["windows"] == 16  # 4 scenes of 6 frames, 4 whole windows each
+    assert set(vkd["test_median_scaled"]) == set(METRIC_KEYS)
