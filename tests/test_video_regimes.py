@@ -201,3 +201,40 @@ def test_video_kd_reads_kd_s_teacher_and_matches_its_steps(tmp_path, data_dir):
     assert vkd["scale_source"] == ["labels", "teacher"] and vkd["video"]["teacher_weight"] == 0.1
     assert vkd["frames"]["windows"] == 16  # 4 scenes of 6 frames, 4 whole windows each
     assert set(vkd["test_median_scaled"]) == set(METRIC_KEYS)
+
+
+# ----- TUM RGB-D sequences ---------------------------------------------------------------------------------
+def test_tum_sequences_give_windows_with_their_groundtruth_poses(tmp_path):
+    from cream.video.given_poses import tum_T_wc
+    from helpers.data import datamodule, make_tum, tum_sequences
+
+    seq = make_tum(tmp_path / "tum", frames=6, size=(48, 64))  # frame 2 has no depth: 5 paired frames
+    make_tum(tmp_path / "tum", name="rgbd_dataset_freiburg2_b", frames=3, size=(48, 64))
+    args = ["dataset/augment=none", "dataset.height=48", "dataset.width=64"]
+    args += ["dataset.sequences.train=[rgbd_dataset_freiburg1_xyz,rgbd_dataset_freiburg2_b]"]
+    dm = datamodule("tum", tmp_path / "tum", *tum_sequences()[1:], *args)
+    dm.setup()
+    split = dm.datasets["train"]
+    frames = VideoFrames(
+        TrainingFrames(split, labelled=len(split), extra=None), offsets=(-1, 1), given_poses=True
+    )
+    # sequence 1: records 0-4 (frames 0, 1, 3, 4, 5); sequence 2: records 5-6 (its frame 2 unpaired)
+    assert len(split) == 7 and frames.pool("all") == [1, 2, 3]
+    s = frames[2]
+    assert s["sources"].shape == (2, 3, 48, 64) and torch.equal(s["sources"][0], split[1]["image"])
+    times, T_wc = tum_T_wc(seq / "groundtruth.txt")
+    t = split.records[2].meta["t"]
+    near = int(np.argmin(np.abs(times - t)))  # 120 Hz ground truth: within 5 ms of the frame
+    assert np.allclose(s["T_wc"].numpy()[:3, 3], T_wc[near][:3, 3], atol=0.01)
+
+
+def test_tum_with_random_augmentation_or_without_poses_is_one_line(tmp_path, data_dir):
+    from cream.settings.composed import validate
+
+    cfg = compose_cfg(["debug=fast", "regime=video", "dataset=tum"], tmp_path, data_dir)
+    with pytest.raises(CreamError, match=r"regime=video on dataset 'tum' .* add dataset/augment=none"):
+        validate(cfg)
+    split = _world(hflip=False)
+    split.poses[5] = np.nan
+    with pytest.raises(CreamError, match=r"poses=given needs the camera pose .* 2 window\(s\)"):
+        VideoFrames(TrainingFrames(split, labelled=8, extra=None), offsets=(-1, 1), given_poses=True)

@@ -63,12 +63,14 @@ class DepthDataModule(L.LightningDataModule):
         reveal_labels: bool = False,
         steps_per_epoch: int | None = None,
         windows: tuple[int, ...] | None = None,
+        given_poses: bool = False,
     ) -> None:
         """`cfg`: the dataset's settings. From the run (train.py, from the regime table): the seed (the
         training order is a function of (seed, epoch)), which frames ("labelled" or "all") epoch e reads
         (picklable: DDP spawn pickles the module), whether the hidden labels are used (r_all), and a fixed
-        number of steps per epoch (compute matching); the video regimes' window offsets (regime.video.offsets:
-        each target frame comes with its source frames, cream.data.windows)."""
+        number of steps per epoch (compute matching); the video regimes' window offsets
+        (regime.video.offsets: each target frame comes with its source frames, cream.data.windows) and
+        whether their poses are read."""
         super().__init__()
         self.cfg = cfg
         self.seed = int(seed)
@@ -77,6 +79,7 @@ class DepthDataModule(L.LightningDataModule):
         self.reveal_labels = reveal_labels
         self.steps_per_epoch = steps_per_epoch
         self.windows = tuple(windows) if windows else None
+        self.given_poses = given_poses  # regime.video.poses=given: every window must have its poses
 
     def make_dataset(self, split: str) -> Dataset:
         raise NotImplementedError
@@ -107,7 +110,7 @@ class DepthDataModule(L.LightningDataModule):
         if self.windows and not isinstance(train, VideoFrames):
             if not isinstance(train, TrainingFrames):  # every frame labelled
                 train = TrainingFrames(train, labelled=len(train), extra=None)
-            self.datasets["train"] = VideoFrames(train, offsets=self.windows)
+            self.datasets["train"] = VideoFrames(train, offsets=self.windows, given_poses=self.given_poses)
 
     @property
     def has_unlabelled(self) -> bool:

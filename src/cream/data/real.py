@@ -114,6 +114,28 @@ class FrameDataset(Dataset):
                 log.warning("skipped corrupt sample (%d so far in this process): %s", self.skipped, err)
         raise SampleError(f"{self.source.name}: every sample of the split is corrupt")
 
+    # ----- a sequence of frames (the video regimes' windows, cream.data.windows) --------------------------
+    def scenes(self) -> np.ndarray:
+        """The sequence of each record (records of a sequence are consecutive, in time order)."""
+        names = [r.meta.get("sequence") for r in self.records]
+        if any(n is None for n in names):
+            raise CreamError(f"dataset '{self.source.name}' does not record which sequence a frame is of")
+        ids = {n: k for k, n in enumerate(dict.fromkeys(names))}
+        return np.array([ids[n] for n in names], np.int64)
+
+    @property
+    def poses(self) -> np.ndarray:
+        """Camera-to-world poses (N, 4, 4) of the records (NaN where the dataset has none)."""
+        nan = np.full((4, 4), np.nan)
+        return np.stack([np.asarray(r.meta.get("pose", nan), np.float64) for r in self.records])
+
+    def flipped(self, i: int) -> bool:
+        return False  # a window reads frames without random augmentation (dataset/augment=none)
+
+    def frame(self, i: int, flip: bool) -> dict:
+        """Record i as a cream batch (a window's frames share its view: no augmentation, so no flip)."""
+        return self.sample(i)
+
     def sample(self, i: int) -> dict:
         record = self.records[i]
         frame = self.source.load(record)

@@ -190,7 +190,7 @@ class TumSource(Source):
                         key=str(rgb),
                         rgb=str(rgb),
                         depth=str(depth),
-                        meta={"K": K, "pose": pose, "t": float(rgb_t[i])},
+                        meta={"K": K, "pose": pose, "t": float(rgb_t[i]), "sequence": name},
                     )
                 )
         return Inventory(split, records, missing=missing, unpaired=unpaired, source=str(folder))

@@ -52,11 +52,23 @@ def windows(scenes: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
     return ok
 
 
+def windows_known(known: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
+    """Per frame, whether it and every frame t + o (inside the split) have a known pose."""
+    ok = known.copy()
+    for o in offsets:
+        j = np.clip(np.arange(len(known)) + o, 0, len(known) - 1)
+        ok &= known[j]
+    return ok
+
+
 class VideoFrames(TrainingFrames):
     """TrainingFrames whose samples also carry `sources` (S, 3, H, W), `K` (3, 3), `T_wc` (4, 4) of the
     target and `T_wc_sources` (S, 4, 4); `pool` gives only the targets with a whole window."""
 
-    def __init__(self, frames: TrainingFrames, *, offsets: tuple[int, ...]) -> None:
+    def __init__(
+        self, frames: TrainingFrames, *, offsets: tuple[int, ...], given_poses: bool = False
+    ) -> None:
+        """`given_poses`: the run reads the poses (regime.video.poses=given): every window must have them."""
         super().__init__(frames.split, labelled=frames.n_labelled, extra=frames.extra)
         self.offsets = tuple(int(o) for o in offsets)
         self.sequence, self.where = sequence_of(frames.split)
@@ -66,6 +78,15 @@ class VideoFrames(TrainingFrames):
                 f"no training frame has a whole window of regime.video.offsets={list(self.offsets)} inside "
                 "its scene: use smaller offsets, longer scenes, or a larger dataset.limit.train"
             )
+        if given_poses:
+            known = np.isfinite(np.asarray(self.sequence.poses)[self.where]).all(axis=(1, 2))
+            lacking = int((self.has_window & ~windows_known(known, self.offsets)).sum())
+            if lacking:
+                raise CreamError(
+                    f"regime.video.poses=given needs the camera pose of every frame of a window, but "
+                    f"{lacking} window(s) of the training split lack one (no groundtruth.txt, or a gap "
+                    "longer than dataset.pose_max_gap): use regime.video.poses=net"
+                )
 
     @property
     def n_windows(self) -> int:

@@ -16,7 +16,7 @@ from cream.typed import is_int, require_number
 
 POSES = ("net", "given")  # regime.video.poses: the pose network, or the dataset's camera poses
 # datasets whose training split is ordered frames with their intrinsics and camera-to-world poses
-SEQUENCE_DATASETS = ("synthetic",)
+SEQUENCE_DATASETS = ("synthetic", "tum")
 VIDEO_REGIMES = " and ".join(n for n, s in REGIMES.items() if s.self_supervised)  # "video and video_kd"
 
 
@@ -79,6 +79,12 @@ def check_video(regime: Any, dataset: Any) -> VideoSettings | None:
             f"regime={regime.name} learns from ordered frames with known cameras, which dataset '{name}' "
             f"does not have (its training frames are not a sequence): use "
             f"dataset={' or '.join(SEQUENCE_DATASETS)}"
+        )
+    augment = dataset.get("augment")
+    if augment is not None and augment.get("enabled", True):
+        raise CreamError(
+            f"regime={regime.name} on dataset '{name}' needs the same view of every frame of a window, but "
+            "the dataset augments each frame at random: add dataset/augment=none"
         )
     frames = dataset.get("frames_per_scene")
     if frames is not None and window_span(offsets) > int(frames):

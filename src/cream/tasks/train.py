@@ -122,6 +122,7 @@ def _datamodule(s: TrainSettings) -> tuple[DepthDataModule, float]:
         reveal_labels=s.spec.all_labels,
         steps_per_epoch=s.steps_per_epoch,
         windows=s.video.offsets if s.video else None,
+        given_poses=bool(s.video and s.video.poses == "given"),
     )
     dm.prepare_data()
     dm.setup("fit")
