@@ -238,3 +238,54 @@ def test_tum_with_random_augmentation_or_without_poses_is_one_line(tmp_path, dat
     split.poses[5] = np.nan
     with pytest.raises(CreamError, match=r"poses=given needs the camera pose .* 2 window\(s\)"):
         VideoFrames(TrainingFrames(split, labelled=8, extra=None), offsets=(-1, 1), given_poses=True)
+
+
+# ----- a user's video: dataset.unlabelled with its camera ---------------------------------------------------
+def _robot_frames(folder: Path, n: int = 5) -> Path:
+    from helpers.data import write_png
+
+    folder.mkdir()
+    for i in range(n):
+        write_png(folder / f"{i:02d}.png", np.full((96, 128, 3), 40 * i, np.uint8))
+    return folder
+
+
+def test_a_user_video_is_one_more_sequence_with_its_camera_scaled(tmp_path):
+    from cream.data import build_datamodule
+    from helpers.data import dataset_cfg
+
+    folder = _robot_frames(tmp_path / "robot")
+    args = ["dataset.scenes={train: 1, val: 1, test: 1}", "dataset.frames_per_scene=4", "dataset.height=48"]
+    args += [
+        "dataset.width=64",
+        f"dataset.unlabelled={folder}",
+        "dataset.unlabelled_intrinsics=[100,90,63.5,47.5]",
+    ]
+    dm = build_datamodule(dataset_cfg("synthetic", tmp_path / "world", *args), windows=(-1, 1))
+    dm.prepare_data()
+    dm.setup()
+    train = dm.datasets["train"]
+    assert train.pool("all") == [1, 2, 5, 6, 7] and train.pool("labelled") == [1, 2]  # never across the two
+    s = train[6]
+    assert torch.allclose(
+        s["K"], torch.tensor([[50.0, 0, 31.5], [0, 45.0, 23.5], [0, 0, 1]])
+    )  # file's px / 2
+    assert torch.equal(s["sources"][0], train[5]["image"]) and torch.equal(s["sources"][1], train[7]["image"])
+    assert dm.frame_counts() == {"labelled": 4, "unlabelled": 5, "windows": 5}
+    with pytest.raises(CreamError, match=r"poses=given needs the camera pose .* 3 window\(s\)"):
+        VideoFrames(TrainingFrames(train.split, labelled=4, extra=train.extra), offsets=(-1, 1),
+                    given_poses=True, extra_K=np.eye(3))  # fmt: skip
+
+
+def test_a_user_video_without_its_camera_or_with_one_outside_it_is_one_line(tmp_path, data_dir):
+    from cream.data.unlabelled import unlabelled_K
+    from cream.settings.composed import validate
+
+    folder = _robot_frames(tmp_path / "robot")
+    cfg = compose_cfg(["debug=fast", "regime=video", f"dataset.unlabelled={folder}"], tmp_path, data_dir)
+    with pytest.raises(
+        CreamError, match=r"needs its camera: set dataset.unlabelled_intrinsics=\[fx,fy,cx,cy\]"
+    ):
+        validate(cfg)
+    with pytest.raises(CreamError, match=r"principal point lies outside the 128x96 frames"):
+        unlabelled_K(folder, [100, 100, 500, 47.5], 48, 64)

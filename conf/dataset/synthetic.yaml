@@ -29,5 +29,6 @@ hflip: true # random horizontal flip (updates the intrinsics)
 labelled_fraction: 1.0 # of the training split, the part whose depth trains (its first scenes); the rest is unlabelled
 unlabelled: null # extra frames without depth: a folder of images or a video file (T's tensor stage and kd read them)
 unlabelled_step: 1 # keep every n-th unlabelled frame (a long video)
+unlabelled_intrinsics: null # [fx, fy, cx, cy] of the unlabelled frames in the file's pixels: regime=video reads them as a sequence
 max_image_pixels: 50000000 # an image or video frame of more pixels is refused before decoding (null: no cap)
 train_split: train # the split training reads: train, or another key of scenes (experiment=few_labels: the teacher's pool)

@@ -11,7 +11,7 @@ from torch.utils.data import DataLoader, Dataset, default_collate
 
 from cream.data.readers import pixel_cap
 from cream.data.resumable import ResumableLoader, ResumableSampler
-from cream.data.unlabelled import TrainingFrames, labelled_count, read_unlabelled
+from cream.data.unlabelled import TrainingFrames, labelled_count, read_unlabelled, unlabelled_K
 from cream.data.windows import VideoFrames
 from cream.protocol import Protocol
 from cream.settings.ranges import SPLITS
@@ -110,7 +110,15 @@ class DepthDataModule(L.LightningDataModule):
         if self.windows and not isinstance(train, VideoFrames):
             if not isinstance(train, TrainingFrames):  # every frame labelled
                 train = TrainingFrames(train, labelled=len(train), extra=None)
-            self.datasets["train"] = VideoFrames(train, offsets=self.windows, given_poses=self.given_poses)
+            c = self.cfg
+            extra_K = None  # dataset.unlabelled's camera: its frames are one more sequence
+            if c.get("unlabelled") and train.extra is not None and c.get("unlabelled_intrinsics"):
+                extra_K = unlabelled_K(
+                    c.unlabelled, list(c.unlabelled_intrinsics), int(c.height), int(c.width)
+                )
+            self.datasets["train"] = VideoFrames(
+                train, offsets=self.windows, given_poses=self.given_poses, extra_K=extra_K
+            )
 
     @property
     def has_unlabelled(self) -> bool:

@@ -18,7 +18,7 @@ import torch
 from torch.utils.data import Dataset
 
 from cream.data.readers import DEFAULT_MAX_PIXELS, check_pixels, read_rgb
-from cream.data.transforms import resize_image
+from cream.data.transforms import intrinsics_matrix, resize_image, scale_K
 from cream.errors import CreamError
 from cream.io import check_regular
 
@@ -104,6 +104,35 @@ def _read_video(path: Path, height: int, width: int, step: int, max_pixels: int 
             "for it, or the file is damaged): convert it, e.g. ffmpeg -i <in> -c:v mjpeg out.avi"
         )
     return np.stack(frames)
+
+
+def unlabelled_size(path: str | Path) -> tuple[int, int]:
+    """(height, width) of the frames of dataset.unlabelled as stored (a folder: its first image's)."""
+    path = Path(path)
+    if path.is_dir():
+        files = unlabelled_files(path)
+        image = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED) if files else None
+        if image is None:
+            raise CreamError(f"dataset.unlabelled={path}: cannot read its first image's size")
+        return int(image.shape[0]), int(image.shape[1])
+    cap = cv2.VideoCapture(str(path))
+    try:
+        return int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+    finally:
+        cap.release()
+
+
+def unlabelled_K(path: str | Path, intrinsics: list[float], height: int, width: int) -> np.ndarray:
+    """K (3, 3) of dataset.unlabelled's frames at the training size, from [fx, fy, cx, cy] in the file's
+    pixels (scaled with the resize); a principal point outside the frame is one line."""
+    h0, w0 = unlabelled_size(path)
+    fx, fy, cx, cy = (float(v) for v in intrinsics)
+    if not (0 <= cx < w0 and 0 <= cy < h0):
+        raise CreamError(
+            f"dataset.unlabelled_intrinsics=[{fx:g},{fy:g},{cx:g},{cy:g}]: the principal point lies outside "
+            f"the {w0}x{h0} frames of {path}: give them in the file's pixels"
+        )
+    return scale_K(intrinsics_matrix(fx, fy, cx, cy), width / w0, height / h0).astype(np.float32)
 
 
 def read_unlabelled(

@@ -8,8 +8,10 @@ poses of a mirrored window are T_wc @ F with F = diag(-1, 1, 1, 1), so that the 
 inv(T_wc_source F) T_wc_target F = F T_target_to_source F is the mirrored camera's (cream.video.geometry's
 convention: T_target_to_source = inv(T_wc_source) @ T_wc_target).
 
-Indices are TrainingFrames' (the teacher cache's key): the frames dataset.unlabelled adds have no camera,
-so they are never targets (served with the target itself as its sources, so a cache can still read them).
+Indices are TrainingFrames' (the teacher cache's key). The frames dataset.unlabelled adds (a video file or a
+folder, in order) are one more sequence where their camera is known (dataset.unlabelled_intrinsics, scaled
+with the resize), without poses; otherwise they are never targets (served with themselves as their sources,
+so a cache can still read them).
 """
 
 from __future__ import annotations
@@ -66,13 +68,25 @@ class VideoFrames(TrainingFrames):
     target and `T_wc_sources` (S, 4, 4); `pool` gives only the targets with a whole window."""
 
     def __init__(
-        self, frames: TrainingFrames, *, offsets: tuple[int, ...], given_poses: bool = False
+        self,
+        frames: TrainingFrames,
+        *,
+        offsets: tuple[int, ...],
+        given_poses: bool = False,
+        extra_K: np.ndarray | None = None,
     ) -> None:
-        """`given_poses`: the run reads the poses (regime.video.poses=given): every window must have them."""
+        """`given_poses`: the run reads the poses (regime.video.poses=given): every window must have them.
+        `extra_K`: the camera of dataset.unlabelled's frames at the training size, which then form one more
+        sequence (without poses); None: they are never targets."""
         super().__init__(frames.split, labelled=frames.n_labelled, extra=frames.extra)
         self.offsets = tuple(int(o) for o in offsets)
         self.sequence, self.where = sequence_of(frames.split)
-        self.has_window = windows(self.sequence.scenes()[self.where], self.offsets)
+        self.extra_K = None if extra_K is None else torch.from_numpy(np.asarray(extra_K, np.float32))
+        scenes = self.sequence.scenes()[self.where]
+        n_extra = len(self) - self.n_split
+        top = int(scenes.max()) + 1 if len(scenes) else 0
+        extra = np.full(n_extra, top) if extra_K is not None else top + 1 + np.arange(n_extra)
+        self.has_window = windows(np.concatenate([scenes, extra]).astype(np.int64), self.offsets)
         if not self.has_window.any():
             raise CreamError(
                 f"no training frame has a whole window of regime.video.offsets={list(self.offsets)} inside "
@@ -80,12 +94,13 @@ class VideoFrames(TrainingFrames):
             )
         if given_poses:
             known = np.isfinite(np.asarray(self.sequence.poses)[self.where]).all(axis=(1, 2))
+            known = np.concatenate([known, np.zeros(n_extra, bool)])  # a user's video has no poses
             lacking = int((self.has_window & ~windows_known(known, self.offsets)).sum())
             if lacking:
                 raise CreamError(
                     f"regime.video.poses=given needs the camera pose of every frame of a window, but "
-                    f"{lacking} window(s) of the training split lack one (no groundtruth.txt, or a gap "
-                    "longer than dataset.pose_max_gap): use regime.video.poses=net"
+                    f"{lacking} window(s) of the training frames lack one (no groundtruth.txt, a gap "
+                    "longer than dataset.pose_max_gap, or dataset.unlabelled's): use regime.video.poses=net"
                 )
 
     @property
@@ -93,17 +108,21 @@ class VideoFrames(TrainingFrames):
         return int(self.has_window.sum())
 
     def pool(self, frames: str) -> list[int]:
-        return [i for i in super().pool(frames) if i < self.n_split and self.has_window[i]]
+        return [i for i in super().pool(frames) if self.has_window[i]]
+
+    def _extra_image(self, e: int) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(self.extra[e])).permute(2, 0, 1).float() / 255.0
 
     def __getitem__(self, i: int) -> dict:
         sample = super().__getitem__(i)
-        s = len(self.offsets)
-        if i >= self.n_split:  # a frame of dataset.unlabelled: no camera, never a target
-            eye = torch.eye(4)
-            image = sample["image"]
-            return {**sample, "sources": image.expand(s, *image.shape).clone(), "K": torch.eye(3),
-                    "T_wc": eye, "T_wc_sources": eye.expand(s, 4, 4).clone(), "window": False}  # fmt: skip
-        at, whole = int(self.where[i]), bool(self.has_window[i])
+        s, whole = len(self.offsets), bool(self.has_window[i])
+        if i >= self.n_split:  # a frame of dataset.unlabelled: one sequence with extra_K, without poses
+            e, eye = i - self.n_split, torch.eye(4)
+            sources = [e + o if whole else e for o in self.offsets]
+            return {**sample, "sources": torch.stack([self._extra_image(j) for j in sources]),
+                    "K": self.extra_K if self.extra_K is not None else torch.eye(3),
+                    "T_wc": eye, "T_wc_sources": eye.expand(s, 4, 4).clone(), "window": whole}  # fmt: skip
+        at = int(self.where[i])
         flip = self.sequence.flipped(at)
         mirror = MIRROR if flip else np.eye(4)
         sources = [int(self.where[i + o]) if whole else at for o in self.offsets]

@@ -44,6 +44,8 @@ class DatasetConfig:
     )
     unlabelled: str | None = MISSING  # extra frames without depth: a folder of images or a video file
     unlabelled_step: int = MISSING  # keep every n-th unlabelled frame (a long video)
+    # fx, fy, cx, cy of the unlabelled frames in the file's pixels (the video regimes read them as a sequence)
+    unlabelled_intrinsics: list[float] | None = MISSING
     max_image_pixels: int | None = MISSING  # larger images and video frames are refused before decoding
 
 

@@ -141,6 +141,7 @@ def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
     check_caps(dataset.get("min_depth"), dataset.get("max_depth"), where)
     check_crop(dataset.get("crop"), bool(dataset.get("crop_fractional")), f"{where}.crop")
     check_intrinsics(dataset.get("intrinsics"), f"{where}.intrinsics")
+    check_intrinsics(dataset.get("unlabelled_intrinsics"), f"{where}.unlabelled_intrinsics")
     check_augment(dataset.get("augment"), f"{where}.augment")
     for name, bounds in DATASET_NUMBERS.items():
         if name in dataset:

@@ -86,6 +86,11 @@ def check_video(regime: Any, dataset: Any) -> VideoSettings | None:
             f"regime={regime.name} on dataset '{name}' needs the same view of every frame of a window, but "
             "the dataset augments each frame at random: add dataset/augment=none"
         )
+    if dataset.get("unlabelled") and dataset.get("unlabelled_intrinsics") is None:
+        raise CreamError(
+            f"regime={regime.name} reads dataset.unlabelled={dataset.unlabelled} as a sequence, which needs "
+            "its camera: set dataset.unlabelled_intrinsics=[fx,fy,cx,cy] in the file's pixels"
+        )
     frames = dataset.get("frames_per_scene")
     if frames is not None and window_span(offsets) > int(frames):
         raise CreamError(
