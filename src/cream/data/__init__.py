@@ -50,4 +50,5 @@ __all__ = [
     "transforms",
     "tum",
     "unlabelled",
+    "windows",
 ]

@@ -60,11 +60,14 @@ class VideoRegime(DepthModule):
         return torch.stack(pairs, 1)
 
     def video_terms(self, batch: dict, pred: torch.Tensor) -> dict[str, torch.Tensor]:
-        """cream.video.photometric.video_loss of the batch's windows with the student's depth `pred`."""
-        target, sources = batch["image"].float(), batch["sources"].float()
-        T = self.poses(batch, target, sources)
-        depth = pred.clamp(min=MIN_DEPTH)
-        return video_loss(target, sources, depth, T, batch["K"].float(), self.video.smoothness)
+        """cream.video.photometric.video_loss of the batch's windows with the student's depth `pred`, in
+        float32 whatever the trainer's precision (a half-precision pixel coordinate is a quarter pixel off at
+        320 pixels)."""
+        with torch.autocast(device_type=pred.device.type, enabled=False):
+            target, sources = batch["image"].float(), batch["sources"].float()
+            T = self.poses(batch, target, sources).float()
+            depth = pred.float().clamp(min=MIN_DEPTH)
+            return video_loss(target, sources, depth, T, batch["K"].float(), self.video.smoothness)
 
     def stage_loss(self, stage: str, batch: dict) -> torch.Tensor:
         if stage not in VIDEO_STAGES:
