@@ -51,11 +51,11 @@ def _world(n_scenes: int = 2, frames: int = 4, hflip: bool = True) -> SyntheticD
 def test_the_pool_holds_only_whole_windows_and_a_mirrored_window_keeps_the_pose_convention():
     split = _world()
     frames = VideoFrames(TrainingFrames(split, labelled=4, extra=None), offsets=(-1, 1))
-    assert frames.pool("all") == [1, 2, 5, 6] and frames.n_windows == 4
-    assert frames.pool("labelled") == [1, 2]  # the labelled scene's targets
-    flips = {split.flipped(i) for i in frames.pool("all")}
+    assert frames.pool("windows") == [1, 2, 5, 6] and frames.n_windows == 4
+    assert frames.pool("labelled") == [0, 1, 2, 3]  # the labelled scene (the solver's median depth)
+    flips = {split.flipped(i) for i in frames.pool("windows")}
     assert flips == {True, False}, "seed 0 gives mirrored and plain targets"
-    for i in frames.pool("all"):
+    for i in frames.pool("windows"):
         s = frames[i]
         assert s["sources"].shape == (2, 3, 24, 32) and s["window"]
         assert torch.equal(s["image"], split[i]["image"])  # the target as every other regime sees it
@@ -123,7 +123,7 @@ def test_the_pose_network_trains_with_the_student_and_stays_out_of_it():
     assert all(id(p) in trained for p in module.net.parameters())
     assert not any(k.startswith("pose_net.") for k in module.net.state_dict())
     assert _module(poses="given").pose_net is None
-    assert REGIMES["video"].frames("video") == "all" and REGIMES["video_kd"].needs_teacher
+    assert REGIMES["video"].frames("video") == "windows" and REGIMES["video_kd"].needs_teacher
     assert not REGIMES["video"].needs_teacher
 
 
@@ -172,6 +172,7 @@ def test_video_trains_end_to_end_and_its_checkpoint_is_a_plain_student(tmp_path,
     video = _train([*TINY, "regime=video"], tmp_path, data_dir, "video")
     given = _train([*TINY, "regime=video", "regime.video.poses=given"], tmp_path, data_dir, "given")
     assert video["global_step"] == given["global_step"] == r["global_step"] == 4  # compute-matched
+    assert video["constant_baseline"]["depth_m"] == r["constant_baseline"]["depth_m"]  # one solver start
     assert video["frames"] == {"labelled": 6, "unlabelled": 6, "windows": 8, "steps_per_epoch": 2}
     assert video["scale_source"] == ["labels"] and given["scale_source"] == ["labels", "given_poses"]
     assert "test_median_scaled" not in r and "scale_source" not in r
@@ -219,7 +220,7 @@ def test_tum_sequences_give_windows_with_their_groundtruth_poses(tmp_path):
         TrainingFrames(split, labelled=len(split), extra=None), offsets=(-1, 1), given_poses=True
     )
     # sequence 1: records 0-4 (frames 0, 1, 3, 4, 5); sequence 2: records 5-6 (its frame 2 unpaired)
-    assert len(split) == 7 and frames.pool("all") == [1, 2, 3]
+    assert len(split) == 7 and frames.pool("windows") == [1, 2, 3]
     s = frames[2]
     assert s["sources"].shape == (2, 3, 48, 64) and torch.equal(s["sources"][0], split[1]["image"])
     times, T_wc = tum_T_wc(seq / "groundtruth.txt")
@@ -265,7 +266,8 @@ def test_a_user_video_is_one_more_sequence_with_its_camera_scaled(tmp_path):
     dm.prepare_data()
     dm.setup()
     train = dm.datasets["train"]
-    assert train.pool("all") == [1, 2, 5, 6, 7] and train.pool("labelled") == [1, 2]  # never across the two
+    assert train.pool("windows") == [1, 2, 5, 6, 7]  # never across the two sequences
+    assert train.pool("labelled") == [0, 1, 2, 3]
     s = train[6]
     assert torch.allclose(
         s["K"], torch.tensor([[50.0, 0, 31.5], [0, 45.0, 23.5], [0, 0, 1]])

@@ -53,8 +53,11 @@ class RegimeSpec:
         return self.tensor_stage or self.transplant
 
     def frames(self, stage: str) -> str:
-        """Which training frames a stage reads: "all" (labelled and unlabelled) or "labelled"."""
-        return "all" if stage in ("tensor", "distil", *VIDEO_STAGES) or self.all_labels else "labelled"
+        """Which training frames a stage reads: "all" (labelled and unlabelled), "labelled", or "windows" (the
+        video stages: the targets, labelled or not, whose window of source frames is whole)."""
+        if stage in VIDEO_STAGES:
+            return "windows"
+        return "all" if stage in ("tensor", "distil") or self.all_labels else "labelled"
 
     @property
     def is_teacher(self) -> bool:

@@ -65,7 +65,7 @@ def windows_known(known: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
 
 class VideoFrames(TrainingFrames):
     """TrainingFrames whose samples also carry `sources` (S, 3, H, W), `K` (3, 3), `T_wc` (4, 4) of the
-    target and `T_wc_sources` (S, 4, 4); `pool` gives only the targets with a whole window."""
+    target and `T_wc_sources` (S, 4, 4); `pool("windows")` gives the targets with a whole window."""
 
     def __init__(
         self,
@@ -108,7 +108,11 @@ class VideoFrames(TrainingFrames):
         return int(self.has_window.sum())
 
     def pool(self, frames: str) -> list[int]:
-        return [i for i in super().pool(frames) if self.has_window[i]]
+        """"windows": the targets of whole windows (the video stages); "labelled" or "all" as TrainingFrames
+        (the labelled frames' median depth starts the solver's bias, as for R)."""
+        if frames != "windows":
+            return super().pool(frames)
+        return [i for i in range(len(self)) if self.has_window[i]]
 
     def _extra_image(self, e: int) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(self.extra[e])).permute(2, 0, 1).float() / 255.0
