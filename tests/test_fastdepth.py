@@ -203,6 +203,7 @@ def test_fastdepth_trains_every_transfer_regime_and_exports(tmp_path, data_dir):
     assert proc.returncode == 2 and "set model.adapter=true" in proc.stderr.strip().splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_unknown_model_is_one_line(tmp_path, data_dir):
     proc = run_cli(["train.py", "model=nope"], tmp_path, data_dir, timeout=120)
     assert proc.returncode == 2

@@ -55,4 +55,5 @@ __all__ = [
     "transforms",
     "tum",
     "unlabelled",
+    "windows",
 ]

@@ -1,0 +1,143 @@
+"""The training frames of the video regimes: each target frame with its source frames at fixed offsets.
+
+A window is a target frame t of the training split and the frames t + o for each offset o of
+`regime.video.offsets`, all of one scene (the synthetic world: one camera walk); a target whose window would
+leave its scene, or the split, is never drawn. A window shares the target's mirroring (the synthetic world
+flips per frame): the sources are mirrored with it, the intrinsics K are the target's, and the camera-to-world
+poses of a mirrored window are T_wc @ F with F = diag(-1, 1, 1, 1), so that the relative pose
+inv(T_wc_source F) T_wc_target F = F T_target_to_source F is the mirrored camera's (cream.video.geometry's
+convention: T_target_to_source = inv(T_wc_source) @ T_wc_target).
+
+Indices are TrainingFrames' (the teacher cache's key). The frames dataset.unlabelled adds (a video file or a
+folder, in order) are one more sequence where their camera is known (dataset.unlabelled_intrinsics, scaled
+with the resize), without poses; otherwise they are never targets (served with themselves as their sources,
+so a cache can still read them).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Subset
+
+from cream.data.unlabelled import TrainingFrames
+from cream.errors import CreamError
+
+MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])  # x -> -x: the camera frame of a horizontally flipped image
+
+
+def sequence_of(split: Dataset) -> tuple[Dataset, np.ndarray]:
+    """The dataset of ordered frames below `split` (through Subsets) and the index there of each frame."""
+    index = np.arange(len(split))
+    while isinstance(split, Subset):
+        index = np.asarray(split.indices)[index]
+        split = split.dataset
+    if not all(hasattr(split, a) for a in ("frame", "flipped", "scenes", "poses")):
+        raise CreamError(
+            f"the training split ({type(split).__name__}) is not a sequence of frames with their cameras: "
+            "the video regimes need dataset=synthetic"
+        )
+    return split, index
+
+
+def windows(scenes: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
+    """Per frame of `scenes` (the scene of each frame, in order), whether every t + o is in t's scene."""
+    n = len(scenes)
+    ok = np.ones(n, bool)
+    at = np.arange(n)
+    for o in offsets:
+        j = at + o
+        inside = (j >= 0) & (j < n)
+        same = np.zeros(n, bool)
+        same[inside] = scenes[j[inside]] == scenes[inside]
+        ok &= same
+    return ok
+
+
+def windows_known(known: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
+    """Per frame, whether it and every frame t + o (inside the split) have a known pose."""
+    ok = known.copy()
+    for o in offsets:
+        j = np.clip(np.arange(len(known)) + o, 0, len(known) - 1)
+        ok &= known[j]
+    return ok
+
+
+class VideoFrames(TrainingFrames):
+    """TrainingFrames whose samples also carry `sources` (S, 3, H, W), `K` (3, 3), `T_wc` (4, 4) of the
+    target and `T_wc_sources` (S, 4, 4); `pool("windows")` gives the targets with a whole window."""
+
+    def __init__(
+        self,
+        frames: TrainingFrames,
+        *,
+        offsets: tuple[int, ...],
+        given_poses: bool = False,
+        extra_K: np.ndarray | None = None,
+    ) -> None:
+        """`given_poses`: the run reads the poses (regime.video.poses=given): every window must have them.
+        `extra_K`: the camera of dataset.unlabelled's frames at the training size, which then form one more
+        sequence (without poses); None: they are never targets."""
+        super().__init__(frames.split, labelled=frames.n_labelled, extra=frames.extra)
+        self.offsets = tuple(int(o) for o in offsets)
+        self.sequence, self.where = sequence_of(frames.split)
+        self.extra_K = None if extra_K is None else torch.from_numpy(np.asarray(extra_K, np.float32))
+        scenes = self.sequence.scenes()[self.where]
+        n_extra = len(self) - self.n_split
+        top = int(scenes.max()) + 1 if len(scenes) else 0
+        extra = np.full(n_extra, top) if extra_K is not None else top + 1 + np.arange(n_extra)
+        self.has_window = windows(np.concatenate([scenes, extra]).astype(np.int64), self.offsets)
+        if not self.has_window.any():
+            raise CreamError(
+                f"no training frame has a whole window of regime.video.offsets={list(self.offsets)} inside "
+                "its scene: use smaller offsets, longer scenes, or a larger dataset.limit.train"
+            )
+        if given_poses:
+            known = np.isfinite(np.asarray(self.sequence.poses)[self.where]).all(axis=(1, 2))
+            known = np.concatenate([known, np.zeros(n_extra, bool)])  # a user's video has no poses
+            lacking = int((self.has_window & ~windows_known(known, self.offsets)).sum())
+            if lacking:
+                raise CreamError(
+                    f"regime.video.poses=given needs the camera pose of every frame of a window, but "
+                    f"{lacking} window(s) of the training frames lack one (no groundtruth.txt, a gap "
+                    "longer than dataset.pose_max_gap, or dataset.unlabelled's): use regime.video.poses=net"
+                )
+
+    @property
+    def n_windows(self) -> int:
+        return int(self.has_window.sum())
+
+    def pool(self, frames: str) -> list[int]:
+        """ "windows": the targets of whole windows (the video stages); "labelled" or "all" as TrainingFrames
+        (the labelled frames' median depth starts the solver's bias, as for R)."""
+        if frames != "windows":
+            return super().pool(frames)
+        return [i for i in range(len(self)) if self.has_window[i]]
+
+    def _extra_image(self, e: int) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(self.extra[e])).permute(2, 0, 1).float() / 255.0
+
+    def __getitem__(self, i: int) -> dict:
+        sample = super().__getitem__(i)
+        s, whole = len(self.offsets), bool(self.has_window[i])
+        if i >= self.n_split:  # a frame of dataset.unlabelled: one sequence with extra_K, without poses
+            e, eye = i - self.n_split, torch.eye(4)
+            sources = [e + o if whole else e for o in self.offsets]
+            return {**sample, "sources": torch.stack([self._extra_image(j) for j in sources]),
+                    "K": self.extra_K if self.extra_K is not None else torch.eye(3),
+                    "T_wc": eye, "T_wc_sources": eye.expand(s, 4, 4).clone(), "window": whole}  # fmt: skip
+        at = int(self.where[i])
+        flip = self.sequence.flipped(at)
+        mirror = MIRROR if flip else np.eye(4)
+        sources = [int(self.where[i + o]) if whole else at for o in self.offsets]
+        poses = np.asarray(self.sequence.poses, np.float64)
+        return {
+            **sample,
+            "sources": torch.stack([self.sequence.frame(j, flip)["image"] for j in sources]),
+            "K": self.sequence.frame(at, flip)["K"],
+            "T_wc": torch.from_numpy((poses[at] @ mirror).astype(np.float32)),
+            "T_wc_sources": torch.from_numpy(
+                np.stack([poses[j] @ mirror for j in sources]).astype(np.float32)
+            ),
+            "window": whole,
+        }
