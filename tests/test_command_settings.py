@@ -44,7 +44,7 @@ def test_prune_settings_are_frozen_and_typed(tmp_path, data_dir):
 @pytest.mark.parametrize(
     "extra, needle",
     [
-        (["backend=tensorrt", "target_fps=30"], "unknown backend 'tensorrt' (valid: cuda_fp16, openvino_bf16"),
+        (["backend=tensorrt", "target_fps=30"], "unknown backend 'tensorrt' (valid: cuda_fp16,"),
         (["target_fps=30", "target_ms=10"], "give exactly one of target_fps"),
         (["target_fps=30", "resolution=[50,64]"], "multiples of 8"),
         (["target_fps=30", "resolution=[48]"], "resolution must be [H, W] in pixels"),

@@ -39,6 +39,11 @@ def frames_of(dm, split: str = "train") -> tuple[list, list]:
 CASES = [(s, c, "32FC1") for s in STORAGES for c in ("rgb8", "bgr8", "mono8", "png")] + [
     (s, "rgb8", d) for s in STORAGES for d in ("16UC1", "compressedDepth")
 ]
+# the unit run reads every encoding from the first storage and rgb8 + 32FC1 from each; the rest are slow
+CASES = [
+    c if c[0] == STORAGES[0] or c[1:] == ("rgb8", "32FC1") else pytest.param(*c, marks=pytest.mark.slow)
+    for c in CASES
+]
 
 
 @pytest.mark.parametrize(("storage", "colour", "depth"), CASES)

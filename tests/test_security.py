@@ -353,7 +353,7 @@ def test_crafted_checkpoint_base_loads(tmp_path):
 
 
 @pytest.mark.parametrize("name", sorted(CRAFTED))
-@pytest.mark.parametrize("command", ["eval", "export"])
+@pytest.mark.parametrize("command", ["eval", pytest.param("export", marks=pytest.mark.slow)])
 def test_eval_and_export_tasks_stop_with_one_line(command, name, tmp_path, data_dir, capsys):
     from cream.resolvers import eval_label
     from cream.tasks.evaluate import evaluate
