@@ -33,10 +33,6 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from kornia.geometry.camera.perspective import project_points
-from kornia.geometry.conversions import axis_angle_to_rotation_matrix, normalize_pixel_coordinates
-from kornia.geometry.depth import depth_to_3d_v2
-from kornia.geometry.linalg import transform_points
 
 MIN_Z = 1e-3  # metres: a point nearer the source camera (or behind it) is not visible there
 
@@ -82,6 +78,8 @@ def relative_pose(T_wc_target: torch.Tensor, T_wc_source: torch.Tensor) -> torch
 
 def pose_vec_to_matrix(axis_angle: torch.Tensor, translation: torch.Tensor) -> torch.Tensor:
     """The 4x4 [R(axis_angle) | translation] (B, 4, 4) of 6-DoF parameters (B, 3) and (B, 3): X' = R X + t."""
+    from kornia.geometry.conversions import axis_angle_to_rotation_matrix  # kornia: on first use (0.2 s)
+
     T = torch.eye(4, dtype=axis_angle.dtype, device=axis_angle.device).repeat(len(axis_angle), 1, 1)
     T[:, :3, :3] = axis_angle_to_rotation_matrix(axis_angle)
     T[:, :3, 3] = translation
@@ -92,6 +90,8 @@ def _sample(source: torch.Tensor, uv: torch.Tensor, z: torch.Tensor) -> tuple[to
     """Bilinear border-padded samples of source (B, C, H, W) at pixel coordinates uv (B, H, W, 2), and the
     mask (B, 1, H, W) of those in front of the camera and inside the image's area, [-0.5, W - 0.5] x
     [-0.5, H - 0.5] (the pixels' squares, so rounding at a border pixel's centre does not drop it)."""
+    from kornia.geometry.conversions import normalize_pixel_coordinates
+
     h, w = source.shape[-2:]
     u, v = uv[..., 0], uv[..., 1]
     inside = (u >= -0.5) & (u <= w - 0.5) & (v >= -0.5) & (v <= h - 0.5) & (z[:, 0] > MIN_Z)
@@ -104,6 +104,10 @@ def warp_kornia(
     source: torch.Tensor, depth: torch.Tensor, T_target_to_source: torch.Tensor, K: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """`warp` built from kornia.geometry's back-projection, transform and projection (the reference path)."""
+    from kornia.geometry.camera.perspective import project_points
+    from kornia.geometry.depth import depth_to_3d_v2
+    from kornia.geometry.linalg import transform_points
+
     b, _, h, w = depth.shape
     points = depth_to_3d_v2(depth[:, 0], K).reshape(b, h * w, 3)
     moved = transform_points(T_target_to_source, points)  # (B, H*W, 3): one 4x4 per batch element

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from kornia.losses import inverse_depth_smoothness_loss
 
 from cream.video.geometry import warp
 
@@ -60,6 +59,8 @@ def photometric_error(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 def smoothness(depth: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
     """Edge-aware smoothness of the mean-normalised inverse depth of depth (B, 1, H, W), weighted by image."""
+    from kornia.losses import inverse_depth_smoothness_loss  # kornia: on first use (0.2 s at start-up)
+
     inv = 1 / depth.clamp(min=1e-6)
     inv = inv / inv.mean(dim=(2, 3), keepdim=True).clamp(min=1e-7)
     return inverse_depth_smoothness_loss(inv, image.to(inv.dtype))
