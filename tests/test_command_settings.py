@@ -10,11 +10,18 @@ from omegaconf import OmegaConf
 
 from cream.data.synthetic import GAZES as synthetic_gazes
 from cream.errors import CreamError
+from cream.pose.sources import SOURCES as source_registry
 from cream.runtime.backends import BACKENDS
 from cream.settings.deploy import export_settings, models_of, predict_settings
 from cream.settings.prune_keys import prune_settings
 from cream.settings.report_keys import report_settings
-from cream.settings.slam_keys import GAZES, VocabularyParams, sequence_settings, slam_settings
+from cream.settings.slam_keys import (
+    GAZES,
+    SOURCES,
+    VocabularyParams,
+    sequence_settings,
+    slam_settings,
+)
 from cream.tasks.bench import settings_of
 from helpers.config import compose_cfg
 
@@ -82,6 +89,11 @@ def test_slam_settings_are_frozen_and_typed(tmp_path, data_dir):
 
 def test_the_gazes_are_the_synthetic_world_s():
     assert GAZES == synthetic_gazes
+
+
+def test_the_checked_sources_are_the_registry_s():
+    """slam_keys sits below cream.pose, so it keeps the source names as a tuple: the registry's names."""
+    assert set(SOURCES) == set(source_registry)
 
 
 @pytest.mark.parametrize(

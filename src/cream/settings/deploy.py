@@ -6,24 +6,19 @@ from __future__ import annotations
 import os
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Any
 
 from omegaconf import DictConfig
 
 from cream.errors import CreamError
 from cream.settings.hardware import check_resolutions, load_profile
-from cream.settings.nodes import to_dict
+from cream.settings.nodes import frozen_map, to_dict
 from cream.typed import require_int, require_number
 
 
 def _tuples(value: Any) -> Any:
     """Lists as tuples, at every depth (a frozen copy of a YAML list)."""
     return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
-
-
-def _frozen_map(node: Any) -> Mapping[str, Any]:
-    return MappingProxyType(dict(to_dict(node) or {}))
 
 
 def _out(cfg: DictConfig) -> tuple[str, str]:
@@ -194,8 +189,8 @@ def bench_settings(cfg: DictConfig, *, backends: Collection[str], peers: Collect
         accuracy=bool(cfg.accuracy),
         accuracy_images=None if cfg.accuracy_images is None else int(cfg.accuracy_images),
         wandb=bool(cfg.wandb),
-        dataset=_frozen_map(cfg.dataset),
-        config=_frozen_map(cfg),
+        dataset=frozen_map(cfg.dataset),
+        config=frozen_map(cfg),
     )
 
 
@@ -233,5 +228,5 @@ def export_settings(cfg: DictConfig) -> ExportSettings:
         bundle=bool(cfg.bundle),
         latency_table=bool(cfg.latency_table),
         latency_granularity=int(cfg.latency_granularity),
-        dataset=_frozen_map(cfg.dataset),
+        dataset=frozen_map(cfg.dataset),
     )

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterator, Mapping
+from types import MappingProxyType
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -86,6 +87,12 @@ class FrozenNode(Mapping):
 
     def to_dict(self) -> dict[str, Any]:
         return {k: v.to_dict() if isinstance(v, FrozenNode) else v for k, v in self._values.items()}
+
+
+def frozen_map(node: Any) -> MappingProxyType:
+    """A config node (or a mapping; None: empty) as a read-only view of its plain copy, one level deep (the
+    commands' settings hold their dataset, config and slam.orb nodes so)."""
+    return MappingProxyType(dict(to_dict(node) or {}))
 
 
 def frozen(node: Any) -> FrozenNode:

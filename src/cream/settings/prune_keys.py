@@ -6,12 +6,12 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Any
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from cream.errors import CreamError
+from cream.settings.nodes import frozen_map, to_dict
 
 LOSSES = ("depth", "tensor")  # prune.loss: the checkpoint's depth loss, or the tensor loss to its teacher
 
@@ -76,7 +76,7 @@ def target_ms(cfg: Any) -> float:
 
 def check_resolution(value: Any) -> tuple[int, int]:
     """resolution=[H, W]: pixels, multiples of 8 (the encoder's stride)."""
-    res = OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
+    res = to_dict(value)
     if not (isinstance(res, list) and len(res) == 2 and all(isinstance(v, int) and v >= 8 for v in res)):
         raise CreamError(f"resolution must be [H, W] in pixels (e.g. [240, 320]), got {res}")
     if res[0] % 8 or res[1] % 8:
@@ -130,5 +130,5 @@ def prune_settings(cfg: DictConfig, *, backends: Collection[str]) -> PruneSettin
         runs=int(cfg.runs),
         calib_images=int(cfg.calib_images),
         search=search,
-        config=MappingProxyType(OmegaConf.to_container(cfg.prune, resolve=True)),
+        config=frozen_map(cfg.prune),
     )

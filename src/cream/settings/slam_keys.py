@@ -5,13 +5,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Any
 
 from omegaconf import DictConfig
 
 from cream.errors import CreamError
-from cream.settings.nodes import to_dict
+from cream.settings.nodes import frozen_map, to_dict
 from cream.typed import require_number
 
 SOURCES = ("synthetic", "tum", "kitti_odometry", "bag")
@@ -146,7 +145,7 @@ def slam_settings(cfg: DictConfig) -> SlamSettings:
         vocabulary=None if not s.vocabulary else str(s.vocabulary),
         vocab_cache=str(s.vocab_cache),
         vocab=VocabularyParams(**to_dict(s.vocab)),
-        orb=MappingProxyType(dict(to_dict(s.orb))),
+        orb=frozen_map(s.orb),
         timeout_s=s.timeout_s,
         odometry=OdometrySettings(
             method=o.method,
@@ -159,5 +158,5 @@ def slam_settings(cfg: DictConfig) -> SlamSettings:
         gt_depth=bool(cfg.gt_depth),
         ate_max_dt=float(cfg.ate_max_dt),
         scale_window=int(cfg.scale_window),
-        dataset=MappingProxyType(to_dict(cfg.dataset)),
+        dataset=frozen_map(cfg.dataset),
     )
