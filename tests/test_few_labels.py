@@ -193,7 +193,10 @@ def test_every_few_labels_student_takes_the_same_steps(tmp_path, data_dir):
         cfg = validate(compose_cfg(["experiment=few_labels", f"regime={regime}"], tmp_path, data_dir))
         totals[regime] = (cfg.regime.epochs + cfg.regime.tensor_epochs) * cfg.steps_per_epoch
         assert cfg.dataset.batch_size == 12 and cfg.dataset.labelled_fraction == 0.05
-    assert set(totals) == {"r", "r_all", "kd", "t", "tr", "t_tr"} and len(set(totals.values())) == 1, totals
+    assert (
+        set(totals) == {"r", "r_all", "kd", "t", "tr", "t_tr", "video", "video_given", "video_kd"}
+        and len(set(totals.values())) == 1
+    ), totals
 
 
 @pytest.mark.slow

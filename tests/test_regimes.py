@@ -235,6 +235,6 @@ def test_report_rows_follow_the_table_order_and_labels(tmp_path):
     with pytest.raises(
         CreamError,
         match=r"unknown regime 'trr' \(valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr, video, "
-        r"video_kd\)",
+        r"video_given, video_kd\)",
     ):
         regime_spec("trr")

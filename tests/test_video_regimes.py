@@ -137,8 +137,12 @@ def test_the_pose_network_trains_with_the_student_and_stays_out_of_it():
         (["regime.video.smoothness=-1"], r"regime.video.smoothness must be"),
         (["dataset=nyu"], r"regime=video learns from ordered frames .* dataset 'nyu' does not have"),
         (["regime.video.offsets=[-4,4]"], r"need windows of 9 frames, but .* dataset.frames_per_scene=6"),
+        (
+            ["regime=video_given", "regime.video.poses=net"],
+            r"regime=video_given fixes regime.video.poses=given, got 'net': .* choose regime=video",
+        ),
     ],
-    ids=["zero", "empty", "poses", "smoothness", "nyu", "longer-than-a-scene"],
+    ids=["zero", "empty", "poses", "smoothness", "nyu", "longer-than-a-scene", "given-fixed"],
 )
 def test_bad_video_keys_are_one_line(tmp_path, data_dir, overrides, match):
     from cream.settings.composed import validate
@@ -170,12 +174,12 @@ def test_video_trains_end_to_end_and_its_checkpoint_is_a_plain_student(tmp_path,
 
     r = _train([*TINY, "regime=r"], tmp_path, data_dir, "r")
     video = _train([*TINY, "regime=video"], tmp_path, data_dir, "video")
-    given = _train([*TINY, "regime=video", "regime.video.poses=given"], tmp_path, data_dir, "given")
+    given = _train([*TINY, "regime=video_given"], tmp_path, data_dir, "given")  # regime.video.poses=given
     assert video["global_step"] == given["global_step"] == r["global_step"] == 4  # compute-matched
     assert video["constant_baseline"]["depth_m"] == r["constant_baseline"]["depth_m"]  # one solver start
     assert video["frames"] == {"labelled": 6, "unlabelled": 6, "windows": 8, "steps_per_epoch": 2}
     assert video["scale_source"] == ["labels"] and given["scale_source"] == ["labels", "given_poses"]
-    assert "test_median_scaled" not in r and "scale_source" not in r
+    assert set(r["test_median_scaled"]) == set(r["test"]) and "scale_source" not in r  # every regime
     for run in (video, given):
         assert set(run["test_median_scaled"]) == set(run["test"]) and run["test_median_scaled"] != run["test"]
         assert len(run["video"]["automask_share"]) == 2

@@ -21,4 +21,4 @@ teacher:
 hydra:
   sweeper:
     params:
-      regime: r,r_all,kd,t,tr,t_tr # a regime=... on the command line replaces this list
+      regime: r,r_all,kd,t,tr,t_tr,video,video_given,video_kd # a regime=... on the command line replaces this list

@@ -26,6 +26,7 @@ class RegimeSpec:
     stages: tuple[str, ...]
     transplant: bool = False  # the teacher's solver is copied in and frozen when the depth stage starts
     all_labels: bool = False  # the depth stage reads every training frame with its label (the upper bound)
+    poses: str | None = None  # the video stage's poses when the regime fixes them (video_given: "given")
 
     @property
     def tensor_stage(self) -> bool:
@@ -131,6 +132,14 @@ REGIMES: Registry[RegimeSpec] = Registry(
             ),
             # self-supervision from video (monodepth2), the depth loss on labelled frames beside it
             RegimeSpec(name="video", label="Video", network="model", stages=("video",)),
+            # video with the dataset's camera poses in place of the pose network: the geometry's upper bound
+            RegimeSpec(
+                name="video_given",
+                label="Video (given poses)",
+                network="model",
+                stages=("video",),
+                poses="given",
+            ),
             # video's loss plus the teacher's depth on the same frames (NimbleD's recipe)
             RegimeSpec(name="video_kd", label="Video+KD", network="model", stages=("video_kd",)),
         )

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from cream.regime_table import REGIMES, RegimeSpec, regime_spec
 from cream.regimes.depth_module import DepthModule
-from cream.regimes.video_module import VideoDistilRegime, VideoRegime
+from cream.regimes.video_module import VideoDistilRegime, VideoGivenRegime, VideoRegime
 from cream.registry import Registry
 
 
@@ -74,6 +74,7 @@ REGIME_MODULES: Registry[type[DepthModule]] = Registry(
             DistilRegime,
             AllLabelsRegime,
             VideoRegime,
+            VideoGivenRegime,
             VideoDistilRegime,
         )
     },

@@ -46,7 +46,9 @@ class DepthModule(L.LightningModule):
     """
 
     regime = "base"
-    median_scored = False  # the test split is also scored median-scaled (metrics.json test_median_scaled)
+    # the test split is also scored median-scaled per image (metrics.json test_median_scaled), every regime:
+    # the video regimes' depth may lack a metric scale, and the others are compared with them on that footing
+    median_scored = True
 
     def __init__(
         self,

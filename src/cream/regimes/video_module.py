@@ -37,7 +37,6 @@ class VideoRegime(DepthModule):
     """video: the photometric loss on windows of ordered frames plus the depth loss on labelled ones."""
 
     regime = "video"
-    median_scored = True
 
     def __init__(self, *, video: Any, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -134,6 +133,12 @@ class VideoRegime(DepthModule):
         if self.regime == "video_kd":
             out["video"] |= {"teacher_weight": v.teacher_weight, "align": self.distil_align}
         return out
+
+
+class VideoGivenRegime(VideoRegime):
+    """video_given: video with the dataset's camera poses (metric) in place of the pose network."""
+
+    regime = "video_given"
 
 
 class VideoDistilRegime(VideoRegime):

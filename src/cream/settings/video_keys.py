@@ -73,6 +73,11 @@ def check_video(regime: Any, dataset: Any) -> VideoSettings | None:
             f"regime.video.poses must be net (a pose network trained with the student) or given (the "
             f"dataset's camera poses), got {video.poses!r}"
         )
+    if spec.poses is not None and video.poses != spec.poses:
+        raise CreamError(
+            f"regime={regime.name} fixes regime.video.poses={spec.poses}, got {video.poses!r}: drop the "
+            f"override, or choose regime=video for regime.video.poses={video.poses}"
+        )
     name = dataset.get("name")
     if name not in SEQUENCE_DATASETS:
         raise CreamError(

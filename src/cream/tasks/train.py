@@ -232,7 +232,7 @@ def print_summary(result: dict[str, Any], out: Path) -> None:
         )
     if "test" in result:
         lines.append("test: " + ", ".join(f"{k}={v:.4f}" for k, v in result["test"].items()))
-    if "test_median_scaled" in result:  # the video regimes (scale from: result["scale_source"])
+    if "test_median_scaled" in result:  # per image (a video regime records its scale in "scale_source")
         lines.append(
             "test, median-scaled: "
             + ", ".join(f"{k}={v:.4f}" for k, v in result["test_median_scaled"].items())
