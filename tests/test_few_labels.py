@@ -412,3 +412,37 @@ def test_without_fixed_steps_each_epoch_is_one_pass_over_its_stage_s_frames(tmp_
     result = train(cfg)
     assert result["frames"] == {"labelled": 6, "unlabelled": 18, "steps_per_epoch": None}
     assert result["global_step"] == 24 // 4 + 6 // 4  # batch 4, the last partial batch dropped
+
+
+def test_video_only_students_are_compute_matched_and_the_video_ones_have_no_label(tmp_path, data_dir):
+    from cream.settings.composed import validate
+
+    sweep = compose_cfg(["experiment=video_only"], tmp_path, data_dir, hydra=True).hydra.sweeper.params.regime
+    steps, fractions = {}, {}
+    for regime in sweep.split(","):
+        cfg = validate(compose_cfg(["experiment=video_only", f"regime={regime}"], tmp_path, data_dir))
+        steps[regime] = (cfg.regime.epochs + cfg.regime.tensor_epochs) * cfg.steps_per_epoch
+        fractions[regime] = cfg.dataset.labelled_fraction
+    assert set(steps) == {"r", "video", "video_given", "video_kd"} and set(steps.values()) == {240}
+    assert fractions == {"r": 0.05, "video": 0.0, "video_given": 0.0, "video_kd": 0.0}
+    few = compose_cfg(["experiment=few_labels", "regime=kd"], tmp_path, data_dir)
+    only = compose_cfg(["experiment=video_only", "regime=video_kd"], tmp_path, data_dir)
+    assert only.teacher.checkpoint == few.teacher.checkpoint  # one world, one teacher
+
+
+def test_no_labels_at_all_only_for_regimes_that_learn_without_them(tmp_path, data_dir):
+    from cream.settings.composed import validate
+
+    assert labelled_count(120, 0.0, 12) == 0 and labelled_count(120, 0.01, 12) == 12  # at least one scene
+    validate(compose_cfg(["debug=fast", "regime=video", "dataset.labelled_fraction=0"], tmp_path, data_dir))
+    for regime in ("r", "t", "tr", "t_tr"):
+        cfg = compose_cfg(
+            ["debug=fast", f"regime={regime}", "dataset.labelled_fraction=0"], tmp_path, data_dir
+        )
+        with pytest.raises(
+            CreamError, match=rf"labelled_fraction=0 keeps no depth label, but regime={regime}'s"
+        ):
+            validate(cfg)
+    cfg = compose_cfg(["debug=fast", "dataset.labelled_fraction=-0.1"], tmp_path, data_dir)
+    with pytest.raises(CreamError, match=r"labelled_fraction must be"):
+        validate(cfg)

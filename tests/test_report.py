@@ -147,3 +147,47 @@ def test_report_refuses_repeated_seeds(tmp_path, data_dir):
     assert (
         line.startswith("error: runs: regime r seed 0 appears twice") and "pass each seed's run once" in line
     )
+
+
+def test_median_scaled_scores_get_their_own_table_and_rows_without_labels_stay(tmp_path, data_dir):
+    sweep = tmp_path / "video_only"
+    for n, (regime, labelled, rels) in enumerate(
+        [
+            ("r", 60, [0.30, 0.20, 0.25]),
+            ("video", 0, [0.40, 0.35, 0.45]),
+            ("video_given", 0, [0.28, 0.18, 0.2]),
+        ]
+    ):
+        for seed, rel in enumerate(rels):
+            job = sweep / f"{n}_{regime}_seed{seed}"
+            job.mkdir(parents=True)
+            test = {k: rel for k in METRIC_KEYS}
+            scaled = {k: rel / 2 for k in METRIC_KEYS}  # median-scaled: every score halved
+            result = {"regime": regime, "seed": seed, "test": test, "test_median_scaled": scaled}
+            result |= {
+                "frames": {"labelled": labelled},
+                "protocol": {"dataset": "synthetic", "split": "test"},
+            }
+            (job / "metrics.json").write_text(json.dumps(result))
+    result = run_report(tmp_path, data_dir, "rep", f"runs={sweep}")
+    table = result["table"]
+    metric, scaled = table.split("Median-scaled per image")
+    # the rows without a single label (experiment=video_only) stay beside R's, in both tables
+    assert "| Video | 3 |" in metric and "| Video (given poses) | 3 |" in metric and "| R | 3 |" in metric
+    assert "0.250 ± 0.050" in metric.split("| R | 3 |")[1].splitlines()[0]
+    assert "0.125 ± 0.025" in scaled.split("| R | 3 |")[1].splitlines()[0]  # R's median-scaled row
+    assert "| Video − R |" in scaled and "median scaling" in scaled.lower()
+    report = json.loads((tmp_path / "rep/report.json").read_text())
+    video = next(g for g in report["median_scaled"]["seeds"] if g["regime"] == "video")
+    assert video["mean"]["abs_rel"] == pytest.approx(0.2) and video["paired_vs_r"]["abs_rel"]["pairs"] == 3
+
+
+def test_a_median_scaled_block_that_is_not_scores_is_one_line(tmp_path, data_dir):
+    job = tmp_path / "bad"
+    job.mkdir()
+    test = {k: 0.2 for k in METRIC_KEYS}
+    (job / "metrics.json").write_text(json.dumps({"regime": "r", "test": test, "test_median_scaled": [1]}))
+    proc = run_cli(["report.py", f"runs={job}"], tmp_path, data_dir)
+    assert proc.returncode == 2
+    (line,) = proc.stderr.strip().splitlines()
+    assert "'test_median_scaled' is [1], expected an object of the 8 finite metrics" in line

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from typing import Any
@@ -12,6 +13,8 @@ from torch.utils.data import DataLoader
 
 from cream.metrics import METRIC_KEYS, DepthMetrics
 from cream.regime_table import REGIMES
+
+log = logging.getLogger(__name__)
 
 
 def gt_pairs(batch: dict) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -41,6 +44,16 @@ def median_depth(loader: DataLoader, max_batches: int = 50) -> float:
 
 
 @torch.no_grad()
+def starting_depth(dm: Any, max_depth: float) -> float:
+    """Where the solver's bias starts and the constant baseline predicts: the labelled training frames' median
+    depth, or without a single label (dataset.labelled_fraction=0) a quarter of the depth cap (near the
+    median of indoor scenes under NYU's 10 m cap and of driving ones under KITTI's 80 m)."""
+    if dm.frame_counts()["labelled"]:
+        return median_depth(dm.labelled_train_dataloader())
+    log.info("no labelled training frame: the solver's bias starts at %.2f m (depth cap / 4)", max_depth / 4)
+    return max_depth / 4
+
+
 def constant_baseline(
     loader: DataLoader, depth: float, metric_kwargs: dict[str, Any], averaging: str
 ) -> dict:

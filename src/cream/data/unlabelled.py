@@ -28,7 +28,10 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".tif", ".tiff", ".we
 
 
 def labelled_count(frames: int, fraction: float, unit: int = 1) -> int:
-    """Labelled frames of a split of `frames`: the first round(fraction * units) whole units (scenes)."""
+    """Labelled frames of a split of `frames`: the first round(fraction * units) whole units (scenes), at
+    least one unless the fraction is 0 (no labels at all: the video regimes' experiment=video_only)."""
+    if fraction <= 0:
+        return 0
     units = frames // unit
     return min(frames, max(1, round(fraction * units)) * unit) if fraction < 1 else frames
 

@@ -93,4 +93,4 @@ def checkpoint_selection(callbacks: Mapping[str, Any], split: str) -> dict[str, 
 def init_solver_bias(net: nn.Module, depth: float) -> None:
     """Start the linear solver at the training set's median depth instead of 0 m (weights stay MSRA)."""
     net.solver.bias.fill_(depth)
-    log.info("solver bias initialised to the median training depth, %.3f m", depth)
+    log.info("solver bias initialised to %.3f m", depth)

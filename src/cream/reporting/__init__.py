@@ -8,6 +8,7 @@ __all__ = [
     "curve",
     "ledger",
     "rows",
+    "scaled",
     "seeds",
     "tables",
     "wandb_online",

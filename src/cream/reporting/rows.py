@@ -44,6 +44,7 @@ class Run:
     steps: int | None = None  # optimiser steps taken
     duration_s: float | None = None
     teacher: str | None = None  # the teacher file a student read
+    median_scaled: dict[str, float] | None = None  # the same predictions median-scaled per image, if recorded
 
     @classmethod
     def from_result(cls, name: str, result: dict[str, Any], path: Path) -> Run:
@@ -68,6 +69,7 @@ class Run:
             proto["crop"] = [float(c) for c in proto["crop"]]
         seed = result.get("seed")
         frames = result.get("frames") or {}
+        scaled = result.get("test_median_scaled", result.get("median_scaled"))  # train.py's, eval.py's
         teacher = result.get("teacher") or {}
         return cls(
             name=name,
@@ -83,6 +85,7 @@ class Run:
             if isinstance(result.get("duration_s"), int | float)
             else None,
             teacher=teacher.get("path") if isinstance(teacher.get("path"), str) else None,
+            median_scaled={k: float(scaled[k]) for k in METRIC_KEYS} if _scores(scaled) else None,
         )
 
 
@@ -102,6 +105,10 @@ def _refuse_constant(name: str) -> Any:
 
 def _finite(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _scores(value: Any) -> bool:
+    return isinstance(value, dict) and all(_finite(value.get(k)) for k in METRIC_KEYS)
 
 
 def _crop(value: Any) -> bool:
@@ -192,6 +199,8 @@ def read_result(path: Path) -> dict[str, Any]:
     for key in METRIC_KEYS:
         if key in (metrics or {}):
             _check(metrics[key], (_finite, NUMBER), where + key, path)
+    for node in ("test_median_scaled", "median_scaled"):  # train.py's and eval.py's median-scaled scores
+        _check(result.get(node), (_scores, f"an object of the {len(METRIC_KEYS)} finite metrics"), node, path)
     return result
 
 

@@ -10,7 +10,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from cream.errors import CreamError
-from cream.regime_table import REGIMES, regime_spec
+from cream.regime_table import REGIMES, RegimeSpec, regime_spec
 from cream.settings.checks import check_regime_values, check_values
 from cream.settings.dataset_schemas import DATASET_SCHEMAS
 from cream.settings.nodes import missing_keys, to_dict, typed
@@ -65,6 +65,7 @@ def validate(cfg: DictConfig) -> DictConfig:
         )
     check_regime_values(regime)  # the loss weights and the stages' optimisers: finite, in range
     _type_dataset(cfg)
+    _check_no_labels(spec, cfg.dataset)
     check_video(regime, cfg.dataset)  # regime.video.*: its regime, values and a dataset of sequences
     check_values(cfg)  # seed, optim.*, eval's batch_size (the dataset's values: validate_dataset)
     OmegaConf.set_struct(cfg, False)
@@ -77,6 +78,22 @@ def validate_dataset(cfg: DictConfig) -> DictConfig:
     """`cfg.dataset` typed against its dataset's schema and checked (in a copy of cfg, so ${paths.*} still
     resolve); cfg is left as it is."""
     return _type_dataset(copy.deepcopy(cfg))
+
+
+def _check_no_labels(spec: RegimeSpec, dataset: DictConfig) -> None:
+    """dataset.labelled_fraction=0 leaves no depth label: a regime whose stage reads the labelled frames has
+    nothing to train on there (the video regimes and kd learn from the rest)."""
+    if dataset.get("labelled_fraction") != 0 or spec.all_labels:
+        return
+    needs = [st for st in spec.stages if spec.frames(st) == "labelled"]
+    if needs:
+        able = ", ".join(n for n, r in REGIMES.items() if not r.is_teacher and not any(
+            r.frames(st) == "labelled" for st in r.stages))  # fmt: skip
+        raise CreamError(
+            f"dataset.labelled_fraction=0 keeps no depth label, but regime={spec.name}'s {needs[0]} stage "
+            f"trains on the labelled frames: give it labels (e.g. dataset.labelled_fraction=0.05), or "
+            f"choose a regime that learns without them ({able})"
+        )
 
 
 def _type_dataset(cfg: DictConfig) -> DictConfig:

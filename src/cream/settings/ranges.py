@@ -196,7 +196,8 @@ def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
     if dataset.get("name") == "bag":
         check_bag_keys(dataset, where)
     if dataset.get("labelled_fraction") is not None:
-        require_number(dataset["labelled_fraction"], f"{where}.labelled_fraction", gt=0, le=1, example="0.1")
+        # 0: no frame keeps its depth (the video regimes alone learn from that: settings.composed checks it)
+        require_number(dataset["labelled_fraction"], f"{where}.labelled_fraction", ge=0, le=1, example="0.1")
     if "unlabelled_step" in dataset:
         require_int(dataset["unlabelled_step"], f"{where}.unlabelled_step", 1, "1")
     split, scenes = dataset.get("train_split"), dataset.get("scenes")

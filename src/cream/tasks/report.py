@@ -24,6 +24,7 @@ from cream.io import atomic_write_bytes, atomic_write_json
 from cream.regime_table import REGIMES, all_labels, is_teacher, label, row_rank
 from cream.reporting.curve import curve_png, curve_table, labelled_counts, points, sentences
 from cream.reporting.rows import PROTOCOL_KEYS, Run, md_text, plain_text, read_result
+from cream.reporting.scaled import median_scaled_table
 from cream.reporting.seeds import aggregate_json, group_by_seed, seed_table, seeded
 from cream.reporting.tables import bar_chart, csv_table, markdown_table, wandb_log
 from cream.reporting.wandb_online import check_online
@@ -85,12 +86,14 @@ def shared_teacher(runs: list[Run]) -> list[Run]:
 
 def main_rows(runs: list[Run]) -> list[Run]:
     """At several labelled counts (a label-efficiency sweep), the table holds the most common one's students,
-    with r_all and the teacher; every count goes into the curve."""
-    counts = Counter(r.labelled for r in runs if not is_teacher(r.regime) and not all_labels(r.regime))
+    with r_all, the teacher and the students without a single label (the video regimes'
+    experiment=video_only rows); every count goes into the curve."""
+    fixed = lambda r: is_teacher(r.regime) or all_labels(r.regime) or r.labelled == 0  # noqa: E731
+    counts = Counter(r.labelled for r in runs if not fixed(r))
     if len(counts) < 2:
         return runs
     keep = min(counts, key=lambda n: (-counts[n], n or 0))
-    return [r for r in runs if is_teacher(r.regime) or all_labels(r.regime) or r.labelled == keep]
+    return [r for r in runs if fixed(r) or r.labelled == keep]
 
 
 def cost_lines(runs: list[Run]) -> str:
@@ -172,7 +175,9 @@ def report(cfg: DictConfig) -> dict[str, Any]:
         )
     table = seed_table(groups, runs[0].protocol) if groups else markdown_table(runs, bool(conflicts))
     table += cost_lines(runs)
-    summary: dict[str, Any] = {}
+    scaled, scaled_json = median_scaled_table(runs, groups is not None)
+    table += scaled
+    summary: dict[str, Any] = {"median_scaled": scaled_json} if scaled_json else {}
     written = ["report.md", "report.csv"]
     if curves:
         teacher = next((r.metrics["abs_rel"] for r in runs if is_teacher(r.regime)), None)

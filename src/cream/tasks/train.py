@@ -14,7 +14,7 @@ from cream import device
 from cream.data import build_datamodule
 from cream.data.datamodule import DepthDataModule, collate
 from cream.errors import CreamError
-from cream.evaluation import constant_baseline, median_depth, metrics_table
+from cream.evaluation import constant_baseline, metrics_table, starting_depth
 from cream.io import atomic_write_bytes, atomic_write_json
 from cream.lineage import finish_wandb, log_lineage, wandb_id
 from cream.models.pretrained import source_facts
@@ -132,7 +132,7 @@ def _datamodule(s: TrainSettings) -> tuple[DepthDataModule, float]:
             f"the {s.dataset.name} training split has {frames} frame(s), fewer than "
             f"dataset.batch_size={batch}: lower dataset.batch_size, or check the split (limit, val_scenes)"
         )
-    return dm, median_depth(dm.labelled_train_dataloader())
+    return dm, starting_depth(dm, float(s.dataset.max_depth))
 
 
 def _teacher_targets(s: TrainSettings, teacher: Any, dm: DepthDataModule) -> dict[str, Any]:
