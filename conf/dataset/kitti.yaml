@@ -12,6 +12,7 @@ splits: # monodepth2-format split files ('<date>/<drive> <frame> <l|r>'), relati
 gt: velodyne # velodyne: raw scans projected with the calibration; annotated: the depth benchmark's PNGs
 annotated_dir: data_depth_annotated # gt=annotated: folder (relative to root) with the benchmark's train/ and val/
 image_ext: .png # extension of the image_02/03 files (.jpg if you converted them)
+odometry_poses: null # KITTI odometry's poses folder (data_odometry_poses: dataset/poses/00.txt-10.txt): the camera poses of the raw drives of sequences 00-10, for regime.video.poses=given
 intrinsics: null # [fx, fy, cx, cy] at native resolution; null: from P_rect_02/03 of the date's calibration
 height: 192 # network input, Table V's 640x192 (320x96: height=96 width=320)
 width: 640

@@ -30,6 +30,22 @@ GT = {
     "annotated": "annotated (depth benchmark proj_depth/groundtruth PNGs, value / 256)",
 }
 SPLIT_LINE = "2011_09_26/2011_09_26_drive_0002_sync 69 l"
+POSE_LINE = "1 0 0 0.1 0 1 0 0.0 0 0 1 0.5  (12 numbers: the 3x4 pose, row by row)"
+# KITTI odometry's sequences 00-10 are these raw drives' frames, first to last (the odometry devkit's readme):
+# poses/XX.txt line k is raw frame first + k of the drive.
+ODOMETRY_DRIVES = {
+    "00": ("2011_10_03/2011_10_03_drive_0027_sync", 0, 4540),
+    "01": ("2011_10_03/2011_10_03_drive_0042_sync", 0, 1100),
+    "02": ("2011_10_03/2011_10_03_drive_0034_sync", 0, 4660),
+    "03": ("2011_09_26/2011_09_26_drive_0067_sync", 0, 800),
+    "04": ("2011_09_30/2011_09_30_drive_0016_sync", 0, 270),
+    "05": ("2011_09_30/2011_09_30_drive_0018_sync", 0, 2760),
+    "06": ("2011_09_30/2011_09_30_drive_0020_sync", 0, 1100),
+    "07": ("2011_09_30/2011_09_30_drive_0027_sync", 0, 1100),
+    "08": ("2011_09_30/2011_09_30_drive_0028_sync", 1100, 5170),
+    "09": ("2011_09_30/2011_09_30_drive_0033_sync", 0, 1590),
+    "10": ("2011_09_30/2011_09_30_drive_0034_sync", 0, 1200),
+}
 
 
 class Calibration:
@@ -111,6 +127,26 @@ def project_velodyne(points: np.ndarray, proj: np.ndarray, size: tuple[int, int]
     return out.reshape(height, width)
 
 
+def read_kitti_poses(path: str | Path) -> np.ndarray:
+    """T (N, 4, 4) of a KITTI odometry poses file: 12 numbers per line, the top 3x4 row by row (camera 0's
+    camera-to-world pose in the frame of its first one, OpenCV axes)."""
+    rows = [numbers(path, n, parts, POSE_LINE, 12, what="pose value") for n, parts in text_lines(path)]
+    if not rows:
+        raise CreamError(f"trajectory file {path} holds no poses")
+    poses = np.tile(np.eye(4), (len(rows), 1, 1))
+    poses[:, :3, :] = np.asarray(rows).reshape(-1, 3, 4)
+    return poses
+
+
+def cam0_to_cam(date_dir: Path, cam: int) -> np.ndarray:
+    """T_cam0_cam (4, 4): rectified camera `cam`'s pose in rectified camera 0's frame. P_rect_0c = K [I | t_c]
+    (calib_cam_to_cam.txt), so X_c = X_0 + t_c and the pose is [I | -t_c]."""
+    P = read_calib(date_dir / "calib_cam_to_cam.txt").require(f"P_rect_0{cam}", 12).reshape(3, 4)
+    T = np.eye(4)
+    T[:3, 3] = -np.linalg.solve(P[:, :3], P[:, 3])
+    return T
+
+
 def read_velodyne(path: str) -> np.ndarray:
     try:
         raw = np.fromfile(path, dtype=np.float32)
@@ -132,6 +168,7 @@ class KittiSource(Source):
             raise CreamError(f"unknown dataset.gt '{cfg['gt']}' for kitti (valid: {', '.join(GT)})")
         self.root = Path(cfg["root"])
         self._calib: dict[tuple[str, int], tuple] = {}
+        self._poses: dict[tuple[str, int], np.ndarray | None] = {}
 
     def protocol(self) -> dict[str, Any]:
         return {**super().protocol(), "gt": GT[self.cfg["gt"]]}
@@ -140,6 +177,31 @@ class KittiSource(Source):
         if (date, cam) not in self._calib:
             self._calib[(date, cam)] = velo_projection(self.root / date, cam)
         return self._calib[(date, cam)]
+
+    def drive_poses(self, drive: str, cam: int) -> np.ndarray | None:
+        """T_wc (frames, 4, 4) of camera `cam` over a raw drive's frames, from dataset.odometry_poses (KITTI
+        odometry's poses folder: its sequence of the drive, ODOMETRY_DRIVES); None: no poses for the drive."""
+        folder = self.cfg.get("odometry_poses")
+        if not folder or (drive, cam) in self._poses:
+            return self._poses.get((drive, cam))
+        seq = next((k for k, (d, _, _) in ODOMETRY_DRIVES.items() if d == drive), None)
+        poses = None
+        if seq is not None:
+            path = Path(folder) / f"{seq}.txt"
+            require_file(
+                path, "KITTI odometry poses file", f"dataset.odometry_poses holds {seq}.txt for {drive}"
+            )
+            _, first, last = ODOMETRY_DRIVES[seq]
+            cam0 = read_kitti_poses(path)
+            if len(cam0) != last - first + 1:
+                raise CreamError(
+                    f"KITTI poses file {path} holds {len(cam0)} poses, but odometry sequence {seq} is frames "
+                    f"{first}-{last} of {drive} ({last - first + 1}): use the odometry benchmark's poses"
+                )
+            poses = np.full((last + 1, 4, 4), np.nan)
+            poses[first:] = cam0 @ cam0_to_cam(self.root / drive.split("/")[0], cam)
+        self._poses[(drive, cam)] = poses
+        return poses
 
     def gt_path(self, drive_path: str, cam: int, frame: int) -> Path:
         name = f"{frame:010d}"
@@ -177,7 +239,11 @@ class KittiSource(Source):
                 continue
             date = fields[0].split("/")[0]
             self.calib(date, cam)  # fail now, with the file's name, if the calibration is unusable
-            records.append(Record(key=str(rgb), rgb=str(rgb), depth=str(gt), meta={"date": date, "cam": cam}))
+            meta = {"date": date, "cam": cam, "sequence": f"{fields[0]}/image_0{cam}", "number": frame}
+            poses = self.drive_poses(fields[0], cam)
+            if poses is not None and frame < len(poses):
+                meta["pose"] = poses[frame]
+            records.append(Record(key=str(rgb), rgb=str(rgb), depth=str(gt), meta=meta))
         return Inventory(split, records, missing=missing, no_gt=no_gt, source=str(path))
 
     def load(self, record: Record) -> Frame:

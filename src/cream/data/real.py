@@ -123,6 +123,13 @@ class FrameDataset(Dataset):
         ids = {n: k for k, n in enumerate(dict.fromkeys(names))}
         return np.array([ids[n] for n in names], np.int64)
 
+    def frame_numbers(self) -> np.ndarray | None:
+        """Each record's frame number in its sequence (KITTI: the drive's frame); None where the records do
+        not say (they are then their sequence's frames in order: cream.data.windows counts them)."""
+        if not self.records or any("number" not in r.meta for r in self.records):
+            return None
+        return np.array([int(r.meta["number"]) for r in self.records], np.int64)
+
     @property
     def poses(self) -> np.ndarray:
         """Camera-to-world poses (N, 4, 4) of the records (NaN where the dataset has none)."""

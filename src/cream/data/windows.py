@@ -1,8 +1,10 @@
 """The training frames of the video regimes: each target frame with its source frames at fixed offsets.
 
 A window is a target frame t of the training split and the frames t + o for each offset o of
-`regime.video.offsets`, all of one scene (the synthetic world: one camera walk); a target whose window would
-leave its scene, or the split, is never drawn. A window shares the target's mirroring (the synthetic world
+`regime.video.offsets`, all of one scene (the synthetic world: one camera walk; TUM: a sequence; KITTI: a
+drive's camera), found by their frame numbers (a dataset's `frame_numbers()`, else the frames' positions in
+their scene): a target whose window would leave its scene, or whose source a split file leaves out, is
+never drawn. A window shares the target's mirroring (the synthetic world
 flips per frame): the sources are mirrored with it, the intrinsics K are the target's, and the camera-to-world
 poses of a mirrored window are T_wc @ F with F = diag(-1, 1, 1, 1), so that the relative pose
 inv(T_wc_source F) T_wc_target F = F T_target_to_source F is the mirrored camera's (cream.video.geometry's
@@ -40,27 +42,33 @@ def sequence_of(split: Dataset) -> tuple[Dataset, np.ndarray]:
     return split, index
 
 
-def windows(scenes: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
-    """Per frame of `scenes` (the scene of each frame, in order), whether every t + o is in t's scene."""
-    n = len(scenes)
-    ok = np.ones(n, bool)
-    at = np.arange(n)
-    for o in offsets:
-        j = at + o
-        inside = (j >= 0) & (j < n)
-        same = np.zeros(n, bool)
-        same[inside] = scenes[j[inside]] == scenes[inside]
-        ok &= same
-    return ok
+def positions(scenes: np.ndarray) -> np.ndarray:
+    """Each frame's position in its scene's run of consecutive frames (the frame number of a dataset whose
+    records are consecutive frames of their scenes: the synthetic world, TUM RGB-D)."""
+    if not len(scenes):
+        return np.zeros(0, np.int64)
+    starts = np.r_[0, np.flatnonzero(scenes[1:] != scenes[:-1]) + 1]
+    run = np.zeros(len(scenes), np.int64)
+    run[starts[1:]] = 1
+    return np.arange(len(scenes)) - starts[np.cumsum(run)]
 
 
-def windows_known(known: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
-    """Per frame, whether it and every frame t + o (inside the split) have a known pose."""
-    ok = known.copy()
-    for o in offsets:
-        j = np.clip(np.arange(len(known)) + o, 0, len(known) - 1)
-        ok &= known[j]
-    return ok
+def window_sources(scenes: np.ndarray, numbers: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
+    """(N, S) the index of the frame numbered numbers[t] + o in t's scene, per frame t and offset o; -1 where
+    the scene has no such frame (a window leaving its scene, or a frame a split file leaves out)."""
+    at = {(int(s), int(n)): i for i, (s, n) in enumerate(zip(scenes, numbers, strict=True))}
+    out = np.full((len(scenes), len(offsets)), -1, np.int64)
+    for i, (s, n) in enumerate(zip(scenes, numbers, strict=True)):
+        for k, o in enumerate(offsets):
+            out[i, k] = at.get((int(s), int(n) + o), -1)
+    return out
+
+
+def windows(scenes: np.ndarray, offsets: tuple[int, ...], numbers: np.ndarray | None = None) -> np.ndarray:
+    """Per frame of `scenes` (the scene of each frame), whether every frame t + o of t's scene is there;
+    `numbers`: the frames' numbers in their scenes (None: their positions, the scenes' frames in order)."""
+    numbers = positions(scenes) if numbers is None else numbers
+    return (window_sources(scenes, numbers, offsets) >= 0).all(1)
 
 
 class VideoFrames(TrainingFrames):
@@ -83,10 +91,14 @@ class VideoFrames(TrainingFrames):
         self.sequence, self.where = sequence_of(frames.split)
         self.extra_K = None if extra_K is None else torch.from_numpy(np.asarray(extra_K, np.float32))
         scenes = self.sequence.scenes()[self.where]
+        numbers = self.sequence.frame_numbers() if hasattr(self.sequence, "frame_numbers") else None
+        numbers = numbers[self.where] if numbers is not None else positions(scenes)
         n_extra = len(self) - self.n_split
         top = int(scenes.max()) + 1 if len(scenes) else 0
         extra = np.full(n_extra, top) if extra_K is not None else top + 1 + np.arange(n_extra)
-        self.has_window = windows(np.concatenate([scenes, extra]).astype(np.int64), self.offsets)
+        every = np.concatenate([scenes, extra]).astype(np.int64)
+        self.source_at = window_sources(every, np.concatenate([numbers, np.arange(n_extra)]), self.offsets)
+        self.has_window = (self.source_at >= 0).all(1)
         if not self.has_window.any():
             raise CreamError(
                 f"no training frame has a whole window of regime.video.offsets={list(self.offsets)} inside "
@@ -95,12 +107,14 @@ class VideoFrames(TrainingFrames):
         if given_poses:
             known = np.isfinite(np.asarray(self.sequence.poses)[self.where]).all(axis=(1, 2))
             known = np.concatenate([known, np.zeros(n_extra, bool)])  # a user's video has no poses
-            lacking = int((self.has_window & ~windows_known(known, self.offsets)).sum())
+            whole = known[:, None] & known[np.maximum(self.source_at, 0)]  # the target's and its sources'
+            lacking = int((self.has_window & ~whole.all(1)).sum())
             if lacking:
                 raise CreamError(
                     f"regime.video.poses=given needs the camera pose of every frame of a window, but "
-                    f"{lacking} window(s) of the training frames lack one (no groundtruth.txt, a gap "
-                    "longer than dataset.pose_max_gap, or dataset.unlabelled's): use regime.video.poses=net"
+                    f"{lacking} window(s) of the training frames lack one (no groundtruth.txt or "
+                    "dataset.odometry_poses, a gap longer than dataset.pose_max_gap, or dataset.unlabelled's)"
+                    ": use regime.video.poses=net"
                 )
 
     @property
@@ -122,14 +136,14 @@ class VideoFrames(TrainingFrames):
         s, whole = len(self.offsets), bool(self.has_window[i])
         if i >= self.n_split:  # a frame of dataset.unlabelled: one sequence with extra_K, without poses
             e, eye = i - self.n_split, torch.eye(4)
-            sources = [e + o if whole else e for o in self.offsets]
+            sources = [int(j) - self.n_split if whole else e for j in self.source_at[i]]
             return {**sample, "sources": torch.stack([self._extra_image(j) for j in sources]),
                     "K": self.extra_K if self.extra_K is not None else torch.eye(3),
                     "T_wc": eye, "T_wc_sources": eye.expand(s, 4, 4).clone(), "window": whole}  # fmt: skip
         at = int(self.where[i])
         flip = self.sequence.flipped(at)
         mirror = MIRROR if flip else np.eye(4)
-        sources = [int(self.where[i + o]) if whole else at for o in self.offsets]
+        sources = [int(self.where[j]) if whole else at for j in self.source_at[i]]
         poses = np.asarray(self.sequence.poses, np.float64)
         return {
             **sample,

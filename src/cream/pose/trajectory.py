@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cream.data.kitti import read_kitti_poses
 from cream.data.readers import numbers, text_lines
 from cream.data.tum import quat_to_matrix, read_poses
 from cream.errors import CreamError
@@ -18,7 +19,6 @@ from cream.io import atomic_write_bytes
 
 FORMATS = ("tum", "kitti")
 TUM_LINE = "1305031102.175304 1.3563 0.6305 1.6380 0.6132 0.5962 -0.3311 -0.3986"
-KITTI_LINE = "1 0 0 0.1 0 1 0 0.0 0 0 1 0.5  (12 numbers: the 3x4 pose, row by row)"
 
 
 @dataclass
@@ -61,17 +61,11 @@ def read_tum(path: str | Path) -> Trajectory:
 
 
 def read_kitti(path: str | Path, timestamps: np.ndarray | None = None) -> Trajectory:
-    rows = []
-    for number, parts in text_lines(path):
-        rows.append(numbers(path, number, parts, KITTI_LINE, 12, what="pose value"))
-    if not rows:
-        raise CreamError(f"trajectory file {path} holds no poses")
-    poses = np.tile(np.eye(4), (len(rows), 1, 1))
-    poses[:, :3, :] = np.asarray(rows).reshape(-1, 3, 4)
+    poses = read_kitti_poses(path)  # one reader of the format: cream.data.kitti's
     if timestamps is None:
-        timestamps = np.arange(len(rows), dtype=np.float64)
-    elif len(timestamps) != len(rows):
-        raise CreamError(f"{path} has {len(rows)} poses but its times list {len(timestamps)} timestamps")
+        timestamps = np.arange(len(poses), dtype=np.float64)
+    elif len(timestamps) != len(poses):
+        raise CreamError(f"{path} has {len(poses)} poses but its times list {len(timestamps)} timestamps")
     return Trajectory(np.asarray(timestamps, np.float64), poses)
 
 

@@ -107,6 +107,7 @@ class KittiDatasetConfig(RealDatasetConfig):
     gt: str = MISSING  # velodyne: projected scans; annotated: the depth benchmark's PNGs
     annotated_dir: str = MISSING  # the benchmark's train/ and val/ folders
     image_ext: str = MISSING
+    odometry_poses: str | None = MISSING  # KITTI odometry's poses/ folder (00.txt-10.txt) for its raw drives
 
 
 @dataclass(kw_only=True)

@@ -16,7 +16,7 @@ from cream.typed import is_int, require_number
 
 POSES = ("net", "given")  # regime.video.poses: the pose network, or the dataset's camera poses
 # datasets whose training split is ordered frames with their intrinsics and camera-to-world poses
-SEQUENCE_DATASETS = ("synthetic", "tum")
+SEQUENCE_DATASETS = ("synthetic", "tum", "kitti")
 VIDEO_REGIMES = " and ".join(n for n, s in REGIMES.items() if s.self_supervised)  # "video and video_kd"
 
 
