@@ -164,6 +164,7 @@ def test_median_scaled_scores_get_their_own_table_and_rows_without_labels_stay(t
             test = {k: rel for k in METRIC_KEYS}
             scaled = {k: rel / 2 for k in METRIC_KEYS}  # median-scaled: every score halved
             result = {"regime": regime, "seed": seed, "test": test, "test_median_scaled": scaled}
+            result |= {"global_step": 240, "duration_s": 24.0 * (2 if regime == "video" else 1)}
             result |= {
                 "frames": {"labelled": labelled},
                 "protocol": {"dataset": "synthetic", "split": "test"},
@@ -177,6 +178,7 @@ def test_median_scaled_scores_get_their_own_table_and_rows_without_labels_stay(t
     assert "0.250 ± 0.050" in metric.split("| R | 3 |")[1].splitlines()[0]
     assert "0.125 ± 0.025" in scaled.split("| R | 3 |")[1].splitlines()[0]  # R's median-scaled row
     assert "| Video − R |" in scaled and "median scaling" in scaled.lower()
+    assert "per optimiser step (median over seeds, start-up and scoring in): R 100 ms, Video 200 ms" in metric
     report = json.loads((tmp_path / "rep/report.json").read_text())
     video = next(g for g in report["median_scaled"]["seeds"] if g["regime"] == "video")
     assert video["mean"]["abs_rel"] == pytest.approx(0.2) and video["paired_vs_r"]["abs_rel"]["pairs"] == 3

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from omegaconf import DictConfig
 
 from cream.colour import encode_png
@@ -112,6 +113,13 @@ def cost_lines(runs: list[Run]) -> str:
             f"Students: {len(timed)} runs, {sum(timed) / 60:.1f} min in all "
             f"({sum(timed) / len(timed):.0f} s each)."
         )
+    per_step: dict[str, list[float]] = {}
+    for r in students:
+        if r.duration_s is not None and r.steps:
+            per_step.setdefault(label(r.regime), []).append(r.duration_s / r.steps)
+    if len(per_step) > 1:  # a video step reads three frames and runs a pose network: what a step costs
+        cells = ", ".join(f"{n} {1000 * float(np.median(v)):.0f} ms" for n, v in per_step.items())
+        lines.append(f"Run time per optimiser step (median over seeds, start-up and scoring in): {cells}.")
     for t in (r for r in runs if is_teacher(r.regime) and r.duration_s is not None):
         name = md_text(t.path.name)
         lines.append(f"Teacher ({name}): {t.duration_s / 60:.1f} min, {t.steps} steps, trained once.")
