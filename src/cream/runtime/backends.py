@@ -9,6 +9,7 @@ OpenVINO's deconvolution has no int8 kernel, as on AVX2); it runs on every CPU.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import os
 import time
 from collections.abc import Callable
@@ -29,6 +30,16 @@ Runner = Callable[[np.ndarray], np.ndarray]
 Timer = Callable[[np.ndarray, int, int], list[float]]  # (x, warmup, runs) -> ms per frame
 
 
+class Pending:
+    """A frame in the network: done() without waiting, result() waits and gives (1,1,H,W) metres."""
+
+    def __init__(self, result: Callable[[], np.ndarray], done: Callable[[], bool] = lambda: True) -> None:
+        self.result, self.done = result, done
+
+
+Starter = Callable[[np.ndarray], Pending]  # starts one frame without waiting for it
+
+
 @dataclass(kw_only=True)
 class Backend:
     name: str
@@ -36,6 +47,8 @@ class Backend:
     run: Runner | None  # None when unavailable
     note: str = ""
     timer: Timer | None = None  # its own frame timing (pipelined backends); None: time `run` call by call
+    start: Starter | None = None  # several frames in flight (the _stream backends); None: `run` only
+    in_flight: int = 1  # how many frames `start` may have in the network at once; collected in order
 
 
 class Unavailable(Exception):
@@ -151,6 +164,12 @@ def openvino_compile(model, precision: str, threads: int) -> Runner:
 
 
 def openvino_stream(model, precision: str, threads: int) -> tuple[Runner, Timer, int, int]:
+    """(run, timer, streams, in_flight) of openvino_stream_parts."""
+    run, timer, _, streams, in_flight = openvino_stream_parts(model, precision, threads)
+    return run, timer, streams, in_flight
+
+
+def openvino_stream_parts(model, precision: str, threads: int) -> tuple[Runner, Timer, Starter, int, int]:
     """A video pipeline: one stream per core (1 thread each) and one frame more in flight than streams, so a
     stream never waits for Python to hand it the next frame; each frame is still batch 1 and its latency is
     about in_flight / fps. Frames go to the requests in turn and complete in order; the timer gives, for each
@@ -181,7 +200,19 @@ def openvino_stream(model, precision: str, threads: int) -> tuple[Runner, Timer,
         stamps = [start] * in_flight + stream(x, runs)
         return [(stamps[i + in_flight] - stamps[i]) * 1000.0 / in_flight for i in range(runs)]
 
-    return _ov_runner(compiled), timer, streams, in_flight
+    turn = itertools.count()
+
+    def submit(x: np.ndarray) -> Pending:
+        request = requests[next(turn) % in_flight]
+        request.start_async({0: x}, share_inputs=True)  # x is kept by the Pending until it is collected
+
+        def result(x: np.ndarray = x) -> np.ndarray:
+            request.wait()
+            return request.get_output_tensor(0).data.copy()
+
+        return Pending(result, lambda: request.wait_for(0))
+
+    return _ov_runner(compiled), timer, submit, streams, in_flight
 
 
 _QUANTIZED: dict[tuple, object] = {}  # (the ONNX bytes' sha256, calibration digest) -> NNCF's int8 model
@@ -218,9 +249,11 @@ def _stream_backend(
     name: str, onnx_path: Path, threads: int, calib: np.ndarray | None, data: bytes | None
 ) -> Backend:
     model = openvino_model(onnx_path, "int8", calib, data)
-    run, timer, streams, in_flight = openvino_stream(model, "int8", threads)
+    run, timer, start, streams, in_flight = openvino_stream_parts(model, "int8", threads)
     note = f"{streams} streams, {in_flight} frames in flight; latency about {in_flight} frame times"
-    return Backend(name=name, precision="int8", run=run, note=note, timer=timer)
+    return Backend(
+        name=name, precision="int8", run=run, note=note, timer=timer, start=start, in_flight=in_flight
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -279,7 +312,7 @@ BACKENDS: Registry[BackendKind] = Registry(
         "cuda_fp16": BackendKind("fp16", "tensorrt", lambda i: _cuda_fp16(i.net)),
     },
 )
-# One frame at a time (predict.py, eval.py); a _stream backend pipelines frames (bench.py only).
+# One frame at a time (eval.py, slam.py); a _stream backend pipelines frames (bench.py, predict.py).
 FRAME_BACKENDS: Registry[BackendKind] = Registry(
     "backend", {n: k for n, k in BACKENDS.items() if not n.endswith("_stream")}
 )

@@ -22,12 +22,15 @@ from cream.export.onnx_cache import exported_onnx
 from cream.export.onnx_export import ExportInfo, onnx_file, weights_sha256
 from cream.io import file_hash
 from cream.models import Student
+from cream.registry import Registry
 from cream.runtime.backends import (
     FRAME_BACKENDS,
     GRAPH,
     ONNX_BACKENDS,
     PRECISION,
     Backend,
+    BackendKind,
+    Pending,
     depth_of,
     features_of,
     flip_mean,
@@ -81,13 +84,37 @@ class DepthPredictor:
     def __call__(self, rgb: np.ndarray, *, at_network: bool = False) -> np.ndarray:
         """(H,W,3) uint8 RGB -> (H,W) float32 metres, clipped to the training dataset's caps; `at_network`:
         at the network's resolution (network_size) instead of the frame's."""
-        h, w = rgb.shape[:2]
-        size = self.network_size(h, w)[::-1]
+        x = self._input_of(rgb)
+        return self._depth_of(self.runner(*x.shape[-2:])(x), rgb.shape, at_network)
+
+    @torch.no_grad()
+    def start(self, rgb: np.ndarray, *, at_network: bool = False) -> Pending:
+        """The frame entry without waiting: on a backend with several frames in flight (the _stream ones) the
+        frame is started and its Pending collected later, in order; on any other it runs now. The depth is
+        the same as __call__'s, bit for bit."""
+        x = self._input_of(rgb)
+        backend = self.backend_for(*x.shape[-2:])
+        if backend.start is None:
+            depth = self._depth_of(self.runner(*x.shape[-2:])(x), rgb.shape, at_network)
+            return Pending(lambda: depth)
+        job = backend.start(x)
+        return Pending(lambda: self._depth_of(job.result(), rgb.shape, at_network), job.done)
+
+    def frames_in_flight(self, h: int, w: int) -> int:
+        """How many frames of h x w start() may have in the network at once (1: one at a time)."""
+        backend = self.backend_for(*self.network_size(h, w))
+        return backend.in_flight if backend.start is not None else 1
+
+    def _input_of(self, rgb: np.ndarray) -> np.ndarray:
+        """(1,3,H,W) float32 in [0, 1] at the network's size."""
+        size = self.network_size(*rgb.shape[:2])[::-1]
         small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
-        x = np.ascontiguousarray(small.transpose(2, 0, 1), np.float32)[None] / np.float32(255.0)
-        pred = np.asarray(self.runner(size[1], size[0])(x)[0, 0], np.float32)
+        return np.ascontiguousarray(small.transpose(2, 0, 1), np.float32)[None] / np.float32(255.0)
+
+    def _depth_of(self, out: np.ndarray, shape: tuple[int, ...], at_network: bool) -> np.ndarray:
+        pred = np.asarray(out[0, 0], np.float32)
         if not at_network:
-            pred = cv2.resize(pred, (w, h), interpolation=cv2.INTER_LINEAR)
+            pred = cv2.resize(pred, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
         return np.clip(pred, self.min_depth, self.max_depth).astype(np.float32)
 
     def _input(self, image: torch.Tensor) -> torch.Tensor:
@@ -181,12 +208,13 @@ def load_predictor(
     backend: str = "torch_fp32",
     work_dir: Path | None = None,
     log_dir: str | Path = "logs",
+    backends: Registry[BackendKind] = FRAME_BACKENDS,
 ) -> DepthPredictor:
     """From a train.py checkpoint (PATH or latest: its dataset's resolution and caps), or (None) an untrained
     Student for smoke tests (run at the frame's own size, so tests on tiny frames stay fast). backend: one of
-    FRAME_BACKENDS."""
+    `backends` (predict.py: every backend, the _stream ones too)."""
 
-    FRAME_BACKENDS.lookup(backend)
+    backends.lookup(backend)
     ckpt = resolve_ckpt(ckpt, log_dir)
     if ckpt is None:
         log.warning("using an %s", UNTRAINED)
