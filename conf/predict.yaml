@@ -21,8 +21,11 @@ jet_max: null # metres at the top of the jet scale; null: the network's depth ca
 max_image_pixels: 50000000 # an input image of more pixels is refused from its header, before decoding (null: no cap)
 # what runs the network: torch_fp32 (the trained module), torch_cl_bf16, ort_fp32, openvino_fp32, openvino_bf16,
 # openvino_int8 (NNCF int8 calibrated on 64 training images of the checkpoint's dataset; the real-time
-# CPU path), cuda_fp16. ONNX backends export the network once per input size into the output folder's onnx/
+# CPU path), openvino_int8_avx2, their _stream variants (several frames in flight in the pipeline), cuda_fp16.
+# ONNX backends export the network once per input size into the output folder's onnx/
 backend: torch_fp32
+pipeline: true # decode, the network and writing overlapped on threads of their own, frames kept in order; false: one after another
+realtime: null # drop frames rather than fall behind (a bag or video played at its own rate); null: on for a camera, off for files
 
 hydra:
   run:

@@ -4,14 +4,16 @@ and a CameraInfo at the network's resolution, with the input frame's stamp and f
 The storage follows the output's name: file.bag (ROS 1), file.mcap (an MCAP file), any other name a ROS 2
 bag folder (sqlite3). The bag is written under a temporary name beside the target and renamed when it is
 whole; on any failure the partial file is removed, so nothing half-written is left under the target name.
-predict_bag streams a bag's colour frames through a DepthPredictor into such a bag (predict.py input=<bag>).
+predict_bag streams a bag's colour frames through a DepthPredictor into such a bag (predict.py input=<bag>),
+pipelined or one stage after another (cream.runtime.stream).
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-import time
+from collections.abc import Callable, Iterator
+from contextlib import closing, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,7 @@ from rosbags.typesys import Stores, get_typestore
 from cream.data.bag import colour_frames
 from cream.data.transforms import scale_K
 from cream.errors import CreamError
+from cream.runtime.stream import run_frames
 
 IMAGE, CAMERA_INFO = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo"
 
@@ -148,43 +151,41 @@ def predict_bag(
     predictor: Any,
     topics: tuple[str | None, str, str],
     max_frames: int | None = None,
+    pipeline: bool = True,
+    realtime: bool = False,
 ) -> dict[str, Any]:
     """Depth of every colour frame of the bag `source` (streamed) written to the bag `target` at the
     network's resolution; `topics`: (input colour topic or None for the bag's one, depth, camera info).
-    Returns the frame count and the per-frame cost of decoding, the network and writing, in milliseconds."""
-    frames = colour_frames(source, topics[0], max_frames)
-    spent = {"decode": 0.0, "network": 0.0, "write": 0.0}
-    n, size, tic, warm = 0, None, time.perf_counter(), 0.0
-    with DepthBagWriter(target, depth_topic=topics[1], info_topic=topics[2]) as writer:
-        while True:
-            t0 = time.perf_counter()
-            item = next(frames, None)
-            if item is None:
-                break
-            rgb, stamp, frame_id, camera = item
-            decode = time.perf_counter() - t0
-            if n == 0:
-                predictor(rgb, at_network=True)  # builds the backend for this size outside the timing
-                warm = time.perf_counter() - t0 - decode
-            t1 = time.perf_counter()
-            depth = predictor(rgb, at_network=True)
-            t2 = time.perf_counter()
-            h, w = rgb.shape[:2]
-            size = depth.shape
-            K = None if camera is None else scale_K(camera.K, size[1] / w, size[0] / h)
-            writer.write(depth, stamp_ns=stamp, frame_id=frame_id, K=K)
-            t3 = time.perf_counter()
-            for key, dt in zip(spent, (decode, t2 - t1, t3 - t2), strict=True):
-                spent[key] += dt
-            n += 1
-        if n == 0:
-            raise CreamError(f"input {source} has no colour frame to predict from")
-    wall = time.perf_counter() - tic - warm  # camera to depth written, without the backend's build
+    pipeline: decode, the network and writing overlapped (cream.runtime.stream); realtime: the bag played at
+    the rate of its stamps, dropping frames the network cannot keep up with. Returns run_frames' report (the
+    frame count, end-to-end fps, latency, the per-frame cost of decoding, the network and writing)."""
+    size: list[tuple[int, int]] = []
+
+    def frames() -> Iterator[tuple[np.ndarray, Any, float]]:  # (RGB, meta, seconds): the bag's own clock
+        with closing(colour_frames(source, topics[0], max_frames)) as messages:  # closed where it was read
+            for rgb, stamp, frame_id, camera in messages:
+                yield rgb, (stamp, frame_id, camera), stamp * 1e-9
+
+    @contextmanager
+    def sink() -> Iterator[Callable[[Any], None]]:
+        with DepthBagWriter(target, depth_topic=topics[1], info_topic=topics[2]) as writer:
+
+            def write(frame: Any) -> None:
+                (stamp, frame_id, camera), (h, w) = frame.meta, frame.rgb.shape[:2]
+                size[:] = [frame.depth.shape]
+                K = None if camera is None else scale_K(camera.K, size[0][1] / w, size[0][0] / h)
+                writer.write(frame.depth, stamp_ns=stamp, frame_id=frame_id, K=K)
+
+            yield write
+
+    report = run_frames(
+        frames=frames(), predictor=predictor, sink=sink, pipeline=pipeline, realtime=realtime, at_network=True
+    )
+    if report["frames"] == 0:
+        raise CreamError(f"input {source} has no colour frame to predict from")
     return {
         "bag": str(target),
-        "frames": n,
-        "depth_size": f"{size[1]}x{size[0]}",
+        "depth_size": f"{size[0][1]}x{size[0][0]}",
         "topics": {"depth": topics[1], "camera_info": topics[2]},
-        "ms_per_frame": {k: round(1000 * v / n, 3) for k, v in spent.items()},
-        "end_to_end_fps": round(n / wall, 2),
+        **report,
     }

@@ -45,6 +45,8 @@ class PredictSettings:
     jet_max: float | None  # None: the network's depth cap
     max_image_pixels: int | None  # None: no cap
     pixel_cap_given: bool  # False: the config has no max_image_pixels key (the readers' default applies)
+    pipeline: bool  # decode, the network and writing on threads of their own (cream.runtime.stream)
+    realtime: bool  # a live source: drop frames rather than fall behind (null resolved: on for a camera)
 
 
 def predict_settings(cfg: DictConfig) -> PredictSettings:
@@ -66,6 +68,18 @@ def predict_settings(cfg: DictConfig) -> PredictSettings:
             raise CreamError(f"{key} must be a topic name starting with '/', got {topic!r}{null}")
     if cfg.depth_topic == cfg.camera_info_topic:
         raise CreamError(f"depth_topic and camera_info_topic are both {cfg.depth_topic}: give them two names")
+    pipeline, realtime = cfg.get("pipeline", True), cfg.get("realtime")
+    if not isinstance(pipeline, bool):
+        raise CreamError(f"pipeline must be true or false, got {pipeline!r}")
+    if realtime is not None and not isinstance(realtime, bool):
+        raise CreamError(f"realtime must be true, false or null (null: on for a camera), got {realtime!r}")
+    if realtime and not pipeline:
+        raise CreamError(
+            "realtime=true drops the frames the network cannot keep up with, which only the pipeline does: "
+            "set pipeline=true, or realtime=false"
+        )
+    if realtime is None:  # a camera is live; a file is read as fast as the network goes, every frame kept
+        realtime = pipeline and str(cfg.input).isdigit()
     return PredictSettings(
         ckpt=cfg.ckpt,
         log_dir=str(cfg.paths.log_dir),
@@ -83,6 +97,8 @@ def predict_settings(cfg: DictConfig) -> PredictSettings:
         jet_max=float(cfg.jet_max) if cfg.get("jet_max") else None,
         max_image_pixels=cfg.get("max_image_pixels"),
         pixel_cap_given="max_image_pixels" in cfg,
+        pipeline=pipeline,
+        realtime=realtime,
     )
 
 
