@@ -24,7 +24,15 @@ from cream.runtime.predictor import DepthPredictor
 from cream.runtime.stream import StreamFrame, run_frames
 from cream.settings.deploy import PredictSettings
 
-__all__ = ["folder_images", "open_capture", "predict_images", "predict_video", "side_by_side"]
+__all__ = [
+    "DepthVideo",
+    "capture_frames",
+    "folder_images",
+    "open_capture",
+    "predict_images",
+    "predict_video",
+    "side_by_side",
+]
 
 
 def open_capture(value: Any, kind: str) -> cv2.VideoCapture:

@@ -6,8 +6,9 @@ drops the oldest frame waiting there (the freshest is the one worth predicting) 
 reader waits. An exception in any stage stops the other two and is raised again, as it was, in the caller.
 
 run_frames(pipeline=False) runs the same three stages one after another on the caller's thread. Both report
-the same figures: end-to-end fps, per-frame latency from a frame's arrival (read complete) to its depth
-written, the network's own fps in the same run, the per-stage cost and the frames dropped.
+the same figures (cream.runtime.timing.StageTally): end-to-end fps, per-frame latency from a frame's arrival
+(read complete) to its depth written, the network's own fps in the same run, the per-stage cost and the
+frames dropped.
 """
 
 from __future__ import annotations
@@ -19,19 +20,19 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import AbstractContextManager, closing
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from cream.runtime.backends import Pending
+from cream.runtime.timing import StageTally
 
-__all__ = ["THREADS", "StreamFrame", "run_frames", "summary"]
+__all__ = ["THREADS", "StreamFrame", "run_frames"]
 
 THREADS = ("cream-reader", "cream-network", "cream-writer")  # the stages' thread names
 POLL_S = 0.05  # how often a stage waiting on a queue looks whether another stage failed
 END = object()  # after the last frame, through both queues
-LATENCY = ("p50", "p99", "max")  # latency_ms's keys
 
 
 @dataclass(slots=True, kw_only=True)
@@ -51,44 +52,6 @@ class _Stopped(Exception):
     """Another stage failed: leave quietly (its exception is the one raised)."""
 
 
-@dataclass(kw_only=True)
-class _Tally:
-    """What the stages measure; each field is written by one stage only."""
-
-    start: float = 0.0
-    read: int = 0
-    dropped: int = 0
-    written: int = 0
-    last: float = 0.0
-    decode_s: float = 0.0
-    network_s: float = 0.0  # time with at least one frame in the network
-    write_s: float = 0.0
-    in_flight: int = 1
-    latencies: list[float] = field(default_factory=list)
-
-    def report(self, *, pipeline: bool, realtime: bool) -> dict[str, Any]:
-        n, wall = self.written, self.last - self.start
-        ms = np.percentile(np.asarray(self.latencies) * 1000.0, [50, 99, 100]) if n else [None] * 3
-        per = {
-            "decode": (self.decode_s, self.read),
-            "network": (self.network_s, n),
-            "write": (self.write_s, n),
-        }
-        return {
-            "pipeline": pipeline,
-            "realtime": realtime,
-            "frames": n,
-            "dropped": self.dropped,
-            "end_to_end_fps": round(n / wall, 2) if n and wall > 0 else None,
-            "network_fps": round(n / self.network_s, 2) if n and self.network_s > 0 else None,
-            "latency_ms": {
-                k: None if v is None else round(float(v), 2) for k, v in zip(LATENCY, ms, strict=True)
-            },
-            "ms_per_frame": {k: round(1000.0 * t / c, 3) if c else None for k, (t, c) in per.items()},
-            "in_flight": self.in_flight,
-        }
-
-
 Source = Iterable[tuple[np.ndarray, Any, float | None]]  # (RGB, meta, seconds into the recording or None)
 Write = Callable[[StreamFrame], None]
 Sink = Callable[[], AbstractContextManager[Write]]  # opened and closed on the thread that writes
@@ -102,7 +65,7 @@ def run_frames(
     pipeline: bool = True,
     realtime: bool = False,
     at_network: bool = False,
-    queue_size: int = 4,
+    queue_size: int = 2,
 ) -> dict[str, Any]:
     """Depth for every frame of `frames`, each handed (frame.depth set) to the function that `sink()`'s
     context gives, in the source's order; the context ends with the exception that stopped the run, if any,
@@ -116,7 +79,7 @@ def run_frames(
     latency_ms p50/p99/max, ms_per_frame decode/network/write, in_flight)."""
     if realtime and not pipeline:
         raise ValueError("realtime needs the pipeline: the synchronous path cannot drop frames")
-    tally = _Tally()
+    tally = StageTally()
     stages = _Pipeline if pipeline else _Inline
     stages(tally=tally, predictor=predictor, sink=sink, at_network=at_network).go(
         iter(frames), realtime=realtime, queue_size=queue_size
@@ -125,7 +88,7 @@ def run_frames(
 
 
 class _Stages:
-    def __init__(self, *, tally: _Tally, predictor: Any, sink: Sink, at_network: bool) -> None:
+    def __init__(self, *, tally: StageTally, predictor: Any, sink: Sink, at_network: bool) -> None:
         self.tally, self.sink, self.predictor, self.at_network = tally, sink, predictor, at_network
         start = getattr(predictor, "start", None)
         if start is not None:
@@ -333,15 +296,3 @@ class _Pipeline(_Stages):
                 if frame is END:
                     return
                 last = self.emit(write, frame, last)
-
-
-def summary(report: dict[str, Any]) -> str:
-    """The run's one printed line: camera-to-depth fps and latency beside the network's fps, and drops."""
-    lat = report["latency_ms"]
-    how = "pipelined" if report["pipeline"] else "synchronous"
-    flight = f", {report['in_flight']} in flight" if report["in_flight"] > 1 else ""
-    return (
-        f"{report['frames']} frames, {how}: {report['end_to_end_fps']} fps end to end "
-        f"(network {report['network_fps']} fps{flight}), latency p50 {lat['p50']} ms, p99 {lat['p99']} ms, "
-        f"{report['dropped']} dropped"
-    )

@@ -1,10 +1,12 @@
-"""Wall-clock timing of batch-1 inference and the per-precision roofline it is compared against."""
+"""Wall-clock timing of batch-1 inference and the per-precision roofline it is compared against; the
+end-to-end figures of a stream of frames (StageTally: fps, latency, drops, the run's one summary line)."""
 
 from __future__ import annotations
 
 import os
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -43,6 +45,62 @@ def fps_stats(ms: list[float]) -> dict[str, float]:
         "mean_ms": mean,
         "median_ms": float(np.median(ms)),
     }
+
+
+LATENCY = ("p50", "p99", "max")  # a StageTally report's latency_ms keys
+
+
+@dataclass(kw_only=True)
+class StageTally:
+    """What cream.runtime.stream's stages measure of a run (each field written by one stage only), and the
+    report predict.py writes: frames, dropped, end-to-end fps, the network's fps inside the run (frames / the
+    time with at least one frame in it), latency p50 / p99 / max from arrival to written, ms per frame per
+    stage."""
+
+    start: float = 0.0
+    read: int = 0
+    dropped: int = 0
+    written: int = 0
+    last: float = 0.0
+    decode_s: float = 0.0
+    network_s: float = 0.0  # time with at least one frame in the network
+    write_s: float = 0.0
+    in_flight: int = 1
+    latencies: list[float] = field(default_factory=list)
+
+    def report(self, *, pipeline: bool, realtime: bool) -> dict[str, Any]:
+        n, wall = self.written, self.last - self.start
+        ms = np.percentile(np.asarray(self.latencies) * 1000.0, [50, 99, 100]) if n else [None] * 3
+        per = {
+            "decode": (self.decode_s, self.read),
+            "network": (self.network_s, n),
+            "write": (self.write_s, n),
+        }
+        return {
+            "pipeline": pipeline,
+            "realtime": realtime,
+            "frames": n,
+            "dropped": self.dropped,
+            "end_to_end_fps": round(n / wall, 2) if n and wall > 0 else None,
+            "network_fps": round(n / self.network_s, 2) if n and self.network_s > 0 else None,
+            "latency_ms": {
+                k: None if v is None else round(float(v), 2) for k, v in zip(LATENCY, ms, strict=True)
+            },
+            "ms_per_frame": {k: round(1000.0 * t / c, 3) if c else None for k, (t, c) in per.items()},
+            "in_flight": self.in_flight,
+        }
+
+
+def summary(report: dict[str, Any]) -> str:
+    """The run's one printed line: camera-to-depth fps and latency beside the network's fps, and drops."""
+    lat = report["latency_ms"]
+    how = "pipelined" if report["pipeline"] else "synchronous"
+    flight = f", {report['in_flight']} in flight" if report["in_flight"] > 1 else ""
+    return (
+        f"{report['frames']} frames, {how}: {report['end_to_end_fps']} fps end to end "
+        f"(network {report['network_fps']} fps{flight}), latency p50 {lat['p50']} ms, p99 {lat['p99']} ms, "
+        f"{report['dropped']} dropped"
+    )
 
 
 def _best_rate(fn: Callable[[], object], flops: float, repeats: int) -> float:

@@ -26,7 +26,7 @@ from cream.runtime.backends import BACKENDS
 from cream.runtime.bag_writer import predict_bag
 from cream.runtime.frame_io import folder_images, open_capture, predict_images, predict_video
 from cream.runtime.predictor import UNTRAINED, load_predictor
-from cream.runtime.stream import summary
+from cream.runtime.timing import summary
 from cream.settings.deploy import predict_settings
 
 log = logging.getLogger(__name__)
