@@ -8,14 +8,13 @@ import json
 import numpy as np
 import pytest
 
-from cream.data.bag import open_bag
-from cream.data.bag_decode import camera_of, decode_depth, stamp_ns
+from cream.data.bag_decode import camera_of, decode_depth
 from cream.data.transforms import scale_K
 from cream.errors import CreamError
 from cream.runtime.bag_writer import predict_bag
 from cream.runtime.predictor import load_predictor
 from cream.tasks.predict import predict
-from helpers.bags import bag_path, tiny_scene, write_bag
+from helpers.bags import bag_path, read_back, tiny_scene, write_bag
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
 
@@ -27,15 +26,6 @@ def source(tmp_path_factory):
     path = bag_path(folder, "ros1")
     stamps = write_bag(path, scene, storage="ros1", depth=None)
     return path, scene, stamps
-
-
-def read_back(path) -> list[tuple[str, int, str, object]]:
-    out = []
-    with open_bag(path) as reader:
-        for conn, _, raw in reader.messages():
-            msg = reader.deserialize(raw, conn.msgtype)
-            out.append((conn.topic, stamp_ns(msg), str(msg.header.frame_id), msg))
-    return out
 
 
 @pytest.mark.parametrize("name", ["depth.mcap", "depth_bag", "depth.bag"])

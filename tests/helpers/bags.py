@@ -13,6 +13,8 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
 
+from cream.data.bag import open_bag
+from cream.data.bag_decode import stamp_ns
 from cream.data.synthetic import WorldSpec, render_scene
 
 T0 = 1_700_000_000  # the scene's first stamp, whole seconds
@@ -176,6 +178,16 @@ def write_messages(path: Path, storage: str, messages: list) -> None:
             for leftover in folder.iterdir():
                 leftover.unlink()
             folder.rmdir()
+
+
+def read_back(path: Path) -> list[tuple[str, int, str, object]]:
+    """(topic, header stamp ns, frame id, message) of every message of a bag, in the bag's order."""
+    out = []
+    with open_bag(path) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            out.append((conn.topic, stamp_ns(msg), str(msg.header.frame_id), msg))
+    return out
 
 
 def tum_bag_of_folder(folder: Path, path: Path) -> Path:
