@@ -240,3 +240,15 @@ def test_add_names_this_machine_where_the_result_has_none(tmp_path, monkeypatch)
     assert entry["machine"] == machine and entry["date"] == "2026-12-30"
     assert ledger.main([*argv, "--date", "2026-12-30"]) == 0  # a second run the same day: its own file
     assert (tmp_path / "docs" / "results" / "2026-12-30_report-test_2.json").is_file()
+
+
+def test_a_reports_tables_go_into_a_result_file_as_t1_t2():
+    from cream.reporting.ledger import markdown_tables
+
+    page = (
+        "# x\n\n| Method | Rel |\n|---|---|\n| R | 0.3 \\| 1 |\n| T | 0.2 |\n\ntext\n\n| a |\n|---|\n| 4 |\n"
+    )
+    assert markdown_tables(page) == {
+        "t1": {"columns": ["Method", "Rel"], "rows": [["R", "0.3 \\| 1"], ["T", "0.2"]]},
+        "t2": {"columns": ["a"], "rows": [["4"]]},
+    }

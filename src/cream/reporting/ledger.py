@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -219,10 +220,18 @@ def main(argv: list[str] | None = None) -> int:
     add.add_argument("--measurement", required=True)
     add.add_argument("--command", required=True, help="the command that produced the result")
     add.add_argument("--date", default=None, help="YYYY-MM-DD (default: today)")
+    add.add_argument(
+        "--tables-from",
+        type=Path,
+        default=None,
+        help="a Markdown file (report.md): its tables as t1, t2, ...",
+    )
     args = parser.parse_args(argv)
     try:
         if args.action == "add":
             result = read_any(args.result)
+            if args.tables_from is not None:
+                result["tables"] = markdown_tables(args.tables_from.read_text(encoding="utf-8"))
             path = record(
                 result,
                 measurement=args.measurement,
@@ -244,6 +253,20 @@ def main(argv: list[str] | None = None) -> int:
     except LedgerError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+
+
+def markdown_tables(text: str) -> dict[str, dict[str, list]]:
+    """The Markdown tables of a page (report.md) as t1, t2, ...: columns and rows of cell text."""
+    tables, block = {}, []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            cells = re.split(r"(?<!\\)\|", line.strip()[1:-1] if line.strip().endswith("|") else line[1:])
+            block.append([c.strip() for c in cells])
+            continue
+        if len(block) > 2:  # a header, its rule and rows
+            tables[f"t{len(tables) + 1}"] = {"columns": block[0], "rows": block[2:]}
+        block = []
+    return tables
 
 
 def read_any(path: Path) -> dict[str, Any]:
