@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from cream.data.tum import FREIBURG, associate, quat_to_matrix
+from cream.data.rigid import quat_to_matrix
+from cream.data.tum import FREIBURG, associate
 from cream.errors import CreamError
 from helpers.data import TUM_T0, datamodule, make_tum, nyu_depth, tum_pose, tum_sequences
 

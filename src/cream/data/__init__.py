@@ -51,6 +51,7 @@ __all__ = [
     "pairing",
     "readers",
     "real",
+    "rigid",
     "synthetic",
     "transforms",
     "tum",

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from cream.data.readers import text_lines
-from cream.data.tum import quat_to_matrix
+from cream.data.rigid import quat_to_matrix
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes
 from cream.pose.orbslam import SENSOR_NAMES

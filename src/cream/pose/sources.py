@@ -16,9 +16,10 @@ import numpy as np
 from cream.data.bag import BagSource
 from cream.data.kitti import Calibration, read_calib
 from cream.data.readers import read_depth, read_rgb, require_file
+from cream.data.rigid import pose_at
 from cream.data.synthetic import WorldSpec, render_scene
 from cream.data.transforms import intrinsics_matrix
-from cream.data.tum import FREIBURG, associate, pose_at, read_poses, read_stamped
+from cream.data.tum import FREIBURG, associate, read_poses, read_stamped
 from cream.errors import CreamError
 from cream.pose.trajectory import Trajectory, read_kitti, read_times
 from cream.registry import Registry

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from cream.data.readers import numbers, text_lines
-from cream.data.tum import quat_to_matrix, read_poses
+from cream.data.rigid import quat_to_matrix
+from cream.data.tum import read_poses
 from cream.errors import CreamError
 from cream.io import atomic_write_bytes
 
