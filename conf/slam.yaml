@@ -17,6 +17,10 @@ sequence:
   name: null # tum: the sequence folder (e.g. rgbd_dataset_freiburg1_xyz); kitti_odometry: e.g. "00"; bag: file.bag, a ROS 2 bag folder or file.mcap (an absolute path too)
   intrinsics: null # [fx, fy, cx, cy] of the stored frames; null: tum from the freiburg name, kitti from calib.txt, bag from its CameraInfo
   topics: {colour: null, depth: null, camera_info: null} # bag: the topics, as dataset=bag's (null: found by message type)
+  pose_topic: null # bag: the ground-truth trajectory's nav_msgs/Odometry or tf topic, as dataset=bag's (null: no ground truth, no ATE)
+  pose_frames: null # bag: tf [parent, child] (the world's and the camera's frames); null: an Odometry's own
+  pose_frame_convention: optical # bag: the child frame's axes: optical (x right, y down, z forward) or body (REP 103)
+  pose_max_gap: 0.1 # bag: seconds between two pose messages still interpolated across
   depth_scale: 5000.0 # tum: stored depth value / depth_scale = metres
   max_dt: 0.02 # tum, bag: rgb/depth pairing tolerance in seconds
   limit: null # use only the first N frames (tum, kitti_odometry, bag)

@@ -225,7 +225,8 @@ def test_the_source_travels_to_loader_workers_without_its_open_bag(scene, tmp_pa
     dm = bag_dm(path)
     records, frames = frames_of(dm)
     copy = pickle.loads(pickle.dumps(dm.source))
-    assert copy._reader is None and np.array_equal(copy.load(records[2]).depth, frames[2].depth)
+    assert copy.files[0][1]._reader is None
+    assert np.array_equal(copy.load(records[2]).depth, frames[2].depth)
 
 
 @pytest.mark.slow  # trains

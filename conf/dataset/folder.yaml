@@ -25,7 +25,8 @@ eval_batch_size: 12
 num_workers: 4 # loader processes
 hflip: true # random horizontal flip in training (updates K)
 labelled_fraction: 1.0 # of the training split, the part whose depth trains (its first frames); the rest is unlabelled
-unlabelled: null # extra frames without depth: a folder of images or a video file (T's tensor stage and kd read them)
+unlabelled: null # extra frames without depth: a folder of images, a video file or a ROS bag (T's tensor stage and kd read them)
+unlabelled_topic: null # a bag given as unlabelled: its colour topic (null: the bag's one colour topic)
 unlabelled_step: 1 # keep every n-th unlabelled frame (a long video)
 unlabelled_intrinsics: null # [fx, fy, cx, cy] of the unlabelled frames in the file's pixels: regime=video reads them as a sequence
 max_image_pixels: 50000000 # an image or video frame of more pixels is refused before decoding (null: no cap)

@@ -11,7 +11,7 @@ import numpy as np
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from cream.data.synthetic import WorldSpec, render_scene
 
@@ -33,7 +33,12 @@ def bag_path(folder: Path, storage: str, name: str = "rec") -> Path:
 
 
 def _store(storage: str):
-    return get_typestore(Stores.ROS1_NOETIC if storage == "ros1" else Stores.ROS2_HUMBLE)
+    ts = get_typestore(Stores.ROS1_NOETIC if storage == "ros1" else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in ts.types:  # ROS 1 Noetic's store lacks tf2_msgs
+        ts.register(
+            get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage")
+        )
+    return ts
 
 
 def _header(ts, ns: int, frame: str):
@@ -120,9 +125,12 @@ def write_bag(
         "/camera/depth/image",
         "/camera/color/camera_info",
     ),
+    t0_ns: int = T0 * 10**9,
+    more: list | None = None,
 ) -> list[int]:
-    """A bag of the scene's frames at 10 Hz from T0; depth stamped `jitter[i]` seconds after its colour
-    frame (0 where None). Returns the colour stamps (ns)."""
+    """A bag of the scene's frames at 10 Hz from `t0_ns`; depth stamped `jitter[i]` seconds after its colour
+    frame (0 where None); `more`: further (log ns, topic, msgtype, message), e.g. pose_messages. Returns the
+    colour stamps (ns)."""
     ts = _store(storage)
     n = len(scene["rgb"])
     jitter = np.zeros(n) if jitter is None else jitter
@@ -130,7 +138,7 @@ def write_bag(
     messages = []  # (log ns, topic, msgtype, message)
     stamps = []
     for i in range(n):
-        ns = T0 * 10**9 + i * 100_000_000
+        ns = t0_ns + i * 100_000_000
         stamps.append(ns)
         c = colour_message(ts, ns, scene["rgb"][i], colour)
         messages.append((ns, topics[0], c.__msgtype__, c))
@@ -147,7 +155,7 @@ def write_bag(
         if info:
             m = camera_info(ts, ns, scene["K"], size, model, dist)
             messages.append((ns, topics[2], m.__msgtype__, m))
-    write_messages(path, storage, messages)
+    write_messages(path, storage, messages + list(more or []))
     return stamps
 
 
@@ -201,3 +209,62 @@ def tum_bag_of_folder(folder: Path, path: Path) -> Path:
     write_messages(path, "ros1", messages)
     (path.parent / f"{path.stem}-groundtruth.txt").write_bytes((folder / "groundtruth.txt").read_bytes())
     return path
+
+
+# ----- poses: nav_msgs/Odometry and tf2_msgs/TFMessage ---------------------------------------------------
+def _pose_parts(ts, T: np.ndarray):
+    """geometry_msgs Vector3/Point and Quaternion of a 4x4 pose (x, y, z, w as matrix_to_quat gives it)."""
+    from cream.pose.trajectory import matrix_to_quat
+
+    q = matrix_to_quat(T[:3, :3])
+    Quat = ts.types["geometry_msgs/msg/Quaternion"]
+    return [float(v) for v in T[:3, 3]], Quat(x=q[0], y=q[1], z=q[2], w=q[3])
+
+
+def odometry_message(ts, ns: int, T: np.ndarray, frame: str = "odom", child: str = "base_link"):
+    t, q = _pose_parts(ts, T)
+    Point, Pose = ts.types["geometry_msgs/msg/Point"], ts.types["geometry_msgs/msg/Pose"]
+    PoseCov, TwistCov = (
+        ts.types["geometry_msgs/msg/PoseWithCovariance"],
+        ts.types["geometry_msgs/msg/TwistWithCovariance"],
+    )
+    Twist, Vector3 = ts.types["geometry_msgs/msg/Twist"], ts.types["geometry_msgs/msg/Vector3"]
+    zero = Vector3(x=0.0, y=0.0, z=0.0)
+    return ts.types["nav_msgs/msg/Odometry"](
+        header=_header(ts, ns, frame), child_frame_id=child,
+        pose=PoseCov(
+            pose=Pose(position=Point(x=t[0], y=t[1], z=t[2]), orientation=q), covariance=np.zeros(36)
+        ),
+        twist=TwistCov(twist=Twist(linear=zero, angular=zero), covariance=np.zeros(36)),
+    )  # fmt: skip
+
+
+def tf_message(ts, ns: int, transforms: list[tuple[str, str, np.ndarray]]):
+    """A TFMessage of (parent, child, child's pose in parent) transforms stamped `ns`."""
+    Stamped, Transform = (
+        ts.types["geometry_msgs/msg/TransformStamped"],
+        ts.types["geometry_msgs/msg/Transform"],
+    )
+    Vector3 = ts.types["geometry_msgs/msg/Vector3"]
+    out = []
+    for parent, child, T in transforms:
+        t, q = _pose_parts(ts, T)
+        move = Transform(translation=Vector3(x=t[0], y=t[1], z=t[2]), rotation=q)
+        out.append(Stamped(header=_header(ts, ns, parent), child_frame_id=child, transform=move))
+    return ts.types["tf2_msgs/msg/TFMessage"](transforms=out)
+
+
+def pose_messages(
+    storage: str, stamps: list[int], poses: np.ndarray, kind: str = "odometry", **frames
+) -> list:
+    """(log ns, topic, msgtype, message) of a pose stream at `stamps` (ns): `odometry` on /odom, or `tf` on
+    /tf (parent -> child from `frames`, default world -> camera_optical)."""
+    ts = _store(storage)
+    out = []
+    for ns, T in zip(stamps, poses, strict=True):
+        if kind == "odometry":
+            out.append((ns, "/odom", "nav_msgs/msg/Odometry", odometry_message(ts, ns, T, **frames)))
+        else:
+            edge = (frames.get("parent", "world"), frames.get("child", "camera_optical"), T)
+            out.append((ns, "/tf", "tf2_msgs/msg/TFMessage", tf_message(ts, ns, [edge])))
+    return out

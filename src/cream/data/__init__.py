@@ -12,7 +12,7 @@ from cream.registry import Registry
 @functools.cache
 def datamodule_classes() -> Registry[type[DepthDataModule]]:
     """dataset.name -> its DataModule (imported on first use: NYU's readers bring h5py and scipy)."""
-    from cream.data.bag import BagDataModule
+    from cream.data.bag_source import BagDataModule
     from cream.data.folder import FolderDataModule
     from cream.data.kitti import KittiDataModule
     from cream.data.nyu import NyuDataModule
@@ -45,6 +45,8 @@ __all__ = [
     # the modules other packages may import (cream.data.<module>); any other module is the package's own
     "bag",
     "bag_decode",
+    "bag_poses",
+    "bag_source",
     "check",
     "datamodule",
     "kitti",

@@ -1,15 +1,14 @@
-"""ROS bags as a dataset: a ROS 1 .bag, a ROS 2 bag folder (sqlite3 .db3 or .mcap), or a bare .db3 / .mcap
-file, read through rosbags (no ROS installation), streamed message by message.
+"""Reading ROS bags: a ROS 1 .bag, a ROS 2 bag folder (sqlite3 .db3 or .mcap), or a bare .db3 / .mcap file,
+through rosbags (no ROS installation), streamed message by message.
 
 Topics are found by message type (colour and depth told apart by their first message's encoding) unless
-dataset.topics names them; colour and depth pair by the nearest header stamp within dataset.max_dt (TUM's
-rule); splits are time ranges in seconds from the bag's first message. Depth is metres (REP 118).
+named; one pass (index_bag) reads the stamps of the image topics, the first CameraInfo and the pose
+messages (cream.data.bag_poses), keeping no image; colour_frames streams one colour topic. The dataset over
+this is cream.data.bag_source. Depth is metres (REP 118).
 """
 
 from __future__ import annotations
 
-import logging
-import os
 import sqlite3
 import struct
 import time
@@ -25,22 +24,10 @@ from rosbags.rosbag1 import ReaderError as Reader1Error
 from rosbags.rosbag2 import ReaderError as Reader2Error
 from rosbags.typesys import Stores, get_typestore
 
-from cream.data.bag_decode import (
-    Camera,
-    camera_of,
-    decode_colour,
-    decode_depth,
-    image_kind,
-    stamp_ns,
-    undistort,
-)
-from cream.data.pairing import associate
-from cream.data.readers import SampleError, check_same_size
-from cream.data.real import Inventory, RealDataModule, Record, Source
-from cream.data.transforms import Frame, intrinsics_matrix
+from cream.data.bag_decode import Camera, camera_of, decode_colour, image_kind, stamp_ns, undistort
+from cream.data.bag_poses import PoseSpec, TfTree, pose_connections
 from cream.errors import CreamError
 
-log = logging.getLogger(__name__)
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
@@ -64,7 +51,7 @@ def bag_error(path: Path, err: BaseException) -> CreamError:
     )
 
 
-def _read_errors() -> tuple[type[BaseException], ...]:
+def read_errors() -> tuple[type[BaseException], ...]:
     return (AnyReaderError, Reader1Error, Reader2Error, sqlite3.Error, struct.error, OSError, ValueError,
             KeyError, IndexError, EOFError, AssertionError)  # fmt: skip
 
@@ -87,7 +74,7 @@ def check_bag_path(path: str | Path) -> Path:
 def open_bag(path: str | Path) -> Iterator[Any]:
     """An open rosbags AnyReader; any failure of the file (not a bag, truncated) is one CreamError."""
     p = check_bag_path(path)
-    errors = _read_errors()
+    errors = read_errors()
     try:
         reader = AnyReader([p], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
@@ -184,18 +171,26 @@ class BagIndex:
     camera: Camera | None
     topics: dict[str, str]
     seconds: float  # the pass's wall time
+    tree: TfTree | None = None  # the pose messages' transform tree (None: no pose topic)
 
 
-def index_bag(path: Path, given: dict[str, str | None]) -> BagIndex:
+def index_bag(path: Path, given: dict[str, str | None], poses: PoseSpec | None = None) -> BagIndex:
+    """One pass over the image topics, the camera info and (with `poses`) the pose topics."""
     tic = time.perf_counter()
     with open_bag(path) as reader:
         conns = find_topics(reader, given, path)
         stamps: dict[str, list[tuple[int, int]]] = {"colour": [], "depth": []}
         camera = None
         key_of = {conns[k].id: k for k in conns}
-        for conn, log_ns, raw in reader.messages(connections=list(conns.values())):
-            key = key_of[conn.id]
+        pose_conns = [] if poses is None else pose_connections(reader, poses, path, topics_present(reader))
+        tree = None if poses is None else TfTree(f"bag {path} {poses.topic}")
+        for conn, log_ns, raw in reader.messages(connections=[*conns.values(), *pose_conns]):
             msg = reader.deserialize(raw, conn.msgtype)
+            if conn.id not in key_of:  # a pose message
+                static = conn.topic != poses.topic
+                tree.add_message(msg, msgtype=conn.msgtype, static=static)
+                continue
+            key = key_of[conn.id]
             if key == "camera_info":
                 if camera is None:
                     camera = camera_of(msg, f"{path} {conn.topic}")
@@ -211,6 +206,7 @@ def index_bag(path: Path, given: dict[str, str | None]) -> BagIndex:
         camera=camera,
         topics=topics,
         seconds=time.perf_counter() - tic,
+        tree=tree,
     )
 
 
@@ -221,150 +217,39 @@ def nearest_gap(a: np.ndarray, b: np.ndarray) -> float:
     return float(min(np.abs(a - b[k]).min(), np.abs(a - b[np.maximum(k - 1, 0)]).min()))
 
 
-class BagSource(Source):
-    name = "bag"
-
-    def __init__(self, cfg: dict) -> None:
-        super().__init__(cfg)
-        path = Path(cfg["path"])
-        self.path = path if path.is_absolute() else Path(cfg["root"]) / path
-        self._index: BagIndex | None = None
-        self._reader: tuple[int, Any, Any] | None = None  # (pid, context, reader): one per loader process
-
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "_reader": None}  # an open file does not travel to a loader worker
-
-    def protocol(self) -> dict[str, Any]:
-        return {
-            **super().protocol(),
-            "gt": "bag depth topic (16UC1 mm, 32FC1 m)",
-            "pairing_max_dt": self.cfg["max_dt"],
-        }
-
-    @property
-    def index(self) -> BagIndex:
-        if self._index is None:
-            idx = self._index = index_bag(self.path, dict(self.cfg["topics"] or {}))
-            log.info(
-                "bag %s: %d colour (%s) and %d depth (%s) messages indexed in %.2f s",
-                self.path, len(idx.colour), idx.topics["colour"], len(idx.depth), idx.topics["depth"],
-                idx.seconds,
-            )  # fmt: skip
-        return self._index
-
-    def camera(self) -> tuple[np.ndarray, Camera | None]:
-        if self.cfg["intrinsics"]:
-            return intrinsics_matrix(*self.cfg["intrinsics"]), None
-        cam = self.index.camera
-        if cam is None:
-            raise CreamError(
-                f"bag {self.path}: no CameraInfo topic, so the intrinsics are unknown: record the "
-                "camera_info topic, name it with dataset.topics.camera_info, or set "
-                "dataset.intrinsics=[fx,fy,cx,cy]"
-            )
-        return cam.K.copy(), cam
-
-    def inventory(self, split: str) -> Inventory:
-        idx = self.index
-        window = (self.cfg["splits"] or {}).get(split)
-        if window is None:
-            raise CreamError(
-                f"dataset.splits.{split} is not set: give [start, end] in seconds from the bag start"
-            )
-        K, _ = self.camera()
-        max_dt = float(self.cfg["max_dt"])
-        source = f"{self.path} {idx.topics['colour']} + {idx.topics['depth']}"
-        pairs = associate(seconds(idx.colour[:, 1]), seconds(idx.depth[:, 1]), max_dt)
-        if not pairs and len(idx.colour) and len(idx.depth):
-            gap = nearest_gap(idx.colour[:, 1], idx.depth[:, 1]) * NS
-            raise CreamError(
-                f"bag {self.path}: no frame of {idx.topics['colour']} pairs with one of "
-                f"{idx.topics['depth']} within dataset.max_dt={max_dt:g} s (the nearest are {gap:.3f} s "
-                "apart): check the topics, or raise dataset.max_dt"
-            )
-        t0 = float(window[0])
-        t1 = float("inf") if window[1] is None else float(window[1])
-        rel = (idx.colour[:, 1] - idx.start_ns) * NS
-        paired = {i for i, _ in pairs}
-        inside = [(i, j) for i, j in pairs if t0 <= rel[i] < t1][:: max(1, int(self.cfg["frame_step"]))]
-        unpaired = [f"{idx.topics['colour']}@{seconds(idx.colour[i, 1]):.6f}" for i in range(len(rel))
-                    if i not in paired and t0 <= rel[i] < t1]  # fmt: skip
-        if unpaired:
-            log.info(
-                "bag %s: %d colour frame(s) without depth within %g s, dropped", split, len(unpaired), max_dt
-            )
-        records = [
-            Record(
-                f"{self.path.name}@{seconds(idx.colour[i, 1]):.6f}",
-                int(idx.colour[i, 0]),
-                int(idx.depth[j, 0]),
-                meta={
-                    "K": K,
-                    "t": float(seconds(idx.colour[i, 1])),
-                    "stamps": (int(idx.colour[i, 1]), int(idx.depth[j, 1])),
-                },
-            )
-            for i, j in inside
-        ]
-        return Inventory(split, records, unpaired=unpaired, source=source)
-
-    def reader(self) -> Any:
-        pid = os.getpid()
-        if self._reader is None or self._reader[0] != pid:
-            ctx = open_bag(self.path)
-            self._reader = (pid, ctx, ctx.__enter__())
-        return self._reader[2]
-
-    def message(self, key: str, log_ns: int, stamp: int) -> Any:
-        reader = self.reader()
-        conn = next(c for c in reader.connections if c.topic == self.index.topics[key])
-        try:
-            for _, _, raw in reader.messages(connections=[conn], start=log_ns, stop=log_ns + 1):
-                msg = reader.deserialize(raw, conn.msgtype)
-                if stamp_ns(msg) == stamp:
-                    return msg
-        except _read_errors() as err:
-            raise SampleError(str(bag_error(self.path, err))) from None
-        raise SampleError(f"bag {self.path}: {conn.topic} has no message stamped {stamp * NS:.6f} any more")
-
-    def load(self, record: Record) -> Frame:
-        stamps = record.meta["stamps"]
-        where = f"{self.path} {self.index.topics['colour']}"
-        rgb = decode_colour(self.message("colour", record.rgb, stamps[0]), where)
-        depth = decode_depth(
-            self.message("depth", record.depth, stamps[1]), f"{self.path} {self.index.topics['depth']}"
-        )
-        check_same_size(rgb, depth, f"{where}@{stamps[0] * NS:.6f}", f"depth@{stamps[1] * NS:.6f}")
-        K, cam = self.camera()
-        if cam is not None:
-            rgb, depth = undistort(rgb, depth, cam)
-        return Frame(rgb=rgb, depth=depth, K=K)
-
-
-class BagDataModule(RealDataModule):
-    source_cls = BagSource
+def colour_topic(reader: Any, path: Path, topic: str | None, key: str) -> tuple[Any, Camera | None]:
+    """The colour topic's connection (`topic` None: the bag's one colour topic; `key` names the setting) and
+    the first CameraInfo beside it (None where the bag has none)."""
+    conns = find_topics(reader, {"colour": topic}, path, need=("colour",), key=key)
+    camera = None
+    if "camera_info" in conns:
+        msg = first_message(reader, conns["camera_info"])
+        camera = None if msg is None else camera_of(msg, f"{path} {conns['camera_info'].topic}")
+    return conns["colour"], camera
 
 
 def colour_frames(
-    path: str | Path, topic: str | None, limit: int | None = None
+    path: str | Path,
+    topic: str | None,
+    limit: int | None = None,
+    *,
+    key: str = "bag_topic",
+    rectify: bool = True,
 ) -> Iterator[tuple[np.ndarray, int, str, Camera | None]]:
     """(RGB, header stamp ns, frame id, camera) of each message of a bag's colour topic, streamed in bag
-    order (`topic` None: the bag's one colour topic, named by predict's bag_topic); camera: the first
-    CameraInfo beside it (None where the bag has none), its distortion undone on the RGB."""
+    order (`topic` None: the bag's one colour topic, named by the setting `key`: predict's bag_topic);
+    camera: the first CameraInfo beside it (None where the bag has none), its distortion undone on the RGB
+    (`rectify` False: the images as they are)."""
     p = check_bag_path(path)
     with open_bag(p) as reader:
-        conns = find_topics(reader, {"colour": topic}, p, need=("colour",), key="bag_topic")
-        camera = None
-        if "camera_info" in conns:
-            msg = first_message(reader, conns["camera_info"])
-            camera = None if msg is None else camera_of(msg, f"{p} {conns['camera_info'].topic}")
+        conn, camera = colour_topic(reader, p, topic, key)
         n = 0
-        for c, _, raw in reader.messages(connections=[conns["colour"]]):
+        for c, _, raw in reader.messages(connections=[conn]):
             if limit is not None and n >= limit:
                 return
             msg = reader.deserialize(raw, c.msgtype)
             rgb = decode_colour(msg, f"{p} {c.topic}")
-            if camera is not None:
+            if camera is not None and rectify:
                 rgb = undistort(rgb, None, camera)[0]
             yield rgb, stamp_ns(msg), str(msg.header.frame_id), camera
             n += 1

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from cream.data.bag import BagSource
+from cream.data.bag_source import BagSource
 from cream.data.pairing import associate
 from cream.data.readers import (
     check_same_size,

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cream.data.bag import BagSource
+from cream.data.bag_source import BagSource
 from cream.data.kitti import Calibration, read_calib
 from cream.data.readers import read_depth, read_rgb, require_file
 from cream.data.rigid import pose_at
@@ -201,13 +201,17 @@ class BagFrames:
 
 
 def bag(cfg: SequenceSettings) -> Sequence:
-    """A ROS bag's paired colour and depth frames (cream.data.bag: topics, encodings, undistortion, pairing);
-    no ground-truth trajectory (a bag's tf or odometry topics are not read yet)."""
+    """A ROS bag's paired colour and depth frames (cream.data.bag_source: topics, encodings, undistortion,
+    pairing); the ground-truth trajectory from its pose topic (sequence.pose_topic: odometry or tf, the
+    frames it does not reach dropped), none without one."""
     path = Path(cfg.root or ".") / str(cfg.name)
     topics = dict(zip(("colour", "depth", "camera_info"), cfg.topics, strict=True))
     source = BagSource(
         {"path": str(path), "root": str(path.parent), "topics": topics, "max_dt": cfg.max_dt,
-         "splits": {"test": [0.0, None]}, "frame_step": 1, "intrinsics": cfg.intrinsics}
+         "splits": {"test": [0.0, None]}, "frame_step": 1, "intrinsics": cfg.intrinsics,
+         "pose_topic": cfg.pose_topic, "pose_frames": cfg.pose_frames,
+         "pose_frame_convention": cfg.pose_frame_convention, "pose_max_gap": cfg.pose_max_gap,
+         "node": "sequence"}
     )  # fmt: skip
     records = source.inventory("test").records
     records = records[: cfg.limit] if cfg.limit else records
@@ -216,6 +220,7 @@ def bag(cfg: SequenceSettings) -> Sequence:
     times = np.asarray([r.meta["t"] for r in records], np.float64)
     K, _ = source.camera()
     fps = 1.0 / float(np.median(np.diff(times)))
+    gt = Trajectory(times, np.stack([r.meta["pose"] for r in records])) if cfg.pose_topic else None
     last: list = [None, None]  # the frame both lists last decoded: (index, Frame)
     return Sequence(
         name=path.stem,
@@ -223,7 +228,7 @@ def bag(cfg: SequenceSettings) -> Sequence:
         K=K,
         rgb=BagFrames(source, records, part="rgb", last=last),  # type: ignore[arg-type]
         depth=BagFrames(source, records, part="depth", last=last),  # type: ignore[arg-type]
-        gt=None,
+        gt=gt,
         fps=fps,
     )
 

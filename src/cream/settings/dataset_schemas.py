@@ -8,6 +8,7 @@ schema/dataset/<name> (cream.settings.schemas), which each dataset file names fi
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from omegaconf import MISSING
 
@@ -42,7 +43,8 @@ class DatasetConfig:
     labelled_fraction: float = (
         MISSING  # of the training split, the part whose depth is used; the rest unlabelled
     )
-    unlabelled: str | None = MISSING  # extra frames without depth: a folder of images or a video file
+    unlabelled: str | None = MISSING  # extra frames without depth: a folder of images, a video file or a bag
+    unlabelled_topic: str | None = MISSING  # a bag's colour topic (null: its one colour topic)
     unlabelled_step: int = MISSING  # keep every n-th unlabelled frame (a long video)
     # fx, fy, cx, cy of the unlabelled frames in the file's pixels (the video regimes read them as a sequence)
     unlabelled_intrinsics: list[float] | None = MISSING
@@ -142,11 +144,17 @@ class BagTopics:
 @dataclass(kw_only=True)
 class BagDatasetConfig(RealDatasetConfig):
     name: str = MISSING
-    path: str = MISSING  # a .bag, a ROS 2 bag folder, a .db3 or .mcap file; relative: under root
+    # a .bag, a ROS 2 bag folder, a .db3 or .mcap file, a list or a folder of them; relative: under root
+    path: Any = MISSING
     topics: BagTopics = MISSING
     max_dt: float = MISSING  # colour/depth pairing tolerance, seconds
-    splits: dict[str, list[float | None]] = MISSING  # split -> [start, end] seconds from the bag start
+    # split -> [start, end] seconds from each file's start, or a list of the files of path it reads whole
+    splits: dict[str, list[Any]] = MISSING
     frame_step: int = MISSING  # keep every n-th paired frame
+    pose_topic: str | None = MISSING  # nav_msgs/Odometry or tf2_msgs/TFMessage; null: no poses
+    pose_frames: list[str] | None = MISSING  # tf: [parent, child]; null: an Odometry's own frames
+    pose_frame_convention: str = MISSING  # the child frame's axes: optical (OpenCV's) or body (REP 103)
+    pose_max_gap: float = MISSING  # longest gap between two pose messages to interpolate across, seconds
 
 
 DATASET_SCHEMAS: Registry[type[DatasetConfig]] = Registry(

@@ -8,6 +8,7 @@ cream.settings.checks for the configs and by cream.runtime for the caps a checkp
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
@@ -126,41 +127,98 @@ def check_augment(augment: Any, key: str) -> None:
 
 
 TOPIC_KEYS = ("colour", "depth", "camera_info")  # dataset.topics of a bag
+BAG_SUFFIXES = (".bag", ".db3", ".mcap")  # a bag file (a ROS 2 bag may also be a folder with metadata.yaml)
+POSE_CONVENTIONS = ("optical", "body")  # dataset.pose_frame_convention: the pose frame's axes
+
+
+def names_a_bag(path: Any) -> bool:
+    """Whether a path is a bag by its name (.bag, .db3, .mcap) or a ROS 2 bag folder (its metadata.yaml)."""
+    p = Path(str(path))
+    return p.suffix in BAG_SUFFIXES or (p / "metadata.yaml").is_file()
+
+
+def is_time_range(window: Any) -> bool:
+    """Whether a bag split is [start, end] (numbers, end null) rather than a list of files."""
+    values = _listed(window)
+    return values is not None and len(values) == 2 and not any(isinstance(v, str) for v in values)
+
+
+def check_topic(topic: Any, key: str, null: str = "found by message type") -> None:
+    if topic is not None and (not isinstance(topic, str) or not topic.startswith("/")):
+        raise CreamError(
+            f"{key} must be a topic name starting with '/', e.g. /camera/color/image_raw, got {topic!r} "
+            f"(null: {null})"
+        )
+
+
+def names(value: Any) -> bool:
+    """A non-empty list of non-empty strings (bag files)."""
+    values = _listed(value)
+    return bool(values) and all(isinstance(v, str) and v.strip() for v in values)
+
+
+def check_bag_split(window: Any, key: str) -> None:
+    """[start, end) seconds from each file's start, or a list of the bags of dataset.path."""
+    if not is_time_range(window):
+        if names(window):
+            return
+        raise CreamError(
+            f"{key} must be [start, end] in seconds from the bag start (end null: to the end) or a list of "
+            f"the bags of dataset.path (e.g. [a.bag, b.bag]), got {window!r}"
+        )
+    values = _listed(window)
+    start = require_number(values[0], f"{key}[0]", ge=0, hint=f"{key}: start seconds >= 0")
+    if values[1] is not None:
+        require_number(values[1], f"{key}[1]", gt=start, hint=f"{key}: end seconds after the start")
+
+
+def check_pose_keys(dataset: Any, where: str) -> None:
+    """pose_topic, pose_frames and pose_frame_convention of a bag dataset (or slam.py's bag sequence)."""
+    check_topic(dataset.get("pose_topic"), f"{where}.pose_topic", "no poses")
+    frames = dataset.get("pose_frames")
+    if frames is not None:
+        values = _listed(frames)
+        if not names(frames) or len(values) != 2 or values[0].lstrip("/") == values[1].lstrip("/"):
+            raise CreamError(
+                f"{where}.pose_frames must be [parent, child], two tf frame names (the world's and the "
+                f"camera's), e.g. [map, camera_color_optical_frame], got {frames!r} (null: an Odometry's own)"
+            )
+        if not dataset.get("pose_topic"):
+            raise CreamError(
+                f"{where}.pose_frames is set but {where}.pose_topic is null: name the tf or odometry topic "
+                f"the frames are on (e.g. {where}.pose_topic=/tf), or drop pose_frames"
+            )
+    convention = dataset.get("pose_frame_convention", "optical")
+    if convention not in POSE_CONVENTIONS:
+        raise CreamError(
+            f"{where}.pose_frame_convention must be optical (the pose frame's axes are a camera's optical "
+            f"frame: x right, y down, z forward) or body (REP 103: x forward, y left, z up), got "
+            f"{convention!r}"
+        )
 
 
 def check_bag_keys(dataset: Any, where: str = "dataset") -> None:
-    """A bag dataset's path, topics and time-range splits ([start, end) seconds from the bag start)."""
+    """A bag dataset's path (a bag, a list of bags, a folder of bags), topics, splits (time ranges or files)
+    and pose keys."""
     path = dataset.get("path")
-    if not isinstance(path, str) or not path.strip():
+    if not (isinstance(path, str) and path.strip()) and not (_listed(path) is not None and names(path)):
         raise CreamError(
-            f"{where}.path must name a bag (file.bag, a ROS 2 bag folder, file.mcap), got {path!r}"
+            f"{where}.path must name a bag (file.bag, a ROS 2 bag folder, file.mcap), a list of bags or a "
+            f"folder of bags, got {path!r}"
         )
     topics = dataset.get("topics") or {}
     for name in TOPIC_KEYS:
-        topic = topics.get(name)
-        if topic is not None and (not isinstance(topic, str) or not topic.startswith("/")):
-            raise CreamError(
-                f"{where}.topics.{name} must be a topic name starting with '/', e.g. "
-                f"/camera/color/image_raw, got {topic!r} (null: found by message type)"
-            )
+        check_topic(topics.get(name), f"{where}.topics.{name}")
     splits = dataset.get("splits")
     if not isinstance(splits, Mapping | DictConfig) or not splits:
         raise CreamError(
-            f"{where}.splits must map split names to [start, end] seconds, e.g. {{train: [0, 60]}}"
+            f"{where}.splits must map split names to [start, end] seconds or to bags, e.g. {{train: [0, 60]}}"
         )
     for split, window in splits.items():
-        key = f"{where}.splits.{split}"
         if split not in SPLITS:
             raise CreamError(f"unknown split '{split}' in {where}.splits (valid: {', '.join(SPLITS)})")
-        values = _listed(window)
-        if values is None or len(values) != 2:
-            raise CreamError(
-                f"{key} must be [start, end] in seconds from the bag start (end null: to the end), "
-                f"got {window!r}"
-            )
-        start = require_number(values[0], f"{key}[0]", ge=0, hint=f"{key}: start seconds >= 0")
-        if values[1] is not None:
-            require_number(values[1], f"{key}[1]", gt=start, hint=f"{key}: end seconds after the start")
+        check_bag_split(window, f"{where}.splits.{split}")
+    check_pose_keys(dataset, where)
 
 
 def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
@@ -193,6 +251,7 @@ def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
     if dataset.get("max_image_pixels") is not None:  # null: no cap (cream.data.readers)
         require_int(dataset["max_image_pixels"], f"{where}.max_image_pixels", 1, "50000000")
     check_limit(dataset.get("limit"), f"{where}.limit")
+    check_topic(dataset.get("unlabelled_topic"), f"{where}.unlabelled_topic", "the bag's one colour topic")
     if dataset.get("name") == "bag":
         check_bag_keys(dataset, where)
     if dataset.get("labelled_fraction") is not None:

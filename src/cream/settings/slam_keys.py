@@ -11,6 +11,7 @@ from omegaconf import DictConfig
 
 from cream.errors import CreamError
 from cream.settings.nodes import frozen_map, to_dict
+from cream.settings.ranges import check_pose_keys
 from cream.typed import require_number
 
 SOURCES = ("synthetic", "tum", "kitti_odometry", "bag")
@@ -44,6 +45,10 @@ class SequenceSettings:
     depth_scale: float = 5000.0  # tum
     max_dt: float = 0.02  # tum, bag
     topics: tuple[str | None, ...] = (None, None, None)  # bag: colour, depth, camera_info (None: by type)
+    pose_topic: str | None = None  # bag: the ground truth's Odometry or tf topic (None: no ground truth)
+    pose_frames: tuple[str, str] | None = None  # bag: tf [parent, child] (None: an Odometry's own)
+    pose_frame_convention: str = "optical"  # bag: the child frame's axes, optical or body (REP 103)
+    pose_max_gap: float = 0.1  # bag: the longest gap between pose messages interpolated across, seconds
     limit: int | None = None
     seed: int = 0  # synthetic
     split: str = "test"
@@ -130,6 +135,15 @@ def sequence_settings(node: Mapping[str, Any]) -> SequenceSettings:
         max_dt = require_number(cfg["max_dt"], "sequence.max_dt", gt=0, hint="seconds")
         intrinsics = tuple(float(v) for v in cfg["intrinsics"]) if cfg.get("intrinsics") else None
         given |= {"max_dt": max_dt, "intrinsics": intrinsics, "topics": tuple(topics.get(k) for k in TOPICS)}
+        check_pose_keys(cfg, "sequence")
+        gap = require_number(cfg.get("pose_max_gap", 0.1), "sequence.pose_max_gap", ge=0, hint="seconds")
+        frames = cfg.get("pose_frames")
+        given |= {
+            "pose_topic": cfg.get("pose_topic"),
+            "pose_frames": None if not frames else (str(frames[0]), str(frames[1])),
+            "pose_frame_convention": str(cfg.get("pose_frame_convention") or "optical"),
+            "pose_max_gap": gap,
+        }
     return SequenceSettings(**given)
 
 

@@ -12,11 +12,12 @@ from typing import Any
 
 from cream.errors import CreamError
 from cream.regime_table import REGIMES
+from cream.settings.ranges import names_a_bag
 from cream.typed import is_int, require_number
 
 POSES = ("net", "given")  # regime.video.poses: the pose network, or the dataset's camera poses
 # datasets whose training split is ordered frames with their intrinsics and camera-to-world poses
-SEQUENCE_DATASETS = ("synthetic", "tum")
+SEQUENCE_DATASETS = ("synthetic", "tum", "bag")  # bag: its poses with dataset.pose_topic
 VIDEO_REGIMES = " and ".join(n for n, s in REGIMES.items() if s.self_supervised)  # "video and video_kd"
 
 
@@ -80,13 +81,20 @@ def check_video(regime: Any, dataset: Any) -> VideoSettings | None:
             f"does not have (its training frames are not a sequence): use "
             f"dataset={' or '.join(SEQUENCE_DATASETS)}"
         )
+    if name == "bag" and video.poses == "given" and not dataset.get("pose_topic"):
+        raise CreamError(
+            "regime.video.poses=given reads the camera poses of the bag, but dataset.pose_topic is null: "
+            "name its nav_msgs/Odometry or tf topic (e.g. dataset.pose_topic=/tf 'dataset.pose_frames=[map,"
+            "camera_color_optical_frame]'), or use regime.video.poses=net"
+        )
     augment = dataset.get("augment")
     if augment is not None and augment.get("enabled", True):
         raise CreamError(
             f"regime={regime.name} on dataset '{name}' needs the same view of every frame of a window, but "
             "the dataset augments each frame at random: add dataset/augment=none"
         )
-    if dataset.get("unlabelled") and dataset.get("unlabelled_intrinsics") is None:
+    unlabelled = dataset.get("unlabelled")
+    if unlabelled and dataset.get("unlabelled_intrinsics") is None and not names_a_bag(unlabelled):
         raise CreamError(
             f"regime={regime.name} reads dataset.unlabelled={dataset.unlabelled} as a sequence, which needs "
             "its camera: set dataset.unlabelled_intrinsics=[fx,fy,cx,cy] in the file's pixels"
