@@ -99,7 +99,10 @@ class DepthDataModule(L.LightningDataModule):
             extra = None
             if c.get("unlabelled"):
                 size, step = (int(c.height), int(c.width)), int(c.unlabelled_step)
-                extra = read_unlabelled(c.unlabelled, *size, step, pixel_cap(c))
+                extra = read_unlabelled(
+                    c.unlabelled, *size, step, pixel_cap(c), topic=c.get("unlabelled_topic"),
+                    rectify=c.get("unlabelled_intrinsics") is None,
+                )  # fmt: skip
             fraction = float(c.get("labelled_fraction", 1.0))
             labelled = labelled_count(len(train), fraction, self.label_unit())
             say_rounded_fraction(fraction, labelled, len(train), self.label_unit())
@@ -111,11 +114,13 @@ class DepthDataModule(L.LightningDataModule):
             if not isinstance(train, TrainingFrames):  # every frame labelled
                 train = TrainingFrames(train, labelled=len(train), extra=None)
             c = self.cfg
-            extra_K = None  # dataset.unlabelled's camera: its frames are one more sequence
-            if c.get("unlabelled") and train.extra is not None and c.get("unlabelled_intrinsics"):
+            extra_K = None  # dataset.unlabelled's camera (given, or a bag's): then one more sequence
+            if c.get("unlabelled") and train.extra is not None:
+                given = c.get("unlabelled_intrinsics")
                 extra_K = unlabelled_K(
-                    c.unlabelled, list(c.unlabelled_intrinsics), int(c.height), int(c.width)
-                )
+                    c.unlabelled, None if given is None else list(given), int(c.height), int(c.width),
+                    topic=c.get("unlabelled_topic"),
+                )  # fmt: skip
             self.datasets["train"] = VideoFrames(
                 train, offsets=self.windows, given_poses=self.given_poses, extra_K=extra_K
             )

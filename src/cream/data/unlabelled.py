@@ -1,10 +1,13 @@
-"""Training frames without depth: the unlabelled part of a training split and frames from a folder or video.
+"""Training frames without depth: the unlabelled part of a training split and frames from a folder, a video
+or a bag.
 
 `dataset.labelled_fraction` keeps the depth of the training split's first frames (the synthetic world: its
-first scenes) and hides the rest; `dataset.unlabelled=<folder of images | video file>` adds frames that never
-had depth. `TrainingFrames` serves them all by one index (the teacher cache's key): a frame without depth has
-`labelled` False, zero depth and no valid pixel, so no depth loss can see it; which frames a stage reads is
-the regime table's `frames(stage)`.
+first scenes) and hides the rest; `dataset.unlabelled=<folder of images | video file | ROS bag>` adds frames
+that never had depth (a bag: the messages of `dataset.unlabelled_topic`, streamed through cream.data.bag
+and rectified with its CameraInfo unless `dataset.unlabelled_intrinsics` is given). `TrainingFrames`
+serves them all by one index (the teacher cache's key): a frame without depth has `labelled` False, zero
+depth and no valid pixel, so no depth loss can see it; which frames a stage reads is the regime table's
+`frames(stage)`.
 """
 
 from __future__ import annotations
@@ -17,10 +20,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from cream.data.bag import colour_frames
 from cream.data.readers import DEFAULT_MAX_PIXELS, check_pixels, read_rgb
 from cream.data.transforms import intrinsics_matrix, resize_image, scale_K
 from cream.errors import CreamError
 from cream.io import check_regular
+from cream.settings.ranges import names_a_bag
 
 log = logging.getLogger(__name__)
 
@@ -48,11 +53,13 @@ def _fit(rgb: np.ndarray, height: int, width: int, source: str, said: list[bool]
 
 
 def unlabelled_files(path: str | Path, step: int = 1) -> list[Path]:
-    """The files dataset.unlabelled reads: every `step`-th image of a folder (name order), or the video itself
-    (the teacher cache's stamp of these frames)."""
+    """The files dataset.unlabelled reads: every `step`-th image of a folder (name order), the video or bag
+    itself, or a ROS 2 bag folder's files (the teacher cache's stamp of these frames)."""
     path = Path(path)
     if not path.is_dir():
         return [path]
+    if names_a_bag(path):
+        return sorted(p for p in path.iterdir() if p.is_file())
     images = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and not p.is_dir())
     return images[::step]
 
@@ -106,9 +113,30 @@ def _read_video(path: Path, height: int, width: int, step: int, max_pixels: int 
     return np.stack(frames)
 
 
-def unlabelled_size(path: str | Path) -> tuple[int, int]:
-    """(height, width) of the frames of dataset.unlabelled as stored (a folder: its first image's)."""
+BAG_KEY = "dataset.unlabelled_topic"  # names the colour topic of a bag given as dataset.unlabelled
+
+
+def _read_bag(path: Path, size: tuple[int, int], step: int, max_pixels: int | None, *, topic: str | None,
+              rectify: bool) -> np.ndarray:  # fmt: skip
+    said: list[bool] = []
+    frames = []
+    for n, (rgb, _, _, _) in enumerate(colour_frames(path, topic, key=BAG_KEY, rectify=rectify)):
+        if n % step == 0:
+            check_pixels(rgb.shape[1], rgb.shape[0], str(path), max_pixels, "dataset.unlabelled=", " a frame")
+            frames.append(_fit(rgb, *size, str(path), said))
+    if not frames:
+        raise CreamError(f"dataset.unlabelled={path}: its colour topic holds no message (set {BAG_KEY})")
+    return np.stack(frames)
+
+
+def unlabelled_size(path: str | Path, topic: str | None = None) -> tuple[int, int]:
+    """(height, width) of the frames of dataset.unlabelled as stored (a folder: its first image's; a bag:
+    its colour topic's first frame)."""
     path = Path(path)
+    if names_a_bag(path):
+        for rgb, *_ in colour_frames(path, topic, limit=1, key=BAG_KEY, rectify=False):
+            return int(rgb.shape[0]), int(rgb.shape[1])
+        raise CreamError(f"dataset.unlabelled={path}: its colour topic holds no message (set {BAG_KEY})")
     if path.is_dir():
         files = unlabelled_files(path)
         image = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED) if files else None
@@ -122,10 +150,23 @@ def unlabelled_size(path: str | Path) -> tuple[int, int]:
         cap.release()
 
 
-def unlabelled_K(path: str | Path, intrinsics: list[float], height: int, width: int) -> np.ndarray:
+def unlabelled_K(
+    path: str | Path, intrinsics: list[float] | None, height: int, width: int, topic: str | None = None
+) -> np.ndarray | None:
     """K (3, 3) of dataset.unlabelled's frames at the training size, from [fx, fy, cx, cy] in the file's
-    pixels (scaled with the resize); a principal point outside the frame is one line."""
-    h0, w0 = unlabelled_size(path)
+    pixels (scaled with the resize), or a bag's CameraInfo where `intrinsics` is None (None: neither is
+    known); a principal point outside the frame is one line."""
+    if intrinsics is None:
+        if not names_a_bag(path):
+            return None
+        camera = _bag_camera(path, topic)
+        if camera is None:
+            raise CreamError(
+                f"dataset.unlabelled={path} has no CameraInfo beside its colour topic, so its camera is "
+                "unknown: set dataset.unlabelled_intrinsics=[fx,fy,cx,cy] in the bag's pixels"
+            )
+        intrinsics = [camera.K[0, 0], camera.K[1, 1], camera.K[0, 2], camera.K[1, 2]]
+    h0, w0 = unlabelled_size(path, topic)
     fx, fy, cx, cy = (float(v) for v in intrinsics)
     if not (0 <= cx < w0 and 0 <= cy < h0):
         raise CreamError(
@@ -135,18 +176,36 @@ def unlabelled_K(path: str | Path, intrinsics: list[float], height: int, width: 
     return scale_K(intrinsics_matrix(fx, fy, cx, cy), width / w0, height / h0).astype(np.float32)
 
 
+def _bag_camera(path: str | Path, topic: str | None):
+    for *_, camera in colour_frames(path, topic, limit=1, key=BAG_KEY, rectify=False):
+        return camera
+    return None
+
+
 def read_unlabelled(
-    path: str | Path, height: int, width: int, step: int = 1, max_pixels: int | None = DEFAULT_MAX_PIXELS
+    path: str | Path,
+    height: int,
+    width: int,
+    step: int = 1,
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    *,
+    topic: str | None = None,
+    rectify: bool = True,
 ) -> np.ndarray:
-    """Every `step`-th frame of a folder of images (in name order) or a video, (N,H,W,3) uint8 RGB; an image
+    """Every `step`-th frame of a folder of images (in name order), a video or a bag's colour topic (`topic`
+    None: its one colour topic; `rectify`: its CameraInfo's distortion undone), (N,H,W,3) uint8 RGB; an image
     or a video frame of more than `max_pixels` (dataset.max_image_pixels) is refused before decoding."""
     path = Path(path)  # step: checked with the dataset's values (cream.settings.checks)
     if not path.exists():
         raise CreamError(
-            f"dataset.unlabelled={path} does not exist: give a folder of images or a video file (or null)"
+            f"dataset.unlabelled={path} does not exist: give a folder of images, a video file or a bag (or "
+            "null)"
         )
-    read = _read_folder if path.is_dir() else _read_video
-    frames = read(path, height, width, step, max_pixels)
+    if names_a_bag(path):
+        frames = _read_bag(path, (height, width), step, max_pixels, topic=topic, rectify=rectify)
+    else:
+        read = _read_folder if path.is_dir() else _read_video
+        frames = read(path, height, width, step, max_pixels)
     log.info("unlabelled frames: %d from %s", len(frames), path)
     return frames
 
