@@ -276,3 +276,22 @@ def test_given_poses_on_a_bag_without_a_pose_topic_is_refused_before_anything_ru
                                          r"dataset.pose_topic is null"):  # fmt: skip
         validate(compose_cfg(args, tmp_path, data_dir))
     validate(compose_cfg([*args, "dataset.pose_topic=/odom"], tmp_path, data_dir))  # accepted
+
+
+@pytest.mark.slow  # slam.py over 8 frames
+def test_slam_py_on_a_bag_writes_table_iv_against_its_poses(tmp_path, data_dir):
+    from cream.data.synthetic import WorldSpec, render_scene
+    from cream.tasks.slam import slam
+
+    s = render_scene(
+        WorldSpec(height=48, width=64, frames_per_scene=8, fps=30.0, scenes=(("test", 1),)), "test", 0
+    )
+    path = bag_path(tmp_path, "mcap")
+    stamps = [T0 * 10**9 + i * 100_000_000 for i in range(8)]
+    write_bag(path, s, storage="mcap", more=pose_messages("mcap", stamps, s["poses"]))
+    overrides = ["sequence.source=bag", f"sequence.root={tmp_path}", f"sequence.name={path.name}",
+                 "sequence.pose_topic=/odom", "mono=false", "slam.backend=odometry"]  # fmt: skip
+    report = slam(compose_cfg(overrides, tmp_path, data_dir, name="slam"))
+    rows = {r["key"]: r for r in report["table4"]}
+    assert set(rows) == {"predicted", "gt_depth"} and rows["gt_depth"]["rmse"] is not None
+    assert rows["gt_depth"]["rmse"] < 0.01  # odometry on the true depth follows the bag's poses
