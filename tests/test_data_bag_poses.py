@@ -295,3 +295,21 @@ def test_slam_py_on_a_bag_writes_table_iv_against_its_poses(tmp_path, data_dir):
     rows = {r["key"]: r for r in report["table4"]}
     assert set(rows) == {"predicted", "gt_depth"} and rows["gt_depth"]["rmse"] is not None
     assert rows["gt_depth"]["rmse"] < 0.01  # odometry on the true depth follows the bag's poses
+
+
+@pytest.mark.slow  # trains
+def test_train_py_regime_video_with_a_bags_given_poses(scene, tmp_path, data_dir):
+    import json
+
+    from cream.tasks.train import train
+
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, scene, storage="mcap", more=pose_messages("mcap", stamps_of(4), scene["poses"]))
+    overrides = ["debug=fast", "regime=video", "regime.video.poses=given", "dataset=bag",
+                 f"dataset.root={tmp_path}", f"dataset.path={path.name}", *POSE, "dataset/augment=none",
+                 "dataset.height=48", "dataset.width=64", "dataset.batch_size=2", "dataset.eval_batch_size=2",
+                 "dataset.num_workers=0"]  # fmt: skip
+    result = train(compose_cfg(overrides, tmp_path, data_dir))
+    written = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert written["dataset"] == "bag" and written["frames"]["windows"] == 2
+    assert result["scale_source"] == ["labels", "given_poses"] and result["video"]["pose_network"] is None
