@@ -185,6 +185,13 @@ def test_a_bag_as_unlabelled_frames_with_its_camera(scene, tmp_path):
     stamp_topic = write_bag(bag_path(tmp_path, "mcap", "two"), scene, storage="mcap", depth="32FC1")
     assert stamp_topic  # a bag with colour and depth: the one colour topic is found by its encoding
     assert read_unlabelled(bag_path(tmp_path, "mcap", "two"), 48, 64).shape == (4, 48, 64, 3)
+    blind = bag_path(tmp_path, "sqlite3", "blind")
+    write_bag(blind, scene, storage="sqlite3", depth=None, info=False)
+    unknown = r"has no CameraInfo beside its colour topic, so its camera is unknown: set dataset.unlabelled_"
+    with pytest.raises(CreamError, match=unknown):
+        unlabelled_K(blind, None, 24, 32)
+    with pytest.raises(CreamError, match=r"has no topic /nope \(dataset.unlabelled_topic\); topics present"):
+        read_unlabelled(blind, 24, 32, topic="/nope")
 
 
 def test_slam_scores_against_the_bags_poses(scene, tmp_path):

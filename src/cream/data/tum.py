@@ -122,7 +122,7 @@ class TumSource(Source):
             gt_t, gt = np.zeros(0), np.zeros((0, 7))
         for r in inv.records:
             pose = pose_at(gt_t, gt, r.meta["t"], float(self.cfg["pose_max_gap"]))
-            r.meta |= {"pose": pose, "bag": name}
+            r.meta |= {"pose": pose, "bag": name, "sequence": name}
         return inv
 
     def protocol(self) -> dict[str, Any]:
