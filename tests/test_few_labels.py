@@ -57,7 +57,7 @@ def test_a_video_file_is_read_frame_by_frame(tmp_path):
 @pytest.mark.parametrize(
     "make, match",
     [
-        (lambda d: d / "missing", "does not exist: give a folder of images or a video file"),
+        (lambda d: d / "missing", "does not exist: give a folder of images, a video file or a bag"),
         (lambda d: d, "holds no images"),
         (lambda d: (d / "x.png").write_bytes(b"garbage") and d, "corrupt or unreadable image: .*x.png"),
         (
