@@ -72,7 +72,7 @@ FEW = ("experiment=few_labels", "regime=t")
         ((), "dataset.max_depth", INF, "dataset.max_depth must be a finite number greater than dataset.min_"),
         ((), "dataset.min_depth", NAN, "dataset.min_depth must be a finite number > 0 metres, got nan"),
         ((), "dataset.min_depth", -INF, "dataset.min_depth must be a finite number > 0 metres, got -inf"),
-        ((), "dataset.labelled_fraction", NAN, "dataset.labelled_fraction must be a finite number in (0, 1]"),
+        ((), "dataset.labelled_fraction", NAN, "dataset.labelled_fraction must be a finite number in [0, 1]"),
         ((), "dataset.rgb_noise", NAN, "dataset.rgb_noise must be a finite number in [0, 1], got nan"),
         ((), "dataset.depth_noise", 1.0, "dataset.depth_noise must be in [0, 1), got 1.0"),
         ((), "dataset.fps", INF, "dataset.fps must be a finite number > 0, got inf"),

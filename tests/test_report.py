@@ -40,7 +40,10 @@ def test_report_on_two_runs_has_the_teacher_as_baseline_row(runs, data_dir):
     out = runs["root"] / "rep"
     lines = (out / "report.md").read_text().splitlines()
     assert lines[0] == "# Tiny"
-    rows = [line for line in lines if line.startswith("| ")]
+    metric = lines[: next(i for i, line in enumerate(lines) if line.startswith("Median-scaled per image"))]
+    rows = [line for line in metric if line.startswith("| ")]
+    scaled = [line for line in lines[len(metric) :] if line.startswith("| ")]
+    assert scaled[1].startswith("| R |") and len(scaled) == 2  # the students median-scaled, the teacher not
     assert rows[0] == "| Method | Rel | RMS | RMSlog | δ | δ² | δ³ |"
     assert rows[1].startswith("| Teacher (baseline) |") and rows[2].startswith("| Real-time networks |")
     assert rows[3].startswith("| R |") and len(rows) == 4
