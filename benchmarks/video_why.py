@@ -1,7 +1,7 @@
 """Why learning from video does or does not pay: the pose network's error, the photometric loss on
 textureless pixels, and the students' depth error there, on the held-out test scenes' own windows.
 
-    python benchmarks/video_why.py logs/train/multirun/<few_labels or video_only sweep> [--out why.json]
+    python benchmarks/video_why.py <sweep folder>... [--regimes r video video_given] [--out why.json]
 
 For every student of the sweep (best checkpoint) and the test split's windows of the run's offsets (the
 synthetic world's walks, with their true depth and camera poses):
@@ -147,7 +147,8 @@ def study(run: Path, flat: float, batch: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("sweep", type=Path)
+    ap.add_argument("sweep", type=Path, nargs="+", help="sweep folders (their */metrics.json)")
+    ap.add_argument("--regimes", nargs="+", default=None, help="only these regimes (default: every student)")
     ap.add_argument("--flat", type=float, default=0.02)
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--out", type=Path, default=None)
@@ -155,8 +156,9 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_grad_enabled(False)
     by: dict[str, list[dict]] = defaultdict(list)
-    for path in sorted(args.sweep.glob("*/metrics.json")):
-        if json.loads(path.read_text())["regime"] in ("teacher", "teacher_head"):
+    for path in sorted(p for sweep in args.sweep for p in sweep.glob("*/metrics.json")):
+        regime = json.loads(path.read_text())["regime"]
+        if regime in ("teacher", "teacher_head") or (args.regimes and regime not in args.regimes):
             continue
         row = study(path.parent, args.flat, args.batch)
         by[row["regime"]].append(row)
