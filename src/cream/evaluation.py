@@ -43,7 +43,6 @@ def median_depth(loader: DataLoader, max_batches: int = 50) -> float:
     return float(torch.cat(values).median()) if values else float("nan")
 
 
-@torch.no_grad()
 def starting_depth(dm: Any, max_depth: float) -> float:
     """Where the solver's bias starts and the constant baseline predicts: the labelled training frames' median
     depth, or without a single label (dataset.labelled_fraction=0) a quarter of the depth cap (near the
@@ -54,6 +53,7 @@ def starting_depth(dm: Any, max_depth: float) -> float:
     return max_depth / 4
 
 
+@torch.no_grad()
 def constant_baseline(
     loader: DataLoader, depth: float, metric_kwargs: dict[str, Any], averaging: str
 ) -> dict:
