@@ -61,6 +61,11 @@ class RegimeSpec:
         return "all" if stage in ("tensor", "distil") or self.all_labels else "labelled"
 
     @property
+    def needs_labels(self) -> bool:
+        """Some stage trains on the labelled frames alone (dataset.labelled_fraction=0 leaves it nothing)."""
+        return any(self.frames(st) == "labelled" for st in self.stages)
+
+    @property
     def is_teacher(self) -> bool:
         return self.network == "teacher"
 

@@ -85,12 +85,11 @@ def _check_no_labels(spec: RegimeSpec, dataset: DictConfig) -> None:
     nothing to train on there (the video regimes and kd learn from the rest)."""
     if dataset.get("labelled_fraction") != 0 or spec.all_labels:
         return
-    needs = [st for st in spec.stages if spec.frames(st) == "labelled"]
-    if needs:
-        able = ", ".join(n for n, r in REGIMES.items() if not r.is_teacher and not any(
-            r.frames(st) == "labelled" for st in r.stages))  # fmt: skip
+    if spec.needs_labels:
+        stage = next(st for st in spec.stages if spec.frames(st) == "labelled")
+        able = ", ".join(n for n, r in REGIMES.items() if not r.is_teacher and not r.needs_labels)
         raise CreamError(
-            f"dataset.labelled_fraction=0 keeps no depth label, but regime={spec.name}'s {needs[0]} stage "
+            f"dataset.labelled_fraction=0 keeps no depth label, but regime={spec.name}'s {stage} stage "
             f"trains on the labelled frames: give it labels (e.g. dataset.labelled_fraction=0.05), or "
             f"choose a regime that learns without them ({able})"
         )
