@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import shutil
 from pathlib import Path
 
 import cv2
@@ -270,3 +271,52 @@ def test_a_bad_bag_is_one_line_and_exit_2(tmp_path):
     assert proc.returncode == 2, proc.stderr[-2000:]
     last = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()][-1]
     assert "cannot read bag" in last and "notes.mcap" in last
+
+
+@pytest.mark.parametrize("storage", ["ros1", "sqlite3"])
+def test_the_teacher_cache_stamps_a_bag_s_own_files(storage, scene, tmp_path):
+    """A cached teacher's depth of a bag's frames is rebuilt when the bag is rewritten: the stamps are of
+    the bag file (a ROS 2 bag: the files in its folder), not of the records' keys."""
+    from cream.data.real import FrameDataset
+    from cream.transfer import teacher_cache
+
+    path = bag_path(tmp_path, storage)
+    write_bag(path, scene, storage=storage)
+    dm = bag_dm(path)
+    records = dm.source.inventory("train").records
+    data = FrameDataset(dm.source, records, train=False)
+    files = teacher_cache.frame_files(data, {})
+    expected = [str(path)] if storage == "ros1" else sorted(str(p) for p in path.iterdir() if p.is_file())
+    assert files == expected
+    before = teacher_cache.frame_stamps(data, {})
+    assert all(size > 0 for _, size, _ in before)
+    if path.is_dir():  # a recording made again under its name
+        shutil.rmtree(path)
+    else:
+        path.unlink()
+    write_bag(path, {**scene, "rgb": scene["rgb"][::-1].copy()}, storage=storage)
+    assert teacher_cache.frame_stamps(data, {}) != before
+
+
+@pytest.mark.parametrize(("colour", "depth"), [("rgb8", "16UC1"), ("jpeg", "compressedDepth")])
+def test_a_frame_over_the_pixel_cap_is_refused_before_decoding(colour, depth, scene, tmp_path, monkeypatch):
+    from cream.data import bag_decode
+    from cream.data.bag import colour_frames
+    from cream.data.readers import SampleError
+
+    path = bag_path(tmp_path, "mcap")
+    write_bag(path, scene, storage="mcap", colour=colour, depth=depth)
+    decoded = []
+    monkeypatch.setattr(bag_decode.cv2, "imdecode", lambda *a: decoded.append(1))
+    dm = bag_dm(path, "dataset.max_image_pixels=1000")  # a frame is 64x48 = 3072 pixels
+    record = dm.source.inventory("train").records[0]
+    with pytest.raises(
+        SampleError, match=r"rec.mcap /camera/.* is 64x48 pixels a frame .*max_image_pixels=1000"
+    ) as err:
+        dm.source.load(record)
+    assert "\n" not in str(err.value)
+    with pytest.raises(SampleError, match="64x48 pixels a frame"):
+        next(colour_frames(path, None, max_pixels=1000))
+    assert not decoded
+    monkeypatch.undo()
+    assert next(colour_frames(path, None, max_pixels=3072))[0].shape == (48, 64, 3)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 import torch
@@ -155,3 +157,32 @@ def test_a_tum_bag_loads_to_the_same_tensors_as_its_folder(tmp_path):
     assert len(folder_of_bags.source.inventory("val").records) == 4
     with pytest.raises(CreamError, match=r"no TUM bag .*absent.bag for sequence absent \(dataset.bag=bags\)"):
         datamodule("tum", tmp_path, *tum_sequences("absent"), "dataset.bag=bags").source.inventory("test")
+
+
+def test_a_tum_bag_without_groundtruth_txt_takes_the_poses_from_its_tf(tmp_path, caplog):
+    from helpers.bags import tum_bag_of_folder
+
+    seq = make_tum(tmp_path, SEQ, frames=5, size=(48, 64))
+    (tmp_path / "bags").mkdir()
+    bag = tum_bag_of_folder(seq, tmp_path / "bags" / f"{SEQ}.bag", tf=True)
+    assert not (bag.parent / f"{SEQ}-groundtruth.txt").exists()
+    folder_dm = datamodule("tum", tmp_path, *tum_sequences(SEQ))
+    bag_dm = datamodule("tum", tmp_path, *tum_sequences(SEQ), f"dataset.bag={bag}")
+    for dm in (folder_dm, bag_dm):
+        dm.setup()
+    a, b = folder_dm.datasets["test"], bag_dm.datasets["test"]
+    assert len(a) == len(b) == 4
+    for i in range(len(a)):
+        assert torch.isfinite(b[i]["pose"]).all()
+        assert torch.allclose(a[i]["pose"], b[i]["pose"], atol=1e-5), i
+        assert torch.equal(a[i]["image"], b[i]["image"])
+    # frames the chosen pair does not reach keep NaN poses and stay (as a folder without groundtruth.txt)
+    other = datamodule(
+        "tum", tmp_path, *tum_sequences(SEQ), f"dataset.bag={bag}", "dataset.bag_pose_frames=[world,absent]"
+    )
+    with caplog.at_level(logging.WARNING):
+        records = other.source.inventory("test").records
+    assert len(records) == 4 and all(np.isnan(r.meta["pose"]).all() for r in records)
+    assert "no poses world -> absent on /tf" in caplog.text
+    with pytest.raises(CreamError, match=r"dataset.bag_pose_frames must be \[parent, child\]"):
+        datamodule("tum", tmp_path, *tum_sequences(SEQ), "dataset.bag_pose_frames=[world]")

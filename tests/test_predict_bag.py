@@ -106,3 +106,14 @@ def test_a_truncated_bag_is_one_line_and_exit_2(source, tmp_path, data_dir):
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
     assert "cannot read bag" in lines[-1] and "truncated" in lines[-1]
     assert not (tmp_path / "o.mcap").exists()
+
+
+def test_an_output_that_cannot_be_written_is_one_line(source, tmp_path):
+    from cream.runtime.bag_writer import DepthBagWriter
+
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(CreamError, match=r"cannot write .*a_file/depth.mcap: .*\(output=") as err:
+        with DepthBagWriter(tmp_path / "a_file" / "depth.mcap", depth_topic="/d", info_topic="/i"):
+            pass
+    assert "\n" not in str(err.value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]

@@ -14,6 +14,7 @@ pose_max_gap: 0.1 # poses are interpolated between groundtruth entries at most t
 depth_scale: 5000.0 # PNG value / depth_scale = metres
 frame_step: 1 # keep every n-th paired frame (consecutive frames at 30 Hz are near duplicates)
 bag: null # TUM's own bags: a sequence's .bag (the sequence of that name reads it) or a folder of <sequence>.bag; relative: under root; null: the sequence folders
+bag_pose_frames: [world, openni_rgb_optical_frame] # a bag without <sequence>-groundtruth.txt beside it: the poses of the 2nd frame in the 1st on its /tf (TUM's mocap world and the colour camera)
 intrinsics: null # [fx, fy, cx, cy]; null: freiburg1/2/3 calibration picked from the sequence name
 height: 240 # network input, 320x240 as for NYU (divisible by 8)
 width: 320

@@ -198,10 +198,55 @@ def read_back(path: Path) -> list[tuple[str, int, str, object]]:
     return out
 
 
-def tum_bag_of_folder(folder: Path, path: Path) -> Path:
+# TUM's bags' Kinect frames below the motion capture's /kinect (any fixed transforms do for the tests)
+TUM_CHAIN = (("/kinect", "/openni_camera"), ("/openni_camera", "/openni_rgb_frame"),
+             ("/openni_rgb_frame", "/openni_rgb_optical_frame"))  # fmt: skip
+
+
+def tum_chain_poses() -> list[np.ndarray]:
+    from cream.data.bag_poses import BODY_TO_OPTICAL
+    from cream.data.rigid import quat_to_matrix
+
+    a, b = np.eye(4), np.eye(4)
+    a[:3, 3] = [-0.07, 0.02, 0.05]
+    b[:3, :3], b[:3, 3] = quat_to_matrix(np.array([0.0, 0.1, 0.0, 0.995])), [0.0, -0.045, 0.0]
+    return [a, b, BODY_TO_OPTICAL.copy()]
+
+
+def tum_tf_messages(groundtruth: Path) -> list:
+    """/tf as a TUM bag carries it: /world -> /kinect at each groundtruth.txt stamp (the camera's pose there
+    through the Kinect's fixed frames) and those fixed frames repeated at 10 Hz, as ROS 1's
+    static_transform_publisher sends them."""
+    from cream.data.rigid import quat_to_matrix
+    from cream.data.tum import read_poses
+
+    ts, (times, rows) = _store("ros1"), read_poses(groundtruth)
+    chain = tum_chain_poses()
+    to_optical = chain[0] @ chain[1] @ chain[2]
+    out = []
+    for t, row in zip(times, rows, strict=True):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = quat_to_matrix(row[3:]), row[:3]
+        ns = round(t * 1e9)
+        out.append(
+            (
+                ns,
+                "/tf",
+                "tf2_msgs/msg/TFMessage",
+                tf_message(ts, ns, [("/world", "/kinect", T @ np.linalg.inv(to_optical))]),
+            )
+        )
+    for ns in range(round(times[0] * 1e9) - 10**8, round(times[-1] * 1e9) + 10**8, 10**8):
+        edges = [(p, c, T) for (p, c), T in zip(TUM_CHAIN, chain, strict=True)]
+        out.append((ns + 1, "/tf", "tf2_msgs/msg/TFMessage", tf_message(ts, ns + 1, edges)))
+    return out
+
+
+def tum_bag_of_folder(folder: Path, path: Path, *, tf: bool = False) -> Path:
     """A TUM-style ROS 1 bag of a TUM sequence folder (cream's tests' make_tum): rgb8 colour on
     /camera/rgb/image_color and 32FC1 depth (the PNG / 5000, in float32 as cream reads the PNG) on
-    /camera/depth/image at the rgb.txt / depth.txt stamps; groundtruth.txt beside it as TUM ships it."""
+    /camera/depth/image at the rgb.txt / depth.txt stamps; groundtruth.txt beside it as TUM ships it, or
+    (tf) the ground truth on the bag's /tf instead (tum_tf_messages) and no file beside it."""
     from cream.data.readers import read_depth, read_rgb
 
     ts = _store("ros1")
@@ -217,9 +262,12 @@ def tum_bag_of_folder(folder: Path, path: Path) -> Path:
             else:
                 msg = _image(ts, ns, "/openni_rgb_optical_frame", read_depth(folder / name, 5000.0), "32FC1")
             messages.append((ns, topic, "sensor_msgs/msg/Image", msg))
+    if tf:
+        messages += tum_tf_messages(folder / "groundtruth.txt")
     messages.sort(key=lambda m: m[0])
     write_messages(path, "ros1", messages)
-    (path.parent / f"{path.stem}-groundtruth.txt").write_bytes((folder / "groundtruth.txt").read_bytes())
+    if not tf:
+        (path.parent / f"{path.stem}-groundtruth.txt").write_bytes((folder / "groundtruth.txt").read_bytes())
     return path
 
 

@@ -235,11 +235,13 @@ def colour_frames(
     *,
     key: str = "bag_topic",
     rectify: bool = True,
+    max_pixels: int | None = None,
 ) -> Iterator[tuple[np.ndarray, int, str, Camera | None]]:
     """(RGB, header stamp ns, frame id, camera) of each message of a bag's colour topic, streamed in bag
     order (`topic` None: the bag's one colour topic, named by the setting `key`: predict's bag_topic);
     camera: the first CameraInfo beside it (None where the bag has none), its distortion undone on the RGB
-    (`rectify` False: the images as they are)."""
+    (`rectify` False: the images as they are); a frame of more than `max_pixels` is refused before it is
+    decoded."""
     p = check_bag_path(path)
     with open_bag(p) as reader:
         conn, camera = colour_topic(reader, p, topic, key)
@@ -248,7 +250,7 @@ def colour_frames(
             if limit is not None and n >= limit:
                 return
             msg = reader.deserialize(raw, c.msgtype)
-            rgb = decode_colour(msg, f"{p} {c.topic}")
+            rgb = decode_colour(msg, f"{p} {c.topic}", max_pixels)
             if camera is not None and rectify:
                 rgb = undistort(rgb, None, camera)[0]
             yield rgb, stamp_ns(msg), str(msg.header.frame_id), camera

@@ -14,7 +14,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from cream.data.readers import SampleError
+from cream.data.readers import SampleError, check_pixels, header_size
 
 COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
 DEPTH_ENCODINGS = ("16UC1", "mono16", "32FC1")  # mono16 is 16UC1 under another name
@@ -64,8 +64,24 @@ def _raw(msg: Any, dtype: np.dtype, channels: int) -> np.ndarray:
     return out.astype(dt.newbyteorder("="), copy=False)
 
 
-def decode_colour(msg: Any, where: str) -> np.ndarray:
-    """(H,W,3) uint8 RGB of a colour Image or CompressedImage; `where` names the topic in messages."""
+def check_message_pixels(msg: Any, where: str, max_pixels: int | None) -> None:
+    """A message whose image is larger than dataset.max_image_pixels is refused before it is decoded: an
+    Image by its width and height, a CompressedImage by its JPEG / PNG header (compressedDepth: after its
+    12 bytes)."""
+    if max_pixels is None:
+        return
+    if hasattr(msg, "format"):
+        skip = COMPRESSED_DEPTH_HEADER if "compresseddepth" in str(msg.format).lower() else 0
+        size = header_size(bytes(msg.data[skip:]))
+    else:
+        size = int(msg.width), int(msg.height)
+    if size is not None:
+        check_pixels(*size, where, max_pixels, each=" a frame")
+
+
+def decode_colour(msg: Any, where: str, max_pixels: int | None = None) -> np.ndarray:
+    """(H,W,3) uint8 RGB of a colour Image or CompressedImage; `where` names the topic in messages; a frame
+    of more than `max_pixels` is refused before decoding."""
     kind = image_kind(msg)
     if kind != "colour":
         what = "depth" if kind == "depth" else kind
@@ -73,6 +89,7 @@ def decode_colour(msg: Any, where: str) -> np.ndarray:
             f"{where}: {what} is not a colour image cream reads (Image: {', '.join(COLOUR_ENCODINGS)}; "
             "CompressedImage: jpeg, png)"
         )
+    check_message_pixels(msg, where, max_pixels)
     if hasattr(msg, "format"):
         img = cv2.imdecode(np.asarray(msg.data, np.uint8), cv2.IMREAD_COLOR)
         if img is None:
@@ -107,8 +124,9 @@ def _compressed_depth(msg: Any, where: str) -> np.ndarray:
     return png.astype(np.float32) / MM
 
 
-def decode_depth(msg: Any, where: str) -> np.ndarray:
-    """(H,W) float32 metres of a depth Image (16UC1 mm, 32FC1 m) or compressedDepth; 0 where no depth."""
+def decode_depth(msg: Any, where: str, max_pixels: int | None = None) -> np.ndarray:
+    """(H,W) float32 metres of a depth Image (16UC1 mm, 32FC1 m) or compressedDepth; 0 where no depth; a
+    frame of more than `max_pixels` is refused before decoding."""
     kind = image_kind(msg)
     if kind != "depth":
         what = "a colour image" if kind == "colour" else kind
@@ -116,6 +134,7 @@ def decode_depth(msg: Any, where: str) -> np.ndarray:
             f"{where}: {what} is not a depth image cream reads (Image: {', '.join(DEPTH_ENCODINGS)}; "
             "CompressedImage: compressedDepth)"
         )
+    check_message_pixels(msg, where, max_pixels)
     if hasattr(msg, "format"):
         depth = _compressed_depth(msg, where)
     elif str(msg.encoding) == "32FC1":

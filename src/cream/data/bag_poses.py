@@ -35,13 +35,16 @@ BODY_TO_OPTICAL = np.array([[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 0], [0, 0, 0
 @dataclass(frozen=True, kw_only=True)
 class PoseSpec:
     """Which poses a bag gives: the topic, the frames (None: an Odometry's own), the child's axes, the
-    longest gap interpolated across (s), and the node the keys are under (dataset, sequence)."""
+    longest gap interpolated across (s), and the node the keys are under (dataset, sequence). `optional`:
+    a bag without the topic or the frames gives NaN poses and a warning, and frames without a pose are kept
+    (TUM's bags: the rule of its folders without groundtruth.txt)."""
 
     topic: str
     frames: tuple[str, str] | None = None
     convention: str = "optical"
     max_gap: float = 0.1
     where: str = "dataset"
+    optional: bool = False
 
     @classmethod
     def of(cls, cfg: dict, where: str = "dataset") -> PoseSpec | None:
@@ -55,6 +58,7 @@ class PoseSpec:
             convention=str(cfg.get("pose_frame_convention") or "optical"),
             max_gap=float(cfg.get("pose_max_gap", 0.1)),
             where=where,
+            optional=bool(cfg.get("pose_optional", False)),
         )
 
 
@@ -148,12 +152,21 @@ class TfTree:
             self._series[child] = self.seconds(stamps[order]), rows[order]
         return self._series[child]
 
+    def constant(self, child: str) -> list[float] | None:
+        """The one pose of an edge: a static one, or a moving one whose messages (two or more) all give the
+        same (ROS 1's static_transform_publisher repeats it on /tf, as TUM's bags do); None: it moves."""
+        if child not in self.samples:
+            return self.static[child]
+        _, rows = self.series(child)
+        return rows[0].tolist() if len(rows) > 1 and np.ptp(rows, axis=0).max() == 0 else None
+
     def edge(self, child: str, t: float, max_gap: float) -> np.ndarray:
         """The pose of `child` in its parent at t (s from the origin; NaN where its messages give none)."""
-        if child in self.samples:
+        row = self.constant(child)
+        if row is None:
             return pose_at(*self.series(child), t, max_gap)
         T = np.eye(4)
-        T[:3, 3], T[:3, :3] = self.static[child][:3], quat_to_matrix(np.asarray(self.static[child][3:]))
+        T[:3, 3], T[:3, :3] = row[:3], quat_to_matrix(np.asarray(row[3:]))
         return T
 
     def span(self, edges: list[str]) -> str:
@@ -204,6 +217,8 @@ def pose_connections(reader: Any, spec: PoseSpec, path: Path, topics_present: st
     camera through them); a topic that is missing or of another type is one line listing the topics."""
     key = f"{spec.where}.pose_topic"
     named = [c for c in reader.connections if c.topic == spec.topic]
+    if not named and spec.optional:
+        return []
     if not named:
         raise CreamError(f"bag {path} has no topic {spec.topic} ({key}); topics present: {topics_present}")
     if named[0].msgtype not in POSE_TYPES:

@@ -19,9 +19,9 @@ import numpy as np
 
 from cream.data.bag import NS, BagIndex, bag_error, index_bag, nearest_gap, open_bag, read_errors, seconds
 from cream.data.bag_decode import Camera, decode_colour, decode_depth, stamp_ns, undistort
-from cream.data.bag_poses import PoseSpec, no_overlap, poses_at
+from cream.data.bag_poses import PoseSpec, frames_of, no_overlap, poses_at
 from cream.data.pairing import associate
-from cream.data.readers import SampleError, check_same_size
+from cream.data.readers import SampleError, check_same_size, pixel_cap
 from cream.data.real import Inventory, RealDataModule, Record, Source
 from cream.data.transforms import Frame, intrinsics_matrix
 from cream.errors import CreamError
@@ -114,8 +114,14 @@ class BagFile:
             paired = np.asarray([i for i, _ in self.pairs(max_dt)], np.int64)
             stamps = idx.colour[:, 1]
             poses = np.full((len(stamps), 4, 4), np.nan)
-            poses[paired] = poses_at(idx.tree, spec, stamps[paired])
-            if len(paired) and not np.isfinite(poses[paired]).all(axis=(1, 2)).any():
+            if spec.optional and idx.tree.path(*frames_of(idx.tree, spec)) is None:
+                log.warning(
+                    "bag %s: no poses %s -> %s on %s (frame pairs present: %s): its frames carry NaN poses",
+                    self.path, *frames_of(idx.tree, spec), spec.topic, idx.tree.pairs(),
+                )  # fmt: skip
+            else:
+                poses[paired] = poses_at(idx.tree, spec, stamps[paired])
+            if len(paired) and not np.isfinite(poses[paired]).all(axis=(1, 2)).any() and not spec.optional:
                 raise no_overlap(idx.tree, spec, stamps[paired], idx.topics["colour"])
             self._poses[max_dt] = poses
         return self._poses[max_dt]
@@ -132,13 +138,14 @@ class BagFile:
         name = f"{idx.topics['colour']}@"
         dropped = [f"{name}{seconds(idx.colour[i, 1]):.6f}" for i in range(len(rel))
                    if i not in paired and window[0] <= rel[i] < window[1]]  # fmt: skip
-        if poses is not None:
+        if poses is not None and not self.pose_spec.optional:
             known = np.isfinite(poses).all(axis=(1, 2))
             dropped += [f"{name}{seconds(idx.colour[i, 1]):.6f} (no pose)" for i, _ in inside if not known[i]]
             inside = [(i, j) for i, j in inside if known[i]]
         records = []
         for i, j in inside[:: max(1, int(cfg["frame_step"]))]:
             meta = {"K": K, "t": float(seconds(idx.colour[i, 1])), "file": file, "sequence": str(self.path),
+                    "container": str(self.path),
                     "stamps": (int(idx.colour[i, 1]), int(idx.depth[j, 1]))}  # fmt: skip
             if poses is not None:
                 meta["pose"] = poses[i]
@@ -165,12 +172,14 @@ class BagFile:
             raise SampleError(str(bag_error(self.path, err))) from None
         raise SampleError(f"bag {self.path}: {conn.topic} has no message stamped {stamp * NS:.6f} any more")
 
-    def load(self, record: Record, intrinsics: list[float] | None) -> Frame:
+    def load(self, record: Record, intrinsics: list[float] | None, max_pixels: int | None) -> Frame:
         stamps = record.meta["stamps"]
         where = f"{self.path} {self.index.topics['colour']}"
-        rgb = decode_colour(self.message("colour", record.rgb, stamps[0]), where)
+        rgb = decode_colour(self.message("colour", record.rgb, stamps[0]), where, max_pixels)
         depth = decode_depth(
-            self.message("depth", record.depth, stamps[1]), f"{self.path} {self.index.topics['depth']}"
+            self.message("depth", record.depth, stamps[1]),
+            f"{self.path} {self.index.topics['depth']}",
+            max_pixels,
         )
         check_same_size(rgb, depth, f"{where}@{stamps[0] * NS:.6f}", f"depth@{stamps[1] * NS:.6f}")
         K, cam = self.camera(intrinsics)
@@ -255,7 +264,8 @@ class BagSource(Source):
         return Inventory(split, records, unpaired=dropped, source="; ".join(sources))
 
     def load(self, record: Record) -> Frame:
-        return self.files[record.meta.get("file", 0)][1].load(record, self.cfg.get("intrinsics"))
+        f = self.files[record.meta.get("file", 0)][1]
+        return f.load(record, self.cfg.get("intrinsics"), pixel_cap(self.cfg))
 
 
 class BagDataModule(RealDataModule):

@@ -29,6 +29,7 @@ from cream.data.transforms import Frame, intrinsics_matrix
 from cream.errors import CreamError
 
 log = logging.getLogger(__name__)
+TUM_TF = "/tf"  # TUM's bags: the motion capture's pose and the Kinect's frames, as ROS 1 tf messages
 LAYOUT = "one folder per sequence with rgb/, depth/, rgb.txt, depth.txt, groundtruth.txt"
 FREIBURG = {  # fx, fy, cx, cy of the three Kinects (the dataset's published calibration)
     "freiburg1": (517.306408, 516.469215, 318.643040, 255.313989),
@@ -105,24 +106,28 @@ class TumSource(Source):
 
     def bag_sequence(self, bag: Path, name: str, split: str) -> Inventory:
         """A TUM sequence from its .bag: the same frames, depth (32FC1 metres) and intrinsics (the freiburg
-        calibration, as the tgz layout) as its folder; poses from <name>-groundtruth.txt beside the bag."""
+        calibration, as the tgz layout) as its folder; poses from <name>-groundtruth.txt beside the bag, or
+        else from the bag's /tf (the motion capture's world to the colour camera's optical frame,
+        dataset.bag_pose_frames), NaN where neither gives one."""
         K = self.camera(name)
+        gt_file = bag.parent / f"{name}-groundtruth.txt"
+        from_tf = {} if gt_file.is_file() else {
+            "pose_topic": TUM_TF, "pose_frames": list(self.cfg["bag_pose_frames"]), "pose_optional": True,
+            "pose_max_gap": self.cfg["pose_max_gap"],
+        }  # fmt: skip
         source = BagSource(
             {"path": str(bag), "root": str(bag.parent), "topics": {}, "max_dt": self.cfg["max_dt"],
              "splits": {split: [0.0, None]}, "frame_step": self.cfg["frame_step"],
-             "intrinsics": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]]}
+             "intrinsics": [K[0, 0], K[1, 1], K[0, 2], K[1, 2]], "max_image_pixels": pixel_cap(self.cfg),
+             **from_tf}
         )  # fmt: skip
         self.bags[name] = source
         inv = source.inventory(split)
-        gt_file = bag.parent / f"{name}-groundtruth.txt"
-        if gt_file.is_file():
-            gt_t, gt = read_poses(gt_file)
-        else:
-            log.warning("%s has no %s beside it (the bag's /tf is not read): NaN poses", bag, gt_file.name)
-            gt_t, gt = np.zeros(0), np.zeros((0, 7))
+        gt_t, gt = read_poses(gt_file) if gt_file.is_file() else (np.zeros(0), np.zeros((0, 7)))
         for r in inv.records:
-            pose = pose_at(gt_t, gt, r.meta["t"], float(self.cfg["pose_max_gap"]))
-            r.meta |= {"pose": pose, "bag": name, "sequence": name}
+            if not from_tf:
+                r.meta["pose"] = pose_at(gt_t, gt, r.meta["t"], float(self.cfg["pose_max_gap"]))
+            r.meta |= {"bag": name, "sequence": name}
         return inv
 
     def protocol(self) -> dict[str, Any]:

@@ -123,9 +123,9 @@ def _read_bag(path: Path, size: tuple[int, int], step: int, max_pixels: int | No
               rectify: bool) -> np.ndarray:  # fmt: skip
     said: list[bool] = []
     frames = []
-    for n, (rgb, _, _, _) in enumerate(colour_frames(path, topic, key=BAG_KEY, rectify=rectify)):
+    messages = colour_frames(path, topic, key=BAG_KEY, rectify=rectify, max_pixels=max_pixels)
+    for n, (rgb, _, _, _) in enumerate(messages):
         if n % step == 0:
-            check_pixels(rgb.shape[1], rgb.shape[0], str(path), max_pixels, "dataset.unlabelled=", " a frame")
             frames.append(_fit(rgb, *size, str(path), said))
     if not frames:
         raise CreamError(f"dataset.unlabelled={path}: its colour topic holds no message (set {BAG_KEY})")

@@ -25,7 +25,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from cream.data.bag import colour_frames
 from cream.data.transforms import scale_K
-from cream.errors import CreamError
+from cream.errors import CreamError, cannot_write
 from cream.runtime.stream import run_frames
 
 IMAGE, CAMERA_INFO = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo"
@@ -71,8 +71,11 @@ class DepthBagWriter:
         self.count = 0
 
     def __enter__(self) -> DepthBagWriter:
-        _remove(self.scratch)
-        self.scratch.mkdir(parents=True)
+        try:
+            _remove(self.scratch)
+            self.scratch.mkdir(parents=True)
+        except OSError as err:  # a folder that cannot hold the output (read-only, absent, a file)
+            raise cannot_write(self.path, err, "output=<a bag in a folder you can write>") from None
         try:
             if self.ros1:
                 self.writer = Writer1(self.partial)
@@ -153,16 +156,20 @@ def predict_bag(
     max_frames: int | None = None,
     pipeline: bool = True,
     realtime: bool = False,
+    max_pixels: int | None = None,
 ) -> dict[str, Any]:
     """Depth of every colour frame of the bag `source` (streamed) written to the bag `target` at the
     network's resolution; `topics`: (input colour topic or None for the bag's one, depth, camera info).
     pipeline: decode, the network and writing overlapped (cream.runtime.stream); realtime: the bag played at
-    the rate of its stamps, dropping frames the network cannot keep up with. Returns run_frames' report (the
+    the rate of its stamps, dropping frames the network cannot keep up with; a frame of more than
+    max_pixels is refused before it is decoded. Returns run_frames' report (the
     frame count, end-to-end fps, latency, the per-frame cost of decoding, the network and writing)."""
     size: list[tuple[int, int]] = []
 
     def frames() -> Iterator[tuple[np.ndarray, Any, float]]:  # (RGB, meta, seconds): the bag's own clock
-        with closing(colour_frames(source, topics[0], max_frames)) as messages:  # closed where it was read
+        with closing(
+            colour_frames(source, topics[0], max_frames, max_pixels=max_pixels)
+        ) as messages:  # closed where it was read
             for rgb, stamp, frame_id, camera in messages:
                 yield rgb, (stamp, frame_id, camera), stamp * 1e-9
 

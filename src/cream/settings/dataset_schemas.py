@@ -121,6 +121,9 @@ class TumDatasetConfig(RealDatasetConfig):
     depth_scale: float = MISSING
     frame_step: int = MISSING  # keep every n-th associated frame
     bag: str | None = MISSING  # a sequence's .bag, or a folder of <sequence>.bag files; null: the folders
+    bag_pose_frames: list[str] = (
+        MISSING  # [world, camera] on a bag's /tf when no groundtruth.txt is beside it
+    )
 
 
 @dataclass(kw_only=True)

@@ -172,17 +172,22 @@ def check_bag_split(window: Any, key: str) -> None:
         require_number(values[1], f"{key}[1]", gt=start, hint=f"{key}: end seconds after the start")
 
 
+def check_frame_pair(frames: Any, key: str, null: str) -> None:
+    """[parent, child]: two different tf frame names (a leading '/' is ROS 1's and does not count)."""
+    values = _listed(frames)
+    if not names(frames) or len(values) != 2 or values[0].lstrip("/") == values[1].lstrip("/"):
+        raise CreamError(
+            f"{key} must be [parent, child], two tf frame names (the world's and the camera's), e.g. "
+            f"[map, camera_color_optical_frame], got {frames!r} ({null})"
+        )
+
+
 def check_pose_keys(dataset: Any, where: str) -> None:
     """pose_topic, pose_frames and pose_frame_convention of a bag dataset (or slam.py's bag sequence)."""
     check_topic(dataset.get("pose_topic"), f"{where}.pose_topic", "no poses")
     frames = dataset.get("pose_frames")
     if frames is not None:
-        values = _listed(frames)
-        if not names(frames) or len(values) != 2 or values[0].lstrip("/") == values[1].lstrip("/"):
-            raise CreamError(
-                f"{where}.pose_frames must be [parent, child], two tf frame names (the world's and the "
-                f"camera's), e.g. [map, camera_color_optical_frame], got {frames!r} (null: an Odometry's own)"
-            )
+        check_frame_pair(frames, f"{where}.pose_frames", "null: an Odometry's own")
         if not dataset.get("pose_topic"):
             raise CreamError(
                 f"{where}.pose_frames is set but {where}.pose_topic is null: name the tf or odometry topic "
@@ -254,6 +259,10 @@ def check_dataset_values(dataset: DictConfig, where: str = "dataset") -> None:
     check_topic(dataset.get("unlabelled_topic"), f"{where}.unlabelled_topic", "the bag's one colour topic")
     if dataset.get("name") == "bag":
         check_bag_keys(dataset, where)
+    if dataset.get("name") == "tum" and "bag_pose_frames" in dataset:
+        check_frame_pair(
+            dataset["bag_pose_frames"], f"{where}.bag_pose_frames", "TUM's: [world, openni_rgb_optical_frame]"
+        )
     if dataset.get("labelled_fraction") is not None:
         # 0: no frame keeps its depth (the video regimes alone learn from that: settings.composed checks it)
         require_number(dataset["labelled_fraction"], f"{where}.labelled_fraction", ge=0, le=1, example="0.1")

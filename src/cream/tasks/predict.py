@@ -91,17 +91,17 @@ def predict(cfg: DictConfig) -> dict[str, Any]:
         "network": predictor.label,
         "backend": predictor.backend,
     }
+    max_pixels = s.max_image_pixels if s.pixel_cap_given else DEFAULT_MAX_PIXELS
     if kind == "bag":
         topics = (s.bag_topic, s.depth_topic, s.camera_info_topic)
         info |= predict_bag(
             source=s.input, target=target, predictor=predictor, topics=topics, max_frames=s.max_frames,
-            pipeline=s.pipeline, realtime=s.realtime,
+            pipeline=s.pipeline, realtime=s.realtime, max_pixels=max_pixels,
         )  # fmt: skip
     elif cap is not None:
         live = kind == "camera"
         info |= predict_video(cap, settings=s, out=out, predictor=predictor, jet_max=jet_max, live=live)
     else:
-        max_pixels = s.max_image_pixels if s.pixel_cap_given else DEFAULT_MAX_PIXELS
         info |= predict_images(
             paths, out=out, predictor=predictor, scale=scale, jet_max=jet_max, max_pixels=max_pixels,
             pipeline=s.pipeline,

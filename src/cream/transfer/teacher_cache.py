@@ -50,11 +50,18 @@ def cache_file(folder: str | Path, key: str, dataset_name: str) -> Path:
 
 
 def frame_files(dataset: Dataset, dataset_cfg: dict[str, Any]) -> list[str]:
-    """The files the training frames are decoded from: each record's image (a container such as NYU's .mat,
-    once), then dataset.unlabelled's frames; none for the synthetic world, a function of its config."""
+    """The files the training frames are decoded from: each record's image (a container such as NYU's .mat
+    or a bag, once: a ROS 2 bag folder's files), then dataset.unlabelled's frames; none for the synthetic
+    world, a function of its config."""
     split = dataset.split if isinstance(dataset, TrainingFrames) else dataset
     records = split.records if isinstance(split, FrameDataset) else []
-    files = [r.rgb if isinstance(r.rgb, str) else r.key.rsplit("[", 1)[0] for r in records]
+    files = [
+        r.rgb if isinstance(r.rgb, str) else r.key.rsplit("[", 1)[0]
+        for r in records
+        if "container" not in r.meta
+    ]
+    for bag in dict.fromkeys(r.meta["container"] for r in records if "container" in r.meta):
+        files += [str(p) for p in unlabelled_files(bag)]
     if dataset_cfg.get("unlabelled"):
         step = int(dataset_cfg.get("unlabelled_step") or 1)
         files += [str(p) for p in unlabelled_files(dataset_cfg["unlabelled"], step)]
