@@ -233,12 +233,35 @@ def test_tum_sequences_give_windows_with_their_groundtruth_poses(tmp_path):
     assert np.allclose(s["T_wc"].numpy()[:3, 3], T_wc[near][:3, 3], atol=0.01)
 
 
-def test_tum_with_random_augmentation_or_without_poses_is_one_line(tmp_path, data_dir):
+def test_tum_windows_share_one_draw_of_the_augmentation(tmp_path, data_dir):
+    from cream.data.transforms import Frame
     from cream.settings.composed import validate
+    from helpers.data import datamodule, make_tum, tum_sequences
 
-    cfg = compose_cfg(["debug=fast", "regime=video", "dataset=tum"], tmp_path, data_dir)
-    with pytest.raises(CreamError, match=r"regime=video on dataset 'tum' .* add dataset/augment=none"):
-        validate(cfg)
+    validate(
+        compose_cfg(["debug=fast", "regime=video", "dataset=tum"], tmp_path, data_dir)
+    )  # augmented: fine
+    make_tum(tmp_path / "tum", frames=6, size=(48, 64))
+    seq = ["dataset.sequences.train=[rgbd_dataset_freiburg1_xyz]", "dataset.height=32", "dataset.width=48"]
+    dm = datamodule("tum", tmp_path / "tum", *tum_sequences()[1:], *seq)
+    dm.setup()
+    split = dm.datasets["train"]
+    assert split.train and split.spec.rotate_deg > 0 and split.spec.brightness > 0
+    one = split.source.load(split.records[0])  # every record the same frame: one view gives equal images
+    split.source.load = lambda record: Frame(
+        one.rgb.copy(), one.depth.copy(), one.K.copy(), pose=one.pose.copy()
+    )
+    frames = VideoFrames(TrainingFrames(split, labelled=2, extra=None), offsets=(-1, 1), given_poses=True)
+    seen = [frames[2] for _ in range(4)]
+    for s in seen:
+        assert torch.equal(s["sources"][0], s["image"]) and torch.equal(s["sources"][1], s["image"])
+        assert torch.equal(s["T_wc_sources"], s["T_wc"].expand(2, 4, 4)) and torch.isfinite(s["T_wc"]).all()
+        assert s["depth"].abs().sum() == 0  # record 2 is past the 2 labelled ones
+    assert any(not torch.equal(seen[0]["image"], s["image"]) for s in seen[1:])  # a new draw every time
+    assert any(not torch.equal(seen[0]["T_wc"], s["T_wc"]) for s in seen[1:])  # the roll and flip move it
+
+
+def test_a_window_without_poses_is_one_line():
     split = _world(hflip=False)
     split.poses[5] = np.nan
     with pytest.raises(CreamError, match=r"poses=given needs the camera pose .* 2 window\(s\)"):

@@ -136,21 +136,26 @@ class FrameDataset(Dataset):
         nan = np.full((4, 4), np.nan)
         return np.stack([np.asarray(r.meta.get("pose", nan), np.float64) for r in self.records])
 
-    def flipped(self, i: int) -> bool:
-        return False  # a window reads frames without random augmentation (dataset/augment=none)
+    def window(self, indices: list[int]) -> list[dict]:
+        """Records `indices` (a video window: the target, then its sources) as samples seen one way: in
+        training one draw of the augmentation (zoom, crop, flip, roll, colour) for all of them, so their
+        intrinsics agree and the photometric loss compares like with like; each sample's pose is its view's
+        (flip and roll applied; NaN where the dataset has none)."""
+        seed = int(torch.randint(0, 2**62, (1,))) if self.train else None
+        return [self.sample(j, seed, pose=True) for j in indices]
 
-    def frame(self, i: int, flip: bool) -> dict:
-        """Record i as a cream batch (a window's frames share its view: no augmentation, so no flip)."""
-        return self.sample(i)
-
-    def sample(self, i: int) -> dict:
+    def sample(self, i: int, seed: int | None = None, *, pose: bool = False) -> dict:
+        """Record i as a cream sample; in training augmented at random (`seed`: one given draw). `pose`: it
+        carries the record's camera-to-world pose as the view sees it (NaN where the dataset has none)."""
         record = self.records[i]
         frame = self.source.load(record)
+        if pose and frame.pose is None:
+            frame.pose = np.asarray(record.meta.get("pose", np.full((4, 4), np.nan)), np.float64).copy()
         if self.train:
             # torch's generator is seeded per loader worker (seed_everything(workers=True)): reproducible,
             # and different for every sample and epoch.
-            rng = np.random.default_rng(int(torch.randint(0, 2**62, (1,))))
-            frame = train_transform(frame, self.height, self.width, self.spec, rng)
+            seed = int(torch.randint(0, 2**62, (1,))) if seed is None else seed
+            frame = train_transform(frame, self.height, self.width, self.spec, np.random.default_rng(seed))
         else:
             frame = eval_transform(frame, self.height, self.width)
         return self.to_tensors(frame, i, record.key)

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from cream.data.render import CHECKER, NOISE, STRIPES, TILES, Material, Scene, Shape, render_frames
+from cream.data.transforms import MIRROR
 from cream.errors import cannot_write
 from cream.io import temp_beside
 from cream.protocol import in_caps
@@ -411,6 +412,16 @@ class SyntheticDepthDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, i: int) -> dict:
         return self.frame(i, self.flipped(i))
+
+    def window(self, indices: list[int]) -> list[dict]:
+        """Frames `indices` (a video window: the target, then its sources) mirrored as the target is, each
+        with its view's camera-to-world pose (T_wc @ MIRROR when mirrored, cream.data.windows)."""
+        flip = self.flipped(indices[0])
+        frames = [self.frame(j, flip) for j in indices]
+        if flip:
+            for f in frames:
+                f["pose"] = torch.from_numpy((self.poses[f["index"]] @ MIRROR).astype(np.float32))
+        return frames
 
     def frame(self, i: int, flip: bool) -> dict:
         """Frame i as a cream batch, mirrored (and its intrinsics with it) if `flip`."""

@@ -25,6 +25,9 @@ class Frame:
     pose: np.ndarray | None = None  # (4,4) camera-to-world
 
 
+MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])  # x -> -x: the camera frame of a horizontally flipped image
+
+
 @dataclass
 class AugmentSpec:
     scale: tuple[float, float] = (1.0, 1.15)  # random zoom before the crop (K updated; depth kept metric)
@@ -90,7 +93,7 @@ def hflip(f: Frame) -> Frame:
         K = f.K.copy()
         K[0, 2] = f.rgb.shape[1] - 1 - K[0, 2]
     if f.pose is not None:
-        pose = f.pose @ np.diag([-1.0, 1.0, 1.0, 1.0])
+        pose = f.pose @ MIRROR
     return Frame(
         rgb=np.ascontiguousarray(f.rgb[:, ::-1]), depth=np.ascontiguousarray(f.depth[:, ::-1]), K=K, pose=pose
     )

@@ -234,17 +234,19 @@ class TrainingFrames(Dataset):
 
     def __getitem__(self, i: int) -> dict:
         if i < self.n_split:
-            s = self.split[i]
-            sample = {k: s[k] for k in ("image", "depth", "valid")}
-        else:
-            rgb = self.extra[i - self.n_split]
-            image = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float() / 255.0
-            shape = (1, *image.shape[1:])
-            sample = {
-                "image": image,
-                "depth": torch.zeros(shape),
-                "valid": torch.zeros(shape, dtype=torch.bool),
-            }
+            return self.masked(self.split[i], i)
+        image = torch.from_numpy(np.ascontiguousarray(self.extra[i - self.n_split])).permute(2, 0, 1)
+        shape = (1, *image.shape[1:])
+        sample = {
+            "image": image.float() / 255.0,
+            "depth": torch.zeros(shape),
+            "valid": torch.zeros(shape, dtype=torch.bool),
+        }
+        return self.masked(sample, i)
+
+    def masked(self, frame: dict, i: int) -> dict:
+        """Sample i of `frame` (the split's or an extra one): its depth kept only where i is labelled."""
+        sample = {k: frame[k] for k in ("image", "depth", "valid")}
         labelled = i < self.n_labelled
         if not labelled:
             sample["depth"] = torch.zeros_like(sample["depth"])

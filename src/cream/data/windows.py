@@ -4,11 +4,12 @@ A window is a target frame t of the training split and the frames t + o for each
 `regime.video.offsets`, all of one scene (the synthetic world: one camera walk; TUM: a sequence; KITTI: a
 drive's camera), found by their frame numbers (a dataset's `frame_numbers()`, else the frames' positions in
 their scene): a target whose window would leave its scene, or whose source a split file leaves out, is
-never drawn. A window shares the target's mirroring (the synthetic world
-flips per frame): the sources are mirrored with it, the intrinsics K are the target's, and the camera-to-world
-poses of a mirrored window are T_wc @ F with F = diag(-1, 1, 1, 1), so that the relative pose
+never drawn. A window is seen one way (the dataset's `window()`): the synthetic world's sources share the
+target's mirroring, a real dataset's frames one draw of its augmentation (zoom, crop, flip, roll, colour);
+the intrinsics K are the target's, and the camera-to-world poses are the view's: a mirrored window's are
+T_wc @ F with F = diag(-1, 1, 1, 1) (cream.data.transforms.MIRROR), so that the relative pose
 inv(T_wc_source F) T_wc_target F = F T_target_to_source F is the mirrored camera's (cream.video.geometry's
-convention: T_target_to_source = inv(T_wc_source) @ T_wc_target).
+convention: T_target_to_source = inv(T_wc_source) @ T_wc_target), a rolled one's T_wc @ R^T.
 
 Indices are TrainingFrames' (the teacher cache's key). The frames dataset.unlabelled adds (a video file or a
 folder, in order) are one more sequence where their camera is known (dataset.unlabelled_intrinsics, scaled
@@ -25,8 +26,6 @@ from torch.utils.data import Dataset, Subset
 from cream.data.unlabelled import TrainingFrames
 from cream.errors import CreamError
 
-MIRROR = np.diag([-1.0, 1.0, 1.0, 1.0])  # x -> -x: the camera frame of a horizontally flipped image
-
 
 def sequence_of(split: Dataset) -> tuple[Dataset, np.ndarray]:
     """The dataset of ordered frames below `split` (through Subsets) and the index there of each frame."""
@@ -34,7 +33,7 @@ def sequence_of(split: Dataset) -> tuple[Dataset, np.ndarray]:
     while isinstance(split, Subset):
         index = np.asarray(split.indices)[index]
         split = split.dataset
-    if not all(hasattr(split, a) for a in ("frame", "flipped", "scenes", "poses")):
+    if not all(hasattr(split, a) for a in ("window", "scenes", "poses")):
         raise CreamError(
             f"the training split ({type(split).__name__}) is not a sequence of frames with their cameras: "
             "the video regimes need dataset=synthetic"
@@ -141,17 +140,13 @@ class VideoFrames(TrainingFrames):
                     "K": self.extra_K if self.extra_K is not None else torch.eye(3),
                     "T_wc": eye, "T_wc_sources": eye.expand(s, 4, 4).clone(), "window": whole}  # fmt: skip
         at = int(self.where[i])
-        flip = self.sequence.flipped(at)
-        mirror = MIRROR if flip else np.eye(4)
         sources = [int(self.where[j]) if whole else at for j in self.source_at[i]]
-        poses = np.asarray(self.sequence.poses, np.float64)
+        target, *seen = self.sequence.window([at, *sources])
         return {
-            **sample,
-            "sources": torch.stack([self.sequence.frame(j, flip)["image"] for j in sources]),
-            "K": self.sequence.frame(at, flip)["K"],
-            "T_wc": torch.from_numpy((poses[at] @ mirror).astype(np.float32)),
-            "T_wc_sources": torch.from_numpy(
-                np.stack([poses[j] @ mirror for j in sources]).astype(np.float32)
-            ),
+            **self.masked(target, i),
+            "sources": torch.stack([f["image"] for f in seen]),
+            "K": target["K"],
+            "T_wc": target["pose"],
+            "T_wc_sources": torch.stack([f["pose"] for f in seen]),
             "window": whole,
         }

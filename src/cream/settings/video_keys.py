@@ -92,12 +92,6 @@ def check_video(regime: Any, dataset: Any) -> VideoSettings | None:
             "name its nav_msgs/Odometry or tf topic (e.g. dataset.pose_topic=/tf 'dataset.pose_frames=[map,"
             "camera_color_optical_frame]'), or use regime.video.poses=net"
         )
-    augment = dataset.get("augment")
-    if augment is not None and augment.get("enabled", True):
-        raise CreamError(
-            f"regime={regime.name} on dataset '{name}' needs the same view of every frame of a window, but "
-            "the dataset augments each frame at random: add dataset/augment=none"
-        )
     unlabelled = dataset.get("unlabelled")
     if unlabelled and dataset.get("unlabelled_intrinsics") is None and not names_a_bag(unlabelled):
         raise CreamError(
