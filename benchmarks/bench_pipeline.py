@@ -108,9 +108,17 @@ def main() -> None:
     p.add_argument("--calib", type=int, default=64)
     p.add_argument("--random-calib", action="store_true", help="int8 scales from random images: timing only")
     p.add_argument("--threads", type=int, default=0, help="the backends' CPU threads (0: all cores)")
+    p.add_argument(
+        "--cv-threads",
+        type=int,
+        default=None,
+        help="OpenCV's own threads (decode, resize, colourise); default: its own",
+    )
     p.add_argument("--out", default="logs/bench_pipeline.json")
     add_ledger_flag(p)
     args = p.parse_args()
+    if args.cv_threads is not None:
+        cv2.setNumThreads(args.cv_threads)
     (h, w), source = size_of(args.size), size_of(args.source)
     net, info, dataset = resolve_student(None if args.ckpt == "null" else args.ckpt, "logs")
     dataset = dataset or default_dataset()
