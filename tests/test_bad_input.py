@@ -285,7 +285,7 @@ def test_unknown_split_in_limit(arg):
         (["dataset.limit={trian: 24}"], "unknown key 'dataset.limit.trian' (valid dataset.limit keys: "),
         (
             ["-m", "regime=r,tx"],
-            "unknown regime 'tx' (valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr",
+            "unknown regime 'tx' (valid: kd, r, r_all, t, t_tr, t_video_kd, teacher, teacher_head, tr",
         ),
     ],
 )

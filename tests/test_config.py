@@ -87,8 +87,8 @@ def test_default_teacher_location_per_dataset_experiment_and_seed(make_cfg, tmp_
     [
         (
             ["regime=trr"],
-            "unknown regime 'trr' (valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr, video, "
-            "video_given, video_kd)",
+            "unknown regime 'trr' (valid: kd, r, r_all, t, t_tr, t_video_kd, teacher, teacher_head, tr, "
+            "video, video_given, video_kd)",
         ),
         (["dataset=nyuu"], "unknown dataset 'nyuu' (valid: "),
         (["loss=l3"], "unknown loss 'l3' (valid: berhu, l1, l2, silog)"),

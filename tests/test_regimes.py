@@ -234,7 +234,7 @@ def test_report_rows_follow_the_table_order_and_labels(tmp_path):
     assert regime_spec("t_tr").label == "T+TR" and list(REGIMES)[0] == "teacher" and students[0] == BASELINE
     with pytest.raises(
         CreamError,
-        match=r"unknown regime 'trr' \(valid: kd, r, r_all, t, t_tr, teacher, teacher_head, tr, video, "
-        r"video_given, video_kd\)",
+        match=r"unknown regime 'trr' \(valid: kd, r, r_all, t, t_tr, t_video_kd, teacher, teacher_head, tr, "
+        r"video, video_given, video_kd\)",
     ):
         regime_spec("trr")

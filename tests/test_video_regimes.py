@@ -194,7 +194,7 @@ def test_video_trains_end_to_end_and_its_checkpoint_is_a_plain_student(tmp_path,
     assert scored["regime"] == "video" and scored["abs_rel"] == pytest.approx(video["test"]["abs_rel"], 1e-4)
     assert scored["median_scaled"]["abs_rel"] == pytest.approx(video["test_median_scaled"]["abs_rel"], 1e-4)
     proc = run_cli(["train.py", "debug=fast", "regime=r", "regime.video.offsets=[1]"], tmp_path, data_dir)
-    assert proc.returncode == 2 and "regime.video.* is set by regime=video" in proc.stderr
+    assert proc.returncode == 2 and "regime.video.* is set by the video regimes alone" in proc.stderr
 
 
 @pytest.mark.slow
@@ -206,6 +206,14 @@ def test_video_kd_reads_kd_s_teacher_and_matches_its_steps(tmp_path, data_dir):
     assert vkd["scale_source"] == ["labels", "teacher"] and vkd["video"]["teacher_weight"] == 0.1
     assert vkd["frames"]["windows"] == 16  # 4 scenes of 6 frames, 4 whole windows each
     assert set(vkd["test_median_scaled"]) == set(METRIC_KEYS)
+    # T's tensor stage, then video_kd: the same teacher, the same 4 steps (1 + 1 epochs of 2)
+    t_vkd = _train(
+        [*FEW, "regime=t_video_kd", "regime.tensor_epochs=1", "regime.epochs=1"], tmp_path, data_dir, "tv"
+    )
+    assert t_vkd["global_step"] == 4 and t_vkd["teacher"]["sha256"] == kd["teacher"]["sha256"]
+    assert [stage for stage, _ in t_vkd["stages"]] == ["tensor", "video_kd"]
+    assert t_vkd["scale_source"] == ["labels", "teacher"] and t_vkd["video"]["teacher_weight"] == 0.1
+    assert len(t_vkd["video"]["automask_share"]) == 1 and set(t_vkd["test_median_scaled"]) == set(METRIC_KEYS)
 
 
 # ----- TUM RGB-D sequences ---------------------------------------------------------------------------------

@@ -138,8 +138,9 @@ def _compose_one_line(load: Callable[..., DictConfig]) -> Callable[..., DictConf
             if "Unexpected type for root: NoneType" not in str(err):
                 raise
             raise CreamError(
-                "an override sets a key below a node this config leaves null (regime.video.* is set by "
-                "regime=video and regime=video_kd alone): choose the regime or group that has the key"
+                "an override sets a key below a node this config leaves null (regime.video.* is set by the "
+                "video regimes alone: video, video_given, video_kd, t_video_kd): choose the regime or group "
+                "that has the key"
             ) from None
         except KeyError as err:  # hydra.job.env_copy names a variable this environment does not set
             if not is_env_copy_error(err):

@@ -147,6 +147,10 @@ REGIMES: Registry[RegimeSpec] = Registry(
             ),
             # video's loss plus the teacher's depth on the same frames (NimbleD's recipe)
             RegimeSpec(name="video_kd", label="Video+KD", network="model", stages=("video_kd",)),
+            # T's tensor stage on every frame, then video_kd's (the teacher's tensors, then its depth)
+            RegimeSpec(
+                name="t_video_kd", label="T, then Video+KD", network="model", stages=("tensor", "video_kd")
+            ),
         )
     },
 )

@@ -8,7 +8,12 @@ from __future__ import annotations
 
 from cream.regime_table import REGIMES, RegimeSpec, regime_spec
 from cream.regimes.depth_module import DepthModule
-from cream.regimes.video_module import VideoDistilRegime, VideoGivenRegime, VideoRegime
+from cream.regimes.video_module import (
+    TensorVideoDistilRegime,
+    VideoDistilRegime,
+    VideoGivenRegime,
+    VideoRegime,
+)
 from cream.registry import Registry
 
 
@@ -76,6 +81,7 @@ REGIME_MODULES: Registry[type[DepthModule]] = Registry(
             VideoRegime,
             VideoGivenRegime,
             VideoDistilRegime,
+            TensorVideoDistilRegime,
         )
     },
 )

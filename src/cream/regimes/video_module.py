@@ -115,7 +115,7 @@ class VideoRegime(DepthModule):
         labelled = dm.frame_counts()["labelled"] if dm is not None else 0
         sources = ["labels"] if labelled else []
         sources += ["given_poses"] if self.video.poses == "given" else []
-        if self.regime == "video_kd" and self.distil_align == "none" and self.video.teacher_weight > 0:
+        if "video_kd" in self.spec.stages and self.distil_align == "none" and self.video.teacher_weight > 0:
             sources.append("teacher")  # a metric teacher; a relative one (scale_shift) gives no scale
         return sources or ["none"]
 
@@ -130,7 +130,7 @@ class VideoRegime(DepthModule):
             "smoothness": v.smoothness,
             "automask_share": self.automask_history,  # per epoch, of all target pixels
         }
-        if self.regime == "video_kd":
+        if "video_kd" in self.spec.stages:
             out["video"] |= {"teacher_weight": v.teacher_weight, "align": self.distil_align}
         return out
 
@@ -145,3 +145,9 @@ class VideoDistilRegime(VideoRegime):
     """video_kd: video's loss plus kd's loss against the teacher's depth on the same target frames."""
 
     regime = "video_kd"
+
+
+class TensorVideoDistilRegime(VideoRegime):
+    """t_video_kd: T's tensor loss on every frame, then video_kd on the windows."""
+
+    regime = "t_video_kd"
