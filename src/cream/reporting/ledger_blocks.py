@@ -111,7 +111,7 @@ def readme_tour(entries: Entries) -> str:
 
 
 def readme_few_labels(entries: Entries) -> str:
-    e = latest(entries, "few-labels-epyc")
+    e = latest(entries, "few-labels-idle-epyc")
     return (
         "On this world the ablation's transfer students sit inside R's seed spread\n"
         "([The ablation, over seeds](docs/training.md#the-ablation-over-seeds)). Where transfer pays, a "
@@ -119,9 +119,9 @@ def readme_few_labels(entries: Entries) -> str:
         "frames without labels, "
         "`python train.py -m experiment=few_labels seed=0,1,2,3,4` has T and T+TR beat R on every one of "
         "the 5 "
-        f"seeds (test abs_rel {figure(e, 't_abs_rel')} against {figure(e, 'r_abs_rel')}); it took "
-        f"{figure(e, 'wall')} min wall for the whole command on the EPYC ({e['date']}) and was not measured "
-        "on the "
+        f"seeds (test abs_rel {figure(e, 't_abs_rel')} against {figure(e, 'r_abs_rel')}); with the video "
+        f"rows it took {figure(e, 'wall')} min wall for the whole command (nine regimes, the teacher and "
+        f"the world) on the EPYC ({e['date']}) and was not measured on the "
         "Xeon ([Few labels](docs/training.md#few-labels-transfer-where-it-pays)).\n"
     )
 
