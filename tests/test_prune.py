@@ -21,7 +21,7 @@ from cream.export.onnx_export import ExportInfo, export_student
 from cream.models import FastDepth, NetworkError
 from cream.models.peers import peer_name
 from cream.models.student import Student
-from cream.netadapt.block_timing import block_shapes, candidate_widths, needed, write_block_files
+from cream.netadapt.block_timing import block_shapes, candidate_widths, write_block_files
 from cream.netadapt.latency_table import LatencyTable, TableError, read_table, write_table
 from cream.netadapt.search import proposals
 from cream.runtime.checkpoint import load_trained, write_trained
@@ -29,22 +29,13 @@ from cream.tasks.evaluate import evaluate
 from cream.tasks.prune import prune
 from helpers.cli import run_cli
 from helpers.config import compose_cfg
+from helpers.tables import linear_table
 
 H, W = 48, 64  # debug=fast's resolution, so the tables fit the session's tiny runs
 
 
 def ckpt_of(run: Path) -> Path:
     return next((run / "checkpoints").glob("best-*.ckpt"))
-
-
-def linear_table(path: Path, network_ms: float = 2.0, per_channel: float = 0.01, res=(H, W)) -> Path:
-    """Every block entry a search may need, each costing per_channel x its inner width."""
-    net = Student()
-    todo = needed(net, block_shapes(net, *res), 1)
-    table = LatencyTable(res, network_ms, {s: {m: per_channel * m for m in mids} for s, mids in todo.items()})
-    table.device, table.backend = "recorded", "test"
-    write_table(str(path), table)
-    return path
 
 
 def prune_cfg(runs, data_dir, tmp_path, *extra: str):

@@ -198,6 +198,33 @@ def test_video_trains_end_to_end_and_its_checkpoint_is_a_plain_student(tmp_path,
 
 
 @pytest.mark.slow
+def test_a_video_student_exports_benches_prunes_and_drives_slam_like_any(tmp_path, data_dir):
+    from cream.runtime.checkpoint import load_trained
+    from cream.tasks.prune import prune
+    from helpers.tables import linear_table
+
+    _train([*TINY, "regime=video"], tmp_path, data_dir, "video")
+    ckpt = next((tmp_path / "video" / "checkpoints").glob("best-*.ckpt"))
+    proc = run_cli(["export.py", f"ckpt={ckpt}", "resolutions=[[48,64]]"], tmp_path, data_dir)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    side = json.loads(next((tmp_path / "logs" / "export").rglob("student_64x48.json")).read_text())
+    assert side["regime"] == "video" and side["ort_parity_max_abs_diff_m"] < side["ort_parity_tol_m"]
+    bench = ["bench.py", f"ckpt={ckpt}", "backends=[torch_fp32,ort_fp32]", "resolutions=[[48,64]]", "runs=2"]
+    for cmd in (bench + ["warmup=1", "accuracy=false"], ["slam.py", f"ckpt={ckpt}", "sequence.frames=8"]):
+        proc = run_cli(cmd, tmp_path, data_dir)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    overrides = [f"ckpt={ckpt}", "resolution=[48,64]", "prune.proposal_steps=1", "prune.finetune_steps=2",
+                 "prune.final_steps=2", "prune.val_images=2", "prune.step_fraction=0.05",
+                 f"latency_table={linear_table(tmp_path / 't.csv')}", "target_ms=1.9"]  # fmt: skip
+    cfg = compose_cfg(overrides, tmp_path, data_dir, name="prune")
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(tmp_path / "prune_run")
+    assert prune(cfg)["status"] == "target met"
+    pruned = load_trained(tmp_path / "prune_run" / "pruned.ckpt")
+    assert type(pruned.net) is Student and not any(k.startswith("pose_net.") for k in pruned.net.state_dict())
+
+
+@pytest.mark.slow
 def test_video_kd_reads_kd_s_teacher_and_matches_its_steps(tmp_path, data_dir):
     kd = _train([*FEW, "regime=kd", "regime.epochs=2"], tmp_path, data_dir, "kd")
     vkd = _train([*FEW, "regime=video_kd", "regime.epochs=2"], tmp_path, data_dir, "video_kd")
