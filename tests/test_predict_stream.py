@@ -302,8 +302,8 @@ def test_a_reader_that_fails_mid_bag_is_one_line_and_leaves_no_bag(tmp_path, dat
     write_bag(path, scene, storage="ros1", depth=None)
     colour_frames = cream.runtime.bag_writer.colour_frames
 
-    def truncated(*args):
-        for i, item in enumerate(colour_frames(*args)):
+    def truncated(*args, **kwargs):
+        for i, item in enumerate(colour_frames(*args, **kwargs)):
             if i == 2:
                 raise CreamError(f"cannot read bag {path}: truncated")
             yield item
