@@ -114,10 +114,11 @@ class BagFile:
             paired = np.asarray([i for i, _ in self.pairs(max_dt)], np.int64)
             stamps = idx.colour[:, 1]
             poses = np.full((len(stamps), 4, 4), np.nan)
-            if spec.optional and idx.tree.path(*frames_of(idx.tree, spec)) is None:
+            frames = frames_of(idx.tree, spec)
+            if spec.optional and idx.tree.path(*frames) is None:
                 log.warning(
                     "bag %s: no poses %s -> %s on %s (frame pairs present: %s): its frames carry NaN poses",
-                    self.path, *frames_of(idx.tree, spec), spec.topic, idx.tree.pairs(),
+                    self.path, *frames, spec.topic, idx.tree.pairs(),
                 )  # fmt: skip
             else:
                 poses[paired] = poses_at(idx.tree, spec, stamps[paired])

@@ -131,12 +131,11 @@ class VideoFrames(TrainingFrames):
         return torch.from_numpy(np.ascontiguousarray(self.extra[e])).permute(2, 0, 1).float() / 255.0
 
     def __getitem__(self, i: int) -> dict:
-        sample = super().__getitem__(i)
         s, whole = len(self.offsets), bool(self.has_window[i])
         if i >= self.n_split:  # a frame of dataset.unlabelled: one sequence with extra_K, without poses
             e, eye = i - self.n_split, torch.eye(4)
             sources = [int(j) - self.n_split if whole else e for j in self.source_at[i]]
-            return {**sample, "sources": torch.stack([self._extra_image(j) for j in sources]),
+            return {**super().__getitem__(i), "sources": torch.stack([self._extra_image(j) for j in sources]),
                     "K": self.extra_K if self.extra_K is not None else torch.eye(3),
                     "T_wc": eye, "T_wc_sources": eye.expand(s, 4, 4).clone(), "window": whole}  # fmt: skip
         at = int(self.where[i])
